@@ -1,0 +1,253 @@
+//! Gas generation: four octave-summed noise fields, normalised, clipped and faded.
+//!
+//! Hydrogen, oxygen and sulfur are normalised to [0, 1] over the grid. The neutral gas keeps its
+//! sign until negative values are clipped to 0 (the holes and cavities blown by the ionized gas),
+//! then is divided by its maximum. Every channel is then faded with distance from the centre and
+//! multiplied by its density scale.
+
+use rayon::prelude::*;
+
+use crate::error::Result;
+use crate::noise::{Fbm, SplitMix64, octave_count};
+use crate::params::GasParams;
+use crate::progress::{Progress, Stage};
+use crate::volume::{Density, Volume, channel, voxel_centre};
+
+/// The seed of one channel's noise field, derived from the nebula's seed.
+pub fn channel_seed(seed: u64, channel: usize) -> u64 {
+    SplitMix64::new(seed ^ (channel as u64 + 1).wrapping_mul(0xd1b5_4a32_d192_ed03)).next_u64()
+}
+
+/// The spherical fade: 1 at the centre, easing to 0 at `radius` (smoothstep), 0 beyond.
+#[inline]
+pub fn fade(distance: f32, radius: f32) -> f32 {
+    let u = (distance / radius).min(1.0);
+    1.0 - u * u * (3.0 - 2.0 * u)
+}
+
+/// Generates the gas densities. Deterministic: the same parameters give the same bits whatever the
+/// number of threads.
+pub fn generate(params: &GasParams, progress: &dyn Progress) -> Result<Density> {
+    params.validate()?;
+    let n = params.size;
+    let octaves = octave_count(n, params.base_frequency);
+    let fields: [Fbm; 4] = std::array::from_fn(|c| Fbm::new(channel_seed(params.seed, c), octaves));
+    let mut volume = Volume::try_zeroed(n)?;
+
+    progress.start(Stage::Generate, 2 * n as u64);
+    // Noise coordinates are in units of the base wavelength: the cube spans `base_frequency` of them.
+    let to_noise = |i: usize| (i as f32 + 0.5) / n as f32 * params.base_frequency;
+    volume
+        .voxels_mut()
+        .par_chunks_mut(n * n)
+        .enumerate()
+        .for_each(|(z, slice)| {
+            let nz = to_noise(z);
+            for (y, row) in slice.chunks_exact_mut(n).enumerate() {
+                let ny = to_noise(y);
+                for (x, voxel) in row.iter_mut().enumerate() {
+                    let p = [to_noise(x), ny, nz];
+                    *voxel = std::array::from_fn(|c| fields[c].sample(p));
+                }
+            }
+            progress.advance(1);
+        });
+
+    let range = channel_ranges(&volume);
+    let normalise: [(f32, f32); 4] = std::array::from_fn(|c| {
+        let (lo, hi) = range[c];
+        if c == channel::NEUTRAL {
+            // Clip first, then scale the surviving gas to a peak of 1.
+            (0.0, if hi > 0.0 { 1.0 / hi } else { 0.0 })
+        } else {
+            (lo, if hi > lo { 1.0 / (hi - lo) } else { 0.0 })
+        }
+    });
+    let scale = params.density_scale;
+    volume
+        .voxels_mut()
+        .par_chunks_mut(n * n)
+        .enumerate()
+        .for_each(|(z, slice)| {
+            let pz = voxel_centre(z, n);
+            for (y, row) in slice.chunks_exact_mut(n).enumerate() {
+                let py = voxel_centre(y, n);
+                for (x, voxel) in row.iter_mut().enumerate() {
+                    let px = voxel_centre(x, n);
+                    let f = fade((px * px + py * py + pz * pz).sqrt(), params.fade_radius);
+                    for c in 0..4 {
+                        let (offset, inv) = normalise[c];
+                        voxel[c] = ((voxel[c] - offset) * inv).max(0.0) * f * scale[c];
+                    }
+                }
+            }
+            progress.advance(1);
+        });
+    progress.finish();
+    Ok(Density(volume))
+}
+
+/// Per-channel (min, max), reduced in parallel. Min and max are exact whatever the order, so the
+/// result does not depend on the thread count.
+fn channel_ranges(volume: &Volume) -> [(f32, f32); 4] {
+    let empty = [(f32::INFINITY, f32::NEG_INFINITY); 4];
+    let merge = |mut a: [(f32, f32); 4], b: [(f32, f32); 4]| {
+        for (x, y) in a.iter_mut().zip(b) {
+            *x = (x.0.min(y.0), x.1.max(y.1));
+        }
+        a
+    };
+    let n = volume.size();
+    volume
+        .voxels()
+        .par_chunks(n * n)
+        .map(|slice| {
+            slice.iter().fold(empty, |mut r, v| {
+                for c in 0..4 {
+                    r[c] = (r[c].0.min(v[c]), r[c].1.max(v[c]));
+                }
+                r
+            })
+        })
+        .reduce(|| empty, merge)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::progress::Silent;
+
+    fn small(seed: u64) -> Density {
+        generate(
+            &GasParams {
+                size: 32,
+                seed,
+                ..GasParams::default()
+            },
+            &Silent,
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn channels_lie_in_unit_range() {
+        let d = small(1);
+        for (c, (lo, hi)) in d.0.channel_range().into_iter().enumerate() {
+            assert!(lo >= 0.0 && hi <= 1.0, "channel {c}: [{lo}, {hi}]");
+            assert!(hi > 0.3, "channel {c} is nearly empty: max {hi}");
+        }
+    }
+
+    #[test]
+    fn neutral_gas_has_holes() {
+        let d = small(2);
+        let inside: Vec<[f32; 4]> = (0..32usize.pow(3))
+            .filter(|&i| {
+                let (x, y, z) = (i % 32, i / 32 % 32, i / 1024);
+                d.0.centre(x, y, z).length() < 0.8
+            })
+            .map(|i| d.0.voxels()[i])
+            .collect();
+        let zeros = inside.iter().filter(|v| v[channel::NEUTRAL] == 0.0).count();
+        let fraction = zeros as f64 / inside.len() as f64;
+        assert!(
+            (0.2..0.8).contains(&fraction),
+            "{fraction} of the core has no neutral gas"
+        );
+        // The elements are only zero where the normalised minimum falls, a handful of voxels.
+        let element_zeros = inside
+            .iter()
+            .filter(|v| v[channel::HYDROGEN] == 0.0)
+            .count();
+        assert!(element_zeros <= 1);
+    }
+
+    #[test]
+    fn corners_are_dark() {
+        let d = small(3);
+        let n = 32;
+        for &(x, y, z) in &[
+            (0, 0, 0),
+            (n - 1, 0, 0),
+            (0, n - 1, n - 1),
+            (n - 1, n - 1, n - 1),
+        ] {
+            assert_eq!(d.0.voxel(x, y, z), [0.0; 4]);
+        }
+    }
+
+    #[test]
+    fn channels_are_decorrelated() {
+        // At 8 cycles across the cube there are enough independent features for the sample
+        // correlation to mean something; identical or shifted fields would correlate near 1.
+        let n = 32;
+        let mut worst = 0.0f64;
+        for seed in 0..4 {
+            let d = generate(
+                &GasParams {
+                    size: n,
+                    seed,
+                    base_frequency: 8.0,
+                    ..GasParams::default()
+                },
+                &Silent,
+            )
+            .unwrap();
+            // The shared fade correlates every channel with every other; divide it out.
+            let residual = |c: usize| -> Vec<f64> {
+                (0..n * n * n)
+                    .filter_map(|i| {
+                        let f = fade(d.0.centre(i % n, i / n % n, i / (n * n)).length(), 1.0);
+                        (f > 0.5).then(|| f64::from(d.0.voxels()[i][c] / f))
+                    })
+                    .collect()
+            };
+            let residuals: Vec<Vec<f64>> = (0..4).map(residual).collect();
+            for a in 0..4 {
+                for b in a + 1..4 {
+                    worst = worst.max(correlation(&residuals[a], &residuals[b]).abs());
+                }
+            }
+        }
+        assert!(worst < 0.3, "channels correlate: |r| up to {worst}");
+    }
+
+    #[test]
+    fn deterministic_and_seed_dependent() {
+        assert_eq!(small(5), small(5));
+        assert_ne!(small(0), small(256));
+    }
+
+    #[test]
+    fn density_scale_multiplies_its_channel_only() {
+        let base = small(6);
+        let params = GasParams {
+            size: 32,
+            seed: 6,
+            density_scale: [1.0, 1.0, 1.0, 2.0],
+            ..GasParams::default()
+        };
+        let scaled = generate(&params, &Silent).unwrap();
+        for (a, b) in base.0.voxels().iter().zip(scaled.0.voxels()) {
+            assert_eq!(a[..3], b[..3]);
+            assert_eq!(a[3] * 2.0, b[3]);
+        }
+    }
+
+    #[test]
+    fn fade_is_one_at_the_centre_and_zero_at_the_radius() {
+        assert_eq!(fade(0.0, 1.0), 1.0);
+        assert_eq!(fade(0.5, 1.0), 0.5);
+        assert_eq!(fade(1.0, 1.0), 0.0);
+        assert_eq!(fade(1.7, 1.0), 0.0);
+    }
+
+    fn correlation(a: &[f64], b: &[f64]) -> f64 {
+        let n = a.len() as f64;
+        let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
+        let cov: f64 = a.iter().zip(b).map(|(x, y)| (x - ma) * (y - mb)).sum();
+        let va: f64 = a.iter().map(|x| (x - ma).powi(2)).sum();
+        let vb: f64 = b.iter().map(|y| (y - mb).powi(2)).sum();
+        cov / (va * vb).sqrt()
+    }
+}

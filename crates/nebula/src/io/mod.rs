@@ -1,0 +1,10 @@
+//! Files: the only part of the library that touches the file system.
+//!
+//! Every write goes to a temporary file beside the target and is renamed over it once complete,
+//! so a failed or interrupted run never leaves a partial file under the target's name.
+
+mod atomic;
+pub mod nrrd;
+pub mod png;
+
+pub use atomic::AtomicFile;

@@ -1,0 +1,527 @@
+//! NRRD volumes (teem.sourceforge.net/nrrd/format.html): `type: float`, `dimension: 4`,
+//! `sizes: 4 N N N` (channel fastest, then x, y, z), `encoding: raw`, `endian: little`, with
+//! `space directions` and `space origin` placing the voxel centres in the cube [-1, 1]^3.
+//!
+//! Density volumes hold H, O, S, neutral; emission volumes r, g, b, alpha. A key/value line
+//! `nebula volume:=density` (or `emission`) says which, so that one is not mistaken for the other.
+
+use std::fs::File;
+use std::io::{BufRead, BufReader, Read, Write};
+use std::path::Path;
+
+use crate::error::{Error, Result};
+use crate::io::AtomicFile;
+use crate::volume::{Density, Emission, Volume, volume_bytes, voxel_centre};
+
+/// What a volume file holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum VolumeKind {
+    /// Gas densities: H, O, S, neutral.
+    Density,
+    /// Baked emission: r, g, b, alpha.
+    Emission,
+}
+
+impl VolumeKind {
+    fn name(self) -> &'static str {
+        match self {
+            VolumeKind::Density => "density",
+            VolumeKind::Emission => "emission",
+        }
+    }
+
+    fn with_article(self) -> &'static str {
+        match self {
+            VolumeKind::Density => "a density",
+            VolumeKind::Emission => "an emission",
+        }
+    }
+
+    fn labels(self) -> &'static str {
+        match self {
+            VolumeKind::Density => "\"H O S neutral\" \"x\" \"y\" \"z\"",
+            VolumeKind::Emission => "\"r g b alpha\" \"x\" \"y\" \"z\"",
+        }
+    }
+
+    fn axis_kind(self) -> &'static str {
+        match self {
+            VolumeKind::Density => "4-vector",
+            VolumeKind::Emission => "RGBA-color",
+        }
+    }
+}
+
+/// The longest header accepted; anything longer is not a volume of ours.
+const MAX_HEADER_BYTES: usize = 64 * 1024;
+
+/// Writes the header and raw little-endian data of `volume`.
+pub fn write(out: &mut impl Write, volume: &Volume, kind: VolumeKind) -> std::io::Result<()> {
+    let n = volume.size();
+    let spacing = 2.0 / n as f64;
+    let origin = f64::from(voxel_centre(0, n));
+    write!(
+        out,
+        "NRRD0004\n\
+         # Written by nebula {version}\n\
+         content: nebula {kind}\n\
+         type: float\n\
+         dimension: 4\n\
+         space dimension: 3\n\
+         sizes: 4 {n} {n} {n}\n\
+         space directions: none ({spacing},0,0) (0,{spacing},0) (0,0,{spacing})\n\
+         space origin: ({origin},{origin},{origin})\n\
+         centers: ??? cell cell cell\n\
+         kinds: {axis_kind} domain domain domain\n\
+         labels: {labels}\n\
+         endian: little\n\
+         encoding: raw\n\
+         nebula volume:={kind}\n\n",
+        version = env!("CARGO_PKG_VERSION"),
+        kind = kind.name(),
+        axis_kind = kind.axis_kind(),
+        labels = kind.labels(),
+    )?;
+    let mut bytes = Vec::with_capacity(n * n * 16);
+    for slice in volume.voxels().chunks(n * n) {
+        bytes.clear();
+        bytes.extend(slice.iter().flatten().flat_map(|v| v.to_le_bytes()));
+        out.write_all(&bytes)?;
+    }
+    Ok(())
+}
+
+/// Writes a volume into an already opened atomic file and commits it.
+pub fn write_file(mut file: AtomicFile, volume: &Volume, kind: VolumeKind) -> Result<()> {
+    let target = file.target().to_path_buf();
+    write(file.writer(), volume, kind).map_err(|e| Error::io(&target, e))?;
+    file.commit()
+}
+
+/// Writes a density volume to `path` atomically.
+pub fn save_density(path: impl AsRef<Path>, density: &Density) -> Result<()> {
+    write_file(AtomicFile::create(path)?, &density.0, VolumeKind::Density)
+}
+
+/// Writes an emission volume to `path` atomically.
+pub fn save_emission(path: impl AsRef<Path>, emission: &Emission) -> Result<()> {
+    write_file(AtomicFile::create(path)?, &emission.0, VolumeKind::Emission)
+}
+
+/// What the header of a volume file says.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Header {
+    /// Voxels per side.
+    pub size: usize,
+    /// What the file says it holds, when it says.
+    pub kind: Option<VolumeKind>,
+    big_endian: bool,
+    /// Bytes of header before the data.
+    data_offset: u64,
+}
+
+impl Header {
+    /// Bytes the volume takes in memory (and in the file's data).
+    pub fn volume_bytes(&self) -> u64 {
+        volume_bytes(self.size).unwrap_or(u64::MAX)
+    }
+}
+
+/// Reads and checks the header of the NRRD file at `path`, without reading its data.
+pub fn read_header(path: impl AsRef<Path>) -> Result<Header> {
+    let path = path.as_ref();
+    let file = File::open(path).map_err(|e| Error::io(path, e))?;
+    parse_header(&mut BufReader::new(file), path)
+}
+
+fn parse_header(reader: &mut impl BufRead, path: &Path) -> Result<Header> {
+    let bad = |reason: String| Error::format(path, reason);
+    let mut consumed = 0usize;
+    let mut line = Vec::new();
+    let mut next_line = |line: &mut Vec<u8>| -> Result<bool> {
+        line.clear();
+        let read = reader
+            .by_ref()
+            .take((MAX_HEADER_BYTES - consumed.min(MAX_HEADER_BYTES)) as u64)
+            .read_until(b'\n', line)
+            .map_err(|e| Error::io(path, e))?;
+        consumed += read;
+        if read == 0 || line.last() != Some(&b'\n') {
+            return Ok(false);
+        }
+        line.pop();
+        if line.last() == Some(&b'\r') {
+            line.pop();
+        }
+        Ok(true)
+    };
+
+    if !next_line(&mut line)?
+        || !line.starts_with(b"NRRD000")
+        || line.len() != 8
+        || !(b'1'..=b'5').contains(&line[7])
+    {
+        return Err(bad(
+            "not a NRRD file: expected the magic line NRRD0001 to NRRD0005".into(),
+        ));
+    }
+
+    let mut fields = std::collections::BTreeMap::new();
+    let mut kind = None;
+    loop {
+        if !next_line(&mut line)? {
+            return Err(bad(
+                "malformed NRRD header: expected a blank line before the data".into(),
+            ));
+        }
+        if line.is_empty() {
+            break;
+        }
+        let text = std::str::from_utf8(&line)
+            .map_err(|_| bad("malformed NRRD header: a line is not text".into()))?;
+        if text.starts_with('#') {
+            continue;
+        }
+        if let Some((key, value)) = text.split_once(":=") {
+            if key == "nebula volume" {
+                kind = Some(match value {
+                    "density" => VolumeKind::Density,
+                    "emission" => VolumeKind::Emission,
+                    other => {
+                        return Err(bad(format!(
+                            "unknown nebula volume '{other}'; expected density or emission"
+                        )));
+                    }
+                });
+            }
+            continue;
+        }
+        let Some((field, value)) = text.split_once(": ") else {
+            return Err(bad(format!(
+                "malformed NRRD header line '{text}': expected 'field: value'"
+            )));
+        };
+        fields.insert(field.to_ascii_lowercase(), value.trim().to_string());
+    }
+
+    let field = |name: &str| -> Result<&str> {
+        fields
+            .get(name)
+            .map(String::as_str)
+            .ok_or_else(|| bad(format!("NRRD header has no '{name}' field")))
+    };
+    match field("type")? {
+        "float" => {}
+        other => {
+            return Err(bad(format!(
+                "unsupported NRRD type '{other}'; expected float"
+            )));
+        }
+    }
+    if field("dimension")? != "4" {
+        return Err(bad(format!(
+            "unsupported dimension {}; expected 4 (channel, x, y, z)",
+            field("dimension")?
+        )));
+    }
+    let sizes: Vec<usize> = field("sizes")?
+        .split_whitespace()
+        .map(|s| {
+            s.parse().map_err(|_| {
+                bad(format!(
+                    "malformed sizes '{}': expected integers",
+                    field("sizes").unwrap_or("")
+                ))
+            })
+        })
+        .collect::<Result<_>>()?;
+    let size = match sizes[..] {
+        [4, x, y, z] if x == y && y == z && x >= 2 => x,
+        _ => {
+            return Err(bad(format!(
+                "unsupported sizes '{}': expected 4 N N N with N >= 2 (four channels on a cube)",
+                field("sizes")?
+            )));
+        }
+    };
+    if volume_bytes(size).is_none() {
+        return Err(bad(format!(
+            "sizes '4 {size} {size} {size}' are too large for any memory"
+        )));
+    }
+    match field("encoding")? {
+        "raw" => {}
+        other => return Err(bad(format!("unsupported encoding '{other}'; expected raw"))),
+    }
+    let big_endian = match field("endian")? {
+        "little" => false,
+        "big" => true,
+        other => {
+            return Err(bad(format!(
+                "unknown endian '{other}'; expected little or big"
+            )));
+        }
+    };
+    for detached in ["data file", "datafile"] {
+        if fields.contains_key(detached) {
+            return Err(bad(
+                "detached data ('data file') is not supported; expected the data in the same file"
+                    .into(),
+            ));
+        }
+    }
+    for skip in ["line skip", "byte skip"] {
+        if fields.get(skip).is_some_and(|v| v != "0") {
+            return Err(bad(format!(
+                "'{skip}' is not supported; expected the data right after the header"
+            )));
+        }
+    }
+    Ok(Header {
+        size,
+        kind,
+        big_endian,
+        data_offset: consumed as u64,
+    })
+}
+
+/// Reads a volume, checking that the file holds exactly its data and that every value is finite
+/// and non-negative. `expected` refuses a file that says it holds the other kind.
+pub fn read(path: impl AsRef<Path>, expected: VolumeKind) -> Result<Volume> {
+    let path = path.as_ref();
+    let file = File::open(path).map_err(|e| Error::io(path, e))?;
+    let file_len = file.metadata().map_err(|e| Error::io(path, e))?.len();
+    let mut reader = BufReader::with_capacity(1 << 20, file);
+    let header = parse_header(&mut reader, path)?;
+    if let Some(kind) = header.kind.filter(|&k| k != expected) {
+        return Err(Error::format(
+            path,
+            format!(
+                "holds {} volume; expected {} volume",
+                kind.with_article(),
+                expected.with_article()
+            ),
+        ));
+    }
+    let expected_bytes = header.volume_bytes();
+    let found = file_len.saturating_sub(header.data_offset);
+    if found != expected_bytes {
+        let what = if found < expected_bytes {
+            "truncated"
+        } else {
+            "too long"
+        };
+        return Err(Error::format(
+            path,
+            format!(
+                "{what}: sizes 4 {n} {n} {n} need {expected_bytes} bytes of float data, found {found}",
+                n = header.size
+            ),
+        ));
+    }
+
+    let mut volume = Volume::try_zeroed(header.size)?;
+    let n = header.size;
+    let mut bytes = vec![0u8; n * n * 16];
+    for (z, slice) in volume.voxels_mut().chunks_mut(n * n).enumerate() {
+        reader
+            .read_exact(&mut bytes)
+            .map_err(|e| Error::io(path, e))?;
+        for (i, (voxel, raw)) in slice.iter_mut().zip(bytes.chunks_exact(16)).enumerate() {
+            for (c, value) in voxel.iter_mut().enumerate() {
+                let word: [u8; 4] = raw[c * 4..c * 4 + 4].try_into().expect("16-byte chunks");
+                *value = if header.big_endian {
+                    f32::from_be_bytes(word)
+                } else {
+                    f32::from_le_bytes(word)
+                };
+                if !(value.is_finite() && *value >= 0.0) {
+                    return Err(Error::format(
+                        path,
+                        format!(
+                            "voxel ({}, {}, {z}) channel {c} is {value}; expected finite values >= 0",
+                            i % n,
+                            i / n
+                        ),
+                    ));
+                }
+            }
+        }
+    }
+    Ok(volume)
+}
+
+/// Reads a density volume (H, O, S, neutral).
+pub fn load_density(path: impl AsRef<Path>) -> Result<Density> {
+    read(path, VolumeKind::Density).map(Density)
+}
+
+/// Reads an emission volume (r, g, b, alpha).
+pub fn load_emission(path: impl AsRef<Path>) -> Result<Emission> {
+    read(path, VolumeKind::Emission).map(Emission)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample_volume(n: usize) -> Volume {
+        let voxels = (0..n.pow(3))
+            .map(|i| [i as f32, 0.5, 0.25 * (i % 3) as f32, 1.0])
+            .collect();
+        Volume::from_voxels(n, voxels).unwrap()
+    }
+
+    fn write_bytes(volume: &Volume, kind: VolumeKind) -> Vec<u8> {
+        let mut out = Vec::new();
+        write(&mut out, volume, kind).unwrap();
+        out
+    }
+
+    fn file_with(dir: &tempfile::TempDir, bytes: &[u8]) -> std::path::PathBuf {
+        let path = dir.path().join("v.nrrd");
+        std::fs::write(&path, bytes).unwrap();
+        path
+    }
+
+    #[test]
+    fn round_trip_and_layout() {
+        let dir = tempfile::tempdir().unwrap();
+        let volume = sample_volume(4);
+        let bytes = write_bytes(&volume, VolumeKind::Density);
+        let text_end = bytes.windows(2).position(|w| w == b"\n\n").unwrap() + 2;
+        let header = std::str::from_utf8(&bytes[..text_end]).unwrap();
+        for line in [
+            "type: float",
+            "dimension: 4",
+            "sizes: 4 4 4 4",
+            "encoding: raw",
+            "endian: little",
+            "space directions: none (0.5,0,0) (0,0.5,0) (0,0,0.5)",
+            "space origin: (-0.75,-0.75,-0.75)",
+        ] {
+            assert!(
+                header.lines().any(|l| l == line),
+                "missing '{line}' in\n{header}"
+            );
+        }
+        // Channel fastest: the second float of voxel 5 is its oxygen, 0.5.
+        let at = text_end + (5 * 4 + 1) * 4;
+        assert_eq!(
+            f32::from_le_bytes(bytes[at..at + 4].try_into().unwrap()),
+            0.5
+        );
+        assert_eq!(bytes.len() - text_end, 4 * 4 * 64);
+
+        let path = file_with(&dir, &bytes);
+        assert_eq!(read(&path, VolumeKind::Density).unwrap(), volume);
+        assert_eq!(read_header(&path).unwrap().kind, Some(VolumeKind::Density));
+    }
+
+    #[test]
+    fn big_endian_files_are_read() {
+        let dir = tempfile::tempdir().unwrap();
+        let volume = sample_volume(2);
+        let mut bytes =
+            b"NRRD0004\ntype: float\ndimension: 4\nsizes: 4 2 2 2\nencoding: raw\nendian: big\n\n"
+                .to_vec();
+        bytes.extend(
+            volume
+                .voxels()
+                .iter()
+                .flatten()
+                .flat_map(|v| v.to_be_bytes()),
+        );
+        assert_eq!(
+            read(file_with(&dir, &bytes), VolumeKind::Emission).unwrap(),
+            volume
+        );
+    }
+
+    fn error_of(bytes: &[u8], kind: VolumeKind) -> String {
+        let dir = tempfile::tempdir().unwrap();
+        match read(file_with(&dir, bytes), kind) {
+            Err(Error::Format { reason, .. }) => reason,
+            other => panic!("expected a format error, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn malformed_files_are_explained() {
+        let good = write_bytes(&sample_volume(4), VolumeKind::Emission);
+        let header_end = good.windows(2).position(|w| w == b"\n\n").unwrap() + 2;
+        let header = std::str::from_utf8(&good[..header_end]).unwrap();
+        let with = |from: &str, to: &str| {
+            let mut b = header.replace(from, to).into_bytes();
+            b.extend_from_slice(&good[header_end..]);
+            b
+        };
+        assert!(error_of(b"PNG\x89 nonsense", VolumeKind::Emission).contains("not a NRRD file"));
+        assert!(
+            error_of(&with("type: float", "type: double"), VolumeKind::Emission)
+                .contains("unsupported NRRD type 'double'")
+        );
+        assert!(
+            error_of(&with("dimension: 4", "dimension: 3"), VolumeKind::Emission)
+                .contains("dimension")
+        );
+        assert!(
+            error_of(
+                &with("sizes: 4 4 4 4", "sizes: 3 4 4 4"),
+                VolumeKind::Emission
+            )
+            .contains("expected 4 N N N")
+        );
+        assert!(
+            error_of(
+                &with("sizes: 4 4 4 4", "sizes: 4 4 x 4"),
+                VolumeKind::Emission
+            )
+            .contains("malformed sizes")
+        );
+        assert!(
+            error_of(
+                &with("encoding: raw", "encoding: gzip"),
+                VolumeKind::Emission
+            )
+            .contains("encoding 'gzip'")
+        );
+        assert!(
+            error_of(&with("endian: little\n", ""), VolumeKind::Emission).contains("no 'endian'")
+        );
+        assert!(
+            error_of(&with("type: float", "type float"), VolumeKind::Emission)
+                .contains("malformed NRRD header line")
+        );
+        assert!(error_of(&good[..header_end - 1], VolumeKind::Emission).contains("blank line"));
+        assert!(error_of(&good[..good.len() - 3], VolumeKind::Emission).contains("truncated"));
+        let mut long = good.clone();
+        long.push(0);
+        assert!(error_of(&long, VolumeKind::Emission).contains("too long"));
+        assert!(
+            error_of(&good, VolumeKind::Density)
+                .contains("holds an emission volume; expected a density volume")
+        );
+        assert!(
+            error_of(
+                &with("sizes: 4 4 4 4", "sizes: 4 99999999 99999999 99999999"),
+                VolumeKind::Emission
+            )
+            .contains("too large")
+        );
+    }
+
+    #[test]
+    fn non_finite_values_are_refused() {
+        let mut volume = sample_volume(2);
+        volume.voxels_mut()[3][2] = f32::NAN;
+        let reason = error_of(
+            &write_bytes(&volume, VolumeKind::Density),
+            VolumeKind::Density,
+        );
+        assert!(
+            reason.contains("voxel (1, 1, 0) channel 2 is NaN"),
+            "{reason}"
+        );
+    }
+}

@@ -1,0 +1,90 @@
+//! PNG images.
+
+use std::io::Write;
+use std::path::Path;
+
+use crate::error::{Error, Result};
+use crate::io::AtomicFile;
+
+/// Encodes 8-bit RGB rows (top to bottom) as a PNG.
+pub fn encode_rgb8(
+    out: impl Write,
+    width: u32,
+    height: u32,
+    rgb: &[u8],
+) -> Result<(), png::EncodingError> {
+    debug_assert_eq!(rgb.len(), width as usize * height as usize * 3);
+    let mut encoder = png::Encoder::new(out, width, height);
+    encoder.set_color(png::ColorType::Rgb);
+    encoder.set_depth(png::BitDepth::Eight);
+    let mut writer = encoder.write_header()?;
+    writer.write_image_data(rgb)?;
+    writer.finish()
+}
+
+/// Writes an 8-bit RGB PNG into an already opened atomic file and commits it.
+pub fn write_rgb8(mut file: AtomicFile, width: u32, height: u32, rgb: &[u8]) -> Result<()> {
+    let target = file.target().to_path_buf();
+    encode_rgb8(file.writer(), width, height, rgb).map_err(|e| match e {
+        png::EncodingError::IoError(io) => Error::io(&target, io),
+        other => Error::format(&target, other.to_string()),
+    })?;
+    file.commit()
+}
+
+/// Writes an 8-bit RGB PNG to `path` atomically.
+pub fn save_rgb8(path: impl AsRef<Path>, width: u32, height: u32, rgb: &[u8]) -> Result<()> {
+    write_rgb8(AtomicFile::create(path)?, width, height, rgb)
+}
+
+/// Reads an 8-bit RGB or RGBA PNG as (width, height, RGB rows).
+pub fn load_rgb8(path: impl AsRef<Path>) -> Result<(u32, u32, Vec<u8>)> {
+    let path = path.as_ref();
+    let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    let bad = |e: png::DecodingError| Error::format(path, format!("not a readable PNG: {e}"));
+    let mut reader = png::Decoder::new(std::io::BufReader::new(file))
+        .read_info()
+        .map_err(bad)?;
+    let size = reader
+        .output_buffer_size()
+        .ok_or_else(|| Error::format(path, "PNG too large"))?;
+    let mut buf = vec![0; size];
+    let info = reader.next_frame(&mut buf).map_err(bad)?;
+    buf.truncate(info.buffer_size());
+    let rgb = match (info.color_type, info.bit_depth) {
+        (png::ColorType::Rgb, png::BitDepth::Eight) => buf,
+        (png::ColorType::Rgba, png::BitDepth::Eight) => buf
+            .chunks_exact(4)
+            .flat_map(|p| [p[0], p[1], p[2]])
+            .collect(),
+        other => {
+            return Err(Error::format(
+                path,
+                format!("expected 8-bit RGB or RGBA, got {other:?}"),
+            ));
+        }
+    };
+    Ok((info.width, info.height, rgb))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn round_trip() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("a.png");
+        let rgb: Vec<u8> = (0..4 * 3 * 3).map(|i| (i * 7) as u8).collect();
+        save_rgb8(&path, 4, 3, &rgb).unwrap();
+        assert_eq!(load_rgb8(&path).unwrap(), (4, 3, rgb));
+    }
+
+    #[test]
+    fn garbage_is_a_format_error() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("b.png");
+        std::fs::write(&path, b"not a png").unwrap();
+        assert!(matches!(load_rgb8(&path), Err(Error::Format { .. })));
+    }
+}

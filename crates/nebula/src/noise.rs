@@ -1,0 +1,316 @@
+//! Perlin's improved gradient noise (SIGGRAPH 2002) and its sum over octaves.
+//!
+//! The permutation is derived from a 64-bit seed rather than fixed, so that every seed gives a
+//! different field. (Adding the seed to the coordinates, as the thesis does, repeats every 256
+//! lattice cells: seeds 0 and 256 would give the same gas.)
+
+/// SplitMix64: a small, well-mixed generator used only to derive permutations and offsets from seeds.
+#[derive(Debug, Clone)]
+pub struct SplitMix64(u64);
+
+impl SplitMix64 {
+    /// A generator whose stream is fixed by `seed`.
+    pub fn new(seed: u64) -> Self {
+        SplitMix64(seed)
+    }
+
+    /// The next 64 random bits.
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    }
+
+    /// A uniform number in [0, 1) with 24 bits of precision.
+    pub fn next_f32(&mut self) -> f32 {
+        (self.next_u64() >> 40) as f32 * (1.0 / (1u64 << 24) as f32)
+    }
+
+    /// A uniform integer in [0, bound), free of modulo bias.
+    pub fn below(&mut self, bound: u32) -> u32 {
+        // Lemire's multiply-shift; the rejection keeps it exactly uniform.
+        let threshold = bound.wrapping_neg() % bound;
+        loop {
+            let product = (self.next_u64() >> 32) * u64::from(bound);
+            if (product as u32) >= threshold {
+                return (product >> 32) as u32;
+            }
+        }
+    }
+}
+
+/// One improved-noise field: a permutation of 0..=255, doubled so that lookups never wrap.
+#[derive(Clone)]
+pub struct ImprovedNoise {
+    perm: [u8; 512],
+}
+
+impl std::fmt::Debug for ImprovedNoise {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ImprovedNoise")
+            .field("perm", &&self.perm[..8])
+            .finish_non_exhaustive()
+    }
+}
+
+impl ImprovedNoise {
+    /// A field whose permutation is a Fisher–Yates shuffle driven by `seed`.
+    pub fn from_seed(seed: u64) -> Self {
+        let mut rng = SplitMix64::new(seed);
+        let mut table: [u8; 256] = std::array::from_fn(|i| i as u8);
+        for i in (1..256).rev() {
+            let j = rng.below(i as u32 + 1) as usize;
+            table.swap(i, j);
+        }
+        let mut perm = [0u8; 512];
+        perm[..256].copy_from_slice(&table);
+        perm[256..].copy_from_slice(&table);
+        ImprovedNoise { perm }
+    }
+
+    /// The permutation table (the first 256 entries; the rest repeat them).
+    pub fn permutation(&self) -> &[u8] {
+        &self.perm[..256]
+    }
+
+    /// Noise at a point. Zero at every integer lattice point; continuous with continuous first and
+    /// second derivatives; roughly within [-1, 1].
+    pub fn sample(&self, x: f32, y: f32, z: f32) -> f32 {
+        let (xf, yf, zf) = (x.floor(), y.floor(), z.floor());
+        // Wrapping to 0..=255 keeps the lookups in range for any finite input.
+        let xi = (xf as i64 & 255) as usize;
+        let yi = (yf as i64 & 255) as usize;
+        let zi = (zf as i64 & 255) as usize;
+        let (x, y, z) = (x - xf, y - yf, z - zf);
+        let (u, v, w) = (fade(x), fade(y), fade(z));
+
+        let p = &self.perm;
+        let a = p[xi] as usize + yi;
+        let aa = p[a] as usize + zi;
+        let ab = p[a + 1] as usize + zi;
+        let b = p[xi + 1] as usize + yi;
+        let ba = p[b] as usize + zi;
+        let bb = p[b + 1] as usize + zi;
+
+        lerp(
+            w,
+            lerp(
+                v,
+                lerp(u, grad(p[aa], x, y, z), grad(p[ba], x - 1.0, y, z)),
+                lerp(
+                    u,
+                    grad(p[ab], x, y - 1.0, z),
+                    grad(p[bb], x - 1.0, y - 1.0, z),
+                ),
+            ),
+            lerp(
+                v,
+                lerp(
+                    u,
+                    grad(p[aa + 1], x, y, z - 1.0),
+                    grad(p[ba + 1], x - 1.0, y, z - 1.0),
+                ),
+                lerp(
+                    u,
+                    grad(p[ab + 1], x, y - 1.0, z - 1.0),
+                    grad(p[bb + 1], x - 1.0, y - 1.0, z - 1.0),
+                ),
+            ),
+        )
+    }
+}
+
+/// The quintic 6t^5 - 15t^4 + 10t^3 of the 2002 paper: zero first and second derivative at 0 and 1.
+#[inline]
+fn fade(t: f32) -> f32 {
+    t * t * t * (t * (t * 6.0 - 15.0) + 10.0)
+}
+
+#[inline]
+fn lerp(t: f32, a: f32, b: f32) -> f32 {
+    a + t * (b - a)
+}
+
+/// Dot product with one of the 12 cube-edge gradients (16 cases, four repeated), as in the paper.
+#[inline]
+fn grad(hash: u8, x: f32, y: f32, z: f32) -> f32 {
+    let h = hash & 15;
+    let u = if h < 8 { x } else { y };
+    let v = if h < 4 {
+        y
+    } else if h == 12 || h == 14 {
+        x
+    } else {
+        z
+    };
+    (if h & 1 == 0 { u } else { -u }) + (if h & 2 == 0 { v } else { -v })
+}
+
+/// A sum of noise octaves: octave k has frequency `2^k` times the base and amplitude `2^-k`.
+/// Each octave is shifted by its own random offset so that the octaves' lattices do not line up
+/// (aligned lattices would make the sum zero on every base lattice point).
+#[derive(Debug, Clone)]
+pub struct Fbm {
+    noise: ImprovedNoise,
+    offsets: Vec<[f32; 3]>,
+}
+
+impl Fbm {
+    /// `octaves` octaves of a field whose permutation and offsets derive from `seed`.
+    pub fn new(seed: u64, octaves: usize) -> Self {
+        let noise = ImprovedNoise::from_seed(seed);
+        let mut rng = SplitMix64::new(seed ^ 0x6a09_e667_f3bc_c908);
+        let offsets = (0..octaves)
+            .map(|_| std::array::from_fn(|_| rng.next_f32() * 256.0))
+            .collect();
+        Fbm { noise, offsets }
+    }
+
+    /// The number of octaves summed.
+    pub fn octaves(&self) -> usize {
+        self.offsets.len()
+    }
+
+    /// The octave sum at `p`, where `p` is in units of the base wavelength.
+    pub fn sample(&self, p: [f32; 3]) -> f32 {
+        let mut sum = 0.0;
+        let mut frequency = 1.0;
+        let mut amplitude = 1.0;
+        for offset in &self.offsets {
+            sum += amplitude
+                * self.noise.sample(
+                    p[0] * frequency + offset[0],
+                    p[1] * frequency + offset[1],
+                    p[2] * frequency + offset[2],
+                );
+            frequency *= 2.0;
+            amplitude *= 0.5;
+        }
+        sum
+    }
+}
+
+/// How many octaves a grid of `size` voxels holds at `base_frequency` cycles across the cube:
+/// octaves are added while the wavelength is at least two voxels.
+pub fn octave_count(size: usize, base_frequency: f32) -> usize {
+    let mut count = 0;
+    let mut wavelength = size as f64 / f64::from(base_frequency);
+    while wavelength >= 2.0 {
+        count += 1;
+        wavelength /= 2.0;
+    }
+    count
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn points(count: usize, seed: u64, scale: f32) -> impl Iterator<Item = [f32; 3]> {
+        let mut rng = SplitMix64::new(seed);
+        (0..count).map(move |_| std::array::from_fn(|_| (rng.next_f32() - 0.5) * scale))
+    }
+
+    #[test]
+    fn values_stay_in_range_and_use_it() {
+        let noise = ImprovedNoise::from_seed(7);
+        let (mut lo, mut hi) = (f32::MAX, f32::MIN);
+        for [x, y, z] in points(200_000, 1, 64.0) {
+            let v = noise.sample(x, y, z);
+            lo = lo.min(v);
+            hi = hi.max(v);
+        }
+        // Improved noise stays within about [-1, 1]; a broken gradient or fade leaves that range
+        // or collapses it.
+        assert!(lo >= -1.05 && hi <= 1.05, "range [{lo}, {hi}]");
+        assert!(lo < -0.6 && hi > 0.6, "range [{lo}, {hi}] is too narrow");
+    }
+
+    #[test]
+    fn zero_at_lattice_points() {
+        let noise = ImprovedNoise::from_seed(42);
+        for x in -5..5 {
+            for y in -5..5 {
+                for z in -5..5 {
+                    assert_eq!(noise.sample(x as f32, y as f32, z as f32), 0.0);
+                }
+            }
+        }
+        // ...but not in between.
+        assert!(noise.sample(0.5, 0.3, 0.7).abs() > 1e-4);
+    }
+
+    #[test]
+    fn continuous_across_cell_boundaries() {
+        let noise = ImprovedNoise::from_seed(3);
+        // The gradient is bounded (|dn/dx| < 4), so tiny steps make tiny changes, also where a
+        // step crosses a lattice plane and different gradients take over.
+        let eps = 1e-3;
+        for [x, y, z] in points(20_000, 9, 16.0) {
+            let v = noise.sample(x, y, z);
+            for d in [[eps, 0.0, 0.0], [0.0, eps, 0.0], [0.0, 0.0, eps]] {
+                let w = noise.sample(x + d[0], y + d[1], z + d[2]);
+                assert!(
+                    (v - w).abs() < 4.0 * eps,
+                    "jump {v} -> {w} at ({x}, {y}, {z})"
+                );
+            }
+        }
+        for k in -3..3 {
+            let plane = k as f32;
+            let below = noise.sample(plane - 1e-4, 0.37, 0.61);
+            let above = noise.sample(plane + 1e-4, 0.37, 0.61);
+            assert!((below - above).abs() < 1e-3);
+        }
+    }
+
+    #[test]
+    fn deterministic() {
+        let a = ImprovedNoise::from_seed(123);
+        let b = ImprovedNoise::from_seed(123);
+        assert_eq!(a.permutation(), b.permutation());
+        for [x, y, z] in points(1000, 5, 10.0) {
+            assert_eq!(a.sample(x, y, z).to_bits(), b.sample(x, y, z).to_bits());
+        }
+    }
+
+    #[test]
+    fn permutation_is_a_permutation() {
+        let noise = ImprovedNoise::from_seed(99);
+        let mut seen = [false; 256];
+        for &v in noise.permutation() {
+            assert!(!seen[v as usize]);
+            seen[v as usize] = true;
+        }
+    }
+
+    #[test]
+    fn seeds_0_and_256_differ() {
+        let a = Fbm::new(0, 4);
+        let b = Fbm::new(256, 4);
+        assert_ne!(a.noise.permutation(), b.noise.permutation());
+        let differing = points(1000, 11, 8.0).filter(|&p| (a.sample(p) - b.sample(p)).abs() > 1e-3);
+        assert!(differing.count() > 900);
+    }
+
+    #[test]
+    fn octaves_stop_below_two_voxels() {
+        // 256 voxels at 4 cycles: wavelengths 64, 32, 16, 8, 4, 2 voxels.
+        assert_eq!(octave_count(256, 4.0), 6);
+        assert_eq!(octave_count(256, 2.0), 7);
+        assert_eq!(octave_count(8, 4.0), 1);
+        assert_eq!(octave_count(8, 5.0), 0);
+    }
+
+    #[test]
+    fn octave_sum_has_zero_mean_and_unit_scale() {
+        let fbm = Fbm::new(5, 6);
+        let values: Vec<f32> = points(50_000, 2, 20.0).map(|p| fbm.sample(p)).collect();
+        let mean = values.iter().sum::<f32>() / values.len() as f32;
+        let max = values.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+        assert!(mean.abs() < 0.05, "mean {mean}");
+        assert!(max < 2.0 && max > 0.5, "max {max}");
+    }
+}

@@ -1,0 +1,50 @@
+//! Progress reporting without IO: the library says how far it is, a front end decides how to show it.
+
+/// A pipeline stage, as reported to [`Progress::start`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum Stage {
+    /// Generating the gas densities.
+    Generate,
+    /// Baking the emission volume.
+    Bake,
+    /// Ray casting the image.
+    Render,
+    /// Reading a volume file.
+    Read,
+    /// Writing a volume file.
+    Write,
+}
+
+impl Stage {
+    /// A short description for a progress line.
+    pub fn label(self) -> &'static str {
+        match self {
+            Stage::Generate => "generating gas",
+            Stage::Bake => "baking emission",
+            Stage::Render => "rendering",
+            Stage::Read => "reading",
+            Stage::Write => "writing",
+        }
+    }
+}
+
+/// Receives progress from stages that run in parallel, hence `Sync`.
+pub trait Progress: Sync {
+    /// A stage begins with `total` units of work.
+    fn start(&self, stage: Stage, total: u64) {
+        let _ = (stage, total);
+    }
+    /// `units` more units are done.
+    fn advance(&self, units: u64) {
+        let _ = units;
+    }
+    /// The stage is over.
+    fn finish(&self) {}
+}
+
+/// Reports nothing.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Silent;
+
+impl Progress for Silent {}

@@ -1,0 +1,309 @@
+//! The ray caster: front-to-back blending of the emission volume along one ray per pixel.
+//!
+//! Samples lie at `t0 + (k + 0.5) s` while `t < t1`, where [t0, t1] is the ray's stretch inside the
+//! cube (t0 = 0 for an eye inside it). Each sample blends `C += (1 - A) 0.016 c` and
+//! `A += (1 - A) 0.02 a`; those factors belong to the thesis's step s = 2/200 and scale with the
+//! step, so a finer step keeps the brightness.
+
+use glam::{Vec3, Vec4};
+use rayon::prelude::*;
+
+use crate::camera::RayGenerator;
+use crate::error::{Error, Result};
+use crate::params::{Camera, RenderParams, THESIS_STEP};
+use crate::progress::{Progress, Stage};
+use crate::volume::{Emission, Volume, intersect_cube};
+
+/// Colour factor per sample at the thesis's step.
+pub const COLOUR_PER_STEP: f32 = 0.016;
+/// Opacity factor per sample at the thesis's step.
+pub const ALPHA_PER_STEP: f32 = 0.02;
+
+/// A rendered image: linear light in rgb and accumulated opacity in alpha, rows top to bottom.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Image {
+    /// Pixels per row.
+    pub width: u32,
+    /// Rows.
+    pub height: u32,
+    /// `width * height` pixels, row-major from the top left.
+    pub pixels: Vec<[f32; 4]>,
+}
+
+impl Image {
+    /// The pixel at column `i`, row `j`.
+    pub fn pixel(&self, i: u32, j: u32) -> [f32; 4] {
+        self.pixels[(j * self.width + i) as usize]
+    }
+}
+
+/// Bytes an image of this size takes while rendering.
+pub fn image_bytes(width: u32, height: u32) -> u64 {
+    u64::from(width) * u64::from(height) * 16
+}
+
+/// The blending factors for a step `s`.
+#[derive(Debug, Clone, Copy)]
+struct Blend {
+    colour: f32,
+    alpha: f32,
+}
+
+impl Blend {
+    fn for_step(step: f32) -> Self {
+        let ratio = step / THESIS_STEP;
+        Blend {
+            colour: COLOUR_PER_STEP * ratio,
+            alpha: ALPHA_PER_STEP * ratio,
+        }
+    }
+}
+
+/// Casts one ray and returns (C, A): linear light and opacity. `offset` in [0, 1) places the
+/// samples within their steps; 0.5 is the thesis's midpoint.
+pub fn cast(volume: &Volume, origin: Vec3, dir: Vec3, step: f32, offset: f32) -> Vec4 {
+    let Some((t_near, t_far)) = intersect_cube(origin, dir) else {
+        return Vec4::ZERO;
+    };
+    let t0 = t_near.max(0.0);
+    let blend = Blend::for_step(step);
+    let mut colour = Vec3::ZERO;
+    let mut alpha = 0.0f32;
+    let mut k = 0u32;
+    loop {
+        let t = t0 + (k as f32 + offset) * step;
+        if t >= t_far {
+            break;
+        }
+        let sample = volume.sample(origin + dir * t);
+        let transmittance = 1.0 - alpha;
+        colour += transmittance * blend.colour * sample.truncate();
+        // Capped at 1 so that very dense gas saturates instead of overshooting.
+        alpha += transmittance * (blend.alpha * sample.w).min(1.0);
+        k += 1;
+    }
+    colour.extend(alpha)
+}
+
+/// The per-pixel start offset of jittered sampling: a hash of the pixel, fixed, so that renders
+/// stay deterministic.
+#[inline]
+pub fn jitter_offset(i: u32, j: u32) -> f32 {
+    let mut h = (u64::from(j) << 32 | u64::from(i)).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+    h ^= h >> 29;
+    h = h.wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    h ^= h >> 32;
+    (h >> 40) as f32 * (1.0 / (1u64 << 24) as f32)
+}
+
+/// Renders the emission volume seen by `camera`. Deterministic: each pixel is computed on its own.
+pub fn render(
+    emission: &Emission,
+    camera: &Camera,
+    params: &RenderParams,
+    progress: &dyn Progress,
+) -> Result<Image> {
+    params.validate()?;
+    let rays = RayGenerator::new(camera, params.width, params.height)?;
+    let volume = &emission.0;
+    let (width, height) = (params.width, params.height);
+    let count = width as usize * height as usize;
+    let mut pixels = Vec::new();
+    pixels
+        .try_reserve_exact(count)
+        .map_err(|_| Error::OutOfMemory {
+            what: "the image",
+            bytes: image_bytes(width, height),
+        })?;
+    pixels.resize(count, [0.0; 4]);
+
+    progress.start(Stage::Render, u64::from(height));
+    pixels
+        .par_chunks_mut(width as usize)
+        .enumerate()
+        .for_each(|(j, row)| {
+            let j = j as u32;
+            for (i, pixel) in row.iter_mut().enumerate() {
+                let i = i as u32;
+                let offset = if params.jitter {
+                    jitter_offset(i, j)
+                } else {
+                    0.5
+                };
+                *pixel = cast(
+                    volume,
+                    rays.eye(),
+                    rays.direction(i, j),
+                    params.step,
+                    offset,
+                )
+                .to_array();
+            }
+            progress.advance(1);
+        });
+    progress.finish();
+    Ok(Image {
+        width,
+        height,
+        pixels,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::progress::Silent;
+
+    fn uniform(size: usize, value: [f32; 4]) -> Emission {
+        Emission(Volume::from_voxels(size, vec![value; size.pow(3)]).unwrap())
+    }
+
+    fn axis_camera() -> Camera {
+        Camera {
+            eye: Vec3::new(0.0, 0.0, 3.0),
+            target: Vec3::ZERO,
+            up: Vec3::Y,
+            fov_y_degrees: 10.0,
+        }
+    }
+
+    fn thesis(width: u32, height: u32) -> RenderParams {
+        RenderParams {
+            width,
+            height,
+            step: THESIS_STEP,
+            jitter: false,
+        }
+    }
+
+    #[test]
+    fn an_empty_volume_is_black() {
+        let image = render(
+            &uniform(8, [0.0; 4]),
+            &Camera::default(),
+            &thesis(16, 12),
+            &Silent,
+        )
+        .unwrap();
+        assert!(image.pixels.iter().all(|p| *p == [0.0; 4]));
+    }
+
+    #[test]
+    fn uniform_emission_without_alpha_matches_its_closed_form() {
+        // Along the axis the ray crosses 2 units: samples at (k + 0.5) s for k = 0..199, each adding
+        // 0.016 c.
+        let c = [0.1, 0.2, 0.3];
+        let image = render(
+            &uniform(8, [c[0], c[1], c[2], 0.0]),
+            &axis_camera(),
+            &thesis(1, 1),
+            &Silent,
+        )
+        .unwrap();
+        let p = image.pixel(0, 0);
+        for k in 0..3 {
+            let expected = 200.0 * COLOUR_PER_STEP * c[k];
+            assert!(
+                (p[k] - expected).abs() < 1e-4,
+                "channel {k}: {} vs {expected}",
+                p[k]
+            );
+        }
+        assert_eq!(p[3], 0.0);
+    }
+
+    #[test]
+    fn uniform_alpha_matches_its_closed_form() {
+        for a in [0.1f32, 0.5, 1.0] {
+            let image = render(
+                &uniform(8, [0.0, 0.0, 0.0, a]),
+                &axis_camera(),
+                &thesis(1, 1),
+                &Silent,
+            )
+            .unwrap();
+            let expected = 1.0 - (1.0 - ALPHA_PER_STEP * a).powi(200);
+            assert!((image.pixel(0, 0)[3] - expected).abs() < 1e-5);
+        }
+    }
+
+    #[test]
+    fn emission_behind_gas_is_attenuated_by_its_transmittance() {
+        // C = sum_k (1 - A_k) 0.016 c with 1 - A_k = (1 - 0.02 a)^k: a geometric series.
+        let (c, a) = (0.5f32, 0.4f32);
+        let image = render(
+            &uniform(8, [c, c, c, a]),
+            &axis_camera(),
+            &thesis(1, 1),
+            &Silent,
+        )
+        .unwrap();
+        let q = 1.0 - ALPHA_PER_STEP * a;
+        let expected = COLOUR_PER_STEP * c * (1.0 - q.powi(200)) / (1.0 - q);
+        assert!((image.pixel(0, 0)[0] - expected).abs() < 1e-4);
+    }
+
+    #[test]
+    fn a_finer_step_keeps_the_brightness() {
+        let volume = uniform(8, [0.2, 0.2, 0.2, 0.3]);
+        let coarse = render(&volume, &axis_camera(), &thesis(1, 1), &Silent)
+            .unwrap()
+            .pixel(0, 0);
+        let fine_params = RenderParams {
+            step: THESIS_STEP / 4.0,
+            ..thesis(1, 1)
+        };
+        let fine = render(&volume, &axis_camera(), &fine_params, &Silent)
+            .unwrap()
+            .pixel(0, 0);
+        for k in 0..4 {
+            assert!(
+                (coarse[k] - fine[k]).abs() < 0.01 * coarse[k],
+                "channel {k}: {} vs {}",
+                coarse[k],
+                fine[k]
+            );
+        }
+    }
+
+    #[test]
+    fn an_eye_inside_the_cube_starts_at_the_eye() {
+        // From the centre looking down -z the ray crosses 1 unit: 100 samples.
+        let camera = Camera {
+            eye: Vec3::ZERO,
+            target: Vec3::NEG_Z,
+            ..axis_camera()
+        };
+        let image = render(
+            &uniform(8, [0.1, 0.0, 0.0, 0.0]),
+            &camera,
+            &thesis(1, 1),
+            &Silent,
+        )
+        .unwrap();
+        assert!((image.pixel(0, 0)[0] - 100.0 * COLOUR_PER_STEP * 0.1).abs() < 1e-4);
+    }
+
+    #[test]
+    fn rays_that_miss_are_background() {
+        let camera = Camera {
+            eye: Vec3::new(0.0, 3.0, 3.0),
+            target: Vec3::new(0.0, 3.0, 0.0),
+            ..axis_camera()
+        };
+        let image = render(&uniform(8, [1.0; 4]), &camera, &thesis(4, 4), &Silent).unwrap();
+        assert!(image.pixels.iter().all(|p| *p == [0.0; 4]));
+    }
+
+    #[test]
+    fn jitter_offsets_cover_the_unit_interval() {
+        let offsets: Vec<f32> = (0..64)
+            .flat_map(|j| (0..64).map(move |i| jitter_offset(i, j)))
+            .collect();
+        assert!(offsets.iter().all(|o| (0.0..1.0).contains(o)));
+        let mean = offsets.iter().sum::<f32>() / offsets.len() as f32;
+        assert!((mean - 0.5).abs() < 0.02);
+        let low = offsets.iter().filter(|&&o| o < 0.1).count();
+        assert!((300..520).contains(&low), "{low} of 4096 below 0.1");
+    }
+}

@@ -1,0 +1,256 @@
+//! Cubic four-channel volumes over the world cube [-1, 1]^3, and their trilinear sampling.
+//!
+//! Conventions (tests and files rely on them): voxel `i` along an axis is centred at
+//! `-1 + (i + 0.5) * 2 / N`; voxels are stored x fastest, then y, then z, four `f32` channels each;
+//! sampling is trilinear, clamped to the edge inside the cube, and zero outside it.
+
+use glam::{Vec3, Vec4};
+
+use crate::error::{Error, Result};
+
+/// The smallest volume side the pipeline accepts.
+pub const MIN_SIZE: usize = 8;
+
+/// Bytes one voxel takes: four `f32` channels.
+pub const VOXEL_BYTES: u64 = 16;
+
+/// A cube of `size`^3 voxels, four `f32` channels each.
+#[derive(Clone, PartialEq)]
+pub struct Volume {
+    size: usize,
+    voxels: Vec<[f32; 4]>,
+}
+
+impl std::fmt::Debug for Volume {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Volume")
+            .field("size", &self.size)
+            .finish_non_exhaustive()
+    }
+}
+
+/// Bytes a volume of `size`^3 voxels takes, or `None` where that overflows.
+pub fn volume_bytes(size: usize) -> Option<u64> {
+    let n = size as u64;
+    n.checked_mul(n)?.checked_mul(n)?.checked_mul(VOXEL_BYTES)
+}
+
+/// The world coordinate of the centre of voxel `index` along an axis of `size` voxels.
+pub fn voxel_centre(index: usize, size: usize) -> f32 {
+    -1.0 + (index as f32 + 0.5) * 2.0 / size as f32
+}
+
+impl Volume {
+    /// A volume of zeros. Refuses, rather than aborts, when the memory cannot be had.
+    pub fn try_zeroed(size: usize) -> Result<Self> {
+        if size < 2 {
+            return Err(Error::invalid("size", "at least 2 voxels per side", size));
+        }
+        let bytes = volume_bytes(size).ok_or(Error::OutOfMemory {
+            what: "the volume",
+            bytes: u64::MAX,
+        })?;
+        let count = size * size * size;
+        let mut voxels = Vec::new();
+        voxels
+            .try_reserve_exact(count)
+            .map_err(|_| Error::OutOfMemory {
+                what: "the volume",
+                bytes,
+            })?;
+        voxels.resize(count, [0.0; 4]);
+        Ok(Volume { size, voxels })
+    }
+
+    /// A volume from voxels in storage order; `voxels.len()` must be `size`^3.
+    pub fn from_voxels(size: usize, voxels: Vec<[f32; 4]>) -> Result<Self> {
+        if size < 2 || voxels.len() != size.pow(3) {
+            return Err(Error::invalid(
+                "voxels",
+                format!("{size}^3 voxels for a volume of side {size} >= 2"),
+                voxels.len(),
+            ));
+        }
+        Ok(Volume { size, voxels })
+    }
+
+    /// Voxels per side.
+    pub fn size(&self) -> usize {
+        self.size
+    }
+
+    /// All voxels, x fastest, then y, then z.
+    pub fn voxels(&self) -> &[[f32; 4]] {
+        &self.voxels
+    }
+
+    /// All voxels, mutably, in storage order.
+    pub fn voxels_mut(&mut self) -> &mut [[f32; 4]] {
+        &mut self.voxels
+    }
+
+    /// The storage index of voxel (x, y, z).
+    #[inline]
+    pub fn index(&self, x: usize, y: usize, z: usize) -> usize {
+        x + self.size * (y + self.size * z)
+    }
+
+    /// The voxel at (x, y, z).
+    #[inline]
+    pub fn voxel(&self, x: usize, y: usize, z: usize) -> [f32; 4] {
+        self.voxels[self.index(x, y, z)]
+    }
+
+    /// The centre of voxel (x, y, z) in world coordinates.
+    pub fn centre(&self, x: usize, y: usize, z: usize) -> Vec3 {
+        Vec3::new(
+            voxel_centre(x, self.size),
+            voxel_centre(y, self.size),
+            voxel_centre(z, self.size),
+        )
+    }
+
+    /// Trilinear sample at world point `p`: clamped to the edge inside the cube, zero outside.
+    #[inline]
+    pub fn sample(&self, p: Vec3) -> Vec4 {
+        if p.x.abs() > 1.0 || p.y.abs() > 1.0 || p.z.abs() > 1.0 {
+            return Vec4::ZERO;
+        }
+        let n = self.size;
+        let max = (n - 1) as f32;
+        let grid = ((p + 1.0) * (n as f32 * 0.5) - 0.5).clamp(Vec3::ZERO, Vec3::splat(max));
+        // The lower corner stays at most n - 2 so that the upper neighbour exists.
+        let corner = grid.floor().min(Vec3::splat(max - 1.0));
+        let f = grid - corner;
+        let (x, y, z) = (corner.x as usize, corner.y as usize, corner.z as usize);
+        let i = self.index(x, y, z);
+        let (sy, sz) = (n, n * n);
+        let v = |k: usize| Vec4::from_array(self.voxels[k]);
+        let x00 = v(i).lerp(v(i + 1), f.x);
+        let x10 = v(i + sy).lerp(v(i + sy + 1), f.x);
+        let x01 = v(i + sz).lerp(v(i + sz + 1), f.x);
+        let x11 = v(i + sy + sz).lerp(v(i + sy + sz + 1), f.x);
+        x00.lerp(x10, f.y).lerp(x01.lerp(x11, f.y), f.z)
+    }
+
+    /// Per-channel minimum and maximum over all voxels.
+    pub fn channel_range(&self) -> [(f32, f32); 4] {
+        let mut range = [(f32::INFINITY, f32::NEG_INFINITY); 4];
+        for voxel in &self.voxels {
+            for (r, &v) in range.iter_mut().zip(voxel) {
+                r.0 = r.0.min(v);
+                r.1 = r.1.max(v);
+            }
+        }
+        range
+    }
+}
+
+/// Gas densities: channels hydrogen, oxygen, sulfur, neutral gas.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Density(pub Volume);
+
+/// Baked emission: channels red, green, blue (linear emitted light) and alpha (neutral density,
+/// which becomes the opacity).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Emission(pub Volume);
+
+/// Channel indices of a [`Density`] volume.
+pub mod channel {
+    /// Hydrogen.
+    pub const HYDROGEN: usize = 0;
+    /// Oxygen.
+    pub const OXYGEN: usize = 1;
+    /// Sulfur.
+    pub const SULFUR: usize = 2;
+    /// Neutral gas.
+    pub const NEUTRAL: usize = 3;
+}
+
+/// Where the segment from `origin` along `dir` enters and leaves the cube [-1, 1]^3, as distances
+/// along `dir` (a unit vector); `None` when the line misses the cube.
+pub fn intersect_cube(origin: Vec3, dir: Vec3) -> Option<(f32, f32)> {
+    let mut t_near = f32::NEG_INFINITY;
+    let mut t_far = f32::INFINITY;
+    for axis in 0..3 {
+        let (o, d) = (origin[axis], dir[axis]);
+        if d == 0.0 {
+            // Parallel to this pair of faces: inside the slab for every t, or never.
+            if o.abs() > 1.0 {
+                return None;
+            }
+            continue;
+        }
+        let (a, b) = ((-1.0 - o) / d, (1.0 - o) / d);
+        t_near = t_near.max(a.min(b));
+        t_far = t_far.min(a.max(b));
+    }
+    (t_near <= t_far).then_some((t_near, t_far))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ramp_volume(size: usize) -> Volume {
+        let mut v = Volume::try_zeroed(size).unwrap();
+        for z in 0..size {
+            for y in 0..size {
+                for x in 0..size {
+                    let i = v.index(x, y, z);
+                    v.voxels_mut()[i] = [x as f32, y as f32, z as f32, 1.0];
+                }
+            }
+        }
+        v
+    }
+
+    #[test]
+    fn voxel_centres_follow_the_convention() {
+        assert_eq!(voxel_centre(0, 8), -0.875);
+        assert_eq!(voxel_centre(7, 8), 0.875);
+        assert_eq!(voxel_centre(128, 256), 1.0 / 256.0);
+    }
+
+    #[test]
+    fn sampling_at_a_centre_returns_the_voxel() {
+        let v = ramp_volume(8);
+        let s = v.sample(v.centre(3, 5, 6));
+        assert!((s - Vec4::new(3.0, 5.0, 6.0, 1.0)).abs().max_element() < 1e-5);
+    }
+
+    #[test]
+    fn sampling_is_linear_between_centres_and_clamped_at_edges() {
+        let v = ramp_volume(8);
+        // Halfway between centres 2 and 3 along x.
+        let p = (v.centre(2, 4, 4) + v.centre(3, 4, 4)) * 0.5;
+        assert!((v.sample(p).x - 2.5).abs() < 1e-5);
+        // Within half a voxel of a face the edge voxel's value holds.
+        assert!((v.sample(Vec3::new(0.99, 0.0, 0.0)).x - 7.0).abs() < 1e-5);
+        assert!((v.sample(Vec3::new(-1.0, 0.0, 0.0)).x - 0.0).abs() < 1e-5);
+        // Outside the cube there is nothing.
+        assert_eq!(v.sample(Vec3::new(1.01, 0.0, 0.0)), Vec4::ZERO);
+    }
+
+    #[test]
+    fn cube_intersection() {
+        let (t0, t1) = intersect_cube(Vec3::new(0.0, 0.0, 3.0), Vec3::NEG_Z).unwrap();
+        assert_eq!((t0, t1), (2.0, 4.0));
+        let (t0, t1) = intersect_cube(Vec3::ZERO, Vec3::X).unwrap();
+        assert_eq!((t0, t1), (-1.0, 1.0));
+        assert!(intersect_cube(Vec3::new(0.0, 2.0, 3.0), Vec3::NEG_Z).is_none());
+        // Grazing a face exactly still counts; a ray parallel to a face outside it does not.
+        assert!(intersect_cube(Vec3::new(0.0, 1.0, 3.0), Vec3::NEG_Z).is_some());
+        assert!(intersect_cube(Vec3::new(0.0, 1.5, 3.0), Vec3::NEG_Z).is_none());
+    }
+
+    #[test]
+    fn absurd_sizes_are_refused_not_aborted() {
+        assert!(volume_bytes(1 << 22).is_none());
+        assert!(matches!(
+            Volume::try_zeroed(1 << 22),
+            Err(Error::OutOfMemory { .. })
+        ));
+        assert!(Volume::try_zeroed(1).is_err());
+    }
+}
