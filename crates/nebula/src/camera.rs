@@ -56,12 +56,7 @@ mod tests {
     use super::*;
 
     fn camera() -> Camera {
-        Camera {
-            eye: Vec3::new(0.0, 0.0, 3.0),
-            target: Vec3::ZERO,
-            up: Vec3::Y,
-            fov_y_degrees: 90.0,
-        }
+        Camera { eye: Vec3::new(0.0, 0.0, 3.0), target: Vec3::ZERO, up: Vec3::Y, fov_y_degrees: 90.0 }
     }
 
     #[test]

@@ -56,20 +56,14 @@ pub fn columns_exact(volume: &Volume, from: Vec3, star: Vec3) -> Vec4 {
     let dt = end / steps as f32;
     let mut sum = DVec4::ZERO;
     for k in 0..steps {
-        sum += volume
-            .sample(from + dir * ((k as f32 + 0.5) * dt))
-            .as_dvec4();
+        sum += volume.sample(from + dir * ((k as f32 + 0.5) * dt)).as_dvec4();
     }
     (sum * f64::from(dt)).as_vec4()
 }
 
 /// Bakes the emission volume. Deterministic whatever the number of threads: every voxel is
 /// computed on its own.
-pub fn bake(
-    density: &Density,
-    params: &EmissionParams,
-    progress: &dyn Progress,
-) -> Result<Emission> {
+pub fn bake(density: &Density, params: &EmissionParams, progress: &dyn Progress) -> Result<Emission> {
     params.validate()?;
     let volume = &density.0;
     let n = volume.size();
@@ -77,17 +71,14 @@ pub fn bake(
     progress.start(Stage::Bake, n as u64);
     match params.method {
         BakeMethod::Exact => {
-            out.voxels_mut()
-                .par_chunks_mut(n * n)
-                .enumerate()
-                .for_each(|(z, slice)| {
-                    for (i, voxel) in slice.iter_mut().enumerate() {
-                        let (x, y) = (i % n, i / n);
-                        let columns = columns_exact(volume, volume.centre(x, y, z), params.star);
-                        *voxel = emit(volume.voxel(x, y, z), optical_depth(columns), params);
-                    }
-                    progress.advance(1);
-                });
+            out.voxels_mut().par_chunks_mut(n * n).enumerate().for_each(|(z, slice)| {
+                for (i, voxel) in slice.iter_mut().enumerate() {
+                    let (x, y) = (i % n, i / n);
+                    let columns = columns_exact(volume, volume.centre(x, y, z), params.star);
+                    *voxel = emit(volume.voxel(x, y, z), optical_depth(columns), params);
+                }
+                progress.advance(1);
+            });
         }
     }
     progress.finish();
@@ -100,13 +91,7 @@ pub fn optical_depths(density: &Density, star: Vec3) -> Vec<f32> {
     let n = volume.size();
     (0..n * n * n)
         .into_par_iter()
-        .map(|i| {
-            optical_depth(columns_exact(
-                volume,
-                volume.centre(i % n, i / n % n, i / (n * n)),
-                star,
-            ))
-        })
+        .map(|i| optical_depth(columns_exact(volume, volume.centre(i % n, i / n % n, i / (n * n)), star)))
         .collect()
 }
 
@@ -130,10 +115,7 @@ mod tests {
         for (i, &x) in depths.iter().enumerate() {
             let p = v.centre(i % 16, i / 16 % 16, i / 256);
             let expected = per_unit * p.length();
-            assert!(
-                (x - expected).abs() < 1e-4 * expected.max(1.0),
-                "at {p}: {x} vs {expected}"
-            );
+            assert!((x - expected).abs() < 1e-4 * expected.max(1.0), "at {p}: {x} vs {expected}");
         }
     }
 
@@ -150,18 +132,10 @@ mod tests {
             // have shrunk toward the star's 0.
             let inside = (star - p).length() * (1.0 - p.x) / (star.x - p.x);
             let got = optical_depth(columns_exact(v, p, star));
-            assert!(
-                (got - per_unit * inside).abs() < 1e-4,
-                "at {p}: {got} vs {}",
-                per_unit * inside
-            );
+            assert!((got - per_unit * inside).abs() < 1e-4, "at {p}: {got} vs {}", per_unit * inside);
         }
         // A star far away along the axis: every voxel of a row sees the same gas to the face.
-        let far = optical_depth(columns_exact(
-            v,
-            v.centre(0, 8, 8),
-            Vec3::new(100.0, 0.03, 0.03),
-        ));
+        let far = optical_depth(columns_exact(v, v.centre(0, 8, 8), Vec3::new(100.0, 0.03, 0.03)));
         assert!((far - per_unit * (1.0 - v.centre(0, 8, 8).x)).abs() < 1e-3);
     }
 
@@ -191,33 +165,17 @@ mod tests {
             let p = v.centre(x, y, z);
             let depth = 0.3 * p.length();
             let [r, g, b, a] = v.voxel(x, y, z);
-            assert!(
-                (b - 0.5 * Ramp::OXYGEN.strength(depth)).abs() < 1e-3,
-                "oxygen at {p}"
-            );
-            assert!(
-                (g - 0.5 * Ramp::HYDROGEN.strength(depth)).abs() < 1e-3,
-                "hydrogen at {p}"
-            );
-            assert!(
-                (r - 0.5 * Ramp::SULFUR.strength(depth)).abs() < 1e-3,
-                "sulfur at {p}"
-            );
+            assert!((b - 0.5 * Ramp::OXYGEN.strength(depth)).abs() < 1e-3, "oxygen at {p}");
+            assert!((g - 0.5 * Ramp::HYDROGEN.strength(depth)).abs() < 1e-3, "hydrogen at {p}");
+            assert!((r - 0.5 * Ramp::SULFUR.strength(depth)).abs() < 1e-3, "sulfur at {p}");
             assert_eq!(a, 0.0);
         }
         // Next to the star only oxygen glows, near its peak.
         let [r, g, b, _] = v.voxel(8, 8, 8);
         assert!(b > 0.44 && r == 0.0 && g == 0.0);
 
-        let natural = bake(
-            &density,
-            &EmissionParams {
-                palette: Palette::Hydrogen,
-                ..params
-            },
-            &Silent,
-        )
-        .unwrap();
+        let natural =
+            bake(&density, &EmissionParams { palette: Palette::Hydrogen, ..params }, &Silent).unwrap();
         for voxel in natural.0.voxels() {
             assert_eq!((voxel[1], voxel[2]), (0.0, 0.0));
         }

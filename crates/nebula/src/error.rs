@@ -47,49 +47,27 @@ pub type Result<T, E = Error> = std::result::Result<T, E>;
 
 impl Error {
     /// Shorthand for [`Error::InvalidParameter`].
-    pub fn invalid(
-        name: &'static str,
-        expected: impl Into<String>,
-        got: impl fmt::Display,
-    ) -> Self {
-        Error::InvalidParameter {
-            name,
-            expected: expected.into(),
-            got: got.to_string(),
-        }
+    pub fn invalid(name: &'static str, expected: impl Into<String>, got: impl fmt::Display) -> Self {
+        Error::InvalidParameter { name, expected: expected.into(), got: got.to_string() }
     }
 
     pub(crate) fn format(path: impl Into<PathBuf>, reason: impl Into<String>) -> Self {
-        Error::Format {
-            path: path.into(),
-            reason: reason.into(),
-        }
+        Error::Format { path: path.into(), reason: reason.into() }
     }
 
     pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
-        Error::Io {
-            path: path.into(),
-            source,
-        }
+        Error::Io { path: path.into(), source }
     }
 }
 
 impl fmt::Display for Error {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            Error::InvalidParameter {
-                name,
-                expected,
-                got,
-            } => {
+            Error::InvalidParameter { name, expected, got } => {
                 write!(f, "{name}: expected {expected}, got {got}")
             }
             Error::OutOfMemory { what, bytes } => {
-                write!(
-                    f,
-                    "{what} needs {} of memory, which could not be allocated",
-                    human_bytes(*bytes)
-                )
+                write!(f, "{what} needs {} of memory, which could not be allocated", human_bytes(*bytes))
             }
             Error::Io { path, source } => write!(f, "{}: {source}", path.display()),
             Error::Format { path, reason } => write!(f, "{}: {reason}", path.display()),
@@ -115,11 +93,7 @@ pub fn human_bytes(bytes: u64) -> String {
         value /= 1024.0;
         unit += 1;
     }
-    if unit == 0 {
-        format!("{bytes} B")
-    } else {
-        format!("{value:.1} {}", UNITS[unit])
-    }
+    if unit == 0 { format!("{bytes} B") } else { format!("{value:.1} {}", UNITS[unit]) }
 }
 
 #[cfg(test)]
@@ -136,9 +110,6 @@ mod tests {
     #[test]
     fn invalid_parameter_names_the_input_and_the_expectation() {
         let e = Error::invalid("size", "an integer of at least 8", 4);
-        assert_eq!(
-            e.to_string(),
-            "size: expected an integer of at least 8, got 4"
-        );
+        assert_eq!(e.to_string(), "size: expected an integer of at least 8, got 4");
     }
 }

@@ -18,11 +18,12 @@ pub fn channel_seed(seed: u64, channel: usize) -> u64 {
     SplitMix64::new(seed ^ (channel as u64 + 1).wrapping_mul(0xd1b5_4a32_d192_ed03)).next_u64()
 }
 
-/// The spherical fade: 1 at the centre, easing to 0 at `radius` (smoothstep), 0 beyond.
+/// The spherical fade: 1 at the centre, 0 at `radius` and beyond, easing between with a
+/// smoothstep in the squared distance, which keeps the core dense and the rim soft.
 #[inline]
 pub fn fade(distance: f32, radius: f32) -> f32 {
-    let u = (distance / radius).min(1.0);
-    1.0 - u * u * (3.0 - 2.0 * u)
+    let v = (distance / radius).min(1.0).powi(2);
+    1.0 - v * v * (3.0 - 2.0 * v)
 }
 
 /// Generates the gas densities. Deterministic: the same parameters give the same bits whatever the
@@ -37,21 +38,17 @@ pub fn generate(params: &GasParams, progress: &dyn Progress) -> Result<Density> 
     progress.start(Stage::Generate, 2 * n as u64);
     // Noise coordinates are in units of the base wavelength: the cube spans `base_frequency` of them.
     let to_noise = |i: usize| (i as f32 + 0.5) / n as f32 * params.base_frequency;
-    volume
-        .voxels_mut()
-        .par_chunks_mut(n * n)
-        .enumerate()
-        .for_each(|(z, slice)| {
-            let nz = to_noise(z);
-            for (y, row) in slice.chunks_exact_mut(n).enumerate() {
-                let ny = to_noise(y);
-                for (x, voxel) in row.iter_mut().enumerate() {
-                    let p = [to_noise(x), ny, nz];
-                    *voxel = std::array::from_fn(|c| fields[c].sample(p));
-                }
+    volume.voxels_mut().par_chunks_mut(n * n).enumerate().for_each(|(z, slice)| {
+        let nz = to_noise(z);
+        for (y, row) in slice.chunks_exact_mut(n).enumerate() {
+            let ny = to_noise(y);
+            for (x, voxel) in row.iter_mut().enumerate() {
+                let p = [to_noise(x), ny, nz];
+                *voxel = std::array::from_fn(|c| fields[c].sample(p));
             }
-            progress.advance(1);
-        });
+        }
+        progress.advance(1);
+    });
 
     let range = channel_ranges(&volume);
     let normalise: [(f32, f32); 4] = std::array::from_fn(|c| {
@@ -64,25 +61,21 @@ pub fn generate(params: &GasParams, progress: &dyn Progress) -> Result<Density> 
         }
     });
     let scale = params.density_scale;
-    volume
-        .voxels_mut()
-        .par_chunks_mut(n * n)
-        .enumerate()
-        .for_each(|(z, slice)| {
-            let pz = voxel_centre(z, n);
-            for (y, row) in slice.chunks_exact_mut(n).enumerate() {
-                let py = voxel_centre(y, n);
-                for (x, voxel) in row.iter_mut().enumerate() {
-                    let px = voxel_centre(x, n);
-                    let f = fade((px * px + py * py + pz * pz).sqrt(), params.fade_radius);
-                    for c in 0..4 {
-                        let (offset, inv) = normalise[c];
-                        voxel[c] = ((voxel[c] - offset) * inv).max(0.0) * f * scale[c];
-                    }
+    volume.voxels_mut().par_chunks_mut(n * n).enumerate().for_each(|(z, slice)| {
+        let pz = voxel_centre(z, n);
+        for (y, row) in slice.chunks_exact_mut(n).enumerate() {
+            let py = voxel_centre(y, n);
+            for (x, voxel) in row.iter_mut().enumerate() {
+                let px = voxel_centre(x, n);
+                let f = fade((px * px + py * py + pz * pz).sqrt(), params.fade_radius);
+                for c in 0..4 {
+                    let (offset, inv) = normalise[c];
+                    voxel[c] = ((voxel[c] - offset) * inv).max(0.0) * f * scale[c];
                 }
             }
-            progress.advance(1);
-        });
+        }
+        progress.advance(1);
+    });
     progress.finish();
     Ok(Density(volume))
 }
@@ -118,15 +111,7 @@ mod tests {
     use crate::progress::Silent;
 
     fn small(seed: u64) -> Density {
-        generate(
-            &GasParams {
-                size: 32,
-                seed,
-                ..GasParams::default()
-            },
-            &Silent,
-        )
-        .unwrap()
+        generate(&GasParams { size: 32, seed, ..GasParams::default() }, &Silent).unwrap()
     }
 
     #[test]
@@ -150,15 +135,9 @@ mod tests {
             .collect();
         let zeros = inside.iter().filter(|v| v[channel::NEUTRAL] == 0.0).count();
         let fraction = zeros as f64 / inside.len() as f64;
-        assert!(
-            (0.2..0.8).contains(&fraction),
-            "{fraction} of the core has no neutral gas"
-        );
+        assert!((0.2..0.8).contains(&fraction), "{fraction} of the core has no neutral gas");
         // The elements are only zero where the normalised minimum falls, a handful of voxels.
-        let element_zeros = inside
-            .iter()
-            .filter(|v| v[channel::HYDROGEN] == 0.0)
-            .count();
+        let element_zeros = inside.iter().filter(|v| v[channel::HYDROGEN] == 0.0).count();
         assert!(element_zeros <= 1);
     }
 
@@ -166,12 +145,7 @@ mod tests {
     fn corners_are_dark() {
         let d = small(3);
         let n = 32;
-        for &(x, y, z) in &[
-            (0, 0, 0),
-            (n - 1, 0, 0),
-            (0, n - 1, n - 1),
-            (n - 1, n - 1, n - 1),
-        ] {
+        for &(x, y, z) in &[(0, 0, 0), (n - 1, 0, 0), (0, n - 1, n - 1), (n - 1, n - 1, n - 1)] {
             assert_eq!(d.0.voxel(x, y, z), [0.0; 4]);
         }
     }
@@ -183,16 +157,9 @@ mod tests {
         let n = 32;
         let mut worst = 0.0f64;
         for seed in 0..4 {
-            let d = generate(
-                &GasParams {
-                    size: n,
-                    seed,
-                    base_frequency: 8.0,
-                    ..GasParams::default()
-                },
-                &Silent,
-            )
-            .unwrap();
+            let d =
+                generate(&GasParams { size: n, seed, base_frequency: 8.0, ..GasParams::default() }, &Silent)
+                    .unwrap();
             // The shared fade correlates every channel with every other; divide it out.
             let residual = |c: usize| -> Vec<f64> {
                 (0..n * n * n)
@@ -221,12 +188,8 @@ mod tests {
     #[test]
     fn density_scale_multiplies_its_channel_only() {
         let base = small(6);
-        let params = GasParams {
-            size: 32,
-            seed: 6,
-            density_scale: [1.0, 1.0, 1.0, 2.0],
-            ..GasParams::default()
-        };
+        let params =
+            GasParams { size: 32, seed: 6, density_scale: [1.0, 1.0, 1.0, 2.0], ..GasParams::default() };
         let scaled = generate(&params, &Silent).unwrap();
         for (a, b) in base.0.voxels().iter().zip(scaled.0.voxels()) {
             assert_eq!(a[..3], b[..3]);
@@ -237,7 +200,8 @@ mod tests {
     #[test]
     fn fade_is_one_at_the_centre_and_zero_at_the_radius() {
         assert_eq!(fade(0.0, 1.0), 1.0);
-        assert_eq!(fade(0.5, 1.0), 0.5);
+        assert_eq!(fade(0.5, 1.0), 0.84375);
+        assert!(fade(0.9, 1.0) < 0.1);
         assert_eq!(fade(1.0, 1.0), 0.0);
         assert_eq!(fade(1.7, 1.0), 0.0);
     }

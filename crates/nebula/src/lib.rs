@@ -31,9 +31,9 @@ pub mod volume;
 pub use emission::bake;
 pub use error::{Error, Result, human_bytes};
 pub use generate::generate;
+pub use glam::{Vec3, Vec4};
 pub use params::{
-    BakeMethod, Camera, EmissionParams, GasParams, Palette, Preset, Ramp, RenderParams, ToneMap,
-    ToneParams,
+    BakeMethod, Camera, EmissionParams, GasParams, Palette, Preset, Ramp, RenderParams, ToneMap, ToneParams,
 };
 pub use progress::{Progress, Silent, Stage};
 pub use render::{Image, render};

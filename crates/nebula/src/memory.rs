@@ -8,9 +8,7 @@ use crate::volume::volume_bytes;
 /// which no machine can hold.
 pub fn job_bytes(size: usize, volumes: u64, image: Option<(u32, u32)>) -> Option<u64> {
     let volumes = volume_bytes(size)?.checked_mul(volumes)?;
-    let image = image.map_or(0, |(w, h)| {
-        image_bytes(w, h) + u64::from(w) * u64::from(h) * 3
-    });
+    let image = image.map_or(0, |(w, h)| image_bytes(w, h) + u64::from(w) * u64::from(h) * 3);
     volumes.checked_add(image)
 }
 
@@ -22,10 +20,7 @@ mod tests {
     fn counts_every_buffer() {
         // Two 256^3 volumes of 16-byte voxels: 512 MiB; a 1024x768 image: 12 + 2.25 MiB.
         assert_eq!(job_bytes(256, 2, None), Some(512 << 20));
-        assert_eq!(
-            job_bytes(256, 2, Some((1024, 768))),
-            Some((512 << 20) + 1024 * 768 * 19)
-        );
+        assert_eq!(job_bytes(256, 2, Some((1024, 768))), Some((512 << 20) + 1024 * 768 * 19));
         assert_eq!(job_bytes(usize::MAX / 2, 1, None), None);
     }
 }

@@ -49,9 +49,7 @@ pub struct ImprovedNoise {
 
 impl std::fmt::Debug for ImprovedNoise {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("ImprovedNoise")
-            .field("perm", &&self.perm[..8])
-            .finish_non_exhaustive()
+        f.debug_struct("ImprovedNoise").field("perm", &&self.perm[..8]).finish_non_exhaustive()
     }
 }
 
@@ -99,24 +97,12 @@ impl ImprovedNoise {
             lerp(
                 v,
                 lerp(u, grad(p[aa], x, y, z), grad(p[ba], x - 1.0, y, z)),
-                lerp(
-                    u,
-                    grad(p[ab], x, y - 1.0, z),
-                    grad(p[bb], x - 1.0, y - 1.0, z),
-                ),
+                lerp(u, grad(p[ab], x, y - 1.0, z), grad(p[bb], x - 1.0, y - 1.0, z)),
             ),
             lerp(
                 v,
-                lerp(
-                    u,
-                    grad(p[aa + 1], x, y, z - 1.0),
-                    grad(p[ba + 1], x - 1.0, y, z - 1.0),
-                ),
-                lerp(
-                    u,
-                    grad(p[ab + 1], x, y - 1.0, z - 1.0),
-                    grad(p[bb + 1], x - 1.0, y - 1.0, z - 1.0),
-                ),
+                lerp(u, grad(p[aa + 1], x, y, z - 1.0), grad(p[ba + 1], x - 1.0, y, z - 1.0)),
+                lerp(u, grad(p[ab + 1], x, y - 1.0, z - 1.0), grad(p[bb + 1], x - 1.0, y - 1.0, z - 1.0)),
             ),
         )
     }
@@ -162,9 +148,7 @@ impl Fbm {
     pub fn new(seed: u64, octaves: usize) -> Self {
         let noise = ImprovedNoise::from_seed(seed);
         let mut rng = SplitMix64::new(seed ^ 0x6a09_e667_f3bc_c908);
-        let offsets = (0..octaves)
-            .map(|_| std::array::from_fn(|_| rng.next_f32() * 256.0))
-            .collect();
+        let offsets = (0..octaves).map(|_| std::array::from_fn(|_| rng.next_f32() * 256.0)).collect();
         Fbm { noise, offsets }
     }
 
@@ -252,10 +236,7 @@ mod tests {
             let v = noise.sample(x, y, z);
             for d in [[eps, 0.0, 0.0], [0.0, eps, 0.0], [0.0, 0.0, eps]] {
                 let w = noise.sample(x + d[0], y + d[1], z + d[2]);
-                assert!(
-                    (v - w).abs() < 4.0 * eps,
-                    "jump {v} -> {w} at ({x}, {y}, {z})"
-                );
+                assert!((v - w).abs() < 4.0 * eps, "jump {v} -> {w} at ({x}, {y}, {z})");
             }
         }
         for k in -3..3 {

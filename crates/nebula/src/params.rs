@@ -17,9 +17,9 @@ pub const MAX_IMAGE_SIDE: u32 = 16384;
 pub struct GasParams {
     /// Voxels per side of the cube (at least 8). Default 256, as in the thesis.
     pub size: usize,
-    /// Picks the nebula; every seed gives a different one. Default 1.
+    /// Picks the nebula; every seed gives a different one. Default 2.
     pub seed: u64,
-    /// Noise cycles across the cube's side in the first octave. Default 2.
+    /// Noise cycles across the cube's side in the first octave. Default 3.
     pub base_frequency: f32,
     /// Distance from the centre (the cube's half-side is 1) at which the fade reaches zero, in
     /// (0, √3] so that the corners are dark. Default 1: the gas fills the inscribed sphere.
@@ -30,13 +30,7 @@ pub struct GasParams {
 
 impl Default for GasParams {
     fn default() -> Self {
-        GasParams {
-            size: 256,
-            seed: 1,
-            base_frequency: 2.0,
-            fade_radius: 1.0,
-            density_scale: [1.0; 4],
-        }
+        GasParams { size: 256, seed: 2, base_frequency: 3.0, fade_radius: 1.0, density_scale: [1.0; 4] }
     }
 }
 
@@ -44,11 +38,7 @@ impl GasParams {
     /// Checks every field; the error names the first one at fault.
     pub fn validate(&self) -> Result<()> {
         if self.size < MIN_SIZE {
-            return Err(Error::invalid(
-                "size",
-                format!("an integer of at least {MIN_SIZE}"),
-                self.size,
-            ));
+            return Err(Error::invalid("size", format!("an integer of at least {MIN_SIZE}"), self.size));
         }
         let max_frequency = self.size as f32 / 2.0;
         if !(self.base_frequency.is_finite()
@@ -71,11 +61,7 @@ impl GasParams {
                 self.fade_radius,
             ));
         }
-        for (&scale, name) in self
-            .density_scale
-            .iter()
-            .zip(["hydrogen", "oxygen", "sulfur", "neutral"])
-        {
+        for (&scale, name) in self.density_scale.iter().zip(["hydrogen", "oxygen", "sulfur", "neutral"]) {
             if !(scale.is_finite() && scale >= 0.0) {
                 return Err(Error::invalid(
                     "density-scale",
@@ -169,6 +155,9 @@ pub enum BakeMethod {
 }
 
 impl BakeMethod {
+    /// Every method, in the order the help lists them.
+    pub const ALL: [BakeMethod; 1] = [BakeMethod::Exact];
+
     /// Its name on the command line.
     pub fn name(self) -> &'static str {
         match self {
@@ -211,11 +200,7 @@ impl EmissionParams {
     /// Checks every field; the error names the first one at fault.
     pub fn validate(&self) -> Result<()> {
         if !self.star.is_finite() {
-            return Err(Error::invalid(
-                "star",
-                "three finite numbers x,y,z",
-                fmt_vec(self.star),
-            ));
+            return Err(Error::invalid("star", "three finite numbers x,y,z", fmt_vec(self.star)));
         }
         self.oxygen.validate("oxygen-ramp")?;
         self.hydrogen.validate("hydrogen-ramp")?;
@@ -226,7 +211,8 @@ impl EmissionParams {
 /// A pinhole camera.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Camera {
-    /// Where the eye is. Default (1.6, 0.9, 2.6): a three-quarter view from outside.
+    /// Where the eye is. Default (1.3, 0.75, 2.2): a three-quarter view from outside, the gas
+    /// filling the frame.
     pub eye: Vec3,
     /// The point looked at. Default the centre.
     pub target: Vec3,
@@ -238,12 +224,7 @@ pub struct Camera {
 
 impl Default for Camera {
     fn default() -> Self {
-        Camera {
-            eye: Vec3::new(1.6, 0.9, 2.6),
-            target: Vec3::ZERO,
-            up: Vec3::Y,
-            fov_y_degrees: 45.0,
-        }
+        Camera { eye: Vec3::new(1.3, 0.75, 2.2), target: Vec3::ZERO, up: Vec3::Y, fov_y_degrees: 45.0 }
     }
 }
 
@@ -252,34 +233,17 @@ impl Camera {
     pub fn validate(&self) -> Result<()> {
         for (v, name) in [(self.eye, "eye"), (self.target, "target"), (self.up, "up")] {
             if !v.is_finite() {
-                return Err(Error::invalid(
-                    name,
-                    "three finite numbers x,y,z",
-                    fmt_vec(v),
-                ));
+                return Err(Error::invalid(name, "three finite numbers x,y,z", fmt_vec(v)));
             }
         }
         if !(self.fov_y_degrees > 0.0 && self.fov_y_degrees < 180.0) {
-            return Err(Error::invalid(
-                "fov",
-                "degrees in (0, 180)",
-                self.fov_y_degrees,
-            ));
+            return Err(Error::invalid("fov", "degrees in (0, 180)", self.fov_y_degrees));
         }
         let forward = self.target - self.eye;
         if forward.length_squared() < 1e-12 {
-            return Err(Error::invalid(
-                "target",
-                "a point different from the eye",
-                fmt_vec(self.target),
-            ));
+            return Err(Error::invalid("target", "a point different from the eye", fmt_vec(self.target)));
         }
-        if forward
-            .normalize()
-            .cross(self.up.normalize_or_zero())
-            .length_squared()
-            < 1e-10
-        {
+        if forward.normalize().cross(self.up.normalize_or_zero()).length_squared() < 1e-10 {
             return Err(Error::invalid(
                 "up",
                 "a direction not parallel to the view direction",
@@ -319,20 +283,13 @@ impl RenderParams {
     pub fn validate(&self) -> Result<()> {
         for (v, name) in [(self.width, "width"), (self.height, "height")] {
             if v == 0 || v > MAX_IMAGE_SIDE {
-                return Err(Error::invalid(
-                    name,
-                    format!("pixels in 1..={MAX_IMAGE_SIDE}"),
-                    v,
-                ));
+                return Err(Error::invalid(name, format!("pixels in 1..={MAX_IMAGE_SIDE}"), v));
             }
         }
         if !(self.step >= Self::MIN_STEP && self.step <= 0.5) {
             return Err(Error::invalid(
                 "step",
-                format!(
-                    "a number in [{}, 0.5] (cube units; the side is 2)",
-                    Self::MIN_STEP
-                ),
+                format!("a number in [{}, 0.5] (cube units; the side is 2)", Self::MIN_STEP),
                 self.step,
             ));
         }
@@ -345,10 +302,10 @@ impl RenderParams {
 pub enum ToneMap {
     /// Clip at 1, as the thesis does.
     Clamp,
-    /// `1 - exp(-v)` per channel: bright cores roll off instead of clipping.
+    /// `1 - exp(-v)` on the brightest channel, the others scaled alike: bright cores roll off and keep their hue.
     #[default]
     Exponential,
-    /// `v / (1 + v)` per channel: a softer, flatter roll-off.
+    /// `v / (1 + v)` on the brightest channel, the others scaled alike: a softer, flatter roll-off.
     Reinhard,
 }
 
@@ -388,11 +345,7 @@ impl ToneParams {
     /// Checks every field.
     pub fn validate(&self) -> Result<()> {
         if !(self.exposure.is_finite() && self.exposure > 0.0) {
-            return Err(Error::invalid(
-                "exposure",
-                "a finite number > 0",
-                self.exposure,
-            ));
+            return Err(Error::invalid("exposure", "a finite number > 0", self.exposure));
         }
         Ok(())
     }
@@ -401,7 +354,9 @@ impl ToneParams {
 /// A named set of render and tone settings.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Preset {
-    /// Step 2/400 with jittered starts, exposure 1.5, exponential tone curve, sRGB encoding.
+    /// Step 2/400 with jittered starts, exposure 1.6, the exponential tone curve, linear output.
+    /// The thesis tuned its constants by eye on linear output; sRGB encoding lifts the faint
+    /// oxygen haze and washes the colours out, so it is an option, not the default.
     #[default]
     Default,
     /// The thesis exactly: step 2/200, samples at t0 + (k + 0.5) s, output round(255 clamp(C)),
@@ -424,34 +379,18 @@ impl Preset {
     /// Ray-caster settings at the default image size.
     pub fn render_params(self) -> RenderParams {
         match self {
-            Preset::Default => RenderParams {
-                width: 1024,
-                height: 768,
-                step: THESIS_STEP / 2.0,
-                jitter: true,
-            },
-            Preset::Thesis => RenderParams {
-                width: 1024,
-                height: 768,
-                step: THESIS_STEP,
-                jitter: false,
-            },
+            Preset::Default => {
+                RenderParams { width: 1024, height: 768, step: THESIS_STEP / 2.0, jitter: true }
+            }
+            Preset::Thesis => RenderParams { width: 1024, height: 768, step: THESIS_STEP, jitter: false },
         }
     }
 
     /// Tone settings.
     pub fn tone_params(self) -> ToneParams {
         match self {
-            Preset::Default => ToneParams {
-                exposure: 1.5,
-                tone_map: ToneMap::Exponential,
-                srgb: true,
-            },
-            Preset::Thesis => ToneParams {
-                exposure: 1.0,
-                tone_map: ToneMap::Clamp,
-                srgb: false,
-            },
+            Preset::Default => ToneParams { exposure: 1.6, tone_map: ToneMap::Exponential, srgb: false },
+            Preset::Thesis => ToneParams { exposure: 1.0, tone_map: ToneMap::Clamp, srgb: false },
         }
     }
 }
@@ -521,11 +460,9 @@ mod tests {
         assert_eq!(camera(|c| c.up = c.target - c.eye), "up");
         assert_eq!(camera(|c| c.eye.x = f32::INFINITY), "eye");
 
-        let mut e = EmissionParams::default();
-        e.hydrogen = Ramp { a: 0.4, b: 0.15 };
+        let e = EmissionParams { hydrogen: Ramp { a: 0.4, b: 0.15 }, ..EmissionParams::default() };
         assert_eq!(name(e.validate().unwrap_err()), "hydrogen-ramp");
-        let mut r = RenderParams::default();
-        r.step = 0.0;
+        let r = RenderParams { step: 0.0, ..RenderParams::default() };
         assert_eq!(name(r.validate().unwrap_err()), "step");
     }
 }

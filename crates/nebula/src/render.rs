@@ -52,10 +52,7 @@ struct Blend {
 impl Blend {
     fn for_step(step: f32) -> Self {
         let ratio = step / THESIS_STEP;
-        Blend {
-            colour: COLOUR_PER_STEP * ratio,
-            alpha: ALPHA_PER_STEP * ratio,
-        }
+        Blend { colour: COLOUR_PER_STEP * ratio, alpha: ALPHA_PER_STEP * ratio }
     }
 }
 
@@ -111,42 +108,21 @@ pub fn render(
     let mut pixels = Vec::new();
     pixels
         .try_reserve_exact(count)
-        .map_err(|_| Error::OutOfMemory {
-            what: "the image",
-            bytes: image_bytes(width, height),
-        })?;
+        .map_err(|_| Error::OutOfMemory { what: "the image", bytes: image_bytes(width, height) })?;
     pixels.resize(count, [0.0; 4]);
 
     progress.start(Stage::Render, u64::from(height));
-    pixels
-        .par_chunks_mut(width as usize)
-        .enumerate()
-        .for_each(|(j, row)| {
-            let j = j as u32;
-            for (i, pixel) in row.iter_mut().enumerate() {
-                let i = i as u32;
-                let offset = if params.jitter {
-                    jitter_offset(i, j)
-                } else {
-                    0.5
-                };
-                *pixel = cast(
-                    volume,
-                    rays.eye(),
-                    rays.direction(i, j),
-                    params.step,
-                    offset,
-                )
-                .to_array();
-            }
-            progress.advance(1);
-        });
+    pixels.par_chunks_mut(width as usize).enumerate().for_each(|(j, row)| {
+        let j = j as u32;
+        for (i, pixel) in row.iter_mut().enumerate() {
+            let i = i as u32;
+            let offset = if params.jitter { jitter_offset(i, j) } else { 0.5 };
+            *pixel = cast(volume, rays.eye(), rays.direction(i, j), params.step, offset).to_array();
+        }
+        progress.advance(1);
+    });
     progress.finish();
-    Ok(Image {
-        width,
-        height,
-        pixels,
-    })
+    Ok(Image { width, height, pixels })
 }
 
 #[cfg(test)]
@@ -159,32 +135,16 @@ mod tests {
     }
 
     fn axis_camera() -> Camera {
-        Camera {
-            eye: Vec3::new(0.0, 0.0, 3.0),
-            target: Vec3::ZERO,
-            up: Vec3::Y,
-            fov_y_degrees: 10.0,
-        }
+        Camera { eye: Vec3::new(0.0, 0.0, 3.0), target: Vec3::ZERO, up: Vec3::Y, fov_y_degrees: 10.0 }
     }
 
     fn thesis(width: u32, height: u32) -> RenderParams {
-        RenderParams {
-            width,
-            height,
-            step: THESIS_STEP,
-            jitter: false,
-        }
+        RenderParams { width, height, step: THESIS_STEP, jitter: false }
     }
 
     #[test]
     fn an_empty_volume_is_black() {
-        let image = render(
-            &uniform(8, [0.0; 4]),
-            &Camera::default(),
-            &thesis(16, 12),
-            &Silent,
-        )
-        .unwrap();
+        let image = render(&uniform(8, [0.0; 4]), &Camera::default(), &thesis(16, 12), &Silent).unwrap();
         assert!(image.pixels.iter().all(|p| *p == [0.0; 4]));
     }
 
@@ -193,21 +153,12 @@ mod tests {
         // Along the axis the ray crosses 2 units: samples at (k + 0.5) s for k = 0..199, each adding
         // 0.016 c.
         let c = [0.1, 0.2, 0.3];
-        let image = render(
-            &uniform(8, [c[0], c[1], c[2], 0.0]),
-            &axis_camera(),
-            &thesis(1, 1),
-            &Silent,
-        )
-        .unwrap();
+        let image =
+            render(&uniform(8, [c[0], c[1], c[2], 0.0]), &axis_camera(), &thesis(1, 1), &Silent).unwrap();
         let p = image.pixel(0, 0);
         for k in 0..3 {
             let expected = 200.0 * COLOUR_PER_STEP * c[k];
-            assert!(
-                (p[k] - expected).abs() < 1e-4,
-                "channel {k}: {} vs {expected}",
-                p[k]
-            );
+            assert!((p[k] - expected).abs() < 1e-4, "channel {k}: {} vs {expected}", p[k]);
         }
         assert_eq!(p[3], 0.0);
     }
@@ -215,13 +166,8 @@ mod tests {
     #[test]
     fn uniform_alpha_matches_its_closed_form() {
         for a in [0.1f32, 0.5, 1.0] {
-            let image = render(
-                &uniform(8, [0.0, 0.0, 0.0, a]),
-                &axis_camera(),
-                &thesis(1, 1),
-                &Silent,
-            )
-            .unwrap();
+            let image =
+                render(&uniform(8, [0.0, 0.0, 0.0, a]), &axis_camera(), &thesis(1, 1), &Silent).unwrap();
             let expected = 1.0 - (1.0 - ALPHA_PER_STEP * a).powi(200);
             assert!((image.pixel(0, 0)[3] - expected).abs() < 1e-5);
         }
@@ -231,13 +177,7 @@ mod tests {
     fn emission_behind_gas_is_attenuated_by_its_transmittance() {
         // C = sum_k (1 - A_k) 0.016 c with 1 - A_k = (1 - 0.02 a)^k: a geometric series.
         let (c, a) = (0.5f32, 0.4f32);
-        let image = render(
-            &uniform(8, [c, c, c, a]),
-            &axis_camera(),
-            &thesis(1, 1),
-            &Silent,
-        )
-        .unwrap();
+        let image = render(&uniform(8, [c, c, c, a]), &axis_camera(), &thesis(1, 1), &Silent).unwrap();
         let q = 1.0 - ALPHA_PER_STEP * a;
         let expected = COLOUR_PER_STEP * c * (1.0 - q.powi(200)) / (1.0 - q);
         assert!((image.pixel(0, 0)[0] - expected).abs() < 1e-4);
@@ -246,16 +186,9 @@ mod tests {
     #[test]
     fn a_finer_step_keeps_the_brightness() {
         let volume = uniform(8, [0.2, 0.2, 0.2, 0.3]);
-        let coarse = render(&volume, &axis_camera(), &thesis(1, 1), &Silent)
-            .unwrap()
-            .pixel(0, 0);
-        let fine_params = RenderParams {
-            step: THESIS_STEP / 4.0,
-            ..thesis(1, 1)
-        };
-        let fine = render(&volume, &axis_camera(), &fine_params, &Silent)
-            .unwrap()
-            .pixel(0, 0);
+        let coarse = render(&volume, &axis_camera(), &thesis(1, 1), &Silent).unwrap().pixel(0, 0);
+        let fine_params = RenderParams { step: THESIS_STEP / 4.0, ..thesis(1, 1) };
+        let fine = render(&volume, &axis_camera(), &fine_params, &Silent).unwrap().pixel(0, 0);
         for k in 0..4 {
             assert!(
                 (coarse[k] - fine[k]).abs() < 0.01 * coarse[k],
@@ -269,37 +202,22 @@ mod tests {
     #[test]
     fn an_eye_inside_the_cube_starts_at_the_eye() {
         // From the centre looking down -z the ray crosses 1 unit: 100 samples.
-        let camera = Camera {
-            eye: Vec3::ZERO,
-            target: Vec3::NEG_Z,
-            ..axis_camera()
-        };
-        let image = render(
-            &uniform(8, [0.1, 0.0, 0.0, 0.0]),
-            &camera,
-            &thesis(1, 1),
-            &Silent,
-        )
-        .unwrap();
+        let camera = Camera { eye: Vec3::ZERO, target: Vec3::NEG_Z, ..axis_camera() };
+        let image = render(&uniform(8, [0.1, 0.0, 0.0, 0.0]), &camera, &thesis(1, 1), &Silent).unwrap();
         assert!((image.pixel(0, 0)[0] - 100.0 * COLOUR_PER_STEP * 0.1).abs() < 1e-4);
     }
 
     #[test]
     fn rays_that_miss_are_background() {
-        let camera = Camera {
-            eye: Vec3::new(0.0, 3.0, 3.0),
-            target: Vec3::new(0.0, 3.0, 0.0),
-            ..axis_camera()
-        };
+        let camera =
+            Camera { eye: Vec3::new(0.0, 3.0, 3.0), target: Vec3::new(0.0, 3.0, 0.0), ..axis_camera() };
         let image = render(&uniform(8, [1.0; 4]), &camera, &thesis(4, 4), &Silent).unwrap();
         assert!(image.pixels.iter().all(|p| *p == [0.0; 4]));
     }
 
     #[test]
     fn jitter_offsets_cover_the_unit_interval() {
-        let offsets: Vec<f32> = (0..64)
-            .flat_map(|j| (0..64).map(move |i| jitter_offset(i, j)))
-            .collect();
+        let offsets: Vec<f32> = (0..64).flat_map(|j| (0..64).map(move |i| jitter_offset(i, j))).collect();
         assert!(offsets.iter().all(|o| (0.0..1.0).contains(o)));
         let mean = offsets.iter().sum::<f32>() / offsets.len() as f32;
         assert!((mean - 0.5).abs() < 0.02);

@@ -6,27 +6,40 @@ use crate::render::Image;
 /// The sRGB transfer function (IEC 61966-2-1) for a linear value in [0, 1].
 #[inline]
 pub fn srgb_encode(linear: f32) -> f32 {
-    if linear <= 0.003_130_8 {
-        linear * 12.92
-    } else {
-        1.055 * linear.powf(1.0 / 2.4) - 0.055
-    }
+    if linear <= 0.003_130_8 { linear * 12.92 } else { 1.055 * linear.powf(1.0 / 2.4) - 0.055 }
 }
 
-/// One channel from linear light to a display value in [0, 1].
+/// The tone curve alone, for an exposed value >= 0.
 #[inline]
-pub fn tone(value: f32, params: &ToneParams) -> f32 {
-    let v = (value * params.exposure).max(0.0);
-    let mapped = match params.tone_map {
+pub fn curve(v: f32, tone_map: ToneMap) -> f32 {
+    match tone_map {
         ToneMap::Clamp => v.min(1.0),
         ToneMap::Exponential => 1.0 - (-v).exp(),
         ToneMap::Reinhard => v / (1.0 + v),
-    };
-    if params.srgb {
-        srgb_encode(mapped)
-    } else {
-        mapped
     }
+}
+
+/// One pixel's linear light to display values in [0, 1].
+///
+/// `clamp` clips each channel, as the thesis does. The rolling curves are applied to the
+/// brightest channel and the pixel is scaled by the same factor, so that bright gas keeps its hue
+/// and saturation instead of washing out to white.
+#[inline]
+pub fn tone_pixel(rgb: [f32; 3], params: &ToneParams) -> [f32; 3] {
+    let exposed = rgb.map(|c| (c * params.exposure).max(0.0));
+    let mapped = match params.tone_map {
+        ToneMap::Clamp => exposed.map(|c| c.min(1.0)),
+        curve_kind => {
+            let peak = exposed[0].max(exposed[1]).max(exposed[2]);
+            if peak > 0.0 {
+                let scale = curve(peak, curve_kind) / peak;
+                exposed.map(|c| c * scale)
+            } else {
+                [0.0; 3]
+            }
+        }
+    };
+    if params.srgb { mapped.map(srgb_encode) } else { mapped }
 }
 
 /// A display value in [0, 1] to 8 bits: round(255 v).
@@ -38,11 +51,7 @@ pub fn quantise(v: f32) -> u8 {
 
 /// The image's rgb as 8-bit rows, top to bottom, on a black background.
 pub fn to_rgb8(image: &Image, params: &ToneParams) -> Vec<u8> {
-    image
-        .pixels
-        .iter()
-        .flat_map(|p| [p[0], p[1], p[2]].map(|c| quantise(tone(c, params))))
-        .collect()
+    image.pixels.iter().flat_map(|p| tone_pixel([p[0], p[1], p[2]], params).map(quantise)).collect()
 }
 
 #[cfg(test)]
@@ -53,16 +62,30 @@ mod tests {
         crate::params::Preset::Thesis.tone_params()
     }
 
+    fn grey(v: f32, params: &ToneParams) -> u8 {
+        quantise(tone_pixel([v; 3], params)[0])
+    }
+
     #[test]
     fn thesis_output_is_rounded_clamped_linear_light() {
         let p = thesis();
-        assert_eq!(quantise(tone(0.0, &p)), 0);
-        assert_eq!(quantise(tone(0.5, &p)), 128);
-        assert_eq!(quantise(tone(0.1, &p)), 26);
-        assert_eq!(quantise(tone(1.0, &p)), 255);
-        assert_eq!(quantise(tone(7.0, &p)), 255);
-        assert_eq!(quantise(tone(-1.0, &p)), 0);
+        assert_eq!(grey(0.0, &p), 0);
+        assert_eq!(grey(0.5, &p), 128);
+        assert_eq!(grey(0.1, &p), 26);
+        assert_eq!(grey(1.0, &p), 255);
+        assert_eq!(grey(7.0, &p), 255);
+        assert_eq!(grey(-1.0, &p), 0);
         assert_eq!(quantise(f32::NAN), 0);
+        // Each channel clips on its own.
+        assert_eq!(tone_pixel([2.0, 0.5, 0.0], &p), [1.0, 0.5, 0.0]);
+    }
+
+    #[test]
+    fn rolling_curves_keep_the_hue() {
+        let p = ToneParams { exposure: 1.0, tone_map: ToneMap::Exponential, srgb: false };
+        let [r, g, b] = tone_pixel([4.0, 2.0, 0.0], &p);
+        assert!((r - (1.0 - (-4.0f32).exp())).abs() < 1e-6);
+        assert!((g / r - 0.5).abs() < 1e-6 && b == 0.0);
     }
 
     #[test]
@@ -76,14 +99,10 @@ mod tests {
     #[test]
     fn tone_curves_are_monotonic_and_bounded() {
         for tone_map in ToneMap::ALL {
-            let p = ToneParams {
-                exposure: 1.0,
-                tone_map,
-                srgb: true,
-            };
+            let p = ToneParams { exposure: 1.0, tone_map, srgb: true };
             let mut last = -1.0;
             for k in 0..1000 {
-                let v = tone(k as f32 * 0.01, &p);
+                let v = tone_pixel([k as f32 * 0.01, 0.0, 0.0], &p)[0];
                 assert!(v >= last && v <= 1.0, "{tone_map:?} at {k}");
                 last = v;
             }
@@ -92,10 +111,7 @@ mod tests {
 
     #[test]
     fn exposure_scales_the_light() {
-        let double = ToneParams {
-            exposure: 2.0,
-            ..thesis()
-        };
-        assert_eq!(tone(0.25, &double), tone(0.5, &thesis()));
+        let double = ToneParams { exposure: 2.0, ..thesis() };
+        assert_eq!(tone_pixel([0.25, 0.1, 0.0], &double), tone_pixel([0.5, 0.2, 0.0], &thesis()));
     }
 }

@@ -23,9 +23,7 @@ pub struct Volume {
 
 impl std::fmt::Debug for Volume {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Volume")
-            .field("size", &self.size)
-            .finish_non_exhaustive()
+        f.debug_struct("Volume").field("size", &self.size).finish_non_exhaustive()
     }
 }
 
@@ -46,18 +44,10 @@ impl Volume {
         if size < 2 {
             return Err(Error::invalid("size", "at least 2 voxels per side", size));
         }
-        let bytes = volume_bytes(size).ok_or(Error::OutOfMemory {
-            what: "the volume",
-            bytes: u64::MAX,
-        })?;
+        let bytes = volume_bytes(size).ok_or(Error::OutOfMemory { what: "the volume", bytes: u64::MAX })?;
         let count = size * size * size;
         let mut voxels = Vec::new();
-        voxels
-            .try_reserve_exact(count)
-            .map_err(|_| Error::OutOfMemory {
-                what: "the volume",
-                bytes,
-            })?;
+        voxels.try_reserve_exact(count).map_err(|_| Error::OutOfMemory { what: "the volume", bytes })?;
         voxels.resize(count, [0.0; 4]);
         Ok(Volume { size, voxels })
     }
@@ -103,34 +93,37 @@ impl Volume {
 
     /// The centre of voxel (x, y, z) in world coordinates.
     pub fn centre(&self, x: usize, y: usize, z: usize) -> Vec3 {
-        Vec3::new(
-            voxel_centre(x, self.size),
-            voxel_centre(y, self.size),
-            voxel_centre(z, self.size),
-        )
+        Vec3::new(voxel_centre(x, self.size), voxel_centre(y, self.size), voxel_centre(z, self.size))
     }
 
     /// Trilinear sample at world point `p`: clamped to the edge inside the cube, zero outside.
     #[inline]
     pub fn sample(&self, p: Vec3) -> Vec4 {
-        if p.x.abs() > 1.0 || p.y.abs() > 1.0 || p.z.abs() > 1.0 {
+        // Written as `!(inside)` so that NaN coordinates count as outside.
+        if !(p.x.abs() <= 1.0 && p.y.abs() <= 1.0 && p.z.abs() <= 1.0) {
             return Vec4::ZERO;
         }
         let n = self.size;
+        let half = n as f32 * 0.5;
         let max = (n - 1) as f32;
-        let grid = ((p + 1.0) * (n as f32 * 0.5) - 0.5).clamp(Vec3::ZERO, Vec3::splat(max));
-        // The lower corner stays at most n - 2 so that the upper neighbour exists.
-        let corner = grid.floor().min(Vec3::splat(max - 1.0));
-        let f = grid - corner;
-        let (x, y, z) = (corner.x as usize, corner.y as usize, corner.z as usize);
-        let i = self.index(x, y, z);
+        // Grid coordinates are >= 0 after the clamp, so truncation is the floor; the lower corner
+        // stays at most n - 2 so that the upper neighbour exists.
+        let axis = |c: f32| {
+            let g = ((c + 1.0) * half - 0.5).clamp(0.0, max);
+            let i = (g as usize).min(n - 2);
+            (i, g - i as f32)
+        };
+        let ((x, fx), (y, fy), (z, fz)) = (axis(p.x), axis(p.y), axis(p.z));
         let (sy, sz) = (n, n * n);
-        let v = |k: usize| Vec4::from_array(self.voxels[k]);
-        let x00 = v(i).lerp(v(i + 1), f.x);
-        let x10 = v(i + sy).lerp(v(i + sy + 1), f.x);
-        let x01 = v(i + sz).lerp(v(i + sz + 1), f.x);
-        let x11 = v(i + sy + sz).lerp(v(i + sy + sz + 1), f.x);
-        x00.lerp(x10, f.y).lerp(x01.lerp(x11, f.y), f.z)
+        let base = x + sy * y + sz * z;
+        // One bounds check for the whole 2x2x2 neighbourhood.
+        let cell = &self.voxels[base..base + sz + sy + 2];
+        let v = |k: usize| Vec4::from_array(cell[k]);
+        let x00 = v(0).lerp(v(1), fx);
+        let x10 = v(sy).lerp(v(sy + 1), fx);
+        let x01 = v(sz).lerp(v(sz + 1), fx);
+        let x11 = v(sy + sz).lerp(v(sy + sz + 1), fx);
+        x00.lerp(x10, fy).lerp(x01.lerp(x11, fy), fz)
     }
 
     /// Per-channel minimum and maximum over all voxels.
@@ -247,10 +240,7 @@ mod tests {
     #[test]
     fn absurd_sizes_are_refused_not_aborted() {
         assert!(volume_bytes(1 << 22).is_none());
-        assert!(matches!(
-            Volume::try_zeroed(1 << 22),
-            Err(Error::OutOfMemory { .. })
-        ));
+        assert!(matches!(Volume::try_zeroed(1 << 22), Err(Error::OutOfMemory { .. })));
         assert!(Volume::try_zeroed(1).is_err());
     }
 }

@@ -20,9 +20,8 @@ impl AtomicFile {
     /// cannot be written, or if the target is a folder.
     pub fn create(target: impl AsRef<Path>) -> Result<Self> {
         let target = target.as_ref().to_path_buf();
-        let name = target
-            .file_name()
-            .ok_or_else(|| Error::format(&target, "expected a file name, got a folder"))?;
+        let name =
+            target.file_name().ok_or_else(|| Error::format(&target, "expected a file name, got a folder"))?;
         if target.is_dir() {
             return Err(Error::format(&target, "is a folder; expected a file name"));
         }
@@ -34,16 +33,9 @@ impl AtomicFile {
         temp_name.push(name);
         temp_name.push(format!(".{}.tmp", std::process::id()));
         let temp = folder.join(temp_name);
-        let file = OpenOptions::new()
-            .write(true)
-            .create_new(true)
-            .open(&temp)
-            .map_err(|e| Error::io(&target, e))?;
-        Ok(AtomicFile {
-            target,
-            temp,
-            writer: Some(BufWriter::with_capacity(1 << 20, file)),
-        })
+        let file =
+            OpenOptions::new().write(true).create_new(true).open(&temp).map_err(|e| Error::io(&target, e))?;
+        Ok(AtomicFile { target, temp, writer: Some(BufWriter::with_capacity(1 << 20, file)) })
     }
 
     /// The file's final name.
@@ -53,17 +45,13 @@ impl AtomicFile {
 
     /// Where to write the content.
     pub fn writer(&mut self) -> &mut BufWriter<File> {
-        self.writer
-            .as_mut()
-            .expect("writer is present until commit")
+        self.writer.as_mut().expect("writer is present until commit")
     }
 
     /// Flushes, syncs and renames the file into place.
     pub fn commit(mut self) -> Result<()> {
         let writer = self.writer.take().expect("writer is present until commit");
-        let file = writer
-            .into_inner()
-            .map_err(|e| Error::io(&self.target, e.into_error()))?;
+        let file = writer.into_inner().map_err(|e| Error::io(&self.target, e.into_error()))?;
         file.sync_all().map_err(|e| Error::io(&self.target, e))?;
         drop(file);
         fs::rename(&self.temp, &self.target).map_err(|e| Error::io(&self.target, e))?;
@@ -73,9 +61,7 @@ impl AtomicFile {
     /// Writes `bytes` and commits: for content that is ready in memory.
     pub fn write_all_and_commit(mut self, bytes: &[u8]) -> Result<()> {
         let target = self.target.clone();
-        self.writer()
-            .write_all(bytes)
-            .map_err(|e| Error::io(&target, e))?;
+        self.writer().write_all(bytes).map_err(|e| Error::io(&target, e))?;
         self.commit()
     }
 }
@@ -102,16 +88,9 @@ mod tests {
         assert!(!target.exists());
         drop(file);
         assert!(!target.exists());
-        assert_eq!(
-            fs::read_dir(dir.path()).unwrap().count(),
-            0,
-            "temp file left behind"
-        );
+        assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 0, "temp file left behind");
 
-        AtomicFile::create(&target)
-            .unwrap()
-            .write_all_and_commit(b"whole")
-            .unwrap();
+        AtomicFile::create(&target).unwrap().write_all_and_commit(b"whole").unwrap();
         assert_eq!(fs::read(&target).unwrap(), b"whole");
         assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 1);
     }

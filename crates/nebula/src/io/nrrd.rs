@@ -127,11 +127,31 @@ impl Header {
     }
 }
 
-/// Reads and checks the header of the NRRD file at `path`, without reading its data.
+/// Reads and checks the header of the NRRD file at `path`, and that the file holds exactly the
+/// data it announces, without reading that data.
 pub fn read_header(path: impl AsRef<Path>) -> Result<Header> {
-    let path = path.as_ref();
+    open(path.as_ref()).map(|(_, header)| header)
+}
+
+/// Opens a volume file, positioned at its data, with its header checked against the file's length.
+fn open(path: &Path) -> Result<(BufReader<File>, Header)> {
     let file = File::open(path).map_err(|e| Error::io(path, e))?;
-    parse_header(&mut BufReader::new(file), path)
+    let file_len = file.metadata().map_err(|e| Error::io(path, e))?.len();
+    let mut reader = BufReader::with_capacity(1 << 20, file);
+    let header = parse_header(&mut reader, path)?;
+    let expected = header.volume_bytes();
+    let found = file_len.saturating_sub(header.data_offset);
+    if found != expected {
+        let what = if found < expected { "truncated" } else { "too long" };
+        return Err(Error::format(
+            path,
+            format!(
+                "{what}: sizes 4 {n} {n} {n} need {expected} bytes of float data, found {found}",
+                n = header.size
+            ),
+        ));
+    }
+    Ok((reader, header))
 }
 
 fn parse_header(reader: &mut impl BufRead, path: &Path) -> Result<Header> {
@@ -161,18 +181,14 @@ fn parse_header(reader: &mut impl BufRead, path: &Path) -> Result<Header> {
         || line.len() != 8
         || !(b'1'..=b'5').contains(&line[7])
     {
-        return Err(bad(
-            "not a NRRD file: expected the magic line NRRD0001 to NRRD0005".into(),
-        ));
+        return Err(bad("not a NRRD file: expected the magic line NRRD0001 to NRRD0005".into()));
     }
 
     let mut fields = std::collections::BTreeMap::new();
     let mut kind = None;
     loop {
         if !next_line(&mut line)? {
-            return Err(bad(
-                "malformed NRRD header: expected a blank line before the data".into(),
-            ));
+            return Err(bad("malformed NRRD header: expected a blank line before the data".into()));
         }
         if line.is_empty() {
             break;
@@ -197,25 +213,18 @@ fn parse_header(reader: &mut impl BufRead, path: &Path) -> Result<Header> {
             continue;
         }
         let Some((field, value)) = text.split_once(": ") else {
-            return Err(bad(format!(
-                "malformed NRRD header line '{text}': expected 'field: value'"
-            )));
+            return Err(bad(format!("malformed NRRD header line '{text}': expected 'field: value'")));
         };
         fields.insert(field.to_ascii_lowercase(), value.trim().to_string());
     }
 
     let field = |name: &str| -> Result<&str> {
-        fields
-            .get(name)
-            .map(String::as_str)
-            .ok_or_else(|| bad(format!("NRRD header has no '{name}' field")))
+        fields.get(name).map(String::as_str).ok_or_else(|| bad(format!("NRRD header has no '{name}' field")))
     };
     match field("type")? {
         "float" => {}
         other => {
-            return Err(bad(format!(
-                "unsupported NRRD type '{other}'; expected float"
-            )));
+            return Err(bad(format!("unsupported NRRD type '{other}'; expected float")));
         }
     }
     if field("dimension")? != "4" {
@@ -228,10 +237,7 @@ fn parse_header(reader: &mut impl BufRead, path: &Path) -> Result<Header> {
         .split_whitespace()
         .map(|s| {
             s.parse().map_err(|_| {
-                bad(format!(
-                    "malformed sizes '{}': expected integers",
-                    field("sizes").unwrap_or("")
-                ))
+                bad(format!("malformed sizes '{}': expected integers", field("sizes").unwrap_or("")))
             })
         })
         .collect::<Result<_>>()?;
@@ -245,9 +251,7 @@ fn parse_header(reader: &mut impl BufRead, path: &Path) -> Result<Header> {
         }
     };
     if volume_bytes(size).is_none() {
-        return Err(bad(format!(
-            "sizes '4 {size} {size} {size}' are too large for any memory"
-        )));
+        return Err(bad(format!("sizes '4 {size} {size} {size}' are too large for any memory")));
     }
     match field("encoding")? {
         "raw" => {}
@@ -257,84 +261,44 @@ fn parse_header(reader: &mut impl BufRead, path: &Path) -> Result<Header> {
         "little" => false,
         "big" => true,
         other => {
-            return Err(bad(format!(
-                "unknown endian '{other}'; expected little or big"
-            )));
+            return Err(bad(format!("unknown endian '{other}'; expected little or big")));
         }
     };
     for detached in ["data file", "datafile"] {
         if fields.contains_key(detached) {
             return Err(bad(
-                "detached data ('data file') is not supported; expected the data in the same file"
-                    .into(),
+                "detached data ('data file') is not supported; expected the data in the same file".into(),
             ));
         }
     }
     for skip in ["line skip", "byte skip"] {
         if fields.get(skip).is_some_and(|v| v != "0") {
-            return Err(bad(format!(
-                "'{skip}' is not supported; expected the data right after the header"
-            )));
+            return Err(bad(format!("'{skip}' is not supported; expected the data right after the header")));
         }
     }
-    Ok(Header {
-        size,
-        kind,
-        big_endian,
-        data_offset: consumed as u64,
-    })
+    Ok(Header { size, kind, big_endian, data_offset: consumed as u64 })
 }
 
 /// Reads a volume, checking that the file holds exactly its data and that every value is finite
 /// and non-negative. `expected` refuses a file that says it holds the other kind.
 pub fn read(path: impl AsRef<Path>, expected: VolumeKind) -> Result<Volume> {
     let path = path.as_ref();
-    let file = File::open(path).map_err(|e| Error::io(path, e))?;
-    let file_len = file.metadata().map_err(|e| Error::io(path, e))?.len();
-    let mut reader = BufReader::with_capacity(1 << 20, file);
-    let header = parse_header(&mut reader, path)?;
+    let (mut reader, header) = open(path)?;
     if let Some(kind) = header.kind.filter(|&k| k != expected) {
         return Err(Error::format(
             path,
-            format!(
-                "holds {} volume; expected {} volume",
-                kind.with_article(),
-                expected.with_article()
-            ),
+            format!("holds {} volume; expected {} volume", kind.with_article(), expected.with_article()),
         ));
     }
-    let expected_bytes = header.volume_bytes();
-    let found = file_len.saturating_sub(header.data_offset);
-    if found != expected_bytes {
-        let what = if found < expected_bytes {
-            "truncated"
-        } else {
-            "too long"
-        };
-        return Err(Error::format(
-            path,
-            format!(
-                "{what}: sizes 4 {n} {n} {n} need {expected_bytes} bytes of float data, found {found}",
-                n = header.size
-            ),
-        ));
-    }
-
     let mut volume = Volume::try_zeroed(header.size)?;
     let n = header.size;
     let mut bytes = vec![0u8; n * n * 16];
     for (z, slice) in volume.voxels_mut().chunks_mut(n * n).enumerate() {
-        reader
-            .read_exact(&mut bytes)
-            .map_err(|e| Error::io(path, e))?;
+        reader.read_exact(&mut bytes).map_err(|e| Error::io(path, e))?;
         for (i, (voxel, raw)) in slice.iter_mut().zip(bytes.chunks_exact(16)).enumerate() {
             for (c, value) in voxel.iter_mut().enumerate() {
                 let word: [u8; 4] = raw[c * 4..c * 4 + 4].try_into().expect("16-byte chunks");
-                *value = if header.big_endian {
-                    f32::from_be_bytes(word)
-                } else {
-                    f32::from_le_bytes(word)
-                };
+                *value = if header.big_endian { f32::from_be_bytes(word) } else { f32::from_le_bytes(word) };
                 if !(value.is_finite() && *value >= 0.0) {
                     return Err(Error::format(
                         path,
@@ -366,9 +330,7 @@ mod tests {
     use super::*;
 
     fn sample_volume(n: usize) -> Volume {
-        let voxels = (0..n.pow(3))
-            .map(|i| [i as f32, 0.5, 0.25 * (i % 3) as f32, 1.0])
-            .collect();
+        let voxels = (0..n.pow(3)).map(|i| [i as f32, 0.5, 0.25 * (i % 3) as f32, 1.0]).collect();
         Volume::from_voxels(n, voxels).unwrap()
     }
 
@@ -400,17 +362,11 @@ mod tests {
             "space directions: none (0.5,0,0) (0,0.5,0) (0,0,0.5)",
             "space origin: (-0.75,-0.75,-0.75)",
         ] {
-            assert!(
-                header.lines().any(|l| l == line),
-                "missing '{line}' in\n{header}"
-            );
+            assert!(header.lines().any(|l| l == line), "missing '{line}' in\n{header}");
         }
         // Channel fastest: the second float of voxel 5 is its oxygen, 0.5.
         let at = text_end + (5 * 4 + 1) * 4;
-        assert_eq!(
-            f32::from_le_bytes(bytes[at..at + 4].try_into().unwrap()),
-            0.5
-        );
+        assert_eq!(f32::from_le_bytes(bytes[at..at + 4].try_into().unwrap()), 0.5);
         assert_eq!(bytes.len() - text_end, 4 * 4 * 64);
 
         let path = file_with(&dir, &bytes);
@@ -423,19 +379,9 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let volume = sample_volume(2);
         let mut bytes =
-            b"NRRD0004\ntype: float\ndimension: 4\nsizes: 4 2 2 2\nencoding: raw\nendian: big\n\n"
-                .to_vec();
-        bytes.extend(
-            volume
-                .voxels()
-                .iter()
-                .flatten()
-                .flat_map(|v| v.to_be_bytes()),
-        );
-        assert_eq!(
-            read(file_with(&dir, &bytes), VolumeKind::Emission).unwrap(),
-            volume
-        );
+            b"NRRD0004\ntype: float\ndimension: 4\nsizes: 4 2 2 2\nencoding: raw\nendian: big\n\n".to_vec();
+        bytes.extend(volume.voxels().iter().flatten().flat_map(|v| v.to_be_bytes()));
+        assert_eq!(read(file_with(&dir, &bytes), VolumeKind::Emission).unwrap(), volume);
     }
 
     fn error_of(bytes: &[u8], kind: VolumeKind) -> String {
@@ -461,34 +407,20 @@ mod tests {
             error_of(&with("type: float", "type: double"), VolumeKind::Emission)
                 .contains("unsupported NRRD type 'double'")
         );
+        assert!(error_of(&with("dimension: 4", "dimension: 3"), VolumeKind::Emission).contains("dimension"));
         assert!(
-            error_of(&with("dimension: 4", "dimension: 3"), VolumeKind::Emission)
-                .contains("dimension")
+            error_of(&with("sizes: 4 4 4 4", "sizes: 3 4 4 4"), VolumeKind::Emission)
+                .contains("expected 4 N N N")
         );
         assert!(
-            error_of(
-                &with("sizes: 4 4 4 4", "sizes: 3 4 4 4"),
-                VolumeKind::Emission
-            )
-            .contains("expected 4 N N N")
+            error_of(&with("sizes: 4 4 4 4", "sizes: 4 4 x 4"), VolumeKind::Emission)
+                .contains("malformed sizes")
         );
         assert!(
-            error_of(
-                &with("sizes: 4 4 4 4", "sizes: 4 4 x 4"),
-                VolumeKind::Emission
-            )
-            .contains("malformed sizes")
+            error_of(&with("encoding: raw", "encoding: gzip"), VolumeKind::Emission)
+                .contains("encoding 'gzip'")
         );
-        assert!(
-            error_of(
-                &with("encoding: raw", "encoding: gzip"),
-                VolumeKind::Emission
-            )
-            .contains("encoding 'gzip'")
-        );
-        assert!(
-            error_of(&with("endian: little\n", ""), VolumeKind::Emission).contains("no 'endian'")
-        );
+        assert!(error_of(&with("endian: little\n", ""), VolumeKind::Emission).contains("no 'endian'"));
         assert!(
             error_of(&with("type: float", "type float"), VolumeKind::Emission)
                 .contains("malformed NRRD header line")
@@ -503,11 +435,8 @@ mod tests {
                 .contains("holds an emission volume; expected a density volume")
         );
         assert!(
-            error_of(
-                &with("sizes: 4 4 4 4", "sizes: 4 99999999 99999999 99999999"),
-                VolumeKind::Emission
-            )
-            .contains("too large")
+            error_of(&with("sizes: 4 4 4 4", "sizes: 4 99999999 99999999 99999999"), VolumeKind::Emission)
+                .contains("too large")
         );
     }
 
@@ -515,13 +444,7 @@ mod tests {
     fn non_finite_values_are_refused() {
         let mut volume = sample_volume(2);
         volume.voxels_mut()[3][2] = f32::NAN;
-        let reason = error_of(
-            &write_bytes(&volume, VolumeKind::Density),
-            VolumeKind::Density,
-        );
-        assert!(
-            reason.contains("voxel (1, 1, 0) channel 2 is NaN"),
-            "{reason}"
-        );
+        let reason = error_of(&write_bytes(&volume, VolumeKind::Density), VolumeKind::Density);
+        assert!(reason.contains("voxel (1, 1, 0) channel 2 is NaN"), "{reason}");
     }
 }

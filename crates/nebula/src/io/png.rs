@@ -7,12 +7,7 @@ use crate::error::{Error, Result};
 use crate::io::AtomicFile;
 
 /// Encodes 8-bit RGB rows (top to bottom) as a PNG.
-pub fn encode_rgb8(
-    out: impl Write,
-    width: u32,
-    height: u32,
-    rgb: &[u8],
-) -> Result<(), png::EncodingError> {
+pub fn encode_rgb8(out: impl Write, width: u32, height: u32, rgb: &[u8]) -> Result<(), png::EncodingError> {
     debug_assert_eq!(rgb.len(), width as usize * height as usize * 3);
     let mut encoder = png::Encoder::new(out, width, height);
     encoder.set_color(png::ColorType::Rgb);
@@ -42,26 +37,18 @@ pub fn load_rgb8(path: impl AsRef<Path>) -> Result<(u32, u32, Vec<u8>)> {
     let path = path.as_ref();
     let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
     let bad = |e: png::DecodingError| Error::format(path, format!("not a readable PNG: {e}"));
-    let mut reader = png::Decoder::new(std::io::BufReader::new(file))
-        .read_info()
-        .map_err(bad)?;
-    let size = reader
-        .output_buffer_size()
-        .ok_or_else(|| Error::format(path, "PNG too large"))?;
+    let mut reader = png::Decoder::new(std::io::BufReader::new(file)).read_info().map_err(bad)?;
+    let size = reader.output_buffer_size().ok_or_else(|| Error::format(path, "PNG too large"))?;
     let mut buf = vec![0; size];
     let info = reader.next_frame(&mut buf).map_err(bad)?;
     buf.truncate(info.buffer_size());
     let rgb = match (info.color_type, info.bit_depth) {
         (png::ColorType::Rgb, png::BitDepth::Eight) => buf,
-        (png::ColorType::Rgba, png::BitDepth::Eight) => buf
-            .chunks_exact(4)
-            .flat_map(|p| [p[0], p[1], p[2]])
-            .collect(),
+        (png::ColorType::Rgba, png::BitDepth::Eight) => {
+            buf.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect()
+        }
         other => {
-            return Err(Error::format(
-                path,
-                format!("expected 8-bit RGB or RGBA, got {other:?}"),
-            ));
+            return Err(Error::format(path, format!("expected 8-bit RGB or RGBA, got {other:?}")));
         }
     };
     Ok((info.width, info.height, rgb))

@@ -1,0 +1,266 @@
+//! The command line as clap sees it: flags as close to what the user types as possible. Defaults
+//! come from the library's parameter structs, so there is one place for each. `config` turns
+//! these into the library's parameters.
+
+use std::fmt;
+use std::path::PathBuf;
+use std::str::FromStr;
+
+use clap::builder::{PossibleValuesParser, TypedValueParser};
+use clap::{Args, Parser, Subcommand};
+use nebula::{BakeMethod, Camera, EmissionParams, GasParams, Palette, Preset, Ramp, RenderParams, ToneMap};
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "nebula",
+    version,
+    about = "Render procedural emission nebulae (after Carlson 2011)",
+    long_about = "Render procedural emission nebulae (after Carlson 2011).\n\n\
+        Gas from octaves of improved Perlin noise, an emission volume baked from the optical \
+        depth toward an ionizing star, and front-to-back ray casting. With no subcommand, \
+        `nebula` renders the default nebula to nebula.png.",
+    after_help = "Run `nebula render --help` or `nebula export --help` for their options."
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Option<Command>,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Generate, bake and render a nebula to a PNG (or render an exported volume).
+    Render(RenderArgs),
+    /// Write a density or emission volume as NRRD.
+    #[command(subcommand)]
+    Export(ExportCommand),
+}
+
+#[derive(Debug, Subcommand)]
+pub enum ExportCommand {
+    /// Write the gas densities (channels H, O, S, neutral).
+    Density(ExportDensityArgs),
+    /// Write the baked emission (channels r, g, b, alpha).
+    Emission(ExportEmissionArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct RenderArgs {
+    #[command(flatten)]
+    pub gas: GasArgs,
+    #[command(flatten)]
+    pub bake: BakeArgs,
+    #[command(flatten)]
+    pub view: ViewArgs,
+    /// Render this exported emission volume instead of generating one.
+    #[arg(long, value_name = "FILE.nrrd", help_heading = "Input",
+          conflicts_with_all = ["density", "size", "seed", "frequency", "fade_radius", "density_scale",
+                               "star", "palette", "oxygen_ramp", "hydrogen_ramp", "sulfur_ramp", "bake"])]
+    pub emission: Option<PathBuf>,
+    /// Bake and render this exported density volume instead of generating one.
+    #[arg(long, value_name = "FILE.nrrd", help_heading = "Input",
+          conflicts_with_all = ["size", "seed", "frequency", "fade_radius", "density_scale"])]
+    pub density: Option<PathBuf>,
+    /// The PNG to write.
+    #[arg(short, long, value_name = "FILE.png", default_value = "nebula.png")]
+    pub output: PathBuf,
+    #[command(flatten)]
+    pub report: ReportArgs,
+}
+
+#[derive(Debug, Args)]
+pub struct ExportDensityArgs {
+    #[command(flatten)]
+    pub gas: GasArgs,
+    /// The NRRD file to write.
+    #[arg(short, long, value_name = "FILE.nrrd", default_value = "density.nrrd")]
+    pub output: PathBuf,
+    #[command(flatten)]
+    pub report: ReportArgs,
+}
+
+#[derive(Debug, Args)]
+pub struct ExportEmissionArgs {
+    #[command(flatten)]
+    pub gas: GasArgs,
+    #[command(flatten)]
+    pub bake: BakeArgs,
+    /// Bake this exported density volume instead of generating one.
+    #[arg(long, value_name = "FILE.nrrd", help_heading = "Input",
+          conflicts_with_all = ["size", "seed", "frequency", "fade_radius", "density_scale"])]
+    pub density: Option<PathBuf>,
+    /// The NRRD file to write.
+    #[arg(short, long, value_name = "FILE.nrrd", default_value = "emission.nrrd")]
+    pub output: PathBuf,
+    #[command(flatten)]
+    pub report: ReportArgs,
+}
+
+#[derive(Debug, Args)]
+#[command(next_help_heading = "Gas")]
+pub struct GasArgs {
+    /// Voxels per side of the cube (at least 8).
+    #[arg(long, allow_hyphen_values = true, value_name = "N", default_value_t = GasParams::default().size, value_parser = parse_integer::<usize>)]
+    pub size: usize,
+    /// Picks the nebula: every 64-bit seed gives a different one.
+    #[arg(long, allow_hyphen_values = true, value_name = "SEED", default_value_t = GasParams::default().seed, value_parser = parse_integer::<u64>)]
+    pub seed: u64,
+    /// Noise cycles across the cube in the first octave; octaves double it until the wavelength is under two voxels.
+    #[arg(long, allow_hyphen_values = true, value_name = "CYCLES", default_value_t = GasParams::default().base_frequency, value_parser = parse_finite)]
+    pub frequency: f32,
+    /// Distance from the centre where the gas has faded to nothing (the cube's half-side is 1; at most √3).
+    #[arg(long, allow_hyphen_values = true, value_name = "R", default_value_t = GasParams::default().fade_radius, value_parser = parse_finite)]
+    pub fade_radius: f32,
+    /// Density multipliers for hydrogen, oxygen, sulfur and neutral gas.
+    #[arg(long, allow_hyphen_values = true, value_name = "H,O,S,N", default_value_t = Numbers(GasParams::default().density_scale))]
+    pub density_scale: Numbers<4>,
+}
+
+#[derive(Debug, Args)]
+#[command(next_help_heading = "Emission")]
+pub struct BakeArgs {
+    /// Position of the ionizing star in cube coordinates (the cube is [-1, 1]^3; the star may be outside).
+    #[arg(long, allow_hyphen_values = true, value_name = "X,Y,Z", default_value_t = Numbers(EmissionParams::default().star.to_array()))]
+    pub star: Numbers<3>,
+    /// Element colours: sho (sulfur red, hydrogen green, oxygen blue) or hydrogen (hydrogen alone, red).
+    #[arg(long, default_value = EmissionParams::default().palette.name(), value_parser = named(&Palette::ALL, Palette::name))]
+    pub palette: Palette,
+    /// Oxygen's band of optical depth: it emits where a < x < b, most in the middle.
+    #[arg(long, allow_hyphen_values = true, value_name = "A,B", default_value_t = ramp(Ramp::OXYGEN))]
+    pub oxygen_ramp: Numbers<2>,
+    /// Hydrogen's band of optical depth.
+    #[arg(long, allow_hyphen_values = true, value_name = "A,B", default_value_t = ramp(Ramp::HYDROGEN))]
+    pub hydrogen_ramp: Numbers<2>,
+    /// Sulfur's band of optical depth.
+    #[arg(long, allow_hyphen_values = true, value_name = "A,B", default_value_t = ramp(Ramp::SULFUR))]
+    pub sulfur_ramp: Numbers<2>,
+    /// How the optical depth toward the star is computed: exact integrates every voxel's segment.
+    #[arg(long, value_name = "METHOD", default_value = BakeMethod::default().name(), value_parser = named(&BakeMethod::ALL, BakeMethod::name))]
+    pub bake: BakeMethod,
+}
+
+#[derive(Debug, Args)]
+#[command(next_help_heading = "Camera and image")]
+pub struct ViewArgs {
+    /// Where the eye is; inside the cube works too.
+    #[arg(long, allow_hyphen_values = true, value_name = "X,Y,Z", default_value_t = Numbers(Camera::default().eye.to_array()))]
+    pub eye: Numbers<3>,
+    /// The point looked at.
+    #[arg(long, allow_hyphen_values = true, value_name = "X,Y,Z", default_value_t = Numbers(Camera::default().target.to_array()))]
+    pub target: Numbers<3>,
+    /// Which way is up in the image.
+    #[arg(long, allow_hyphen_values = true, value_name = "X,Y,Z", default_value_t = Numbers(Camera::default().up.to_array()))]
+    pub up: Numbers<3>,
+    /// Vertical field of view in degrees, in (0, 180).
+    #[arg(long, allow_hyphen_values = true, value_name = "DEGREES", default_value_t = Camera::default().fov_y_degrees, value_parser = parse_finite)]
+    pub fov: f32,
+    /// Image width in pixels.
+    #[arg(long, allow_hyphen_values = true, value_name = "PIXELS", default_value_t = RenderParams::default().width, value_parser = parse_integer::<u32>)]
+    pub width: u32,
+    /// Image height in pixels.
+    #[arg(long, allow_hyphen_values = true, value_name = "PIXELS", default_value_t = RenderParams::default().height, value_parser = parse_integer::<u32>)]
+    pub height: u32,
+    /// default: step 2/400, jittered samples, exposure 1.6, exponential tone curve, linear output.
+    /// thesis: step 2/200, midpoint samples, round(255 clamp(C)), no gamma.
+    #[arg(long, default_value = Preset::default().name(), value_parser = named(&Preset::ALL, Preset::name))]
+    pub preset: Preset,
+    /// Distance between samples along a ray in cube units (the side is 2) [default: from the preset].
+    #[arg(long, allow_hyphen_values = true, value_name = "S", value_parser = parse_finite)]
+    pub step: Option<f32>,
+    /// Multiplies the light before the tone curve [default: from the preset].
+    #[arg(long, allow_hyphen_values = true, value_name = "E", value_parser = parse_finite)]
+    pub exposure: Option<f32>,
+    /// Tone curve [default: from the preset].
+    #[arg(long, value_name = "CURVE", value_parser = named(&ToneMap::ALL, ToneMap::name))]
+    pub tone_map: Option<ToneMap>,
+    /// Pixel encoding: srgb (what displays expect) or linear (the thesis) [default: from the preset].
+    #[arg(long, value_name = "ENCODING", value_parser = PossibleValuesParser::new(["srgb", "linear"]).map(|s| s == "srgb"))]
+    pub encoding: Option<bool>,
+}
+
+#[derive(Debug, Args)]
+#[command(next_help_heading = "Reporting")]
+pub struct ReportArgs {
+    /// Print nothing but errors: no progress bars.
+    #[arg(short, long)]
+    pub quiet: bool,
+    /// Print each stage's wall time to stderr.
+    #[arg(long)]
+    pub timings: bool,
+}
+
+/// A value parser for one of a library enum's named values.
+fn named<T: Copy + Send + Sync + 'static>(
+    all: &'static [T],
+    name: fn(T) -> &'static str,
+) -> impl TypedValueParser<Value = T> {
+    PossibleValuesParser::new(all.iter().map(|&v| name(v)))
+        .map(move |s| *all.iter().find(|&&v| name(v) == s).expect("the parser accepts only listed names"))
+}
+
+fn parse_integer<T: FromStr>(s: &str) -> Result<T, String> {
+    s.trim().parse().map_err(|_| "expected a whole number".to_string())
+}
+
+fn parse_finite(s: &str) -> Result<f32, String> {
+    match s.trim().parse::<f32>() {
+        Ok(v) if v.is_finite() => Ok(v),
+        _ => Err("expected a finite number".to_string()),
+    }
+}
+
+fn ramp(r: Ramp) -> Numbers<2> {
+    Numbers([r.a, r.b])
+}
+
+/// `K` finite numbers written `a,b,c`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Numbers<const K: usize>(pub [f32; K]);
+
+impl<const K: usize> FromStr for Numbers<K> {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        let expected = || format!("expected {K} finite numbers separated by commas");
+        let parts: Vec<&str> = s.split(',').collect();
+        if parts.len() != K {
+            return Err(expected());
+        }
+        let mut out = [0.0; K];
+        for (slot, part) in out.iter_mut().zip(parts) {
+            *slot = parse_finite(part).map_err(|_| expected())?;
+        }
+        Ok(Numbers(out))
+    }
+}
+
+impl<const K: usize> fmt::Display for Numbers<K> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        for (i, v) in self.0.iter().enumerate() {
+            if i > 0 {
+                f.write_str(",")?;
+            }
+            write!(f, "{v}")?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::CommandFactory;
+
+    #[test]
+    fn the_command_line_is_well_formed() {
+        Cli::command().debug_assert();
+    }
+
+    #[test]
+    fn numbers_parse_and_print() {
+        assert_eq!("1,-2.5,3".parse::<Numbers<3>>(), Ok(Numbers([1.0, -2.5, 3.0])));
+        assert!("1,2".parse::<Numbers<3>>().is_err());
+        assert!("1,nan,3".parse::<Numbers<3>>().is_err());
+        assert!("1,inf,3".parse::<Numbers<3>>().is_err());
+        assert_eq!(Numbers([0.15, 0.4]).to_string(), "0.15,0.4");
+    }
+}

@@ -1,0 +1,65 @@
+//! From parsed flags to the library's parameters, validated. Every check lives in the library's
+//! `validate` methods; this module only translates.
+
+use nebula::{Camera, EmissionParams, GasParams, Ramp, RenderParams, ToneParams, Vec3};
+
+use crate::args::{BakeArgs, GasArgs, Numbers, ViewArgs};
+
+fn vec3(n: [f32; 3]) -> Vec3 {
+    Vec3::from_array(n)
+}
+
+/// Gas parameters from the flags, validated.
+pub fn gas(args: &GasArgs) -> nebula::Result<GasParams> {
+    let params = GasParams {
+        size: args.size,
+        seed: args.seed,
+        base_frequency: args.frequency,
+        fade_radius: args.fade_radius,
+        density_scale: args.density_scale.0,
+    };
+    params.validate()?;
+    Ok(params)
+}
+
+/// Emission parameters from the flags, validated.
+pub fn emission(args: &BakeArgs) -> nebula::Result<EmissionParams> {
+    let ramp = |n: Numbers<2>| Ramp { a: n.0[0], b: n.0[1] };
+    let params = EmissionParams {
+        star: vec3(args.star.0),
+        palette: args.palette,
+        oxygen: ramp(args.oxygen_ramp),
+        hydrogen: ramp(args.hydrogen_ramp),
+        sulfur: ramp(args.sulfur_ramp),
+        method: args.bake,
+    };
+    params.validate()?;
+    Ok(params)
+}
+
+/// Camera, ray-caster and tone settings from the flags: the preset's, with any override applied.
+pub fn view(args: &ViewArgs) -> nebula::Result<(Camera, RenderParams, ToneParams)> {
+    let camera = Camera {
+        eye: vec3(args.eye.0),
+        target: vec3(args.target.0),
+        up: vec3(args.up.0),
+        fov_y_degrees: args.fov,
+    };
+    camera.validate()?;
+    let preset_render = args.preset.render_params();
+    let render = RenderParams {
+        width: args.width,
+        height: args.height,
+        step: args.step.unwrap_or(preset_render.step),
+        jitter: preset_render.jitter,
+    };
+    render.validate()?;
+    let preset_tone = args.preset.tone_params();
+    let tone = ToneParams {
+        exposure: args.exposure.unwrap_or(preset_tone.exposure),
+        tone_map: args.tone_map.unwrap_or(preset_tone.tone_map),
+        srgb: args.encoding.unwrap_or(preset_tone.srgb),
+    };
+    tone.validate()?;
+    Ok((camera, render, tone))
+}

@@ -1,0 +1,182 @@
+//! The subcommands. Each checks everything it can before starting work, opens its output (which
+//! proves it can be written), runs the stages, and only then moves the output into place.
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use nebula::io::{AtomicFile, nrrd, png};
+use nebula::{Density, Emission, EmissionParams, Error, GasParams, human_bytes};
+
+use crate::args::{BakeArgs, ExportDensityArgs, ExportEmissionArgs, GasArgs, RenderArgs};
+use crate::config;
+use crate::report::Reporter;
+use crate::sysmem;
+
+/// A failure, already worded for the user as one line.
+#[derive(Debug)]
+pub struct Failure(String);
+
+impl fmt::Display for Failure {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl From<Error> for Failure {
+    fn from(e: Error) -> Self {
+        match e {
+            // Library parameter names are the flags' names.
+            Error::InvalidParameter { name, expected, got } => {
+                Failure(format!("--{name}: expected {expected}, got {got}"))
+            }
+            other => Failure(other.to_string()),
+        }
+    }
+}
+
+/// Where the emission volume comes from.
+enum Source {
+    Generate { gas: GasParams, bake: EmissionParams },
+    Density { path: PathBuf, size: usize, bake: EmissionParams },
+    Emission { path: PathBuf, size: usize },
+}
+
+impl Source {
+    fn new(
+        gas: &GasArgs,
+        bake: &BakeArgs,
+        density: Option<&Path>,
+        emission: Option<&Path>,
+    ) -> Result<Self, Failure> {
+        if let Some(path) = emission {
+            let size = nrrd::read_header(path)?.size;
+            return Ok(Source::Emission { path: path.to_path_buf(), size });
+        }
+        let bake = config::emission(bake)?;
+        if let Some(path) = density {
+            let size = nrrd::read_header(path)?.size;
+            return Ok(Source::Density { path: path.to_path_buf(), size, bake });
+        }
+        Ok(Source::Generate { gas: config::gas(gas)?, bake })
+    }
+
+    /// Refuses the job if its volumes (and image) would not fit in the memory available now.
+    fn check_memory(&self, image: Option<(u32, u32)>) -> Result<(), Failure> {
+        match self {
+            Source::Generate { gas, .. } => {
+                check_memory(gas.size, 2, image, || format!("--size {}", gas.size))
+            }
+            Source::Density { path, size, .. } => {
+                check_memory(*size, 2, image, || format!("{} ({size}^3 voxels)", path.display()))
+            }
+            Source::Emission { path, size } => {
+                check_memory(*size, 1, image, || format!("{} ({size}^3 voxels)", path.display()))
+            }
+        }
+    }
+
+    fn emission(self, report: &Reporter) -> Result<Emission, Failure> {
+        let (density, bake) = match self {
+            Source::Emission { path, .. } => return Ok(report.stage("read", || nrrd::load_emission(path))?),
+            Source::Density { path, bake, .. } => (report.stage("read", || nrrd::load_density(path))?, bake),
+            Source::Generate { gas, bake } => {
+                (report.stage("generate", || nebula::generate(&gas, report))?, bake)
+            }
+        };
+        bake_stage(&density, &bake, report)
+    }
+}
+
+fn bake_stage(density: &Density, bake: &EmissionParams, report: &Reporter) -> Result<Emission, Failure> {
+    Ok(report.stage("bake", || nebula::bake(density, bake, report))?)
+}
+
+/// `nebula render`.
+pub fn render(args: RenderArgs) -> Result<(), Failure> {
+    let (camera, render, tone) = config::view(&args.view)?;
+    let source = Source::new(&args.gas, &args.bake, args.density.as_deref(), args.emission.as_deref())?;
+    expect_extension(&args.output, "png")?;
+    source.check_memory(Some((render.width, render.height)))?;
+    let output = open_output(&args.output)?;
+
+    let report = Reporter::new(args.report.quiet, args.report.timings);
+    let emission = source.emission(&report)?;
+    let image = report.stage("render", || nebula::render(&emission, &camera, &render, &report))?;
+    drop(emission);
+    report.stage("write", || {
+        let rgb = nebula::tonemap::to_rgb8(&image, &tone);
+        png::write_rgb8(output, image.width, image.height, &rgb)
+    })?;
+    report.print_timings();
+    Ok(())
+}
+
+/// `nebula export density`.
+pub fn export_density(args: ExportDensityArgs) -> Result<(), Failure> {
+    let gas = config::gas(&args.gas)?;
+    expect_extension(&args.output, "nrrd")?;
+    check_memory(gas.size, 1, None, || format!("--size {}", gas.size))?;
+    let output = open_output(&args.output)?;
+
+    let report = Reporter::new(args.report.quiet, args.report.timings);
+    let density = report.stage("generate", || nebula::generate(&gas, &report))?;
+    report.stage("write", || nrrd::write_file(output, &density.0, nrrd::VolumeKind::Density))?;
+    report.print_timings();
+    Ok(())
+}
+
+/// `nebula export emission`.
+pub fn export_emission(args: ExportEmissionArgs) -> Result<(), Failure> {
+    let source = Source::new(&args.gas, &args.bake, args.density.as_deref(), None)?;
+    expect_extension(&args.output, "nrrd")?;
+    source.check_memory(None)?;
+    let output = open_output(&args.output)?;
+
+    let report = Reporter::new(args.report.quiet, args.report.timings);
+    let emission = source.emission(&report)?;
+    report.stage("write", || nrrd::write_file(output, &emission.0, nrrd::VolumeKind::Emission))?;
+    report.print_timings();
+    Ok(())
+}
+
+/// Opens the output early, so that an unwritable path fails before any work.
+fn open_output(path: &Path) -> Result<AtomicFile, Failure> {
+    AtomicFile::create(path).map_err(|e| match e {
+        Error::Io { source, .. } => {
+            Failure(format!("--output {}: cannot write there: {source}", path.display()))
+        }
+        other => Failure(format!("--output {other}")),
+    })
+}
+
+fn expect_extension(path: &Path, extension: &str) -> Result<(), Failure> {
+    let matches = path.extension().is_some_and(|e| e.eq_ignore_ascii_case(extension));
+    if matches {
+        Ok(())
+    } else {
+        Err(Failure(format!("--output: expected a file name ending in .{extension}, got {}", path.display())))
+    }
+}
+
+/// Estimates the job's peak memory and refuses it, before allocating, if that exceeds what is
+/// available. `what` names the input that sets the size.
+fn check_memory(
+    size: usize,
+    volumes: u64,
+    image: Option<(u32, u32)>,
+    what: impl Fn() -> String,
+) -> Result<(), Failure> {
+    let Some(need) = nebula::memory::job_bytes(size, volumes, image) else {
+        return Err(Failure(format!("{}: the volumes would need more memory than any machine has", what())));
+    };
+    match sysmem::available_bytes() {
+        Some(available) if need > available => Err(Failure(format!(
+            "{}: the job needs {} of memory ({volumes} volume{} of {size}^3 voxels) but only {} is available",
+            what(),
+            human_bytes(need),
+            if volumes == 1 { "" } else { "s" },
+            human_bytes(available)
+        ))),
+        _ => Ok(()),
+    }
+}

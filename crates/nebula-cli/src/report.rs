@@ -1,0 +1,95 @@
+//! What the user sees while a job runs: progress bars on stderr for stages that take over a
+//! second (only on a terminal, never with --quiet), and stage timings with --timings.
+
+use std::io::IsTerminal;
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use nebula::{Progress, Stage};
+
+/// A bar appears once its stage has run this long.
+const SHOW_AFTER: Duration = Duration::from_secs(1);
+
+#[derive(Debug)]
+struct Bar {
+    bar: ProgressBar,
+    started: Instant,
+    shown: bool,
+}
+
+/// Progress bars and stage timings for one run.
+#[derive(Debug)]
+pub struct Reporter {
+    bars: bool,
+    timings: bool,
+    current: Mutex<Option<Bar>>,
+    times: Mutex<Vec<(&'static str, Duration)>>,
+    started: Instant,
+}
+
+impl Reporter {
+    pub fn new(quiet: bool, timings: bool) -> Self {
+        Reporter {
+            bars: !quiet && std::io::stderr().is_terminal(),
+            timings,
+            current: Mutex::new(None),
+            times: Mutex::new(Vec::new()),
+            started: Instant::now(),
+        }
+    }
+
+    /// Runs one stage of the job and records its wall time.
+    pub fn stage<T>(&self, name: &'static str, work: impl FnOnce() -> T) -> T {
+        let start = Instant::now();
+        let out = work();
+        self.times.lock().expect("no panics while locked").push((name, start.elapsed()));
+        out
+    }
+
+    /// Prints the timings, if asked for.
+    pub fn print_timings(&self) {
+        if !self.timings {
+            return;
+        }
+        let times = self.times.lock().expect("no panics while locked");
+        for (name, time) in times.iter() {
+            eprintln!("{name:>10} {:>9.3} s", time.as_secs_f64());
+        }
+        eprintln!("{:>10} {:>9.3} s", "total", self.started.elapsed().as_secs_f64());
+    }
+}
+
+impl Progress for Reporter {
+    fn start(&self, stage: Stage, total: u64) {
+        if !self.bars {
+            return;
+        }
+        let bar = ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::hidden());
+        bar.set_style(
+            ProgressStyle::with_template("{msg:>16} [{bar:40}] {percent:>3}% {elapsed_precise} (eta {eta})")
+                .expect("the template is valid")
+                .progress_chars("=> "),
+        );
+        bar.set_message(stage.label());
+        *self.current.lock().expect("no panics while locked") =
+            Some(Bar { bar, started: Instant::now(), shown: false });
+    }
+
+    fn advance(&self, units: u64) {
+        let mut current = self.current.lock().expect("no panics while locked");
+        if let Some(bar) = current.as_mut() {
+            bar.bar.inc(units);
+            if !bar.shown && bar.started.elapsed() >= SHOW_AFTER {
+                bar.bar.set_draw_target(ProgressDrawTarget::stderr());
+                bar.shown = true;
+            }
+        }
+    }
+
+    fn finish(&self) {
+        if let Some(bar) = self.current.lock().expect("no panics while locked").take() {
+            bar.bar.finish_and_clear();
+        }
+    }
+}

@@ -1,0 +1,284 @@
+//! The `nebula` command end to end: real files, real processes.
+
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+const SMALL: &[&str] = &["--size", "16", "--width", "48", "--height", "36"];
+
+fn nebula(dir: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_nebula")).current_dir(dir).args(args).output().expect("nebula runs")
+}
+
+fn nebula_with_threads(dir: &Path, threads: &str, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_nebula"))
+        .current_dir(dir)
+        .env("RAYON_NUM_THREADS", threads)
+        .args(args)
+        .output()
+        .expect("nebula runs")
+}
+
+fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+fn assert_ok(out: &Output) {
+    assert!(out.status.success(), "failed: {}", stderr(out));
+}
+
+fn files_in(dir: &Path) -> Vec<PathBuf> {
+    let mut files: Vec<PathBuf> = fs::read_dir(dir).unwrap().map(|e| e.unwrap().path()).collect();
+    files.sort();
+    files
+}
+
+fn decode(path: &Path) -> (u32, u32, Vec<u8>) {
+    let decoder = png::Decoder::new(std::io::BufReader::new(fs::File::open(path).unwrap()));
+    let mut reader = decoder.read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    assert_eq!(info.color_type, png::ColorType::Rgb);
+    buf.truncate(info.buffer_size());
+    (info.width, info.height, buf)
+}
+
+#[test]
+fn render_writes_a_nebula_png() {
+    let dir = tempfile::tempdir().unwrap();
+    assert_ok(&nebula(dir.path(), &render_args(&["-o", "small.png"])));
+    let (w, h, rgb) = decode(&dir.path().join("small.png"));
+    assert_eq!((w, h), (48, 36));
+    let lit = rgb.chunks(3).filter(|p| p.iter().any(|&c| c > 10)).count();
+    assert!(lit > 48 * 36 / 10, "only {lit} pixels are lit");
+    // Corners of the frame look past the faded gas: black.
+    assert_eq!(&rgb[..3], &[0, 0, 0]);
+    // The default sho palette near a central star: oxygen blue dominates the light.
+    let sum = |k: usize| rgb.chunks(3).map(|p| u64::from(p[k])).sum::<u64>();
+    assert!(sum(2) > sum(0) && sum(2) > sum(1), "blue {} red {} green {}", sum(2), sum(0), sum(1));
+    assert_eq!(files_in(dir.path()).len(), 1, "stray files: {:?}", files_in(dir.path()));
+}
+
+fn render_args<'a>(extra: &[&'a str]) -> Vec<&'a str> {
+    let mut v = vec!["render"];
+    v.extend_from_slice(SMALL);
+    v.extend_from_slice(extra);
+    v
+}
+
+#[test]
+fn the_hydrogen_palette_is_red_only() {
+    let dir = tempfile::tempdir().unwrap();
+    assert_ok(&nebula(
+        dir.path(),
+        &render_args(&["--palette", "hydrogen", "--preset", "thesis", "-o", "h.png"]),
+    ));
+    let (_, _, rgb) = decode(&dir.path().join("h.png"));
+    assert!(rgb.chunks(3).all(|p| p[1] == 0 && p[2] == 0));
+    assert!(rgb.chunks(3).any(|p| p[0] > 0));
+}
+
+#[test]
+fn output_is_identical_for_one_and_two_threads() {
+    let dir = tempfile::tempdir().unwrap();
+    for (threads, name) in [("1", "one.png"), ("2", "two.png")] {
+        assert_ok(&nebula_with_threads(dir.path(), threads, &render_args(&["--seed", "77", "-o", name])));
+    }
+    assert_eq!(fs::read(dir.path().join("one.png")).unwrap(), fs::read(dir.path().join("two.png")).unwrap());
+    for (threads, name) in [("1", "one.nrrd"), ("2", "two.nrrd")] {
+        assert_ok(&nebula_with_threads(
+            dir.path(),
+            threads,
+            &["export", "emission", "--size", "16", "-o", name],
+        ));
+    }
+    assert_eq!(
+        fs::read(dir.path().join("one.nrrd")).unwrap(),
+        fs::read(dir.path().join("two.nrrd")).unwrap()
+    );
+}
+
+#[test]
+fn exported_volumes_render_like_the_direct_path() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let scene = ["--size", "16", "--seed", "5"];
+    let bake = ["--star", "0.2,0.1,0", "--palette", "hydrogen"];
+    let view = ["--width", "40", "--height", "30", "--preset", "thesis"];
+
+    let mut direct = vec!["render"];
+    direct.extend(scene.iter().chain(&bake).chain(&view));
+    direct.extend(["-o", "direct.png"]);
+    assert_ok(&nebula(d, &direct));
+
+    let mut density = vec!["export", "density"];
+    density.extend(scene);
+    density.extend(["-o", "gas.nrrd"]);
+    assert_ok(&nebula(d, &density));
+    let mut from_density = vec!["render", "--density", "gas.nrrd"];
+    from_density.extend(bake.iter().chain(&view));
+    from_density.extend(["-o", "via-density.png"]);
+    assert_ok(&nebula(d, &from_density));
+
+    let mut emission = vec!["export", "emission", "--density", "gas.nrrd"];
+    emission.extend(bake);
+    emission.extend(["-o", "light.nrrd"]);
+    assert_ok(&nebula(d, &emission));
+    let mut from_emission = vec!["render", "--emission", "light.nrrd"];
+    from_emission.extend(view);
+    from_emission.extend(["-o", "via-emission.png"]);
+    assert_ok(&nebula(d, &from_emission));
+
+    let direct = fs::read(d.join("direct.png")).unwrap();
+    assert_eq!(direct, fs::read(d.join("via-density.png")).unwrap());
+    assert_eq!(direct, fs::read(d.join("via-emission.png")).unwrap());
+}
+
+#[test]
+fn nrrd_export_has_the_documented_header() {
+    let dir = tempfile::tempdir().unwrap();
+    assert_ok(&nebula(dir.path(), &["export", "density", "--size", "8", "-o", "d.nrrd"]));
+    let bytes = fs::read(dir.path().join("d.nrrd")).unwrap();
+    let end = bytes.windows(2).position(|w| w == b"\n\n").unwrap() + 2;
+    let header = String::from_utf8(bytes[..end].to_vec()).unwrap();
+    for line in
+        ["NRRD0004", "type: float", "dimension: 4", "sizes: 4 8 8 8", "encoding: raw", "endian: little"]
+    {
+        assert!(header.lines().any(|l| l == line), "missing {line}");
+    }
+    assert!(header.contains("space directions: none (0.25,0,0) (0,0.25,0) (0,0,0.25)"));
+    assert!(header.contains("space origin: (-0.875,-0.875,-0.875)"));
+    assert_eq!(bytes.len() - end, 8 * 8 * 8 * 16);
+}
+
+#[test]
+fn timings_name_each_stage() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = nebula(dir.path(), &render_args(&["--timings", "-o", "t.png"]));
+    assert_ok(&out);
+    let text = stderr(&out);
+    for stage in ["generate", "bake", "render", "write", "total"] {
+        assert!(text.lines().any(|l| l.trim_start().starts_with(stage)), "no {stage} in {text}");
+    }
+    let quiet = nebula(dir.path(), &render_args(&["--quiet", "-o", "q.png"]));
+    assert_ok(&quiet);
+    assert!(quiet.stderr.is_empty());
+}
+
+#[test]
+fn every_subcommand_has_help() {
+    let dir = tempfile::tempdir().unwrap();
+    for args in [
+        &["--help"][..],
+        &["render", "--help"],
+        &["export", "--help"],
+        &["export", "density", "--help"],
+        &["export", "emission", "--help"],
+    ] {
+        let out = nebula(dir.path(), args);
+        assert_ok(&out);
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(text.contains("Usage:"), "{args:?}: {text}");
+    }
+    let help = String::from_utf8_lossy(&nebula(dir.path(), &["render", "--help"]).stdout).into_owned();
+    for flag in [
+        "--size",
+        "--seed",
+        "--frequency",
+        "--fade-radius",
+        "--density-scale",
+        "--star",
+        "--palette",
+        "--eye",
+        "--fov",
+        "--preset",
+        "--emission",
+        "--density",
+    ] {
+        assert!(help.contains(flag), "render --help lacks {flag}");
+    }
+}
+
+/// Bad input: exit code 2, one line on stderr naming `names`, and nothing written.
+fn assert_refused(args: &[&str], names: &str) {
+    let dir = tempfile::tempdir().unwrap();
+    let bad_volume = dir.path().join("bad.nrrd");
+    fs::write(
+        &bad_volume,
+        b"NRRD0004\ntype: float\ndimension: 4\nsizes: 4 8 8 8\nencoding: raw\nendian: little\n\n\0\0\0\0",
+    )
+    .unwrap();
+    let before = files_in(dir.path());
+    let out = nebula(dir.path(), args);
+    let text = stderr(&out);
+    assert_eq!(out.status.code(), Some(2), "{args:?}: {text}");
+    assert_eq!(text.trim_end().lines().count(), 1, "{args:?}: not one line: {text}");
+    assert!(text.contains(names), "{args:?}: '{text}' does not name {names}");
+    assert!(!text.contains("panicked"), "{args:?}: {text}");
+    assert_eq!(files_in(dir.path()), before, "{args:?} left files behind");
+}
+
+#[test]
+fn bad_input_is_refused_with_one_line_and_no_file() {
+    assert_refused(&["render", "--size", "4"], "--size");
+    assert_refused(&["render", "--size", "-3"], "--size");
+    assert_refused(&["render", "--size", "4096"], "--size 4096");
+    assert_refused(&["render", "--size", "99999999999"], "--size");
+    assert_refused(&["export", "density", "--size", "100000"], "--size 100000");
+    assert_refused(&["render", "--fov", "180"], "--fov");
+    assert_refused(&["render", "--fov", "0"], "--fov");
+    assert_refused(&["render", "--fov", "nan"], "--fov");
+    assert_refused(&["render", "--fov", "abc"], "--fov");
+    assert_refused(&["render", "--frequency", "inf"], "--frequency");
+    assert_refused(&["render", "--eye", "0,0,0", "--target", "0,0,0"], "--target");
+    assert_refused(&["render", "--eye", "1,2"], "--eye");
+    assert_refused(&["render", "--up", "0,0,-1", "--eye", "0,0,3"], "--up");
+    assert_refused(&["render", "--star", "1,x,0"], "--star");
+    assert_refused(&["render", "--hydrogen-ramp", "0.4,0.1"], "--hydrogen-ramp");
+    assert_refused(&["render", "--palette", "rainbow"], "--palette");
+    assert_refused(&["render", "--preset", "fancy"], "--preset");
+    assert_refused(&["render", "--width", "0"], "--width");
+    assert_refused(&["render", "--step", "0"], "--step");
+    assert_refused(&["render", "--exposure", "-1"], "--exposure");
+    assert_refused(&["render", "--fade-radius", "3"], "--fade-radius");
+    assert_refused(&["render", "--density-scale", "1,1,1"], "--density-scale");
+    assert_refused(&["render", "--size", "16", "-o", "no/such/folder/out.png"], "no/such/folder/out.png");
+    assert_refused(&["render", "--size", "16", "-o", "out.jpg"], "--output");
+    assert_refused(&["render", "--emission", "bad.nrrd"], "bad.nrrd");
+    assert_refused(&["render", "--emission", "missing.nrrd"], "missing.nrrd");
+    assert_refused(&["render", "--density", "bad.nrrd"], "bad.nrrd");
+    assert_refused(&["render", "--emission", "bad.nrrd", "--seed", "3"], "--seed");
+    assert_refused(&["export", "volume"], "volume");
+    assert_refused(&["render", "--no-such-flag"], "--no-such-flag");
+}
+
+#[test]
+fn malformed_and_mismatched_volumes_are_explained() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    assert_ok(&nebula(d, &["export", "density", "--size", "8", "-o", "gas.nrrd"]));
+    let out = nebula(d, &["render", "--emission", "gas.nrrd", "-o", "x.png"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(stderr(&out).contains("holds a density volume; expected an emission volume"), "{}", stderr(&out));
+
+    let bytes = fs::read(d.join("gas.nrrd")).unwrap();
+    fs::write(d.join("short.nrrd"), &bytes[..bytes.len() - 100]).unwrap();
+    let out = nebula(d, &["render", "--density", "short.nrrd", "-o", "x.png"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(stderr(&out).contains("truncated"), "{}", stderr(&out));
+
+    let text = String::from_utf8_lossy(&bytes).replace("type: float", "type: uchar");
+    fs::write(d.join("uchar.nrrd"), text.as_bytes()).unwrap();
+    let out = nebula(d, &["render", "--density", "uchar.nrrd", "-o", "x.png"]);
+    assert!(stderr(&out).contains("unsupported NRRD type 'uchar'"), "{}", stderr(&out));
+    assert!(!d.join("x.png").exists());
+}
+
+#[test]
+fn an_existing_output_survives_a_failed_run() {
+    let dir = tempfile::tempdir().unwrap();
+    fs::write(dir.path().join("keep.png"), b"precious").unwrap();
+    let out = nebula(dir.path(), &["render", "--emission", "missing.nrrd", "-o", "keep.png"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert_eq!(fs::read(dir.path().join("keep.png")).unwrap(), b"precious");
+}
