@@ -9,8 +9,10 @@ use rayon::prelude::*;
 
 use crate::error::Result;
 use crate::noise::{Fbm, SplitMix64, octave_count};
+use crate::noise_grid::{GridFbm, Scratch};
 use crate::params::GasParams;
 use crate::progress::{Progress, Stage};
+use crate::simd::{self, Level};
 use crate::volume::{Density, Volume, channel, voxel_centre};
 
 /// The seed of one channel's noise field, derived from the nebula's seed.
@@ -26,15 +28,52 @@ pub fn fade(distance: f32, radius: f32) -> f32 {
     1.0 - v * v * (3.0 - 2.0 * v)
 }
 
-/// Generates the gas densities. Deterministic: the same parameters give the same bits whatever the
-/// number of threads.
+/// Generates the gas densities with the fast grid evaluator at the active SIMD level.
+/// Deterministic: the same parameters give the same bits whatever the number of threads or the
+/// SIMD level.
 pub fn generate(params: &GasParams, progress: &dyn Progress) -> Result<Density> {
+    generate_at(params, simd::active(), progress)
+}
+
+/// [`generate`] at a given SIMD level (one the CPU supports; others fall back to scalar).
+pub fn generate_at(params: &GasParams, level: Level, progress: &dyn Progress) -> Result<Density> {
     params.validate()?;
     let n = params.size;
-    let octaves = octave_count(n, params.base_frequency);
-    let fields: [Fbm; 4] = std::array::from_fn(|c| Fbm::new(channel_seed(params.seed, c), octaves));
+    let fields = channel_fields(params);
+    let grids: Vec<GridFbm> = fields.iter().map(|f| GridFbm::new(f, n, params.base_frequency)).collect();
     let mut volume = Volume::try_zeroed(n)?;
+    progress.start(Stage::Generate, 2 * n as u64);
+    // The channel ranges are taken while each slice is still in cache.
+    let range = volume
+        .voxels_mut()
+        .par_chunks_mut(n * n)
+        .enumerate()
+        .map_init(
+            || (Scratch::default(), vec![0.0f32; n * n]),
+            |(scratch, plane), (z, slice)| {
+                let mut range = EMPTY_RANGE;
+                for (c, grid) in grids.iter().enumerate() {
+                    grid.slice(z, plane, scratch, level);
+                    for (voxel, &v) in slice.iter_mut().zip(plane.iter()) {
+                        voxel[c] = v;
+                    }
+                    range[c] = plane.iter().fold(range[c], |(lo, hi), &v| (lo.min(v), hi.max(v)));
+                }
+                progress.advance(1);
+                range
+            },
+        )
+        .reduce(|| EMPTY_RANGE, merge_ranges);
+    finish(volume, range, params, progress)
+}
 
+/// The reference: every voxel's octave sum evaluated point by point with [`Fbm::sample`].
+/// Slow; kept to check the fast path against.
+pub fn generate_reference(params: &GasParams, progress: &dyn Progress) -> Result<Density> {
+    params.validate()?;
+    let n = params.size;
+    let fields = channel_fields(params);
+    let mut volume = Volume::try_zeroed(n)?;
     progress.start(Stage::Generate, 2 * n as u64);
     // Noise coordinates are in units of the base wavelength: the cube spans `base_frequency` of them.
     let to_noise = |i: usize| (i as f32 + 0.5) / n as f32 * params.base_frequency;
@@ -49,8 +88,18 @@ pub fn generate(params: &GasParams, progress: &dyn Progress) -> Result<Density> 
         }
         progress.advance(1);
     });
-
     let range = channel_ranges(&volume);
+    finish(volume, range, params, progress)
+}
+
+fn channel_fields(params: &GasParams) -> [Fbm; 4] {
+    let octaves = octave_count(params.size, params.base_frequency);
+    std::array::from_fn(|c| Fbm::new(channel_seed(params.seed, c), octaves))
+}
+
+/// From raw octave sums to densities: normalise, clip, fade, scale.
+fn finish(mut volume: Volume, range: Ranges, params: &GasParams, progress: &dyn Progress) -> Result<Density> {
+    let n = params.size;
     let normalise: [(f32, f32); 4] = std::array::from_fn(|c| {
         let (lo, hi) = range[c];
         if c == channel::NEUTRAL {
@@ -80,29 +129,32 @@ pub fn generate(params: &GasParams, progress: &dyn Progress) -> Result<Density> 
     Ok(Density(volume))
 }
 
+type Ranges = [(f32, f32); 4];
+const EMPTY_RANGE: Ranges = [(f32::INFINITY, f32::NEG_INFINITY); 4];
+
+fn merge_ranges(mut a: Ranges, b: Ranges) -> Ranges {
+    for (x, y) in a.iter_mut().zip(b) {
+        *x = (x.0.min(y.0), x.1.max(y.1));
+    }
+    a
+}
+
 /// Per-channel (min, max), reduced in parallel. Min and max are exact whatever the order, so the
 /// result does not depend on the thread count.
-fn channel_ranges(volume: &Volume) -> [(f32, f32); 4] {
-    let empty = [(f32::INFINITY, f32::NEG_INFINITY); 4];
-    let merge = |mut a: [(f32, f32); 4], b: [(f32, f32); 4]| {
-        for (x, y) in a.iter_mut().zip(b) {
-            *x = (x.0.min(y.0), x.1.max(y.1));
-        }
-        a
-    };
+fn channel_ranges(volume: &Volume) -> Ranges {
     let n = volume.size();
     volume
         .voxels()
         .par_chunks(n * n)
         .map(|slice| {
-            slice.iter().fold(empty, |mut r, v| {
+            slice.iter().fold(EMPTY_RANGE, |mut r, v| {
                 for c in 0..4 {
                     r[c] = (r[c].0.min(v[c]), r[c].1.max(v[c]));
                 }
                 r
             })
         })
-        .reduce(|| empty, merge)
+        .reduce(|| EMPTY_RANGE, merge_ranges)
 }
 
 #[cfg(test)]
@@ -177,6 +229,34 @@ mod tests {
             }
         }
         assert!(worst < 0.3, "channels correlate: |r| up to {worst}");
+    }
+
+    #[test]
+    fn fast_path_matches_the_reference() {
+        for &(size, base_frequency) in &[(24usize, 3.0f32), (33, 2.0), (16, 8.0)] {
+            let params = GasParams { size, seed: 21, base_frequency, ..GasParams::default() };
+            let fast = generate(&params, &Silent).unwrap();
+            let reference = generate_reference(&params, &Silent).unwrap();
+            let worst = fast
+                .0
+                .voxels()
+                .iter()
+                .zip(reference.0.voxels())
+                .flat_map(|(a, b)| a.iter().zip(b).map(|(x, y)| (x - y).abs()))
+                .fold(0.0f32, f32::max);
+            // Octave sums agree to ~1e-6 before normalisation; dividing by a range of ~1.5
+            // keeps that order.
+            assert!(worst < 1e-5, "size {size}: differs by {worst}");
+        }
+    }
+
+    #[test]
+    fn simd_levels_give_identical_volumes() {
+        let params = GasParams { size: 40, seed: 8, ..GasParams::default() };
+        let scalar = generate_at(&params, Level::Scalar, &Silent).unwrap();
+        for level in Level::ALL.into_iter().filter(|l| l.is_supported()) {
+            assert_eq!(generate_at(&params, level, &Silent).unwrap(), scalar, "{level:?}");
+        }
     }
 
     #[test]

@@ -22,9 +22,11 @@ pub mod generate;
 pub mod io;
 pub mod memory;
 pub mod noise;
+pub mod noise_grid;
 pub mod params;
 mod progress;
 pub mod render;
+pub mod simd;
 pub mod tonemap;
 pub mod volume;
 

@@ -73,6 +73,11 @@ impl ImprovedNoise {
         &self.perm[..256]
     }
 
+    /// The permutation repeated twice, so that `perm[a + b]` needs no wrap for a, b <= 255.
+    pub fn permutation_doubled(&self) -> &[u8; 512] {
+        &self.perm
+    }
+
     /// Noise at a point. Zero at every integer lattice point; continuous with continuous first and
     /// second derivatives; roughly within [-1, 1].
     pub fn sample(&self, x: f32, y: f32, z: f32) -> f32 {
@@ -121,7 +126,7 @@ fn lerp(t: f32, a: f32, b: f32) -> f32 {
 
 /// Dot product with one of the 12 cube-edge gradients (16 cases, four repeated), as in the paper.
 #[inline]
-fn grad(hash: u8, x: f32, y: f32, z: f32) -> f32 {
+pub(crate) fn grad(hash: u8, x: f32, y: f32, z: f32) -> f32 {
     let h = hash & 15;
     let u = if h < 8 { x } else { y };
     let v = if h < 4 {
@@ -150,6 +155,21 @@ impl Fbm {
         let mut rng = SplitMix64::new(seed ^ 0x6a09_e667_f3bc_c908);
         let offsets = (0..octaves).map(|_| std::array::from_fn(|_| rng.next_f32() * 256.0)).collect();
         Fbm { noise, offsets }
+    }
+
+    /// A field from a noise and one offset per octave.
+    pub fn from_parts(noise: ImprovedNoise, offsets: Vec<[f32; 3]>) -> Self {
+        Fbm { noise, offsets }
+    }
+
+    /// The underlying noise field.
+    pub fn noise(&self) -> &ImprovedNoise {
+        &self.noise
+    }
+
+    /// Each octave's offset, in that octave's lattice units.
+    pub fn offsets(&self) -> &[[f32; 3]] {
+        &self.offsets
     }
 
     /// The number of octaves summed.
