@@ -11,6 +11,7 @@ use rayon::prelude::*;
 use crate::error::Result;
 use crate::params::{BakeMethod, EmissionParams};
 use crate::progress::{Progress, Stage};
+use crate::sweep;
 use crate::volume::{Density, Emission, Volume, channel, intersect_cube};
 
 /// The thesis's sampling step for the optical depth: 1/400 of the cube's side of 2.
@@ -61,8 +62,7 @@ pub fn columns_exact(volume: &Volume, from: Vec3, star: Vec3) -> Vec4 {
     (sum * f64::from(dt)).as_vec4()
 }
 
-/// Bakes the emission volume. Deterministic whatever the number of threads: every voxel is
-/// computed on its own.
+/// Bakes the emission volume. Deterministic whatever the number of threads.
 pub fn bake(density: &Density, params: &EmissionParams, progress: &dyn Progress) -> Result<Emission> {
     params.validate()?;
     let volume = &density.0;
@@ -80,13 +80,33 @@ pub fn bake(density: &Density, params: &EmissionParams, progress: &dyn Progress)
                 progress.advance(1);
             });
         }
+        BakeMethod::Sweep => {
+            let field = sweep::MeanOpacity::sweep(density, params.star)?;
+            out.voxels_mut()
+                .par_chunks_mut(n * n)
+                .zip(volume.voxels().par_chunks(n * n))
+                .enumerate()
+                .for_each_init(
+                    || vec![0.0f32; n],
+                    |depths, (z, (slice, rho))| {
+                        for (y, (row, rho)) in slice.chunks_exact_mut(n).zip(rho.chunks_exact(n)).enumerate()
+                        {
+                            field.depth_row(y, z, depths);
+                            for ((voxel, &rho), &x) in row.iter_mut().zip(rho).zip(depths.iter()) {
+                                *voxel = emit(rho, x, params);
+                            }
+                        }
+                        progress.advance(1);
+                    },
+                );
+        }
     }
     progress.finish();
     Ok(Emission(out))
 }
 
-/// Optical depth at every voxel, in storage order: what the bake evaluates the bands at.
-pub fn optical_depths(density: &Density, star: Vec3) -> Vec<f32> {
+/// Optical depth at every voxel by the `exact` method, in storage order.
+pub fn optical_depths_exact(density: &Density, star: Vec3) -> Vec<f32> {
     let volume = &density.0;
     let n = volume.size();
     (0..n * n * n)
@@ -110,7 +130,7 @@ mod tests {
         let rho = [0.5, 0.25, 0.125, 0.01];
         let density = uniform(16, rho);
         let per_unit = (rho[0] + rho[1] + rho[2]) / (1000.0 * H) + rho[3] / (10.0 * H);
-        let depths = optical_depths(&density, Vec3::ZERO);
+        let depths = optical_depths_exact(&density, Vec3::ZERO);
         let v = &density.0;
         for (i, &x) in depths.iter().enumerate() {
             let p = v.centre(i % 16, i / 16 % 16, i / 256);
@@ -158,7 +178,7 @@ mod tests {
     fn bake_applies_bands_and_palette() {
         // Pure element gas with no neutral gas: x grows 3 * 0.5 * 0.2 = 0.3 per unit of distance.
         let density = uniform(16, [0.5, 0.5, 0.5, 0.0]);
-        let params = EmissionParams::default();
+        let params = EmissionParams { method: BakeMethod::Exact, ..EmissionParams::default() };
         let emission = bake(&density, &params, &Silent).unwrap();
         let v = &emission.0;
         for &(x, y, z) in &[(8, 8, 8), (15, 8, 8), (0, 0, 0), (3, 12, 7)] {

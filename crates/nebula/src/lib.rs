@@ -15,7 +15,9 @@
 //! # Ok::<(), nebula::Error>(())
 //! ```
 
+pub mod alloc;
 pub mod camera;
+pub mod compare;
 pub mod emission;
 mod error;
 pub mod generate;
@@ -27,6 +29,7 @@ pub mod params;
 mod progress;
 pub mod render;
 pub mod simd;
+pub mod sweep;
 pub mod tonemap;
 pub mod volume;
 

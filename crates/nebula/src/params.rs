@@ -149,18 +149,21 @@ impl Palette {
 /// How the optical depth toward the star is computed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum BakeMethod {
-    /// Integrate along each voxel's segment to the star with step h/2: the reference.
+    /// One O(N^3) sweep outward from the star by short characteristics (see `sweep`).
     #[default]
+    Sweep,
+    /// Integrate along each voxel's segment to the star with step h/2: the reference, O(N^4).
     Exact,
 }
 
 impl BakeMethod {
     /// Every method, in the order the help lists them.
-    pub const ALL: [BakeMethod; 1] = [BakeMethod::Exact];
+    pub const ALL: [BakeMethod; 2] = [BakeMethod::Sweep, BakeMethod::Exact];
 
     /// Its name on the command line.
     pub fn name(self) -> &'static str {
         match self {
+            BakeMethod::Sweep => "sweep",
             BakeMethod::Exact => "exact",
         }
     }
@@ -179,7 +182,7 @@ pub struct EmissionParams {
     pub hydrogen: Ramp,
     /// Sulfur's band. Default (0.16, 0.4).
     pub sulfur: Ramp,
-    /// Default `exact`.
+    /// Default `sweep`.
     pub method: BakeMethod,
 }
 
@@ -191,7 +194,7 @@ impl Default for EmissionParams {
             oxygen: Ramp::OXYGEN,
             hydrogen: Ramp::HYDROGEN,
             sulfur: Ramp::SULFUR,
-            method: BakeMethod::Exact,
+            method: BakeMethod::Sweep,
         }
     }
 }

@@ -44,11 +44,10 @@ impl Volume {
         if size < 2 {
             return Err(Error::invalid("size", "at least 2 voxels per side", size));
         }
-        let bytes = volume_bytes(size).ok_or(Error::OutOfMemory { what: "the volume", bytes: u64::MAX })?;
-        let count = size * size * size;
-        let mut voxels = Vec::new();
-        voxels.try_reserve_exact(count).map_err(|_| Error::OutOfMemory { what: "the volume", bytes })?;
-        voxels.resize(count, [0.0; 4]);
+        if volume_bytes(size).is_none() {
+            return Err(Error::OutOfMemory { what: "the volume", bytes: u64::MAX });
+        }
+        let voxels = crate::alloc::filled(size * size * size, [0.0; 4], "the volume")?;
         Ok(Volume { size, voxels })
     }
 

@@ -1,0 +1,497 @@
+//! Optical depth by short characteristics: one sweep outward from the star, O(N^3).
+//!
+//! The optical depth is the integral of one scalar field, `kappa = (H + O + S) / (1000 h) +
+//! N / (10 h)`, along the segment from a voxel centre p to the star. Stepping from p toward the
+//! star along the segment's dominant axis m, the segment crosses the plane of voxel centres one
+//! layer nearer the star at a point q inside a square of four voxel centres, all nearer the star
+//! than p. So
+//!
+//! ```text
+//! x(p) = x(q) + |p - q| (kappa(p) + kappa(q)) / 2
+//! ```
+//!
+//! with kappa(q) interpolated bilinearly from those four voxels (exact: trilinear density is
+//! bilinear on that plane), as in the C2-Ray photoionization code. Rather than x, the sweep
+//! carries the mean opacity along each segment, `mu = x / r` (r the distance to the star), and
+//! interpolates that: x(q) = r_q mu(q) with r_q = r_p - |p - q|. Distance is not linear across the
+//! square, the mean opacity nearly is (it is constant in uniform gas, where the sweep is then
+//! exact). Visiting the voxels outward from the star, octant by octant, every voxel's four upwind
+//! neighbours are done before it.
+//!
+//! Two places need care. Voxels within one voxel of the star along every axis integrate straight
+//! to the star. And a voxel in the first column next to the star's plane would interpolate with a
+//! neighbour across that plane, in another octant; it uses its own column alone, which moves q by
+//! less than 1/|d_m| of a voxel. The octants are then independent and run in parallel.
+
+use glam::Vec3;
+use rayon::prelude::*;
+
+use crate::emission::H;
+use crate::error::{Error, Result};
+use crate::volume::{Density, Volume, channel};
+
+/// kappa of one voxel's densities: the optical depth per unit length.
+#[inline]
+pub fn kappa(rho: [f32; 4]) -> f32 {
+    (rho[channel::HYDROGEN] + rho[channel::OXYGEN] + rho[channel::SULFUR]) / (1000.0 * H)
+        + rho[channel::NEUTRAL] / (10.0 * H)
+}
+
+/// One side of the star along one axis: voxel indices visited outward from the star.
+#[derive(Debug, Clone, Copy)]
+struct Side {
+    /// The index nearest the star.
+    start: usize,
+    /// How many voxels.
+    len: usize,
+    /// +1 when indices grow away from the star, -1 when they shrink.
+    step: isize,
+}
+
+impl Side {
+    #[inline]
+    fn index(self, outward: usize) -> usize {
+        (self.start as isize + self.step * outward as isize) as usize
+    }
+}
+
+/// The one or two sides of the star along an axis of `n` voxels, the star at grid coordinate `s`.
+fn sides(s: f32, n: usize) -> Vec<Side> {
+    // Voxels at or below floor(s) lie on the star's low side.
+    let split = s.floor();
+    let mut out = Vec::with_capacity(2);
+    if split >= 0.0 {
+        let top = (split as usize).min(n - 1);
+        out.push(Side { start: top, len: top + 1, step: -1 });
+    }
+    if split + 1.0 <= (n - 1) as f32 {
+        let bottom = (split + 1.0).max(0.0) as usize;
+        out.push(Side { start: bottom, len: n - bottom, step: 1 });
+    }
+    out
+}
+
+/// Optical depth at every voxel centre, in storage order.
+pub fn optical_depths(density: &Density, star: Vec3) -> Result<Vec<f32>> {
+    let n = density.0.size();
+    let field = MeanOpacity::sweep(density, star)?;
+    let mut depths = crate::alloc::filled(n * n * n, 0.0f32, "the optical depth")?;
+    depths.par_chunks_mut(n * n).enumerate().for_each(|(z, slice)| {
+        for (y, row) in slice.chunks_exact_mut(n).enumerate() {
+            field.depth_row(y, z, row);
+        }
+    });
+    Ok(depths)
+}
+
+/// The mean opacity toward the star (x / r) of every voxel, held per octant in the sweep's own
+/// outward order, with what is needed to turn it back into optical depth.
+pub(crate) struct MeanOpacity {
+    n: usize,
+    star: Vec3,
+    /// Per axis, the sides of the star; an octant is one side per axis.
+    axes: [Vec<Side>; 3],
+    /// Per octant (x side fastest), its box of mean opacities with one ghost layer below each
+    /// axis, as [`Octant`] lays it out.
+    boxes: Vec<Vec<f32>>,
+}
+
+impl MeanOpacity {
+    pub(crate) fn sweep(density: &Density, star: Vec3) -> Result<Self> {
+        let volume = &density.0;
+        let n = volume.size();
+        // The star in grid coordinates, where voxel centres sit at integers.
+        let grid_star = (star + 1.0) * (n as f32 * 0.5) - 0.5;
+        let kappa_star = kappa(volume.sample(star).to_array());
+        let axes = [0, 1, 2].map(|a| sides(grid_star[a], n));
+        let mut octants = Vec::new();
+        for &z in &axes[2] {
+            for &y in &axes[1] {
+                for &x in &axes[0] {
+                    octants.push(Octant::new([x, y, z], n, grid_star));
+                }
+            }
+        }
+        let boxes =
+            octants.par_iter().map(|octant| octant.sweep(volume, kappa_star)).collect::<Result<Vec<_>>>()?;
+        Ok(MeanOpacity { n, star: grid_star, axes, boxes })
+    }
+
+    /// The optical depth of row (y, z), in storage order.
+    pub(crate) fn depth_row(&self, y: usize, z: usize, out: &mut [f32]) {
+        let n = self.n;
+        let voxel = 2.0 / n as f32;
+        let side_of = |axis: usize, g: usize| {
+            let sides = &self.axes[axis];
+            let k = sides.iter().position(|s| s.contains(g)).expect("the sides cover the axis");
+            (k, sides[k].outward(g))
+        };
+        let ((ky, b), (kz, c)) = (side_of(1, y), side_of(2, z));
+        let (dy, dz) = (y as f32 - self.star.y, z as f32 - self.star.z);
+        let rest = dy * dy + dz * dz;
+        let xs = self.axes[0].len();
+        for (kx, side) in self.axes[0].iter().enumerate() {
+            let lens = [side.len, self.axes[1][ky].len, self.axes[2][kz].len];
+            let mean = &self.boxes[kx + xs * (ky + self.axes[1].len() * kz)];
+            let row = Octant::row_start(lens, b, c);
+            for a in 0..side.len {
+                let g = side.index(a);
+                let dx = g as f32 - self.star.x;
+                out[g] = mean[row + a] * ((dx * dx + rest).sqrt() * voxel);
+            }
+        }
+    }
+}
+
+impl Side {
+    fn contains(self, g: usize) -> bool {
+        self.outward_signed(g).is_some()
+    }
+
+    fn outward_signed(self, g: usize) -> Option<usize> {
+        let o = (g as isize - self.start as isize) * self.step;
+        (o >= 0 && (o as usize) < self.len).then_some(o as usize)
+    }
+
+    fn outward(self, g: usize) -> usize {
+        self.outward_signed(g).expect("index on this side")
+    }
+}
+
+/// One octant: one side of the star per axis, swept outward.
+///
+/// Its boxes hold (len_x + 1) (len_y + 1) (len_z + 1) values: outward index o of an axis is stored
+/// at o + 1, and index 0 is a ghost layer for the neighbour one step nearer the star, which is
+/// either outside the cube (zero) or across the star's plane in another octant.
+struct Octant {
+    sides: [Side; 3],
+    lens: [usize; 3],
+    /// Per axis and outward index: |grid offset from the star|.
+    offsets: [Vec<f32>; 3],
+    /// Per axis: whether the ghost layer lies inside the cube (across the star's plane).
+    across: [bool; 3],
+    n: usize,
+}
+
+impl Octant {
+    fn new(sides: [Side; 3], n: usize, star: Vec3) -> Self {
+        let lens = sides.map(|s| s.len);
+        let offsets = std::array::from_fn(|axis| {
+            (0..lens[axis]).map(|o| (sides[axis].index(o) as f32 - star[axis]).abs()).collect()
+        });
+        let across = std::array::from_fn(|axis| {
+            let ghost = sides[axis].start as isize - sides[axis].step;
+            ghost >= 0 && ghost < n as isize
+        });
+        Octant { sides, lens, offsets, across, n }
+    }
+
+    /// Where voxel (0, b, c)'s value sits in a box, ghosts included.
+    fn row_start(lens: [usize; 3], b: usize, c: usize) -> usize {
+        1 + (lens[0] + 1) * ((b + 1) + (lens[1] + 1) * (c + 1))
+    }
+
+    /// The global index along `axis` of outward index `o`, where -1 is the ghost; `None` outside
+    /// the cube.
+    fn global(&self, axis: usize, o: isize) -> Option<usize> {
+        let g = self.sides[axis].start as isize + self.sides[axis].step * o;
+        (g >= 0 && g < self.n as isize).then_some(g as usize)
+    }
+
+    /// The opacity per unit length of every voxel of the box, ghosts included (zero outside the
+    /// cube), in the box's layout.
+    fn kappas(&self, volume: &Volume) -> Result<Vec<f32>> {
+        let [lx, ly, lz] = self.lens;
+        let count = (lx + 1) * (ly + 1) * (lz + 1);
+        let mut out = Vec::new();
+        out.try_reserve_exact(count)
+            .map_err(|_| Error::OutOfMemory { what: "the sweep", bytes: count as u64 * 8 })?;
+        let n = self.n;
+        for c in -1..lz as isize {
+            let gz = self.global(2, c);
+            for b in -1..ly as isize {
+                let gy = self.global(1, b);
+                for a in -1..lx as isize {
+                    let value = match (self.global(0, a), gy, gz) {
+                        (Some(x), Some(y), Some(z)) => kappa(volume.voxels()[x + n * (y + n * z)]),
+                        _ => 0.0,
+                    };
+                    out.push(value);
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    /// Sweeps the octant outward and returns its box of mean opacities.
+    fn sweep(&self, volume: &Volume, kappa_star: f32) -> Result<Vec<f32>> {
+        let k = self.kappas(volume)?;
+        let mut mu = crate::alloc::filled(k.len(), 0.0f32, "the sweep")?;
+        let [lx, ly, lz] = self.lens;
+        let stride_b = lx + 1;
+        let stride_c = (lx + 1) * (ly + 1);
+        let ax = &self.offsets[0];
+        let mut alpha = vec![0.0f32; lx];
+        let mut beta = vec![0.0f32; lx];
+        for c in 0..lz {
+            let az = self.offsets[2][c];
+            for b in 0..ly {
+                let ay = self.offsets[1][b];
+                let row = Self::row_start(self.lens, b, c);
+                // Neighbour rows, each as a window starting at the ghost column (x - 1).
+                let here = row - 1;
+                let below_b = here - stride_b;
+                let below_c = here - stride_c;
+                let below_bc = below_c - stride_b;
+                // Mean opacity does not flow across the star's plane: there the first row or
+                // layer keeps its own value (weight 0 on the ghost).
+                let mu_y_ok = !(b == 0 && self.across[1]);
+                let mu_z_ok = !(c == 0 && self.across[2]);
+                // The row splits where x becomes the dominant offset; before that y or z leads.
+                let lead = ay.max(az);
+                let split = ax.partition_point(|&x| x < lead);
+                let mut start = 0;
+                if split > 0 && lead >= 1.0 {
+                    // The first voxel may need the ghost column's special rule: do it alone.
+                    let first = self.voxel(&k, &mu, [0, b, c], kappa_star);
+                    mu[row] = first;
+                    start = 1;
+                    let rows = Rows { k: &k, here, below_b, below_c, below_bc };
+                    let (lo, hi) = (start, split);
+                    if ay >= az {
+                        lead_y(&rows, &mut mu, ax, lo, hi, ay, az, mu_z_ok);
+                    } else {
+                        lead_z(&rows, &mut mu, ax, lo, hi, ay, az, mu_y_ok);
+                    }
+                    start = split;
+                }
+                // Voxels that are their own special case: the first of the row, and any within
+                // one voxel of the star.
+                while start < lx && (start == 0 || ax[start] < 1.0) {
+                    mu[row + start] = self.voxel(&k, &mu, [start, b, c], kappa_star);
+                    start += 1;
+                }
+                if start < lx {
+                    lead_x(
+                        &Rows { k: &k, here, below_b, below_c, below_bc },
+                        &mut mu,
+                        ax,
+                        start,
+                        lx,
+                        [ay, az],
+                        [mu_y_ok, mu_z_ok],
+                        &mut alpha,
+                        &mut beta,
+                    );
+                }
+            }
+        }
+        Ok(mu)
+    }
+
+    /// One voxel by the general rule: any dominant axis, ghosts and the star's neighbourhood.
+    fn voxel(&self, k: &[f32], mu: &[f32], o: [usize; 3], kappa_star: f32) -> f32 {
+        let d = [self.offsets[0][o[0]], self.offsets[1][o[1]], self.offsets[2][o[2]]];
+        let index = |u: [isize; 3]| {
+            (u[0] + 1) as usize
+                + (self.lens[0] + 1) * ((u[1] + 1) as usize + (self.lens[1] + 1) * (u[2] + 1) as usize)
+        };
+        let here = index(o.map(|v| v as isize));
+        let m = if d[0] >= d[1] && d[0] >= d[2] {
+            0
+        } else if d[1] >= d[2] {
+            1
+        } else {
+            2
+        };
+        let dm = d[m];
+        if dm < 1.0 {
+            // Within a voxel of the star on every axis: straight to it.
+            return 0.5 * (k[here] + kappa_star);
+        }
+        let inv = 1.0 / dm;
+        let (p, q) = ((m + 1) % 3, (m + 2) % 3);
+        let (fp, fq) = (d[p] * inv, d[q] * inv);
+        // Mean opacity does not flow across the star's plane.
+        let mu_weight = |axis: usize, f: f32| if o[axis] == 0 && self.across[axis] { 0.0 } else { f };
+        let (mp, mq) = (mu_weight(p, fp), mu_weight(q, fq));
+        let mut mu_q = 0.0;
+        let mut k_q = 0.0;
+        for (ep, wp, wmp) in [(0, 1.0 - fp, 1.0 - mp), (1, fp, mp)] {
+            for (eq, wq, wmq) in [(0, 1.0 - fq, 1.0 - mq), (1, fq, mq)] {
+                let mut u = o.map(|v| v as isize);
+                u[m] -= 1;
+                u[p] -= ep;
+                u[q] -= eq;
+                let at = index(u);
+                k_q += wp * wq * k[at];
+                mu_q += wmp * wmq * mu[at];
+            }
+        }
+        mu_q + (0.5 * (k[here] + k_q) - mu_q) * inv
+    }
+}
+
+/// The four neighbour rows of a voxel row, as offsets of windows starting at the ghost column.
+struct Rows<'a> {
+    k: &'a [f32],
+    here: usize,
+    below_b: usize,
+    below_c: usize,
+    below_bc: usize,
+}
+
+/// Voxels lo..hi of a row whose dominant offset is y: their upwind square lies in row b - 1 of
+/// layers c and c - 1, finished before this row, so the loop has no dependencies and vectorises.
+#[allow(clippy::too_many_arguments)]
+fn lead_y(rows: &Rows, mu: &mut [f32], ax: &[f32], lo: usize, hi: usize, ay: f32, az: f32, mu_z_ok: bool) {
+    let inv = 1.0 / ay;
+    let fz = az * inv;
+    let mz = if mu_z_ok { fz } else { 0.0 };
+    // Windows at x - 1 (index a) and x (index a + 1) of rows (b-1, c) and (b-1, c-1).
+    let (n0, n1) = (rows.below_b, rows.below_bc);
+    for a in lo..hi {
+        let fx = ax[a] * inv;
+        let k_q = (1.0 - fz) * ((1.0 - fx) * rows.k[n0 + a + 1] + fx * rows.k[n0 + a])
+            + fz * ((1.0 - fx) * rows.k[n1 + a + 1] + fx * rows.k[n1 + a]);
+        let mu_q = (1.0 - mz) * ((1.0 - fx) * mu[n0 + a + 1] + fx * mu[n0 + a])
+            + mz * ((1.0 - fx) * mu[n1 + a + 1] + fx * mu[n1 + a]);
+        let kp = rows.k[rows.here + a + 1];
+        mu[rows.here + a + 1] = mu_q + (0.5 * (kp + k_q) - mu_q) * inv;
+    }
+}
+
+/// As [`lead_y`] for rows whose dominant offset is z: the square lies in layer c - 1.
+#[allow(clippy::too_many_arguments)]
+fn lead_z(rows: &Rows, mu: &mut [f32], ax: &[f32], lo: usize, hi: usize, ay: f32, az: f32, mu_y_ok: bool) {
+    let inv = 1.0 / az;
+    let fy = ay * inv;
+    let my = if mu_y_ok { fy } else { 0.0 };
+    let (n0, n1) = (rows.below_c, rows.below_bc);
+    for a in lo..hi {
+        let fx = ax[a] * inv;
+        let k_q = (1.0 - fy) * ((1.0 - fx) * rows.k[n0 + a + 1] + fx * rows.k[n0 + a])
+            + fy * ((1.0 - fx) * rows.k[n1 + a + 1] + fx * rows.k[n1 + a]);
+        let mu_q = (1.0 - my) * ((1.0 - fx) * mu[n0 + a + 1] + fx * mu[n0 + a])
+            + my * ((1.0 - fx) * mu[n1 + a + 1] + fx * mu[n1 + a]);
+        let kp = rows.k[rows.here + a + 1];
+        mu[rows.here + a + 1] = mu_q + (0.5 * (kp + k_q) - mu_q) * inv;
+    }
+}
+
+/// Voxels lo..hi of a row whose dominant offset is x. Each depends on the one before it, so the
+/// update is split: a vectorised pass computes mu(a) = alpha(a) mu(a - 1) + beta(a) from the
+/// finished rows, then a short scalar pass runs the recurrence.
+#[allow(clippy::too_many_arguments)]
+fn lead_x(
+    rows: &Rows,
+    mu: &mut [f32],
+    ax: &[f32],
+    lo: usize,
+    hi: usize,
+    [ay, az]: [f32; 2],
+    [mu_y_ok, mu_z_ok]: [bool; 2],
+    alpha: &mut [f32],
+    beta: &mut [f32],
+) {
+    let (h, nb, nc, nbc) = (rows.here, rows.below_b, rows.below_c, rows.below_bc);
+    for a in lo..hi {
+        let inv = 1.0 / ax[a];
+        let (fy, fz) = (ay * inv, az * inv);
+        let (my, mz) = (if mu_y_ok { fy } else { 0.0 }, if mu_z_ok { fz } else { 0.0 });
+        // The upwind square is column a - 1 (window index a) of rows (b, c), (b-1, c), (b, c-1),
+        // (b-1, c-1).
+        let k_q = (1.0 - fz) * ((1.0 - fy) * rows.k[h + a] + fy * rows.k[nb + a])
+            + fz * ((1.0 - fy) * rows.k[nc + a] + fy * rows.k[nbc + a]);
+        let rest = (1.0 - mz) * (my * mu[nb + a]) + mz * ((1.0 - my) * mu[nc + a] + my * mu[nbc + a]);
+        let keep = 1.0 - inv;
+        alpha[a] = keep * ((1.0 - mz) * (1.0 - my));
+        beta[a] = keep * rest + 0.5 * inv * (rows.k[h + a + 1] + k_q);
+    }
+    let mut previous = mu[h + lo];
+    for a in lo..hi {
+        previous = alpha[a] * previous + beta[a];
+        mu[h + a + 1] = previous;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::emission::optical_depths_exact;
+
+    fn uniform(size: usize, rho: [f32; 4]) -> Density {
+        Density(Volume::from_voxels(size, vec![rho; size.pow(3)]).unwrap())
+    }
+
+    #[test]
+    fn sides_split_at_the_star() {
+        let s = sides(3.5, 8);
+        assert_eq!((s[0].start, s[0].len, s[0].step), (3, 4, -1));
+        assert_eq!((s[1].start, s[1].len, s[1].step), (4, 4, 1));
+        let below = sides(-3.0, 8);
+        assert_eq!(below.len(), 1);
+        assert_eq!((below[0].start, below[0].len, below[0].step), (0, 8, 1));
+        let above = sides(12.0, 8);
+        assert_eq!((above[0].start, above[0].len, above[0].step), (7, 8, -1));
+    }
+
+    #[test]
+    fn uniform_gas_gives_depth_proportional_to_distance() {
+        // In uniform gas the mean opacity is kappa everywhere, so the sweep is exact for any star.
+        let rho = [0.3, 0.2, 0.1, 0.002];
+        let density = uniform(24, rho);
+        let k = kappa(rho);
+        for star in [Vec3::ZERO, Vec3::new(0.31, -0.42, 0.17), Vec3::new(0.9, 0.9, -0.95)] {
+            let depths = optical_depths(&density, star).unwrap();
+            let v = &density.0;
+            for (i, &x) in depths.iter().enumerate() {
+                let p = v.centre(i % 24, i / 24 % 24, i / 576);
+                let expected = k * (p - star).length();
+                assert!(
+                    (x - expected).abs() <= 1e-4 * expected.max(1.0),
+                    "star {star}, at {p}: {x} vs {expected}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn a_star_outside_counts_only_the_gas_inside() {
+        let density = uniform(16, [0.2, 0.2, 0.2, 0.0]);
+        let star = Vec3::new(3.0, 0.5, -0.25);
+        let sweep = optical_depths(&density, star).unwrap();
+        let exact = optical_depths_exact(&density, star);
+        for (i, (s, e)) in sweep.iter().zip(&exact).enumerate() {
+            assert!((s - e).abs() < 2e-3 * e.max(1.0), "voxel {i}: {s} vs {e}");
+        }
+    }
+
+    #[test]
+    fn close_to_the_exact_integral_where_the_elements_emit() {
+        let params = crate::GasParams { size: 32, seed: 3, ..crate::GasParams::default() };
+        let density = crate::generate(&params, &crate::Silent).unwrap();
+        for star in [Vec3::ZERO, Vec3::new(0.2, -0.1, 0.3), Vec3::new(-2.0, 0.5, 0.0)] {
+            let sweep = optical_depths(&density, star).unwrap();
+            let exact = optical_depths_exact(&density, star);
+            // Interpolation spreads sharp shadows a little. Where the bands lie (x < 0.5, the
+            // bands are 0.25 to 0.6 wide) the depth stays within a small fraction of a band.
+            let (sum, count) = sweep
+                .iter()
+                .zip(&exact)
+                .filter(|(_, e)| **e < 0.5)
+                .fold((0.0, 0), |(s, c), (a, b)| (s + (a - b).abs(), c + 1));
+            assert!(count > 1000, "star {star}: only {count} voxels in the bands");
+            let mean_error = sum / count as f32;
+            assert!(mean_error < 0.04, "star {star}: mean error {mean_error} where x < 0.5");
+        }
+    }
+
+    #[test]
+    fn deterministic() {
+        let params = crate::GasParams { size: 16, seed: 9, ..crate::GasParams::default() };
+        let density = crate::generate(&params, &crate::Silent).unwrap();
+        let star = Vec3::new(0.1, 0.2, -0.3);
+        assert_eq!(optical_depths(&density, star).unwrap(), optical_depths(&density, star).unwrap());
+    }
+}
