@@ -63,6 +63,9 @@ pub struct RenderArgs {
     /// The PNG to write.
     #[arg(short, long, value_name = "FILE.png", default_value = "nebula.png")]
     pub output: PathBuf,
+    /// Render the frame this many times and report the median frame time with --timings.
+    #[arg(long, value_name = "N", default_value_t = 1, value_parser = parse_repeat, help_heading = "Reporting")]
+    pub repeat: u32,
     #[command(flatten)]
     pub report: ReportArgs,
 }
@@ -199,6 +202,13 @@ fn named<T: Copy + Send + Sync + 'static>(
 
 fn parse_integer<T: FromStr>(s: &str) -> Result<T, String> {
     s.trim().parse().map_err(|_| "expected a whole number".to_string())
+}
+
+fn parse_repeat(s: &str) -> Result<u32, String> {
+    match s.trim().parse::<u32>() {
+        Ok(v) if (1..=10_000).contains(&v) => Ok(v),
+        _ => Err("expected a whole number from 1 to 10000".to_string()),
+    }
 }
 
 fn parse_finite(s: &str) -> Result<f32, String> {

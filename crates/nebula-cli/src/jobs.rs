@@ -5,6 +5,8 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 
 use nebula::io::{AtomicFile, nrrd, png};
+use nebula::memory::{self, Peak};
+use nebula::raycast::{self, RenderVolume};
 use nebula::{Density, Emission, EmissionParams, Error, GasParams, human_bytes};
 
 use crate::args::{BakeArgs, ExportDensityArgs, ExportEmissionArgs, GasArgs, RenderArgs};
@@ -62,16 +64,22 @@ impl Source {
 
     /// Refuses the job if its volumes (and image) would not fit in the memory available now.
     fn check_memory(&self, image: Option<(u32, u32)>) -> Result<(), Failure> {
+        let phases: &[Peak] = match (self, image.is_some()) {
+            (Source::Emission { .. }, true) => &[Peak::VolumeAndRenderCopy],
+            (Source::Emission { .. }, false) => &[Peak::OneVolume],
+            (_, true) => &[Peak::TwoVolumes, Peak::VolumeAndRenderCopy],
+            (_, false) => &[Peak::TwoVolumes],
+        };
         match self {
             Source::Generate { gas, .. } => {
-                check_memory(gas.size, 2, image, || format!("--size {}", gas.size))
+                check_memory(gas.size, phases, image, || format!("--size {}", gas.size))
             }
-            Source::Density { path, size, .. } => {
-                check_memory(*size, 2, image, || format!("{} ({size}^3 voxels)", path.display()))
-            }
-            Source::Emission { path, size } => {
-                check_memory(*size, 1, image, || format!("{} ({size}^3 voxels)", path.display()))
-            }
+            Source::Density { path, size, .. } => check_memory(*size, phases, image, || {
+                format!("--density {} ({size}^3 voxels)", path.display())
+            }),
+            Source::Emission { path, size } => check_memory(*size, phases, image, || {
+                format!("--emission {} ({size}^3 voxels)", path.display())
+            }),
         }
     }
 
@@ -101,8 +109,9 @@ pub fn render(args: RenderArgs) -> Result<(), Failure> {
 
     let report = Reporter::new(args.report.quiet, args.report.timings);
     let emission = source.emission(&report)?;
-    let image = report.stage("render", || nebula::render(&emission, &camera, &render, &report))?;
+    let volume = report.stage("prepare", || RenderVolume::new(&emission))?;
     drop(emission);
+    let image = render_frames(&volume, &camera, &render, args.repeat, &report)?;
     report.stage("write", || {
         let rgb = nebula::tonemap::to_rgb8(&image, &tone);
         png::write_rgb8(output, image.width, image.height, &rgb)
@@ -111,11 +120,26 @@ pub fn render(args: RenderArgs) -> Result<(), Failure> {
     Ok(())
 }
 
+/// Renders `repeat` times (for measuring frame time) and keeps the last image.
+fn render_frames(
+    volume: &RenderVolume,
+    camera: &nebula::Camera,
+    params: &nebula::RenderParams,
+    repeat: u32,
+    report: &Reporter,
+) -> Result<nebula::Image, Failure> {
+    let mut image = None;
+    for _ in 0..repeat.max(1) {
+        image = Some(report.frame(|| raycast::render(volume, camera, params, report))?);
+    }
+    Ok(image.expect("at least one frame"))
+}
+
 /// `nebula export density`.
 pub fn export_density(args: ExportDensityArgs) -> Result<(), Failure> {
     let gas = config::gas(&args.gas)?;
     expect_extension(&args.output, "nrrd")?;
-    check_memory(gas.size, 1, None, || format!("--size {}", gas.size))?;
+    check_memory(gas.size, &[Peak::OneVolume], None, || format!("--size {}", gas.size))?;
     let output = open_output(&args.output)?;
 
     let report = Reporter::new(args.report.quiet, args.report.timings);
@@ -158,23 +182,24 @@ fn expect_extension(path: &Path, extension: &str) -> Result<(), Failure> {
     }
 }
 
-/// Estimates the job's peak memory and refuses it, before allocating, if that exceeds what is
-/// available. `what` names the input that sets the size.
+/// Estimates the job's peak memory (the largest of its phases) and refuses it, before allocating,
+/// if that exceeds what is available. `what` names the input that sets the size.
 fn check_memory(
     size: usize,
-    volumes: u64,
+    phases: &[Peak],
     image: Option<(u32, u32)>,
     what: impl Fn() -> String,
 ) -> Result<(), Failure> {
-    let Some(need) = nebula::memory::job_bytes(size, volumes, image) else {
+    let need =
+        phases.iter().map(|&p| memory::job_bytes(size, p, image)).try_fold(0u64, |m, b| Some(m.max(b?)));
+    let Some(need) = need else {
         return Err(Failure(format!("{}: the volumes would need more memory than any machine has", what())));
     };
     match sysmem::available_bytes() {
         Some(available) if need > available => Err(Failure(format!(
-            "{}: the job needs {} of memory ({volumes} volume{} of {size}^3 voxels) but only {} is available",
+            "{}: the job needs {} of memory but only {} is available",
             what(),
             human_bytes(need),
-            if volumes == 1 { "" } else { "s" },
             human_bytes(available)
         ))),
         _ => Ok(()),

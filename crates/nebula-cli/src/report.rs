@@ -25,6 +25,7 @@ pub struct Reporter {
     timings: bool,
     current: Mutex<Option<Bar>>,
     times: Mutex<Vec<(&'static str, Duration)>>,
+    frames: Mutex<Vec<Duration>>,
     started: Instant,
 }
 
@@ -35,6 +36,7 @@ impl Reporter {
             timings,
             current: Mutex::new(None),
             times: Mutex::new(Vec::new()),
+            frames: Mutex::new(Vec::new()),
             started: Instant::now(),
         }
     }
@@ -47,14 +49,33 @@ impl Reporter {
         out
     }
 
+    /// Renders one frame and records its wall time.
+    pub fn frame<T>(&self, work: impl FnOnce() -> T) -> T {
+        let start = Instant::now();
+        let out = work();
+        self.frames.lock().expect("no panics while locked").push(start.elapsed());
+        out
+    }
+
     /// Prints the timings, if asked for.
     pub fn print_timings(&self) {
         if !self.timings {
             return;
         }
         let times = self.times.lock().expect("no panics while locked");
+        let mut frames = self.frames.lock().expect("no panics while locked").clone();
         for (name, time) in times.iter() {
             eprintln!("{name:>10} {:>9.3} s", time.as_secs_f64());
+            if *name == "prepare" && !frames.is_empty() {
+                frames.sort();
+                let median = frames[frames.len() / 2];
+                let rest = if frames.len() > 1 {
+                    format!(" (median of {} frames; fastest {:.3} s)", frames.len(), frames[0].as_secs_f64())
+                } else {
+                    String::new()
+                };
+                eprintln!("{:>10} {:>9.3} s{rest}", "render", median.as_secs_f64());
+            }
         }
         eprintln!("{:>10} {:>9.3} s", "total", self.started.elapsed().as_secs_f64());
     }

@@ -27,6 +27,7 @@ pub mod noise;
 pub mod noise_grid;
 pub mod params;
 mod progress;
+pub mod raycast;
 pub mod render;
 pub mod simd;
 pub mod sweep;

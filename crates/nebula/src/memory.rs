@@ -1,13 +1,30 @@
 //! How much memory a job needs, so that a front end can refuse it before allocating anything.
 
+use crate::raycast::RenderVolume;
 use crate::render::image_bytes;
 use crate::volume::volume_bytes;
 
-/// Peak bytes of a job that holds `volumes` volumes of side `size` at once and, optionally, renders
-/// an image of `(width, height)` (linear pixels plus the 8-bit copy). `None` means it overflows,
-/// which no machine can hold.
-pub fn job_bytes(size: usize, volumes: u64, image: Option<(u32, u32)>) -> Option<u64> {
-    let volumes = volume_bytes(size)?.checked_mul(volumes)?;
+/// What a job holds at its peak, per voxel of its volumes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Peak {
+    /// One `f32` volume (generating or reading a density, or reading an emission volume to export).
+    OneVolume,
+    /// A density and an emission volume at once (baking).
+    TwoVolumes,
+    /// An emission volume and its compact copy for the fast ray caster.
+    VolumeAndRenderCopy,
+}
+
+/// Peak bytes of a job on volumes of side `size` that optionally renders an image of
+/// `(width, height)` (linear pixels plus the 8-bit copy). `None` means it overflows, which no
+/// machine can hold.
+pub fn job_bytes(size: usize, peak: Peak, image: Option<(u32, u32)>) -> Option<u64> {
+    let volume = volume_bytes(size)?;
+    let volumes = match peak {
+        Peak::OneVolume => volume,
+        Peak::TwoVolumes => volume.checked_mul(2)?,
+        Peak::VolumeAndRenderCopy => volume.checked_add(RenderVolume::bytes(size)?)?,
+    };
     let image = image.map_or(0, |(w, h)| image_bytes(w, h) + u64::from(w) * u64::from(h) * 3);
     volumes.checked_add(image)
 }
@@ -19,8 +36,11 @@ mod tests {
     #[test]
     fn counts_every_buffer() {
         // Two 256^3 volumes of 16-byte voxels: 512 MiB; a 1024x768 image: 12 + 2.25 MiB.
-        assert_eq!(job_bytes(256, 2, None), Some(512 << 20));
-        assert_eq!(job_bytes(256, 2, Some((1024, 768))), Some((512 << 20) + 1024 * 768 * 19));
-        assert_eq!(job_bytes(usize::MAX / 2, 1, None), None);
+        assert_eq!(job_bytes(256, Peak::TwoVolumes, None), Some(512 << 20));
+        assert_eq!(job_bytes(256, Peak::TwoVolumes, Some((1024, 768))), Some((512 << 20) + 1024 * 768 * 19));
+        // The render copy is 8 bytes a voxel plus a cache line of padding per row and slice.
+        let copy = job_bytes(256, Peak::VolumeAndRenderCopy, None).unwrap() - (256 << 20);
+        assert!(copy > 128 << 20 && copy < 136 << 20, "{copy}");
+        assert_eq!(job_bytes(usize::MAX / 2, Peak::OneVolume, None), None);
     }
 }
