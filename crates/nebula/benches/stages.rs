@@ -71,7 +71,9 @@ fn bake(c: &mut Criterion) {
     for size in [256, 64] {
         let gas = nebula::generate(&GasParams { size, ..GasParams::default() }, &Silent).unwrap();
         group.throughput(Throughput::Elements((size * size * size) as u64));
-        for method in if size == 256 { vec![BakeMethod::Sweep] } else { vec![BakeMethod::Sweep, BakeMethod::Exact] } {
+        for method in
+            if size == 256 { vec![BakeMethod::Sweep] } else { vec![BakeMethod::Sweep, BakeMethod::Exact] }
+        {
             let params = EmissionParams { method, ..EmissionParams::default() };
             group.bench_function(format!("{} {size}^3", method.name()), |b| {
                 b.iter(|| nebula::bake(black_box(&gas), &params, &Silent).unwrap())

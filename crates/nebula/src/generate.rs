@@ -88,7 +88,7 @@ pub fn generate_reference(params: &GasParams, progress: &dyn Progress) -> Result
         }
         progress.advance(1);
     });
-    let range = channel_ranges(&volume);
+    let range = volume.channel_range();
     finish(volume, range, params, progress)
 }
 
@@ -137,24 +137,6 @@ fn merge_ranges(mut a: Ranges, b: Ranges) -> Ranges {
         *x = (x.0.min(y.0), x.1.max(y.1));
     }
     a
-}
-
-/// Per-channel (min, max), reduced in parallel. Min and max are exact whatever the order, so the
-/// result does not depend on the thread count.
-fn channel_ranges(volume: &Volume) -> Ranges {
-    let n = volume.size();
-    volume
-        .voxels()
-        .par_chunks(n * n)
-        .map(|slice| {
-            slice.iter().fold(EMPTY_RANGE, |mut r, v| {
-                for c in 0..4 {
-                    r[c] = (r[c].0.min(v[c]), r[c].1.max(v[c]));
-                }
-                r
-            })
-        })
-        .reduce(|| EMPTY_RANGE, merge_ranges)
 }
 
 #[cfg(test)]

@@ -84,27 +84,14 @@ impl RenderVolume {
         voxels.par_chunks_mut(stride_z).zip(volume.voxels().par_chunks(n * n)).for_each(|(out, slice)| {
             for (out_row, row) in out.chunks_mut(stride_y).zip(slice.chunks_exact(n)) {
                 for (q, v) in out_row.iter_mut().zip(row) {
-                    *q = std::array::from_fn(|c| (v[c] * inv[c]).round().clamp(0.0, 65535.0) as u16);
+                    // Values are >= 0 and at most the channel's maximum: adding a half and truncating
+                    // (saturating) rounds to nearest.
+                    *q = std::array::from_fn(|c| (v[c] * inv[c] + 0.5) as u16);
                 }
             }
         });
         let blocks_per_axis = (n - 1).div_ceil(1 << BLOCK_SHIFT);
-        let empty = (0..blocks_per_axis.pow(3))
-            .into_par_iter()
-            .map(|b| {
-                let block =
-                    [b % blocks_per_axis, b / blocks_per_axis % blocks_per_axis, b / blocks_per_axis.pow(2)];
-                // Samples in the block have lower corners in [8b, 8b + 8) and read one voxel
-                // further.
-                let range =
-                    block.map(|i| (i << BLOCK_SHIFT)..((i + 1) << BLOCK_SHIFT).saturating_add(1).min(n));
-                range[2].clone().all(|z| {
-                    range[1]
-                        .clone()
-                        .all(|y| range[0].clone().all(|x| voxels[x + stride_y * y + stride_z * z] == [0; 4]))
-                })
-            })
-            .collect();
+        let empty = empty_blocks(&voxels, n, stride_y, stride_z, blocks_per_axis);
         Ok(RenderVolume { size: n, stride_y, stride_z, voxels, scale, blocks_per_axis, empty })
     }
 
@@ -124,6 +111,46 @@ impl RenderVolume {
         let [x, y, z] = cell.map(|c| c >> BLOCK_SHIFT);
         self.empty[x + b * (y + b * z)]
     }
+}
+
+/// The blocks whose samples are all exactly zero. Block b along an axis holds samples whose lower
+/// corner lies in [8b, 8b + 8), which read voxels 8b..=8b + 8; so a non-zero voxel at i makes
+/// block i >> 3 non-empty, and block (i >> 3) - 1 too when i is a multiple of 8. One pass over the
+/// voxels, slice by slice in parallel.
+fn empty_blocks(voxels: &[[u16; 4]], n: usize, stride_y: usize, stride_z: usize, blocks: usize) -> Vec<bool> {
+    let touched = |i: usize| {
+        let b = i >> BLOCK_SHIFT;
+        let below = (i > 0 && i.is_multiple_of(1 << BLOCK_SHIFT)).then(|| b - 1);
+        [Some(b.min(blocks - 1)), below]
+    };
+    let layers: Vec<Vec<bool>> = (0..n)
+        .into_par_iter()
+        .map(|z| {
+            let mut lit = vec![false; blocks * blocks];
+            for y in 0..n {
+                let row = &voxels[stride_y * y + stride_z * z..][..n];
+                for (x, v) in row.iter().enumerate() {
+                    if *v != [0; 4] {
+                        for by in touched(y).into_iter().flatten() {
+                            for bx in touched(x).into_iter().flatten() {
+                                lit[bx + blocks * by] = true;
+                            }
+                        }
+                    }
+                }
+            }
+            lit
+        })
+        .collect();
+    let mut empty = vec![true; blocks.pow(3)];
+    for (z, lit) in layers.iter().enumerate() {
+        for bz in touched(z).into_iter().flatten() {
+            for (e, &l) in empty[bz * blocks * blocks..(bz + 1) * blocks * blocks].iter_mut().zip(lit) {
+                *e &= !l;
+            }
+        }
+    }
+    empty
 }
 
 /// Renders like [`crate::render::render`], fast, at the active SIMD level.
@@ -561,6 +588,24 @@ mod tests {
                     assert!((a[c] - b[c]).abs() < 1e-4, "from {eye}: {a:?} vs {b:?}");
                 }
             }
+        }
+    }
+
+    #[test]
+    fn empty_blocks_are_exactly_those_with_nothing_to_read() {
+        // The straightforward definition: every voxel a block's samples read is zero.
+        let emission = scene(37);
+        let v = RenderVolume::new(&emission).unwrap();
+        let (n, b) = (v.size, v.blocks_per_axis);
+        for block in 0..b.pow(3) {
+            let at = [block % b, block / b % b, block / (b * b)];
+            let range = at.map(|i| (i << BLOCK_SHIFT)..((i + 1) << BLOCK_SHIFT).saturating_add(1).min(n));
+            let all_zero = range[2].clone().all(|z| {
+                range[1].clone().all(|y| {
+                    range[0].clone().all(|x| v.voxels[x + v.stride_y * y + v.stride_z * z] == [0; 4])
+                })
+            });
+            assert_eq!(v.empty[block], all_zero, "block {at:?}");
         }
     }
 

@@ -125,16 +125,28 @@ impl Volume {
         x00.lerp(x10, fy).lerp(x01.lerp(x11, fy), fz)
     }
 
-    /// Per-channel minimum and maximum over all voxels.
+    /// Per-channel minimum and maximum over all voxels, in parallel (min and max are exact in any
+    /// order, so the result does not depend on the thread count).
     pub fn channel_range(&self) -> [(f32, f32); 4] {
-        let mut range = [(f32::INFINITY, f32::NEG_INFINITY); 4];
-        for voxel in &self.voxels {
-            for (r, &v) in range.iter_mut().zip(voxel) {
-                r.0 = r.0.min(v);
-                r.1 = r.1.max(v);
+        use rayon::prelude::*;
+        const EMPTY: [(f32, f32); 4] = [(f32::INFINITY, f32::NEG_INFINITY); 4];
+        let merge = |mut a: [(f32, f32); 4], b: [(f32, f32); 4]| {
+            for (x, y) in a.iter_mut().zip(b) {
+                *x = (x.0.min(y.0), x.1.max(y.1));
             }
-        }
-        range
+            a
+        };
+        self.voxels
+            .par_chunks(self.size * self.size)
+            .map(|slice| {
+                slice.iter().fold(EMPTY, |mut r, v| {
+                    for c in 0..4 {
+                        r[c] = (r[c].0.min(v[c]), r[c].1.max(v[c]));
+                    }
+                    r
+                })
+            })
+            .reduce(|| EMPTY, merge)
     }
 }
 
