@@ -175,6 +175,9 @@ pub struct ViewArgs {
     /// Tone curve [default: from the preset].
     #[arg(long, value_name = "CURVE", value_parser = named(&ToneMap::ALL, ToneMap::name))]
     pub tone_map: Option<ToneMap>,
+    /// Start each ray at a per-pixel fraction of a step (on) or at half a step (off) [default: from the preset].
+    #[arg(long, value_name = "ON|OFF", value_parser = PossibleValuesParser::new(["on", "off"]).map(|s| s == "on"))]
+    pub jitter: Option<bool>,
     /// Pixel encoding: srgb (what displays expect) or linear (the thesis) [default: from the preset].
     #[arg(long, value_name = "ENCODING", value_parser = PossibleValuesParser::new(["srgb", "linear"]).map(|s| s == "srgb"))]
     pub encoding: Option<bool>,

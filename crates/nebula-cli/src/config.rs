@@ -51,7 +51,7 @@ pub fn view(args: &ViewArgs) -> nebula::Result<(Camera, RenderParams, ToneParams
         width: args.width,
         height: args.height,
         step: args.step.unwrap_or(preset_render.step),
-        jitter: preset_render.jitter,
+        jitter: args.jitter.unwrap_or(preset_render.jitter),
     };
     render.validate()?;
     let preset_tone = args.preset.tone_params();

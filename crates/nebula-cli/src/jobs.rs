@@ -51,12 +51,12 @@ impl Source {
         emission: Option<&Path>,
     ) -> Result<Self, Failure> {
         if let Some(path) = emission {
-            let size = nrrd::read_header(path)?.size;
+            let size = nrrd::read_header(path).map_err(|e| input_error("--emission", e))?.size;
             return Ok(Source::Emission { path: path.to_path_buf(), size });
         }
         let bake = config::emission(bake)?;
         if let Some(path) = density {
-            let size = nrrd::read_header(path)?.size;
+            let size = nrrd::read_header(path).map_err(|e| input_error("--density", e))?.size;
             return Ok(Source::Density { path: path.to_path_buf(), size, bake });
         }
         Ok(Source::Generate { gas: config::gas(gas)?, bake })
@@ -85,8 +85,13 @@ impl Source {
 
     fn emission(self, report: &Reporter) -> Result<Emission, Failure> {
         let (density, bake) = match self {
-            Source::Emission { path, .. } => return Ok(report.stage("read", || nrrd::load_emission(path))?),
-            Source::Density { path, bake, .. } => (report.stage("read", || nrrd::load_density(path))?, bake),
+            Source::Emission { path, .. } => {
+                return report.stage("read", || nrrd::load_emission(path, report)).map_err(|e| input_error("--emission", e));
+            }
+            Source::Density { path, bake, .. } => {
+                let density = report.stage("read", || nrrd::load_density(path, report));
+                (density.map_err(|e| input_error("--density", e))?, bake)
+            }
             Source::Generate { gas, bake } => {
                 (report.stage("generate", || nebula::generate(&gas, report))?, bake)
             }
@@ -144,7 +149,7 @@ pub fn export_density(args: ExportDensityArgs) -> Result<(), Failure> {
 
     let report = Reporter::new(args.report.quiet, args.report.timings);
     let density = report.stage("generate", || nebula::generate(&gas, &report))?;
-    report.stage("write", || nrrd::write_file(output, &density.0, nrrd::VolumeKind::Density))?;
+    report.stage("write", || nrrd::write_file(output, &density.0, nrrd::VolumeKind::Density, &report))?;
     report.print_timings();
     Ok(())
 }
@@ -158,9 +163,14 @@ pub fn export_emission(args: ExportEmissionArgs) -> Result<(), Failure> {
 
     let report = Reporter::new(args.report.quiet, args.report.timings);
     let emission = source.emission(&report)?;
-    report.stage("write", || nrrd::write_file(output, &emission.0, nrrd::VolumeKind::Emission))?;
+    report.stage("write", || nrrd::write_file(output, &emission.0, nrrd::VolumeKind::Emission, &report))?;
     report.print_timings();
     Ok(())
+}
+
+/// An input file's error, prefixed with the option that named it.
+fn input_error(flag: &str, e: Error) -> Failure {
+    Failure(format!("{flag} {e}"))
 }
 
 /// Opens the output early, so that an unwritable path fails before any work.

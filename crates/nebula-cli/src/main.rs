@@ -18,6 +18,22 @@ use clap::error::ErrorKind;
 use args::{Cli, Command, ExportCommand};
 
 fn main() -> ExitCode {
+    // An interrupted run leaves no partial output: the handler removes open temporary files.
+    // (SIGKILL, e.g. from the out-of-memory killer, cannot be caught; memory is checked up front.)
+    let _ = ctrlc::set_handler(|| {
+        nebula::io::remove_pending();
+        eprintln!("\ninterrupted; no output written");
+        std::process::exit(130);
+    });
+    if let Ok(name) = std::env::var("NEBULA_SIMD") {
+        match nebula::simd::Level::from_name(&name) {
+            Some(level) => nebula::simd::set_cap(level),
+            None => {
+                eprintln!("error: NEBULA_SIMD: expected scalar, avx2 or avx512, got {name}");
+                return ExitCode::from(2);
+            }
+        }
+    }
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) => return clap_failure(e),

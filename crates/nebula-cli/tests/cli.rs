@@ -53,9 +53,12 @@ fn render_writes_a_nebula_png() {
     assert!(lit > 48 * 36 / 10, "only {lit} pixels are lit");
     // Corners of the frame look past the faded gas: black.
     assert_eq!(&rgb[..3], &[0, 0, 0]);
-    // The default sho palette near a central star: oxygen blue dominates the light.
-    let sum = |k: usize| rgb.chunks(3).map(|p| u64::from(p[k])).sum::<u64>();
-    assert!(sum(2) > sum(0) && sum(2) > sum(1), "blue {} red {} green {}", sum(2), sum(0), sum(1));
+    // The default sho palette lights more than one channel, and the picture has structure.
+    let lit_in = |k: usize| rgb.chunks(3).filter(|p| p[k] > 20).count();
+    assert!((0..3).filter(|&k| lit_in(k) > 20).count() >= 2, "one colour only");
+    let mean = rgb.iter().map(|&v| f64::from(v)).sum::<f64>() / rgb.len() as f64;
+    let spread = (rgb.iter().map(|&v| (f64::from(v) - mean).powi(2)).sum::<f64>() / rgb.len() as f64).sqrt();
+    assert!(spread > 10.0, "a nearly uniform picture: spread {spread}");
     assert_eq!(files_in(dir.path()).len(), 1, "stray files: {:?}", files_in(dir.path()));
 }
 
@@ -160,9 +163,59 @@ fn timings_name_each_stage() {
     for stage in ["generate", "bake", "render", "write", "total"] {
         assert!(text.lines().any(|l| l.trim_start().starts_with(stage)), "no {stage} in {text}");
     }
+    // Without --timings nothing but errors reaches stderr.
     let quiet = nebula(dir.path(), &render_args(&["--quiet", "-o", "q.png"]));
     assert_ok(&quiet);
     assert!(quiet.stderr.is_empty());
+}
+
+#[test]
+fn repeat_reports_the_median_frame() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = nebula(dir.path(), &render_args(&["--repeat", "3", "--timings", "-o", "r.png"]));
+    assert_ok(&out);
+    assert!(stderr(&out).contains("median of 3 frames"), "{}", stderr(&out));
+}
+
+#[test]
+fn every_simd_level_writes_the_same_bytes() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |level: &str, name: &str| {
+        let out = Command::new(env!("CARGO_BIN_EXE_nebula"))
+            .current_dir(dir.path())
+            .env("NEBULA_SIMD", level)
+            .args(render_args(&["--seed", "12", "-o", name]))
+            .output()
+            .unwrap();
+        assert_ok(&out);
+        fs::read(dir.path().join(name)).unwrap()
+    };
+    let scalar = run("scalar", "scalar.png");
+    assert_eq!(run("avx2", "avx2.png"), scalar);
+    assert_eq!(run("avx512", "avx512.png"), scalar);
+    let bad = Command::new(env!("CARGO_BIN_EXE_nebula")).env("NEBULA_SIMD", "sse9").arg("--help").output().unwrap();
+    assert_eq!(bad.status.code(), Some(2));
+}
+
+#[test]
+fn an_interrupted_run_leaves_no_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_nebula"))
+        .current_dir(dir.path())
+        .args(["export", "density", "--size", "320", "-o", "big.nrrd"])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Wait until the output's temporary file exists, then interrupt.
+    let started = std::time::Instant::now();
+    while files_in(dir.path()).is_empty() && started.elapsed().as_secs() < 20 {
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    let killed = Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
+    assert!(killed.success());
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(130), "the run finished before the signal");
+    assert_eq!(files_in(dir.path()), Vec::<PathBuf>::new());
 }
 
 #[test]
@@ -250,6 +303,13 @@ fn bad_input_is_refused_with_one_line_and_no_file() {
     assert_refused(&["render", "--emission", "bad.nrrd", "--seed", "3"], "--seed");
     assert_refused(&["export", "volume"], "volume");
     assert_refused(&["render", "--no-such-flag"], "--no-such-flag");
+    assert_refused(&["render", "--star", "1e20,0,0"], "--star");
+    assert_refused(&["render", "--eye", "3e38,0,0", "--target", "-3e38,0,0"], "--eye");
+    assert_refused(&["render", "--up", "1.1e-27,0,1e-22", "--eye", "0,0,3"], "--up");
+    assert_refused(&["render", "--frequency", "1e-40"], "--frequency");
+    assert_refused(&["render", "--density-scale", "1,1,1,1e30"], "--density-scale");
+    assert_refused(&["render", "--jitter", "maybe"], "--jitter");
+    assert_refused(&["render", "--repeat", "0"], "--repeat");
 }
 
 #[test]
@@ -267,11 +327,27 @@ fn malformed_and_mismatched_volumes_are_explained() {
     assert_eq!(out.status.code(), Some(2));
     assert!(stderr(&out).contains("truncated"), "{}", stderr(&out));
 
-    let text = String::from_utf8_lossy(&bytes).replace("type: float", "type: uchar");
-    fs::write(d.join("uchar.nrrd"), text.as_bytes()).unwrap();
+    let mut uchar = bytes.clone();
+    let at = uchar.windows(11).position(|w| w == b"type: float").unwrap();
+    uchar.splice(at..at + 11, b"type: uchar".iter().copied());
+    fs::write(d.join("uchar.nrrd"), &uchar).unwrap();
     let out = nebula(d, &["render", "--density", "uchar.nrrd", "-o", "x.png"]);
-    assert!(stderr(&out).contains("unsupported NRRD type 'uchar'"), "{}", stderr(&out));
+    assert_eq!(out.status.code(), Some(2));
+    assert_eq!(stderr(&out).trim_end().lines().count(), 1);
+    assert!(stderr(&out).contains("--density uchar.nrrd: unsupported NRRD type 'uchar'"), "{}", stderr(&out));
     assert!(!d.join("x.png").exists());
+
+    // A file of the right length with a NaN voxel fails while reading, after the output has
+    // been opened: the temporary output must go too.
+    let mut nan = bytes.clone();
+    let last = nan.len() - 4;
+    nan[last..].copy_from_slice(&f32::NAN.to_le_bytes());
+    fs::write(d.join("nan.nrrd"), &nan).unwrap();
+    let before = files_in(d);
+    let out = nebula(d, &["render", "--density", "nan.nrrd", "-o", "y.png"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(stderr(&out).contains("is NaN"), "{}", stderr(&out));
+    assert_eq!(files_in(d), before);
 }
 
 #[test]

@@ -50,7 +50,8 @@ pub fn columns_exact(volume: &Volume, from: Vec3, star: Vec3) -> Vec4 {
         Some((_, exit)) => length.min(exit),
         None => return Vec4::ZERO,
     };
-    if end <= 0.0 {
+    // Not `end <= 0`: NaN (a degenerate direction) must stop here too.
+    if !(end > 0.0 && end.is_finite()) {
         return Vec4::ZERO;
     }
     let steps = (end / EXACT_STEP).ceil().max(1.0) as u32;
@@ -129,7 +130,9 @@ mod tests {
     fn uniform_gas_gives_depth_proportional_to_distance() {
         let rho = [0.5, 0.25, 0.125, 0.01];
         let density = uniform(16, rho);
-        let per_unit = (rho[0] + rho[1] + rho[2]) / (1000.0 * H) + rho[3] / (10.0 * H);
+        // x per unit length: (0.5 + 0.25 + 0.125) / (1000 h) + 0.01 / (10 h) with h = 2/400,
+        // that is 0.875 * 0.2 + 0.01 * 20.
+        let per_unit = 0.375;
         let depths = optical_depths_exact(&density, Vec3::ZERO);
         let v = &density.0;
         for (i, &x) in depths.iter().enumerate() {
@@ -144,7 +147,8 @@ mod tests {
         let rho = [0.2, 0.2, 0.2, 0.0];
         let density = uniform(16, rho);
         let star = Vec3::new(3.0, 0.0, 0.0);
-        let per_unit = 0.6 / (1000.0 * H);
+        // 0.6 / (1000 h) with h = 2/400.
+        let per_unit = 0.12;
         let v = &density.0;
         for &(x, y, z) in &[(0, 0, 0), (8, 3, 12), (15, 15, 15), (4, 9, 1)] {
             let p = v.centre(x, y, z);

@@ -17,7 +17,10 @@ use crate::volume::{Density, Volume, channel, voxel_centre};
 
 /// The seed of one channel's noise field, derived from the nebula's seed.
 pub fn channel_seed(seed: u64, channel: usize) -> u64 {
-    SplitMix64::new(seed ^ (channel as u64 + 1).wrapping_mul(0xd1b5_4a32_d192_ed03)).next_u64()
+    // Mix the seed fully before adding the channel, so that no two (seed, channel) pairs
+    // collide by a simple relation between seeds.
+    let mixed = SplitMix64::new(seed).next_u64();
+    SplitMix64::new(mixed.wrapping_add(channel as u64)).next_u64()
 }
 
 /// The spherical fade: 1 at the centre, 0 at `radius` and beyond, easing between with a

@@ -28,8 +28,11 @@ impl SplitMix64 {
         (self.next_u64() >> 40) as f32 * (1.0 / (1u64 << 24) as f32)
     }
 
-    /// A uniform integer in [0, bound), free of modulo bias.
+    /// A uniform integer in [0, bound), free of modulo bias; 0 when `bound` is 0.
     pub fn below(&mut self, bound: u32) -> u32 {
+        if bound == 0 {
+            return 0;
+        }
         // Lemire's multiply-shift; the rejection keeps it exactly uniform.
         let threshold = bound.wrapping_neg() % bound;
         loop {
@@ -199,6 +202,9 @@ impl Fbm {
 /// How many octaves a grid of `size` voxels holds at `base_frequency` cycles across the cube:
 /// octaves are added while the wavelength is at least two voxels.
 pub fn octave_count(size: usize, base_frequency: f32) -> usize {
+    if !(base_frequency > 0.0) {
+        return 0;
+    }
     let mut count = 0;
     let mut wavelength = size as f64 / f64::from(base_frequency);
     while wavelength >= 2.0 {

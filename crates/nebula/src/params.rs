@@ -17,7 +17,8 @@ pub const MAX_IMAGE_SIDE: u32 = 16384;
 pub struct GasParams {
     /// Voxels per side of the cube (at least 8). Default 256, as in the thesis.
     pub size: usize,
-    /// Picks the nebula; every seed gives a different one. Default 2.
+    /// Picks the nebula; every seed gives a different one. Default 5 (chosen by eye: its star
+    /// sits in a cavity, so the fronts light up around it).
     pub seed: u64,
     /// Noise cycles across the cube's side in the first octave. Default 3.
     pub base_frequency: f32,
@@ -30,25 +31,26 @@ pub struct GasParams {
 
 impl Default for GasParams {
     fn default() -> Self {
-        GasParams { size: 256, seed: 2, base_frequency: 3.0, fade_radius: 1.0, density_scale: [1.0; 4] }
+        GasParams { size: 256, seed: 5, base_frequency: 3.0, fade_radius: 1.0, density_scale: [1.0; 4] }
     }
 }
 
 impl GasParams {
+    /// The lowest base frequency: a hundredth of a cycle across the cube is already flat.
+    pub const MIN_FREQUENCY: f32 = 0.01;
+
     /// Checks every field; the error names the first one at fault.
     pub fn validate(&self) -> Result<()> {
         if self.size < MIN_SIZE {
             return Err(Error::invalid("size", format!("an integer of at least {MIN_SIZE}"), self.size));
         }
         let max_frequency = self.size as f32 / 2.0;
-        if !(self.base_frequency.is_finite()
-            && self.base_frequency > 0.0
-            && self.base_frequency <= max_frequency)
-        {
+        if !(self.base_frequency >= Self::MIN_FREQUENCY && self.base_frequency <= max_frequency) {
             return Err(Error::invalid(
                 "frequency",
                 format!(
-                    "a number in (0, {max_frequency}] (cycles across the cube; the first octave must span two voxels)"
+                    "a number in [{}, {max_frequency}] (cycles across the cube; the first octave must span two voxels)",
+                    Self::MIN_FREQUENCY
                 ),
                 self.base_frequency,
             ));
@@ -62,10 +64,10 @@ impl GasParams {
             ));
         }
         for (&scale, name) in self.density_scale.iter().zip(["hydrogen", "oxygen", "sulfur", "neutral"]) {
-            if !(scale.is_finite() && scale >= 0.0) {
+            if !(scale >= 0.0 && scale <= 1000.0) {
                 return Err(Error::invalid(
                     "density-scale",
-                    format!("a finite number >= 0 for {name}"),
+                    format!("a number in [0, 1000] for {name}"),
                     scale,
                 ));
             }
@@ -202,8 +204,8 @@ impl Default for EmissionParams {
 impl EmissionParams {
     /// Checks every field; the error names the first one at fault.
     pub fn validate(&self) -> Result<()> {
-        if !self.star.is_finite() {
-            return Err(Error::invalid("star", "three finite numbers x,y,z", fmt_vec(self.star)));
+        if !(self.star.abs().max_element() <= MAX_COORDINATE) {
+            return Err(Error::invalid("star", coordinate_expectation(), fmt_vec(self.star)));
         }
         self.oxygen.validate("oxygen-ramp")?;
         self.hydrogen.validate("hydrogen-ramp")?;
@@ -232,21 +234,25 @@ impl Default for Camera {
 }
 
 impl Camera {
-    /// Checks every field; the error names the first one at fault.
+    /// Checks every field; the error names the first one at fault. Written so that NaN fails
+    /// every test.
     pub fn validate(&self) -> Result<()> {
-        for (v, name) in [(self.eye, "eye"), (self.target, "target"), (self.up, "up")] {
-            if !v.is_finite() {
-                return Err(Error::invalid(name, "three finite numbers x,y,z", fmt_vec(v)));
+        for (v, name) in [(self.eye, "eye"), (self.target, "target")] {
+            if !(v.abs().max_element() <= MAX_COORDINATE) {
+                return Err(Error::invalid(name, coordinate_expectation(), fmt_vec(v)));
             }
+        }
+        if !(self.up.is_finite() && self.up.length() > 1e-6) {
+            return Err(Error::invalid("up", "a finite, non-zero direction x,y,z", fmt_vec(self.up)));
         }
         if !(self.fov_y_degrees > 0.0 && self.fov_y_degrees < 180.0) {
             return Err(Error::invalid("fov", "degrees in (0, 180)", self.fov_y_degrees));
         }
         let forward = self.target - self.eye;
-        if forward.length_squared() < 1e-12 {
+        if !(forward.length() >= 1e-6) {
             return Err(Error::invalid("target", "a point different from the eye", fmt_vec(self.target)));
         }
-        if forward.normalize().cross(self.up.normalize_or_zero()).length_squared() < 1e-10 {
+        if !(forward.normalize().cross(self.up.normalize()).length() >= 1e-5) {
             return Err(Error::invalid(
                 "up",
                 "a direction not parallel to the view direction",
@@ -255,6 +261,14 @@ impl Camera {
         }
         Ok(())
     }
+}
+
+/// Largest coordinate accepted for the eye, the target and the star, in cube units (the cube's
+/// half-side is 1): far enough for any view, near enough that single precision keeps its step.
+pub const MAX_COORDINATE: f32 = 1000.0;
+
+fn coordinate_expectation() -> String {
+    format!("three numbers x,y,z within ±{MAX_COORDINATE}")
 }
 
 /// The ray caster.

@@ -255,7 +255,7 @@ struct RaySetup {
 }
 
 /// How many k >= 0 have (k + offset) step < length.
-fn sample_count(length: f32, step: f32, offset: f32) -> u32 {
+pub(crate) fn sample_count(length: f32, step: f32, offset: f32) -> u32 {
     let mut k = ((length / step - offset).ceil().max(0.0)).min(u32::MAX as f32) as u32;
     while k > 0 && ((k - 1) as f32 + offset) * step >= length {
         k -= 1;

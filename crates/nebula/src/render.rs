@@ -63,21 +63,21 @@ pub fn cast(volume: &Volume, origin: Vec3, dir: Vec3, step: f32, offset: f32) ->
         return Vec4::ZERO;
     };
     let t0 = t_near.max(0.0);
+    if !(t0 < t_far && t_far.is_finite()) {
+        return Vec4::ZERO;
+    }
+    // Positions are taken from the entry point, which keeps their precision for a distant eye.
+    let entry = origin + dir * t0;
+    let samples = crate::raycast::sample_count(t_far - t0, step, offset);
     let blend = Blend::for_step(step);
     let mut colour = Vec3::ZERO;
     let mut alpha = 0.0f32;
-    let mut k = 0u32;
-    loop {
-        let t = t0 + (k as f32 + offset) * step;
-        if t >= t_far {
-            break;
-        }
-        let sample = volume.sample(origin + dir * t);
+    for k in 0..samples {
+        let sample = volume.sample(entry + dir * ((k as f32 + offset) * step));
         let transmittance = 1.0 - alpha;
         colour += transmittance * blend.colour * sample.truncate();
         // Capped at 1 so that very dense gas saturates instead of overshooting.
         alpha += transmittance * (blend.alpha * sample.w).min(1.0);
-        k += 1;
     }
     colour.extend(alpha)
 }
@@ -157,7 +157,7 @@ mod tests {
             render(&uniform(8, [c[0], c[1], c[2], 0.0]), &axis_camera(), &thesis(1, 1), &Silent).unwrap();
         let p = image.pixel(0, 0);
         for k in 0..3 {
-            let expected = 200.0 * COLOUR_PER_STEP * c[k];
+            let expected = 200.0 * 0.016 * c[k];
             assert!((p[k] - expected).abs() < 1e-4, "channel {k}: {} vs {expected}", p[k]);
         }
         assert_eq!(p[3], 0.0);
@@ -168,7 +168,7 @@ mod tests {
         for a in [0.1f32, 0.5, 1.0] {
             let image =
                 render(&uniform(8, [0.0, 0.0, 0.0, a]), &axis_camera(), &thesis(1, 1), &Silent).unwrap();
-            let expected = 1.0 - (1.0 - ALPHA_PER_STEP * a).powi(200);
+            let expected = 1.0 - (1.0 - 0.02 * a).powi(200);
             assert!((image.pixel(0, 0)[3] - expected).abs() < 1e-5);
         }
     }
@@ -178,8 +178,8 @@ mod tests {
         // C = sum_k (1 - A_k) 0.016 c with 1 - A_k = (1 - 0.02 a)^k: a geometric series.
         let (c, a) = (0.5f32, 0.4f32);
         let image = render(&uniform(8, [c, c, c, a]), &axis_camera(), &thesis(1, 1), &Silent).unwrap();
-        let q = 1.0 - ALPHA_PER_STEP * a;
-        let expected = COLOUR_PER_STEP * c * (1.0 - q.powi(200)) / (1.0 - q);
+        let q = 1.0 - 0.02 * a;
+        let expected = 0.016 * c * (1.0 - q.powi(200)) / (1.0 - q);
         assert!((image.pixel(0, 0)[0] - expected).abs() < 1e-4);
     }
 
@@ -204,7 +204,36 @@ mod tests {
         // From the centre looking down -z the ray crosses 1 unit: 100 samples.
         let camera = Camera { eye: Vec3::ZERO, target: Vec3::NEG_Z, ..axis_camera() };
         let image = render(&uniform(8, [0.1, 0.0, 0.0, 0.0]), &camera, &thesis(1, 1), &Silent).unwrap();
-        assert!((image.pixel(0, 0)[0] - 100.0 * COLOUR_PER_STEP * 0.1).abs() < 1e-4);
+        assert!((image.pixel(0, 0)[0] - 100.0 * 0.016 * 0.1).abs() < 1e-4);
+    }
+
+    #[test]
+    fn samples_sit_at_the_middle_of_their_steps() {
+        // 1.0045 units to the far face: (k + 0.5) s < 1.0045 holds for k = 0..=99, 100 samples
+        // (sampling at k s would take 101).
+        let camera = Camera { eye: Vec3::new(0.0, 0.0, 0.0045), target: Vec3::new(0.0, 0.0, -1.0), ..axis_camera() };
+        let image = render(&uniform(8, [0.1, 0.0, 0.0, 0.0]), &camera, &thesis(1, 1), &Silent).unwrap();
+        assert!((image.pixel(0, 0)[0] - 100.0 * 0.016 * 0.1).abs() < 1e-5, "{}", image.pixel(0, 0)[0]);
+        // A linear ramp along the ray weights each sample by its position: the midpoint rule
+        // integrates it exactly, so the sum is 0.016 * the ramp's mean * 200.
+        let n = 16;
+        let mut ramp = Volume::try_zeroed(n).unwrap();
+        for i in 0..n.pow(3) {
+            let z = crate::volume::voxel_centre(i / (n * n), n);
+            ramp.voxels_mut()[i] = [0.5 + 0.25 * z, 0.0, 0.0, 0.0];
+        }
+        // Within half a voxel of each face the clamped ramp is flat; avoid those: start and end
+        // inside the linear part, 1.8 units long.
+        let camera = Camera { eye: Vec3::new(0.0, 0.0, 0.9), target: Vec3::new(0.0, 0.0, -1.0), ..axis_camera() };
+        let image = render(&Emission(ramp), &camera, &thesis(1, 1), &Silent).unwrap();
+        // 190 samples over z from 0.9 down to -1: those below z = -0.9375 see the flat edge.
+        let expected: f32 = (0..190)
+            .map(|k| {
+                let z = (0.9 - (k as f32 + 0.5) * 0.01).max(-0.9375);
+                0.016 * (0.5 + 0.25 * z)
+            })
+            .sum();
+        assert!((image.pixel(0, 0)[0] - expected).abs() < 1e-4, "{} vs {expected}", image.pixel(0, 0)[0]);
     }
 
     #[test]

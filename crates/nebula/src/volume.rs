@@ -53,7 +53,7 @@ impl Volume {
 
     /// A volume from voxels in storage order; `voxels.len()` must be `size`^3.
     pub fn from_voxels(size: usize, voxels: Vec<[f32; 4]>) -> Result<Self> {
-        if size < 2 || voxels.len() != size.pow(3) {
+        if size < 2 || size.checked_pow(3) != Some(voxels.len()) {
             return Err(Error::invalid(
                 "voxels",
                 format!("{size}^3 voxels for a volume of side {size} >= 2"),

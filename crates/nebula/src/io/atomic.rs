@@ -1,8 +1,26 @@
 use std::fs::{self, File, OpenOptions};
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
+use std::sync::Mutex;
 
 use crate::error::{Error, Result};
+
+/// Temporary files not yet committed or dropped, so that an interrupted process can remove them.
+static PENDING: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+
+/// Removes every temporary file of an [`AtomicFile`] still open. For a front end's signal
+/// handler: a killed process runs no destructors.
+pub fn remove_pending() {
+    let pending = PENDING.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+    for path in pending.iter() {
+        let _ = fs::remove_file(path);
+    }
+}
+
+fn forget(path: &Path) {
+    let mut pending = PENDING.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+    pending.retain(|p| p != path);
+}
 
 /// A file written under a temporary name beside its target and renamed into place by
 /// [`AtomicFile::commit`]. Dropped without committing, it removes the temporary file.
@@ -35,6 +53,7 @@ impl AtomicFile {
         let temp = folder.join(temp_name);
         let file =
             OpenOptions::new().write(true).create_new(true).open(&temp).map_err(|e| Error::io(&target, e))?;
+        PENDING.lock().unwrap_or_else(|poisoned| poisoned.into_inner()).push(temp.clone());
         Ok(AtomicFile { target, temp, writer: Some(BufWriter::with_capacity(1 << 20, file)) })
     }
 
@@ -55,6 +74,7 @@ impl AtomicFile {
         file.sync_all().map_err(|e| Error::io(&self.target, e))?;
         drop(file);
         fs::rename(&self.temp, &self.target).map_err(|e| Error::io(&self.target, e))?;
+        forget(&self.temp);
         Ok(())
     }
 
@@ -71,6 +91,7 @@ impl Drop for AtomicFile {
         // Uncommitted: take the partial content away. Committed: the temp name no longer exists.
         if self.writer.take().is_some() {
             let _ = fs::remove_file(&self.temp);
+            forget(&self.temp);
         }
     }
 }
@@ -93,6 +114,18 @@ mod tests {
         AtomicFile::create(&target).unwrap().write_all_and_commit(b"whole").unwrap();
         assert_eq!(fs::read(&target).unwrap(), b"whole");
         assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+
+    #[test]
+    fn pending_files_can_be_removed_from_outside() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut file = AtomicFile::create(dir.path().join("big.nrrd")).unwrap();
+        file.writer().write_all(b"half").unwrap();
+        file.writer().flush().unwrap();
+        assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 1);
+        remove_pending();
+        assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 0);
+        drop(file);
     }
 
     #[test]

@@ -7,4 +7,4 @@ mod atomic;
 pub mod nrrd;
 pub mod png;
 
-pub use atomic::AtomicFile;
+pub use atomic::{AtomicFile, remove_pending};

@@ -11,7 +11,8 @@ use std::path::Path;
 
 use crate::error::{Error, Result};
 use crate::io::AtomicFile;
-use crate::volume::{Density, Emission, Volume, volume_bytes, voxel_centre};
+use crate::progress::{Progress, Stage};
+use crate::volume::{Density, Emission, Volume, volume_bytes};
 
 /// What a volume file holds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -56,10 +57,11 @@ impl VolumeKind {
 const MAX_HEADER_BYTES: usize = 64 * 1024;
 
 /// Writes the header and raw little-endian data of `volume`.
-pub fn write(out: &mut impl Write, volume: &Volume, kind: VolumeKind) -> std::io::Result<()> {
+pub fn write(out: &mut impl Write, volume: &Volume, kind: VolumeKind, progress: &dyn Progress) -> std::io::Result<()> {
     let n = volume.size();
     let spacing = 2.0 / n as f64;
-    let origin = f64::from(voxel_centre(0, n));
+    // The first voxel's centre, -1 + 1/N, in the same precision as the spacing.
+    let origin = -1.0 + 1.0 / n as f64;
     write!(
         out,
         "NRRD0004\n\
@@ -83,29 +85,32 @@ pub fn write(out: &mut impl Write, volume: &Volume, kind: VolumeKind) -> std::io
         labels = kind.labels(),
     )?;
     let mut bytes = Vec::with_capacity(n * n * 16);
+    progress.start(Stage::Write, n as u64);
     for slice in volume.voxels().chunks(n * n) {
         bytes.clear();
         bytes.extend(slice.iter().flatten().flat_map(|v| v.to_le_bytes()));
         out.write_all(&bytes)?;
+        progress.advance(1);
     }
+    progress.finish();
     Ok(())
 }
 
 /// Writes a volume into an already opened atomic file and commits it.
-pub fn write_file(mut file: AtomicFile, volume: &Volume, kind: VolumeKind) -> Result<()> {
+pub fn write_file(mut file: AtomicFile, volume: &Volume, kind: VolumeKind, progress: &dyn Progress) -> Result<()> {
     let target = file.target().to_path_buf();
-    write(file.writer(), volume, kind).map_err(|e| Error::io(&target, e))?;
+    write(file.writer(), volume, kind, progress).map_err(|e| Error::io(&target, e))?;
     file.commit()
 }
 
 /// Writes a density volume to `path` atomically.
 pub fn save_density(path: impl AsRef<Path>, density: &Density) -> Result<()> {
-    write_file(AtomicFile::create(path)?, &density.0, VolumeKind::Density)
+    write_file(AtomicFile::create(path)?, &density.0, VolumeKind::Density, &crate::Silent)
 }
 
 /// Writes an emission volume to `path` atomically.
 pub fn save_emission(path: impl AsRef<Path>, emission: &Emission) -> Result<()> {
-    write_file(AtomicFile::create(path)?, &emission.0, VolumeKind::Emission)
+    write_file(AtomicFile::create(path)?, &emission.0, VolumeKind::Emission, &crate::Silent)
 }
 
 /// What the header of a volume file says.
@@ -213,7 +218,9 @@ fn parse_header(reader: &mut impl BufRead, path: &Path) -> Result<Header> {
             continue;
         }
         let Some((field, value)) = text.split_once(": ") else {
-            return Err(bad(format!("malformed NRRD header line '{text}': expected 'field: value'")));
+            let shown: String = text.chars().take(60).collect::<String>().escape_debug().to_string();
+            let more = if text.chars().count() > 60 { "..." } else { "" };
+            return Err(bad(format!("malformed NRRD header line '{shown}{more}': expected 'field: value'")));
         };
         fields.insert(field.to_ascii_lowercase(), value.trim().to_string());
     }
@@ -271,7 +278,7 @@ fn parse_header(reader: &mut impl BufRead, path: &Path) -> Result<Header> {
             ));
         }
     }
-    for skip in ["line skip", "byte skip"] {
+    for skip in ["line skip", "lineskip", "byte skip", "byteskip"] {
         if fields.get(skip).is_some_and(|v| v != "0") {
             return Err(bad(format!("'{skip}' is not supported; expected the data right after the header")));
         }
@@ -281,7 +288,7 @@ fn parse_header(reader: &mut impl BufRead, path: &Path) -> Result<Header> {
 
 /// Reads a volume, checking that the file holds exactly its data and that every value is finite
 /// and non-negative. `expected` refuses a file that says it holds the other kind.
-pub fn read(path: impl AsRef<Path>, expected: VolumeKind) -> Result<Volume> {
+pub fn read(path: impl AsRef<Path>, expected: VolumeKind, progress: &dyn Progress) -> Result<Volume> {
     let path = path.as_ref();
     let (mut reader, header) = open(path)?;
     if let Some(kind) = header.kind.filter(|&k| k != expected) {
@@ -293,8 +300,10 @@ pub fn read(path: impl AsRef<Path>, expected: VolumeKind) -> Result<Volume> {
     let mut volume = Volume::try_zeroed(header.size)?;
     let n = header.size;
     let mut bytes = vec![0u8; n * n * 16];
+    progress.start(Stage::Read, n as u64);
     for (z, slice) in volume.voxels_mut().chunks_mut(n * n).enumerate() {
         reader.read_exact(&mut bytes).map_err(|e| Error::io(path, e))?;
+        progress.advance(1);
         for (i, (voxel, raw)) in slice.iter_mut().zip(bytes.chunks_exact(16)).enumerate() {
             for (c, value) in voxel.iter_mut().enumerate() {
                 let word: [u8; 4] = raw[c * 4..c * 4 + 4].try_into().expect("16-byte chunks");
@@ -312,17 +321,18 @@ pub fn read(path: impl AsRef<Path>, expected: VolumeKind) -> Result<Volume> {
             }
         }
     }
+    progress.finish();
     Ok(volume)
 }
 
 /// Reads a density volume (H, O, S, neutral).
-pub fn load_density(path: impl AsRef<Path>) -> Result<Density> {
-    read(path, VolumeKind::Density).map(Density)
+pub fn load_density(path: impl AsRef<Path>, progress: &dyn Progress) -> Result<Density> {
+    read(path, VolumeKind::Density, progress).map(Density)
 }
 
 /// Reads an emission volume (r, g, b, alpha).
-pub fn load_emission(path: impl AsRef<Path>) -> Result<Emission> {
-    read(path, VolumeKind::Emission).map(Emission)
+pub fn load_emission(path: impl AsRef<Path>, progress: &dyn Progress) -> Result<Emission> {
+    read(path, VolumeKind::Emission, progress).map(Emission)
 }
 
 #[cfg(test)]
@@ -336,7 +346,7 @@ mod tests {
 
     fn write_bytes(volume: &Volume, kind: VolumeKind) -> Vec<u8> {
         let mut out = Vec::new();
-        write(&mut out, volume, kind).unwrap();
+        write(&mut out, volume, kind, &crate::Silent).unwrap();
         out
     }
 
@@ -370,7 +380,7 @@ mod tests {
         assert_eq!(bytes.len() - text_end, 4 * 4 * 64);
 
         let path = file_with(&dir, &bytes);
-        assert_eq!(read(&path, VolumeKind::Density).unwrap(), volume);
+        assert_eq!(read(&path, VolumeKind::Density, &crate::Silent).unwrap(), volume);
         assert_eq!(read_header(&path).unwrap().kind, Some(VolumeKind::Density));
     }
 
@@ -381,12 +391,12 @@ mod tests {
         let mut bytes =
             b"NRRD0004\ntype: float\ndimension: 4\nsizes: 4 2 2 2\nencoding: raw\nendian: big\n\n".to_vec();
         bytes.extend(volume.voxels().iter().flatten().flat_map(|v| v.to_be_bytes()));
-        assert_eq!(read(file_with(&dir, &bytes), VolumeKind::Emission).unwrap(), volume);
+        assert_eq!(read(file_with(&dir, &bytes), VolumeKind::Emission, &crate::Silent).unwrap(), volume);
     }
 
     fn error_of(bytes: &[u8], kind: VolumeKind) -> String {
         let dir = tempfile::tempdir().unwrap();
-        match read(file_with(&dir, bytes), kind) {
+        match read(file_with(&dir, bytes), kind, &crate::Silent) {
             Err(Error::Format { reason, .. }) => reason,
             other => panic!("expected a format error, got {other:?}"),
         }
