@@ -86,7 +86,9 @@ impl Source {
     fn emission(self, report: &Reporter) -> Result<Emission, Failure> {
         let (density, bake) = match self {
             Source::Emission { path, .. } => {
-                return report.stage("read", || nrrd::load_emission(path, report)).map_err(|e| input_error("--emission", e));
+                return report
+                    .stage("read", || nrrd::load_emission(path, report))
+                    .map_err(|e| input_error("--emission", e));
             }
             Source::Density { path, bake, .. } => {
                 let density = report.stage("read", || nrrd::load_density(path, report));

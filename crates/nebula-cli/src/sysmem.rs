@@ -29,8 +29,10 @@ fn cgroup_v2_headroom() -> Option<u64> {
     let mut dir = std::path::PathBuf::from("/sys/fs/cgroup").join(path.trim_start_matches('/'));
     let mut tightest: Option<u64> = None;
     loop {
-        let limit = fs::read_to_string(dir.join("memory.max")).ok().and_then(|l| l.trim().parse::<u64>().ok());
-        let used = fs::read_to_string(dir.join("memory.current")).ok().and_then(|u| u.trim().parse::<u64>().ok());
+        let limit =
+            fs::read_to_string(dir.join("memory.max")).ok().and_then(|l| l.trim().parse::<u64>().ok());
+        let used =
+            fs::read_to_string(dir.join("memory.current")).ok().and_then(|u| u.trim().parse::<u64>().ok());
         // "max" (no limit) does not parse and is skipped.
         if let (Some(limit), Some(used)) = (limit, used) {
             let headroom = limit.saturating_sub(used);

@@ -193,7 +193,8 @@ fn every_simd_level_writes_the_same_bytes() {
     let scalar = run("scalar", "scalar.png");
     assert_eq!(run("avx2", "avx2.png"), scalar);
     assert_eq!(run("avx512", "avx512.png"), scalar);
-    let bad = Command::new(env!("CARGO_BIN_EXE_nebula")).env("NEBULA_SIMD", "sse9").arg("--help").output().unwrap();
+    let bad =
+        Command::new(env!("CARGO_BIN_EXE_nebula")).env("NEBULA_SIMD", "sse9").arg("--help").output().unwrap();
     assert_eq!(bad.status.code(), Some(2));
 }
 

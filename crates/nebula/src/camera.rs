@@ -26,7 +26,11 @@ impl RayGenerator {
         let right = forward.cross(camera.up.normalize()).normalize();
         let up = right.cross(forward);
         if !(forward.is_finite() && right.is_finite() && up.is_finite()) {
-            return Err(crate::Error::invalid("up", "a direction not parallel to the view direction", camera.up));
+            return Err(crate::Error::invalid(
+                "up",
+                "a direction not parallel to the view direction",
+                camera.up,
+            ));
         }
         let half_height = (camera.fov_y_degrees.to_radians() * 0.5).tan();
         let half_width = half_height * width as f32 / height as f32;

@@ -211,7 +211,8 @@ mod tests {
     fn samples_sit_at_the_middle_of_their_steps() {
         // 1.0045 units to the far face: (k + 0.5) s < 1.0045 holds for k = 0..=99, 100 samples
         // (sampling at k s would take 101).
-        let camera = Camera { eye: Vec3::new(0.0, 0.0, 0.0045), target: Vec3::new(0.0, 0.0, -1.0), ..axis_camera() };
+        let camera =
+            Camera { eye: Vec3::new(0.0, 0.0, 0.0045), target: Vec3::new(0.0, 0.0, -1.0), ..axis_camera() };
         let image = render(&uniform(8, [0.1, 0.0, 0.0, 0.0]), &camera, &thesis(1, 1), &Silent).unwrap();
         assert!((image.pixel(0, 0)[0] - 100.0 * 0.016 * 0.1).abs() < 1e-5, "{}", image.pixel(0, 0)[0]);
         // A linear ramp along the ray weights each sample by its position: the midpoint rule
@@ -224,7 +225,8 @@ mod tests {
         }
         // Within half a voxel of each face the clamped ramp is flat; avoid those: start and end
         // inside the linear part, 1.8 units long.
-        let camera = Camera { eye: Vec3::new(0.0, 0.0, 0.9), target: Vec3::new(0.0, 0.0, -1.0), ..axis_camera() };
+        let camera =
+            Camera { eye: Vec3::new(0.0, 0.0, 0.9), target: Vec3::new(0.0, 0.0, -1.0), ..axis_camera() };
         let image = render(&Emission(ramp), &camera, &thesis(1, 1), &Silent).unwrap();
         // 190 samples over z from 0.9 down to -1: those below z = -0.9375 see the flat edge.
         let expected: f32 = (0..190)

@@ -259,9 +259,9 @@ impl Octant {
                     let rows = Rows { k: &k, here, below_b, below_c, below_bc };
                     let (lo, hi) = (start, split);
                     if ay >= az {
-                        lead_y(&rows, &mut mu, ax, lo, hi, ay, az, mu_z_ok);
+                        lead_plane(&rows, &mut mu, ax, (lo, hi), ay, az, mu_z_ok, rows.below_b);
                     } else {
-                        lead_z(&rows, &mut mu, ax, lo, hi, ay, az, mu_y_ok);
+                        lead_plane(&rows, &mut mu, ax, (lo, hi), az, ay, mu_y_ok, rows.below_c);
                     }
                     start = split;
                 }
@@ -341,39 +341,32 @@ struct Rows<'a> {
     below_bc: usize,
 }
 
-/// Voxels lo..hi of a row whose dominant offset is y: their upwind square lies in row b - 1 of
-/// layers c and c - 1, finished before this row, so the loop has no dependencies and vectorises.
+/// Voxels lo..hi of a row whose dominant offset is y or z (`lead`, with `other` the third
+/// offset): their upwind square lies in finished rows, `near` (one step back along the dominant
+/// axis) and `below_bc` (one step back along both), so the loop has no dependencies and
+/// vectorises. `other_ok` is false where mean opacity must not flow across the star's plane.
 #[allow(clippy::too_many_arguments)]
-fn lead_y(rows: &Rows, mu: &mut [f32], ax: &[f32], lo: usize, hi: usize, ay: f32, az: f32, mu_z_ok: bool) {
-    let inv = 1.0 / ay;
-    let fz = az * inv;
-    let mz = if mu_z_ok { fz } else { 0.0 };
-    // Windows at x - 1 (index a) and x (index a + 1) of rows (b-1, c) and (b-1, c-1).
-    let (n0, n1) = (rows.below_b, rows.below_bc);
+fn lead_plane(
+    rows: &Rows,
+    mu: &mut [f32],
+    ax: &[f32],
+    (lo, hi): (usize, usize),
+    lead: f32,
+    other: f32,
+    other_ok: bool,
+    near: usize,
+) {
+    let inv = 1.0 / lead;
+    let f = other * inv;
+    let m = if other_ok { f } else { 0.0 };
+    // Windows at x - 1 (index a) and x (index a + 1) of the two neighbour rows.
+    let (n0, n1) = (near, rows.below_bc);
     for a in lo..hi {
         let fx = ax[a] * inv;
-        let k_q = (1.0 - fz) * ((1.0 - fx) * rows.k[n0 + a + 1] + fx * rows.k[n0 + a])
-            + fz * ((1.0 - fx) * rows.k[n1 + a + 1] + fx * rows.k[n1 + a]);
-        let mu_q = (1.0 - mz) * ((1.0 - fx) * mu[n0 + a + 1] + fx * mu[n0 + a])
-            + mz * ((1.0 - fx) * mu[n1 + a + 1] + fx * mu[n1 + a]);
-        let kp = rows.k[rows.here + a + 1];
-        mu[rows.here + a + 1] = mu_q + (0.5 * (kp + k_q) - mu_q) * inv;
-    }
-}
-
-/// As [`lead_y`] for rows whose dominant offset is z: the square lies in layer c - 1.
-#[allow(clippy::too_many_arguments)]
-fn lead_z(rows: &Rows, mu: &mut [f32], ax: &[f32], lo: usize, hi: usize, ay: f32, az: f32, mu_y_ok: bool) {
-    let inv = 1.0 / az;
-    let fy = ay * inv;
-    let my = if mu_y_ok { fy } else { 0.0 };
-    let (n0, n1) = (rows.below_c, rows.below_bc);
-    for a in lo..hi {
-        let fx = ax[a] * inv;
-        let k_q = (1.0 - fy) * ((1.0 - fx) * rows.k[n0 + a + 1] + fx * rows.k[n0 + a])
-            + fy * ((1.0 - fx) * rows.k[n1 + a + 1] + fx * rows.k[n1 + a]);
-        let mu_q = (1.0 - my) * ((1.0 - fx) * mu[n0 + a + 1] + fx * mu[n0 + a])
-            + my * ((1.0 - fx) * mu[n1 + a + 1] + fx * mu[n1 + a]);
+        let k_q = (1.0 - f) * ((1.0 - fx) * rows.k[n0 + a + 1] + fx * rows.k[n0 + a])
+            + f * ((1.0 - fx) * rows.k[n1 + a + 1] + fx * rows.k[n1 + a]);
+        let mu_q = (1.0 - m) * ((1.0 - fx) * mu[n0 + a + 1] + fx * mu[n0 + a])
+            + m * ((1.0 - fx) * mu[n1 + a + 1] + fx * mu[n1 + a]);
         let kp = rows.k[rows.here + a + 1];
         mu[rows.here + a + 1] = mu_q + (0.5 * (kp + k_q) - mu_q) * inv;
     }

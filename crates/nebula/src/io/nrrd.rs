@@ -57,7 +57,12 @@ impl VolumeKind {
 const MAX_HEADER_BYTES: usize = 64 * 1024;
 
 /// Writes the header and raw little-endian data of `volume`.
-pub fn write(out: &mut impl Write, volume: &Volume, kind: VolumeKind, progress: &dyn Progress) -> std::io::Result<()> {
+pub fn write(
+    out: &mut impl Write,
+    volume: &Volume,
+    kind: VolumeKind,
+    progress: &dyn Progress,
+) -> std::io::Result<()> {
     let n = volume.size();
     let spacing = 2.0 / n as f64;
     // The first voxel's centre, -1 + 1/N, in the same precision as the spacing.
@@ -97,7 +102,12 @@ pub fn write(out: &mut impl Write, volume: &Volume, kind: VolumeKind, progress: 
 }
 
 /// Writes a volume into an already opened atomic file and commits it.
-pub fn write_file(mut file: AtomicFile, volume: &Volume, kind: VolumeKind, progress: &dyn Progress) -> Result<()> {
+pub fn write_file(
+    mut file: AtomicFile,
+    volume: &Volume,
+    kind: VolumeKind,
+    progress: &dyn Progress,
+) -> Result<()> {
     let target = file.target().to_path_buf();
     write(file.writer(), volume, kind, progress).map_err(|e| Error::io(&target, e))?;
     file.commit()
