@@ -64,7 +64,7 @@ impl GasParams {
             ));
         }
         for (&scale, name) in self.density_scale.iter().zip(["hydrogen", "oxygen", "sulfur", "neutral"]) {
-            if !(scale >= 0.0 && scale <= 1000.0) {
+            if !(0.0..=1000.0).contains(&scale) {
                 return Err(Error::invalid(
                     "density-scale",
                     format!("a number in [0, 1000] for {name}"),
