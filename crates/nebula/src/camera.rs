@@ -49,6 +49,12 @@ impl RayGenerator {
         self.eye
     }
 
+    /// The forward direction, and right and up scaled to the image plane's half-width and
+    /// half-height at distance 1: a shader builds the same rays from these.
+    pub fn basis(&self) -> (Vec3, Vec3, Vec3) {
+        (self.forward, self.right, self.up)
+    }
+
     /// The unit direction of the ray through the centre of pixel (column `i`, row `j`).
     #[inline]
     pub fn direction(&self, i: u32, j: u32) -> Vec3 {

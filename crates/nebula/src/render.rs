@@ -83,14 +83,20 @@ pub fn cast(volume: &Volume, origin: Vec3, dir: Vec3, step: f32, offset: f32) ->
 }
 
 /// The per-pixel start offset of jittered sampling: a hash of the pixel, fixed, so that renders
-/// stay deterministic.
+/// stay deterministic. 32-bit integer arithmetic only, so that the GPU shader computes the same
+/// offsets (`shaders/render.wgsl`, `jitter_offset`).
 #[inline]
 pub fn jitter_offset(i: u32, j: u32) -> f32 {
-    let mut h = (u64::from(j) << 32 | u64::from(i)).wrapping_mul(0x9e37_79b9_7f4a_7c15);
-    h ^= h >> 29;
-    h = h.wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    h ^= h >> 32;
-    (h >> 40) as f32 * (1.0 / (1u64 << 24) as f32)
+    // Two rounds of the "lowbias32" integer hash (Wellons) over the pixel's coordinates.
+    let mut h = i.wrapping_mul(0x9e37_79b9) ^ j.wrapping_mul(0x85eb_ca6b).rotate_left(16);
+    for _ in 0..2 {
+        h ^= h >> 16;
+        h = h.wrapping_mul(0x7feb_352d);
+        h ^= h >> 15;
+        h = h.wrapping_mul(0x846c_a68b);
+        h ^= h >> 16;
+    }
+    (h >> 8) as f32 * (1.0 / (1u32 << 24) as f32)
 }
 
 /// Renders the emission volume seen by `camera`. Deterministic: each pixel is computed on its own.

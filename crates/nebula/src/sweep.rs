@@ -38,14 +38,23 @@ pub fn kappa(rho: [f32; 4]) -> f32 {
 }
 
 /// One side of the star along one axis: voxel indices visited outward from the star.
-#[derive(Debug, Clone, Copy)]
-struct Side {
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Side {
     /// The index nearest the star.
-    start: usize,
+    pub start: usize,
     /// How many voxels.
-    len: usize,
+    pub len: usize,
     /// +1 when indices grow away from the star, -1 when they shrink.
-    step: isize,
+    pub step: isize,
+}
+
+/// How the sweep splits a grid of `size` voxels per side for a star at `star` (cube
+/// coordinates): the star in grid coordinates (voxel centres at integers) and, per axis, the one
+/// or two sides of the star. Octants take one side per axis, x side fastest. The GPU bake mirrors
+/// this split.
+pub fn layout(size: usize, star: Vec3) -> (Vec3, [Vec<Side>; 3]) {
+    let grid_star = (star + 1.0) * (size as f32 * 0.5) - 0.5;
+    (grid_star, [0, 1, 2].map(|a| sides(grid_star[a], size)))
 }
 
 impl Side {
@@ -100,10 +109,8 @@ impl MeanOpacity {
     pub(crate) fn sweep(density: &Density, star: Vec3) -> Result<Self> {
         let volume = &density.0;
         let n = volume.size();
-        // The star in grid coordinates, where voxel centres sit at integers.
-        let grid_star = (star + 1.0) * (n as f32 * 0.5) - 0.5;
+        let (grid_star, axes) = layout(n, star);
         let kappa_star = kappa(volume.sample(star).to_array());
-        let axes = [0, 1, 2].map(|a| sides(grid_star[a], n));
         let mut octants = Vec::new();
         for &z in &axes[2] {
             for &y in &axes[1] {

@@ -1,0 +1,264 @@
+// The emission bake on the GPU. Mirrors `nebula::sweep` (the mean opacity toward the star by
+// short characteristics, octant by octant) and `nebula::emission::emit`.
+//
+// The CPU sweeps each octant in lexicographic order. Here an octant is swept in layers of
+// l = max over axes of floor(|offset from the star|), that is the outward index plus the whole
+// voxels between the star and the octant's first column (zero for a star inside the cube). The
+// axis the segment to the star steps along has the largest offset, so it is among those at l,
+// and a voxel's upwind square lies in layer l - 1, except that on the layer's edges (two axes at
+// l) it may lie on the layer's faces, and at its corner on its edges. So each layer runs as three
+// dispatches: faces, edges, corner. The value each voxel gets does not depend on the order, only
+// on its neighbours'.
+
+// Keep in sync with `SweepUniforms` in src/params.rs.
+struct SweepUniforms {
+    star: vec4<f32>,        // grid coordinates of the star in xyz (w unused)
+    size: u32,
+    octant_count: u32,
+    side_counts: vec2<u32>, // sides of the star along x and y (z follows from octant_count)
+    // Per axis (x, y, z) and side (0, 1): start, length, step (+1 or -1), 0.
+    sides: array<vec4<i32>, 6>,
+    // Emission: hydrogen, oxygen and sulfur colours in xyz, ramp (a, b) in the rest.
+    hydrogen: vec4<f32>,
+    oxygen: vec4<f32>,
+    sulfur: vec4<f32>,
+    ramps: array<vec4<f32>, 2>, // (aH, bH, aO, bO), (aS, bS, 0, 0)
+}
+
+// Keep in sync with `Octant` in src/params.rs.
+struct Octant {
+    start: vec4<i32>,
+    step: vec4<i32>,
+    lens: vec4<u32>,
+    across: vec4<u32>,      // per axis: 1 where the ghost layer lies inside the cube
+    shift: vec4<u32>,       // per axis: floor(|offset|) of the first column
+    offset: u32,            // where the octant's box starts in `mean`
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
+}
+
+// Keep in sync with `LayerUniforms` in src/params.rs.
+struct LayerUniforms {
+    layer: u32,
+    phase: u32,
+    _pad: vec2<u32>,
+}
+
+@group(0) @binding(0) var<uniform> u: SweepUniforms;
+@group(0) @binding(1) var<storage, read> octants: array<Octant>;
+@group(0) @binding(2) var<storage, read_write> mean: array<f32>;
+@group(0) @binding(3) var density: texture_3d<f32>;
+@group(0) @binding(4) var<uniform> layer: LayerUniforms;
+@group(0) @binding(5) var emission: texture_storage_3d<rgba16float, write>;
+
+const H: f32 = 2.0 / 400.0;
+
+// `nebula::sweep::kappa`.
+fn kappa(rho: vec4<f32>) -> f32 {
+    return (rho.x + rho.y + rho.z) / (1000.0 * H) + rho.w / (10.0 * H);
+}
+
+// Global index along `axis` of outward index `o` (-1 is the ghost); -1 outside the cube.
+fn global_index(oct: Octant, axis: u32, o: i32) -> i32 {
+    let g = oct.start[axis] + oct.step[axis] * o;
+    return select(-1, g, g >= 0 && g < i32(u.size));
+}
+
+fn kappa_at(oct: Octant, o: vec3<i32>) -> f32 {
+    let g = vec3<i32>(global_index(oct, 0u, o.x), global_index(oct, 1u, o.y), global_index(oct, 2u, o.z));
+    if any(g < vec3<i32>(0)) {
+        return 0.0;
+    }
+    return kappa(textureLoad(density, g, 0));
+}
+
+// kappa at the star: `nebula::volume::Volume::sample` (trilinear, clamped to the edge, zero
+// outside the cube) at the star's grid position.
+fn kappa_star() -> f32 {
+    let n = i32(u.size);
+    let world = (u.star.xyz + 0.5) * (2.0 / f32(u.size)) - 1.0;
+    if any(abs(world) > vec3<f32>(1.0)) {
+        return 0.0;
+    }
+    let g = clamp(u.star.xyz, vec3<f32>(0.0), vec3<f32>(f32(n - 1)));
+    let c = min(vec3<i32>(floor(g)), vec3<i32>(n - 2));
+    let f = g - vec3<f32>(c);
+    var corner: array<vec4<f32>, 8>;
+    for (var k = 0; k < 8; k++) {
+        let o = vec3<i32>(k & 1, (k >> 1) & 1, (k >> 2) & 1);
+        corner[k] = textureLoad(density, c + o, 0);
+    }
+    let x00 = mix(corner[0], corner[1], f.x);
+    let x10 = mix(corner[2], corner[3], f.x);
+    let x01 = mix(corner[4], corner[5], f.x);
+    let x11 = mix(corner[6], corner[7], f.x);
+    return kappa(mix(mix(x00, x10, f.y), mix(x01, x11, f.y), f.z));
+}
+
+fn box_index(oct: Octant, o: vec3<i32>) -> u32 {
+    let l = oct.lens.xyz + 1u;
+    let s = vec3<u32>(o + 1);
+    return oct.offset + s.x + l.x * (s.y + l.y * s.z);
+}
+
+// `nebula::sweep::Octant::voxel`: the general rule for one voxel.
+fn sweep_voxel(oct: Octant, o: vec3<i32>) {
+    var d: vec3<f32>;
+    for (var axis = 0u; axis < 3u; axis++) {
+        d[axis] = abs(f32(oct.start[axis] + oct.step[axis] * o[axis]) - u.star[axis]);
+    }
+    var m = 2u;
+    if d.x >= d.y && d.x >= d.z {
+        m = 0u;
+    } else if d.y >= d.z {
+        m = 1u;
+    }
+    let dm = d[m];
+    let kp = kappa_at(oct, o);
+    if dm < 1.0 {
+        // Within a voxel of the star on every axis: straight to it.
+        mean[box_index(oct, o)] = 0.5 * (kp + kappa_star());
+        return;
+    }
+    let inv = 1.0 / dm;
+    let p = (m + 1u) % 3u;
+    let q = (m + 2u) % 3u;
+    let fp = d[p] * inv;
+    let fq = d[q] * inv;
+    // Mean opacity does not flow across the star's plane.
+    let mp = select(fp, 0.0, o[p] == 0 && oct.across[p] != 0u);
+    let mq = select(fq, 0.0, o[q] == 0 && oct.across[q] != 0u);
+    var mu_q = 0.0;
+    var k_q = 0.0;
+    for (var ep = 0; ep < 2; ep++) {
+        let wp = select(1.0 - fp, fp, ep == 1);
+        let wmp = select(1.0 - mp, mp, ep == 1);
+        for (var eq = 0; eq < 2; eq++) {
+            let wq = select(1.0 - fq, fq, eq == 1);
+            let wmq = select(1.0 - mq, mq, eq == 1);
+            var n = o;
+            n[m] -= 1;
+            n[p] -= ep;
+            n[q] -= eq;
+            k_q += wp * wq * kappa_at(oct, n);
+            mu_q += wmp * wmq * mean[box_index(oct, n)];
+        }
+    }
+    mean[box_index(oct, o)] = mu_q + (0.5 * (kp + k_q) - mu_q) * inv;
+}
+
+// The `t`-th voxel of phase `phase` of layer `l` in an octant of lengths `len` and shifts
+// `shift`, or (-1, -1, -1). Phase 1: exactly one axis at l (the layer's faces); 2: exactly two
+// (its edges); 3: all three (its corner). An axis is at l where its outward index is l - shift.
+fn layer_voxel(len: vec3<i32>, shift: vec3<i32>, l: i32, phase: u32, t_in: i32) -> vec3<i32> {
+    var t = t_in;
+    let at = vec3<i32>(l) - shift;                   // the outward index that puts an axis at l
+    let on = (at >= vec3<i32>(0)) & (at < len);        // whether that index exists
+    let below = clamp(at, vec3<i32>(0), len);         // how many indices lie below l
+    let none = vec3<i32>(-1);
+    if phase == 1u {
+        for (var axis = 0; axis < 3; axis++) {
+            if !on[axis] {
+                continue;
+            }
+            let i = (axis + 1) % 3;
+            let j = (axis + 2) % 3;
+            let count = below[i] * below[j];
+            if t < count {
+                var v = vec3<i32>(0);
+                v[axis] = at[axis];
+                v[i] = t % max(below[i], 1);
+                v[j] = t / max(below[i], 1);
+                return v;
+            }
+            t -= count;
+        }
+        return none;
+    }
+    if phase == 2u {
+        for (var free = 0; free < 3; free++) {
+            let i = (free + 1) % 3;
+            let j = (free + 2) % 3;
+            if !on[i] || !on[j] {
+                continue;
+            }
+            if t < below[free] {
+                var v = at;
+                v[free] = t;
+                return v;
+            }
+            t -= below[free];
+        }
+        return none;
+    }
+    if t == 0 && all(on) {
+        return at;
+    }
+    return none;
+}
+
+@compute @workgroup_size(64)
+fn sweep(@builtin(global_invocation_id) id: vec3<u32>) {
+    if id.y >= u.octant_count {
+        return;
+    }
+    let oct = octants[id.y];
+    let o = layer_voxel(vec3<i32>(oct.lens.xyz), vec3<i32>(oct.shift.xyz), i32(layer.layer), layer.phase, i32(id.x));
+    if o.x < 0 {
+        return;
+    }
+    sweep_voxel(oct, o);
+}
+
+// `nebula::params::Ramp::strength`.
+fn strength(a: f32, b: f32, x: f32) -> f32 {
+    if x > a && x < b {
+        let v = (x - (a + (b - a) * 0.5)) * 2.0 / (b - a);
+        return 1.0 - v * v;
+    }
+    return 0.0;
+}
+
+// Which side along `axis` holds global index g, and g's outward index on it.
+fn side_of(axis: u32, g: i32) -> vec2<i32> {
+    var count = 2u;
+    if axis == 0u {
+        count = u.side_counts.x;
+    } else if axis == 1u {
+        count = u.side_counts.y;
+    } else {
+        count = u.octant_count / (u.side_counts.x * u.side_counts.y);
+    }
+    for (var k = 0u; k < count; k++) {
+        let s = u.sides[axis * 2u + k];
+        let o = (g - s.x) * s.z;
+        if o >= 0 && o < s.y {
+            return vec2<i32>(i32(k), o);
+        }
+    }
+    return vec2<i32>(0, 0);
+}
+
+// `nebula::sweep::MeanOpacity::depth_row` and `nebula::emission::emit`.
+@compute @workgroup_size(4, 4, 4)
+fn emit(@builtin(global_invocation_id) id: vec3<u32>) {
+    if any(id >= vec3<u32>(u.size)) {
+        return;
+    }
+    let g = vec3<i32>(id);
+    let sx = side_of(0u, g.x);
+    let sy = side_of(1u, g.y);
+    let sz = side_of(2u, g.z);
+    let index = u32(sx.x) + u.side_counts.x * (u32(sy.x) + u.side_counts.y * u32(sz.x));
+    let mu = mean[box_index(octants[index], vec3<i32>(sx.y, sy.y, sz.y))];
+    let dx = f32(g.x) - u.star.x;
+    let dy = f32(g.y) - u.star.y;
+    let dz = f32(g.z) - u.star.z;
+    let x = mu * (sqrt(dx * dx + (dy * dy + dz * dz)) * (2.0 / f32(u.size)));
+    let rho = textureLoad(density, g, 0);
+    let light = u.hydrogen.xyz * (strength(u.ramps[0].x, u.ramps[0].y, x) * rho.x)
+        + u.oxygen.xyz * (strength(u.ramps[0].z, u.ramps[0].w, x) * rho.y)
+        + u.sulfur.xyz * (strength(u.ramps[1].x, u.ramps[1].y, x) * rho.z);
+    textureStore(emission, g, vec4<f32>(light, rho.w));
+}

@@ -1,0 +1,107 @@
+// The ray caster on the GPU. Mirrors `nebula::raycast::render` (the fast CPU caster: samples at
+// t0 + (k + offset) s from the cube's entry, front-to-back blending with step-scaled factors,
+// transmittance cut-off) with the emission volume in a 3D texture sampled with hardware
+// trilinear filtering; texel centres sit at (i + 0.5) / N, the convention of `nebula::volume`.
+
+// Keep in sync with `RenderUniforms` in src/params.rs.
+struct RenderUniforms {
+    eye: vec4<f32>,
+    forward: vec4<f32>,
+    right: vec4<f32>,       // scaled to the image plane's half-width at distance 1
+    up: vec4<f32>,          // scaled to its half-height
+    colour: vec4<f32>,      // per channel: 0.016 * step / (2/200)
+    width: u32,
+    height: u32,
+    step: f32,
+    alpha: f32,             // 0.02 * step / (2/200)
+    jitter: u32,
+    termination: f32,
+    _pad: vec2<u32>,
+}
+
+@group(0) @binding(0) var<uniform> u: RenderUniforms;
+@group(0) @binding(1) var emission: texture_3d<f32>;
+@group(0) @binding(2) var linear_clamp: sampler;
+@group(0) @binding(3) var<storage, read_write> pixels: array<vec4<f32>>;
+
+// `nebula::render::jitter_offset`.
+fn jitter_offset(i: u32, j: u32) -> f32 {
+    let jm = j * 0x85ebca6bu;
+    var h = (i * 0x9e3779b9u) ^ ((jm << 16u) | (jm >> 16u));
+    for (var r = 0; r < 2; r++) {
+        h ^= h >> 16u;
+        h *= 0x7feb352du;
+        h ^= h >> 15u;
+        h *= 0x846ca68bu;
+        h ^= h >> 16u;
+    }
+    return f32(h >> 8u) * (1.0 / 16777216.0);
+}
+
+// `nebula::volume::intersect_cube`: (t_near, t_far), or t_near > t_far when the ray misses.
+fn intersect_cube(origin: vec3<f32>, dir: vec3<f32>) -> vec2<f32> {
+    var t_near = -3.4e38;
+    var t_far = 3.4e38;
+    for (var axis = 0; axis < 3; axis++) {
+        let o = origin[axis];
+        let d = dir[axis];
+        if d == 0.0 {
+            if abs(o) > 1.0 {
+                return vec2<f32>(1.0, -1.0);
+            }
+            continue;
+        }
+        let a = (-1.0 - o) / d;
+        let b = (1.0 - o) / d;
+        t_near = max(t_near, min(a, b));
+        t_far = min(t_far, max(a, b));
+    }
+    return vec2<f32>(t_near, t_far);
+}
+
+// `nebula::raycast::sample_count`: how many k >= 0 have (k + offset) step < length.
+fn sample_count(length: f32, offset: f32) -> u32 {
+    var k = u32(max(ceil(length / u.step - offset), 0.0));
+    while k > 0u && (f32(k - 1u) + offset) * u.step >= length {
+        k -= 1u;
+    }
+    while (f32(k) + offset) * u.step < length {
+        k += 1u;
+    }
+    return k;
+}
+
+fn cast_ray(i: u32, j: u32) -> vec4<f32> {
+    let sx = (f32(i) + 0.5) / f32(u.width) * 2.0 - 1.0;
+    let sy = 1.0 - (f32(j) + 0.5) / f32(u.height) * 2.0;
+    let dir = normalize(u.forward.xyz + u.right.xyz * sx + u.up.xyz * sy);
+    let hit = intersect_cube(u.eye.xyz, dir);
+    let t0 = max(hit.x, 0.0);
+    if !(t0 < hit.y) {
+        return vec4<f32>(0.0);
+    }
+    let offset = select(0.5, jitter_offset(i, j), u.jitter != 0u);
+    let samples = sample_count(hit.y - t0, offset);
+    let entry = u.eye.xyz + dir * t0;
+    var colour = vec3<f32>(0.0);
+    var transmittance = 1.0;
+    for (var k = 0u; k < samples; k++) {
+        let p = entry + dir * ((f32(k) + offset) * u.step);
+        let v = textureSampleLevel(emission, linear_clamp, (p + 1.0) * 0.5, 0.0);
+        colour += transmittance * (u.colour.xyz * v.xyz);
+        // Capped at 1 so that very dense gas saturates instead of overshooting.
+        transmittance -= transmittance * min(u.alpha * v.w, 1.0);
+        if transmittance < u.termination {
+            break;
+        }
+    }
+    return vec4<f32>(colour, 1.0 - transmittance);
+}
+
+@compute @workgroup_size(8, 8)
+fn main(@builtin(global_invocation_id) id: vec3<u32>) {
+    if id.x >= u.width || id.y >= u.height {
+        return;
+    }
+    pixels[id.y * u.width + id.x] = cast_ray(id.x, id.y);
+}

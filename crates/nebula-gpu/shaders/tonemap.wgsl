@@ -1,0 +1,48 @@
+// From linear light to display pixels for the viewer. Mirrors `nebula::tonemap::tone_pixel`.
+
+// Keep in sync with `ToneUniforms` in src/params.rs.
+struct ToneUniforms {
+    width: u32,
+    height: u32,
+    curve: u32,     // 0 clamp, 1 exponential, 2 reinhard
+    srgb: u32,
+    exposure: f32,
+    _pad0: f32,
+    _pad1: f32,
+    _pad2: f32,
+}
+
+@group(0) @binding(0) var<uniform> u: ToneUniforms;
+@group(0) @binding(1) var<storage, read> pixels: array<vec4<f32>>;
+@group(0) @binding(2) var display: texture_storage_2d<rgba8unorm, write>;
+
+fn srgb_encode(linear: f32) -> f32 {
+    if linear <= 0.0031308 {
+        return linear * 12.92;
+    }
+    return 1.055 * pow(linear, 1.0 / 2.4) - 0.055;
+}
+
+fn curve(v: f32) -> f32 {
+    if u.curve == 1u {
+        return 1.0 - exp(-v);
+    }
+    return v / (1.0 + v);
+}
+
+@compute @workgroup_size(8, 8)
+fn main(@builtin(global_invocation_id) id: vec3<u32>) {
+    if id.x >= u.width || id.y >= u.height {
+        return;
+    }
+    let exposed = max(pixels[id.y * u.width + id.x].xyz * u.exposure, vec3<f32>(0.0));
+    var mapped = min(exposed, vec3<f32>(1.0));
+    if u.curve != 0u {
+        let peak = max(exposed.x, max(exposed.y, exposed.z));
+        mapped = select(vec3<f32>(0.0), exposed * (curve(peak) / peak), peak > 0.0);
+    }
+    if u.srgb != 0u {
+        mapped = vec3<f32>(srgb_encode(mapped.x), srgb_encode(mapped.y), srgb_encode(mapped.z));
+    }
+    textureStore(display, vec2<u32>(id.xy), vec4<f32>(clamp(mapped, vec3<f32>(0.0), vec3<f32>(1.0)), 1.0));
+}

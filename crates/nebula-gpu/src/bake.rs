@@ -1,0 +1,259 @@
+//! The emission bake: `shaders/bake.wgsl`, mirroring `nebula::sweep` and `nebula::emission::emit`.
+
+use nebula::EmissionParams;
+use nebula::sweep::{Side, layout};
+
+use crate::params::{LayerUniforms, Octant, SweepUniforms};
+use crate::{Gpu, GpuError, GpuVolume, Result, buffer_with};
+
+/// Layer uniforms sit at this stride so that each dispatch can bind its own with a dynamic offset.
+const LAYER_STRIDE: u64 = 256;
+
+#[derive(Debug)]
+pub(crate) struct Pipelines {
+    sweep: wgpu::ComputePipeline,
+    sweep_layout: wgpu::BindGroupLayout,
+    emit: wgpu::ComputePipeline,
+    emit_layout: wgpu::BindGroupLayout,
+}
+
+fn entry(binding: u32, ty: wgpu::BindingType) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry { binding, visibility: wgpu::ShaderStages::COMPUTE, ty, count: None }
+}
+
+fn uniform(dynamic: bool) -> wgpu::BindingType {
+    wgpu::BindingType::Buffer {
+        ty: wgpu::BufferBindingType::Uniform,
+        has_dynamic_offset: dynamic,
+        min_binding_size: None,
+    }
+}
+
+fn storage(read_only: bool) -> wgpu::BindingType {
+    wgpu::BindingType::Buffer {
+        ty: wgpu::BufferBindingType::Storage { read_only },
+        has_dynamic_offset: false,
+        min_binding_size: None,
+    }
+}
+
+const DENSITY: wgpu::BindingType = wgpu::BindingType::Texture {
+    sample_type: wgpu::TextureSampleType::Float { filterable: true },
+    view_dimension: wgpu::TextureViewDimension::D3,
+    multisampled: false,
+};
+
+impl Pipelines {
+    pub(crate) fn new(device: &wgpu::Device) -> Self {
+        let module = device.create_shader_module(wgpu::include_wgsl!("../shaders/bake.wgsl"));
+        let make = |label: &str, entries: &[wgpu::BindGroupLayoutEntry]| {
+            let layout = device
+                .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some(label), entries });
+            let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some(label),
+                bind_group_layouts: &[Some(&layout)],
+                immediate_size: 0,
+            });
+            let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(label),
+                layout: Some(&pipeline_layout),
+                module: &module,
+                entry_point: Some(label),
+                compilation_options: Default::default(),
+                cache: None,
+            });
+            (pipeline, layout)
+        };
+        let (sweep, sweep_layout) = make(
+            "sweep",
+            &[
+                entry(0, uniform(false)),
+                entry(1, storage(true)),
+                entry(2, storage(false)),
+                entry(3, DENSITY),
+                entry(4, uniform(true)),
+            ],
+        );
+        let write = wgpu::BindingType::StorageTexture {
+            access: wgpu::StorageTextureAccess::WriteOnly,
+            format: wgpu::TextureFormat::Rgba16Float,
+            view_dimension: wgpu::TextureViewDimension::D3,
+        };
+        let (emit, emit_layout) = make(
+            "emit",
+            &[
+                entry(0, uniform(false)),
+                entry(1, storage(true)),
+                entry(2, storage(false)),
+                entry(3, DENSITY),
+                entry(5, write),
+            ],
+        );
+        Pipelines { sweep, sweep_layout, emit, emit_layout }
+    }
+}
+
+/// How many voxels of `octant` lie in phase `phase` of layer `l`: what `layer_voxel` in
+/// `shaders/bake.wgsl` enumerates.
+fn phase_size(octant: &Octant, l: u32, phase: u32) -> u32 {
+    let at: [i64; 3] = std::array::from_fn(|a| i64::from(l) - i64::from(octant.shift[a]));
+    let on: [bool; 3] = std::array::from_fn(|a| at[a] >= 0 && at[a] < i64::from(octant.lens[a]));
+    let below: [i64; 3] = std::array::from_fn(|a| at[a].clamp(0, i64::from(octant.lens[a])));
+    let others = |a: usize| ((a + 1) % 3, (a + 2) % 3);
+    let count: i64 = match phase {
+        1 => (0..3).filter(|&a| on[a]).map(|a| below[others(a).0] * below[others(a).1]).sum(),
+        2 => (0..3).filter(|&a| on[others(a).0] && on[others(a).1]).map(|a| below[a]).sum(),
+        _ => i64::from(on.iter().all(|&o| o)),
+    };
+    count as u32
+}
+
+fn side_vec(side: Side) -> [i32; 4] {
+    [side.start as i32, side.len as i32, side.step as i32, 0]
+}
+
+impl Gpu {
+    /// Bakes the emission volume from a density volume on the GPU, like `nebula::bake` with the
+    /// `sweep` method.
+    pub fn bake(&self, density: &GpuVolume, params: &EmissionParams) -> Result<GpuVolume> {
+        params.validate()?;
+        let n = density.size as usize;
+        let (star, axes) = layout(n, params.star);
+        let mut octants = Vec::new();
+        let mut offset = 0u32;
+        for &z in &axes[2] {
+            for &y in &axes[1] {
+                for &x in &axes[0] {
+                    let sides = [x, y, z];
+                    let across = sides.map(|s| {
+                        let ghost = s.start as isize - s.step;
+                        u32::from(ghost >= 0 && ghost < n as isize)
+                    });
+                    // Whole voxels between the star and the first column, per axis.
+                    let shift = [0, 1, 2].map(|a| (sides[a].start as f32 - star[a]).abs().floor() as u32);
+                    octants.push(Octant {
+                        start: [x.start as i32, y.start as i32, z.start as i32, 0],
+                        step: [x.step as i32, y.step as i32, z.step as i32, 0],
+                        lens: [x.len as u32, y.len as u32, z.len as u32, 0],
+                        across: [across[0], across[1], across[2], 0],
+                        shift: [shift[0], shift[1], shift[2], 0],
+                        offset,
+                        _pad0: 0,
+                        _pad1: 0,
+                        _pad2: 0,
+                    });
+                    offset += ((x.len + 1) * (y.len + 1) * (z.len + 1)) as u32;
+                }
+            }
+        }
+        let mean_bytes = u64::from(offset) * 4;
+        let limits = self.device.limits();
+        if mean_bytes > limits.max_storage_buffer_binding_size || mean_bytes > limits.max_buffer_size {
+            return Err(GpuError::TooLarge(format!(
+                "the sweep needs a {mean_bytes}-byte buffer; this device binds at most {}",
+                limits.max_storage_buffer_binding_size
+            )));
+        }
+        let mut sides = [[0i32; 4]; 6];
+        for (axis, list) in axes.iter().enumerate() {
+            for (k, side) in list.iter().enumerate() {
+                sides[axis * 2 + k] = side_vec(*side);
+            }
+        }
+        let [hydrogen, oxygen, sulfur] = params.palette.colours().map(|c| [c.x, c.y, c.z, 0.0]);
+        let uniforms = SweepUniforms {
+            star: [star.x, star.y, star.z, 0.0],
+            size: n as u32,
+            octant_count: octants.len() as u32,
+            side_counts: [axes[0].len() as u32, axes[1].len() as u32],
+            sides,
+            hydrogen,
+            oxygen,
+            sulfur,
+            ramps: [
+                [params.hydrogen.a, params.hydrogen.b, params.oxygen.a, params.oxygen.b],
+                [params.sulfur.a, params.sulfur.b, 0.0, 0.0],
+            ],
+        };
+        // Layers run from the first voxel's to the farthest; per layer and phase, as many threads
+        // as the largest octant needs.
+        let first = octants.iter().map(|o| o.shift[0].max(o.shift[1]).max(o.shift[2])).min().unwrap_or(0);
+        let last = octants
+            .iter()
+            .map(|o| (0..3).map(|a| o.shift[a] + o.lens[a] - 1).max().unwrap_or(0))
+            .max()
+            .unwrap_or(0);
+        let dispatches: Vec<(u32, u32, u32)> = (first..=last)
+            .flat_map(|l| (1..=3u32).map(move |phase| (l, phase)))
+            .map(|(l, phase)| (l, phase, octants.iter().map(|o| phase_size(o, l, phase)).max().unwrap_or(0)))
+            .filter(|&(_, _, threads)| threads > 0)
+            .collect();
+        let mut layer_data = vec![0u8; dispatches.len().max(1) * LAYER_STRIDE as usize];
+        for (k, &(layer, phase, _)) in dispatches.iter().enumerate() {
+            let at = k * LAYER_STRIDE as usize;
+            let block = LayerUniforms { layer, phase, _pad: [0; 2] };
+            layer_data[at..at + std::mem::size_of::<LayerUniforms>()]
+                .copy_from_slice(bytemuck::bytes_of(&block));
+        }
+
+        let d = &self.device;
+        use wgpu::BufferUsages as U;
+        let uniform = buffer_with(d, "sweep uniforms", bytemuck::bytes_of(&uniforms), U::UNIFORM);
+        let octant_buffer = buffer_with(d, "octants", bytemuck::cast_slice(&octants), U::STORAGE);
+        let mean = d.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("mean opacity"),
+            size: mean_bytes.max(4),
+            usage: U::STORAGE,
+            mapped_at_creation: false,
+        });
+        let layer_buffer = buffer_with(d, "layers", &layer_data, U::UNIFORM);
+        let emission = self.volume(n as u32, "emission")?;
+        let common = |extra: wgpu::BindGroupEntry<'_>, layout: &wgpu::BindGroupLayout| {
+            d.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: None,
+                layout,
+                entries: &[
+                    wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 1, resource: octant_buffer.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 2, resource: mean.as_entire_binding() },
+                    wgpu::BindGroupEntry {
+                        binding: 3,
+                        resource: wgpu::BindingResource::TextureView(&density.view),
+                    },
+                    extra,
+                ],
+            })
+        };
+        let sweep_group = common(
+            wgpu::BindGroupEntry {
+                binding: 4,
+                resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                    buffer: &layer_buffer,
+                    offset: 0,
+                    size: wgpu::BufferSize::new(std::mem::size_of::<LayerUniforms>() as u64),
+                }),
+            },
+            &self.bake.sweep_layout,
+        );
+        let emit_group = common(
+            wgpu::BindGroupEntry { binding: 5, resource: wgpu::BindingResource::TextureView(&emission.view) },
+            &self.bake.emit_layout,
+        );
+
+        let mut encoder = d.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("bake") });
+        {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor::default());
+            pass.set_pipeline(&self.bake.sweep);
+            for (k, &(_, _, threads)) in dispatches.iter().enumerate() {
+                pass.set_bind_group(0, &sweep_group, &[(k as u64 * LAYER_STRIDE) as u32]);
+                pass.dispatch_workgroups(threads.div_ceil(64), octants.len() as u32, 1);
+            }
+            pass.set_pipeline(&self.bake.emit);
+            pass.set_bind_group(0, &emit_group, &[]);
+            let groups = (n as u32).div_ceil(4);
+            pass.dispatch_workgroups(groups, groups, groups);
+        }
+        self.queue.submit([encoder.finish()]);
+        Ok(emission)
+    }
+}

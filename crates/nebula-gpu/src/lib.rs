@@ -1,0 +1,269 @@
+//! The nebula pipeline on the GPU: gas generation, emission bake and ray casting as WGSL compute
+//! shaders (`shaders/`), each mirroring the CPU function of the same name in `nebula`, which is its
+//! reference and is what the parity tests compare against.
+//!
+//! Volumes live in 3D `Rgba16Float` textures (filterable, so the ray caster samples them with the
+//! hardware's trilinear filter; a 256^3 `f32` volume would not fit one storage binding on some
+//! devices). Images come back as linear light (C, A) like [`nebula::Image`], so that tone mapping
+//! and PNG output are the CPU's.
+
+mod bake;
+mod generate;
+pub mod params;
+mod render;
+
+use std::fmt;
+
+pub use render::DisplayTarget;
+
+/// What can go wrong on the GPU path.
+#[derive(Debug)]
+#[non_exhaustive]
+pub enum GpuError {
+    /// No adapter (no Vulkan, Metal, DX12 or GL device, not even a software one).
+    NoAdapter(String),
+    /// The adapter refused a device.
+    Device(String),
+    /// The job does not fit the device's limits.
+    TooLarge(String),
+    /// A parameter is invalid (the CPU's validation, shared).
+    Invalid(nebula::Error),
+    /// The device was lost or a readback failed.
+    Lost(String),
+}
+
+impl fmt::Display for GpuError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            GpuError::NoAdapter(why) => write!(f, "no GPU adapter: {why}"),
+            GpuError::Device(why) => write!(f, "the GPU refused a device: {why}"),
+            GpuError::TooLarge(why) => write!(f, "too large for this GPU: {why}"),
+            GpuError::Invalid(e) => write!(f, "{e}"),
+            GpuError::Lost(why) => write!(f, "GPU failure: {why}"),
+        }
+    }
+}
+
+impl std::error::Error for GpuError {}
+
+impl From<nebula::Error> for GpuError {
+    fn from(e: nebula::Error) -> Self {
+        GpuError::Invalid(e)
+    }
+}
+
+/// The result type of this crate.
+pub type Result<T, E = GpuError> = std::result::Result<T, E>;
+
+/// A device, its queue and the compiled pipelines.
+#[derive(Debug)]
+pub struct Gpu {
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    info: wgpu::AdapterInfo,
+    generate: generate::Pipelines,
+    bake: bake::Pipelines,
+    render: render::Pipelines,
+}
+
+impl Gpu {
+    /// A device without a window, for stills and tests. Prefers a hardware adapter; takes a
+    /// software one (lavapipe, llvmpipe) where that is all there is.
+    pub fn headless() -> Result<Self> {
+        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+        let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
+            power_preference: wgpu::PowerPreference::HighPerformance,
+            ..Default::default()
+        }))
+        .map_err(|e| GpuError::NoAdapter(e.to_string()))?;
+        let info = adapter.get_info();
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("nebula"),
+            required_features: wgpu::Features::empty(),
+            // Volumes and images are large: take what the adapter offers.
+            required_limits: adapter.limits(),
+            ..Default::default()
+        }))
+        .map_err(|e| GpuError::Device(e.to_string()))?;
+        Ok(Self::from_device(device, queue, info))
+    }
+
+    /// Builds the pipelines on an existing device (the viewer's, shared with its window).
+    pub fn from_device(device: wgpu::Device, queue: wgpu::Queue, info: wgpu::AdapterInfo) -> Self {
+        let generate = generate::Pipelines::new(&device);
+        let bake = bake::Pipelines::new(&device);
+        let render = render::Pipelines::new(&device);
+        Gpu { device, queue, info, generate, bake, render }
+    }
+
+    /// What the adapter says it is.
+    pub fn adapter(&self) -> &wgpu::AdapterInfo {
+        &self.info
+    }
+
+    /// The device.
+    pub fn device(&self) -> &wgpu::Device {
+        &self.device
+    }
+
+    /// The queue.
+    pub fn queue(&self) -> &wgpu::Queue {
+        &self.queue
+    }
+
+    /// Waits for all submitted work.
+    pub fn wait(&self) -> Result<()> {
+        self.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map(|_| ())
+            .map_err(|e| GpuError::Lost(e.to_string()))
+    }
+}
+
+/// A cube of voxels in a 3D `Rgba16Float` texture: a density or an emission volume.
+#[derive(Debug)]
+pub struct GpuVolume {
+    texture: wgpu::Texture,
+    view: wgpu::TextureView,
+    size: u32,
+}
+
+impl GpuVolume {
+    /// Voxels per side.
+    pub fn size(&self) -> u32 {
+        self.size
+    }
+
+    /// A view for sampling or loading.
+    pub fn view(&self) -> &wgpu::TextureView {
+        &self.view
+    }
+}
+
+impl Gpu {
+    /// An empty volume that shaders can write and sample.
+    fn volume(&self, size: u32, label: &str) -> Result<GpuVolume> {
+        let limit = self.device.limits().max_texture_dimension_3d;
+        if size > limit {
+            return Err(GpuError::TooLarge(format!(
+                "a {size}^3 volume exceeds the 3D texture limit of {limit}"
+            )));
+        }
+        let texture = self.device.create_texture(&wgpu::TextureDescriptor {
+            label: Some(label),
+            size: wgpu::Extent3d { width: size, height: size, depth_or_array_layers: size },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D3,
+            format: wgpu::TextureFormat::Rgba16Float,
+            usage: wgpu::TextureUsages::STORAGE_BINDING
+                | wgpu::TextureUsages::TEXTURE_BINDING
+                | wgpu::TextureUsages::COPY_SRC
+                | wgpu::TextureUsages::COPY_DST,
+            view_formats: &[],
+        });
+        let view = texture.create_view(&wgpu::TextureViewDescriptor::default());
+        Ok(GpuVolume { texture, view, size })
+    }
+
+    /// Uploads a CPU volume (density or emission), rounding each channel to half precision.
+    pub fn upload(&self, volume: &nebula::Volume) -> Result<GpuVolume> {
+        let n = volume.size() as u32;
+        let gpu = self.volume(n, "uploaded volume")?;
+        let halves: Vec<u16> =
+            volume.voxels().iter().flatten().map(|&v| half::f16::from_f32(v).to_bits()).collect();
+        let row = 8 * n;
+        for z in 0..n {
+            let slice = &halves[(z * n * n * 4) as usize..((z + 1) * n * n * 4) as usize];
+            self.queue.write_texture(
+                wgpu::TexelCopyTextureInfo {
+                    texture: &gpu.texture,
+                    mip_level: 0,
+                    origin: wgpu::Origin3d { x: 0, y: 0, z },
+                    aspect: wgpu::TextureAspect::All,
+                },
+                bytemuck::cast_slice(slice),
+                wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(row), rows_per_image: Some(n) },
+                wgpu::Extent3d { width: n, height: n, depth_or_array_layers: 1 },
+            );
+        }
+        Ok(gpu)
+    }
+
+    /// Reads a volume back to the CPU, widening half precision to `f32`.
+    pub fn download(&self, volume: &GpuVolume) -> Result<nebula::Volume> {
+        let n = volume.size;
+        // Rows of a copy must be 256-byte aligned.
+        let row = (8 * n).next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT);
+        let bytes = u64::from(row) * u64::from(n) * u64::from(n);
+        let buffer = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("volume readback"),
+            size: bytes,
+            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+            mapped_at_creation: false,
+        });
+        let mut encoder = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor::default());
+        encoder.copy_texture_to_buffer(
+            wgpu::TexelCopyTextureInfo {
+                texture: &volume.texture,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            wgpu::TexelCopyBufferInfo {
+                buffer: &buffer,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(row),
+                    rows_per_image: Some(n),
+                },
+            },
+            wgpu::Extent3d { width: n, height: n, depth_or_array_layers: n },
+        );
+        self.queue.submit([encoder.finish()]);
+        let data = self.read_buffer(&buffer)?;
+        let n = n as usize;
+        let mut voxels = Vec::with_capacity(n * n * n);
+        for line in data.chunks_exact(row as usize) {
+            let halves: &[u16] = bytemuck::cast_slice(&line[..8 * n]);
+            voxels.extend(
+                halves.chunks_exact(4).map(|v| std::array::from_fn(|c| half::f16::from_bits(v[c]).to_f32())),
+            );
+        }
+        Ok(nebula::Volume::from_voxels(n, voxels)?)
+    }
+
+    /// Maps a buffer and copies its content out.
+    fn read_buffer(&self, buffer: &wgpu::Buffer) -> Result<Vec<u8>> {
+        let (sender, receiver) = std::sync::mpsc::channel();
+        buffer.map_async(wgpu::MapMode::Read, .., move |result| {
+            let _ = sender.send(result);
+        });
+        self.wait()?;
+        receiver
+            .recv()
+            .map_err(|e| GpuError::Lost(e.to_string()))?
+            .map_err(|e| GpuError::Lost(e.to_string()))?;
+        let data = buffer.get_mapped_range(..).map_err(|e| GpuError::Lost(e.to_string()))?.to_vec();
+        buffer.unmap();
+        Ok(data)
+    }
+}
+
+/// Creates a compute pipeline with the layout derived from the shader.
+fn pipeline(device: &wgpu::Device, module: &wgpu::ShaderModule, entry: &str) -> wgpu::ComputePipeline {
+    device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+        label: Some(entry),
+        layout: None,
+        module,
+        entry_point: Some(entry),
+        compilation_options: Default::default(),
+        cache: None,
+    })
+}
+
+/// A uniform or storage buffer holding `data`.
+fn buffer_with(device: &wgpu::Device, label: &str, data: &[u8], usage: wgpu::BufferUsages) -> wgpu::Buffer {
+    use wgpu::util::DeviceExt;
+    device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents: data, usage })
+}

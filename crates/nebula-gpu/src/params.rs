@@ -1,0 +1,155 @@
+//! Parameter blocks shared with the shaders. Each is `#[repr(C)]` and `Pod`, laid out as the WGSL
+//! struct of the same name in `shaders/*.wgsl` (keep in sync; `tests::layouts_match_the_wgsl`
+//! parses the shaders and compares every member's offset).
+
+use bytemuck::{Pod, Zeroable};
+
+/// `shaders/generate.wgsl`: `GenerateUniforms`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub struct GenerateUniforms {
+    pub size: u32,
+    pub octaves: u32,
+    pub base_frequency: f32,
+    pub fade_radius: f32,
+    pub density_scale: [f32; 4],
+}
+
+/// `shaders/bake.wgsl`: `SweepUniforms`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub struct SweepUniforms {
+    /// The star in grid coordinates (xyz) and kappa at the star (w).
+    pub star: [f32; 4],
+    pub size: u32,
+    pub octant_count: u32,
+    pub side_counts: [u32; 2],
+    /// Per axis and side: start, length, step, 0.
+    pub sides: [[i32; 4]; 6],
+    pub hydrogen: [f32; 4],
+    pub oxygen: [f32; 4],
+    pub sulfur: [f32; 4],
+    /// (aH, bH, aO, bO), (aS, bS, 0, 0).
+    pub ramps: [[f32; 4]; 2],
+}
+
+/// `shaders/bake.wgsl`: `Octant`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub struct Octant {
+    pub start: [i32; 4],
+    pub step: [i32; 4],
+    pub lens: [u32; 4],
+    pub across: [u32; 4],
+    pub shift: [u32; 4],
+    pub offset: u32,
+    pub _pad0: u32,
+    pub _pad1: u32,
+    pub _pad2: u32,
+}
+
+/// `shaders/bake.wgsl`: `LayerUniforms`, one per dispatch at a 256-byte stride.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub struct LayerUniforms {
+    pub layer: u32,
+    pub phase: u32,
+    pub _pad: [u32; 2],
+}
+
+/// `shaders/render.wgsl`: `RenderUniforms`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub struct RenderUniforms {
+    pub eye: [f32; 4],
+    pub forward: [f32; 4],
+    pub right: [f32; 4],
+    pub up: [f32; 4],
+    pub colour: [f32; 4],
+    pub width: u32,
+    pub height: u32,
+    pub step: f32,
+    pub alpha: f32,
+    pub jitter: u32,
+    pub termination: f32,
+    pub _pad: [u32; 2],
+}
+
+/// `shaders/tonemap.wgsl`: `ToneUniforms`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub struct ToneUniforms {
+    pub width: u32,
+    pub height: u32,
+    pub curve: u32,
+    pub srgb: u32,
+    pub exposure: f32,
+    pub _pad0: f32,
+    pub _pad1: f32,
+    pub _pad2: f32,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::mem::{offset_of, size_of};
+
+    /// (member offsets, size) of the WGSL struct `name` in `source`.
+    fn wgsl_layout(source: &str, name: &str) -> (Vec<(String, u32)>, u32) {
+        // The WGSL front end lays structs out as the WGSL rules say: offsets and span are there.
+        let module = naga::front::wgsl::parse_str(source).expect("the shader parses");
+        for (_, ty) in module.types.iter() {
+            if ty.name.as_deref() == Some(name)
+                && let naga::TypeInner::Struct { members, span } = &ty.inner
+            {
+                let offsets =
+                    members.iter().map(|m| (m.name.clone().unwrap_or_default(), m.offset)).collect();
+                return (offsets, *span);
+            }
+        }
+        panic!("no struct {name}");
+    }
+
+    macro_rules! check {
+        ($source:expr, $ty:ident { $($field:ident),* $(,)? }) => {{
+            let (offsets, span) = wgsl_layout($source, stringify!($ty));
+            let rust: Vec<(String, u32)> =
+                vec![$((stringify!($field).to_string(), offset_of!($ty, $field) as u32)),*];
+            assert_eq!(offsets, rust, "member offsets of {}", stringify!($ty));
+            assert_eq!(span as usize, size_of::<$ty>(), "size of {}", stringify!($ty));
+        }};
+    }
+
+    #[test]
+    fn layouts_match_the_wgsl() {
+        let generate = include_str!("../shaders/generate.wgsl");
+        let bake = include_str!("../shaders/bake.wgsl");
+        let render = include_str!("../shaders/render.wgsl");
+        let tonemap = include_str!("../shaders/tonemap.wgsl");
+        check!(generate, GenerateUniforms { size, octaves, base_frequency, fade_radius, density_scale });
+        check!(
+            bake,
+            SweepUniforms { star, size, octant_count, side_counts, sides, hydrogen, oxygen, sulfur, ramps }
+        );
+        check!(bake, Octant { start, step, lens, across, shift, offset, _pad0, _pad1, _pad2 });
+        check!(bake, LayerUniforms { layer, phase, _pad });
+        check!(
+            render,
+            RenderUniforms {
+                eye,
+                forward,
+                right,
+                up,
+                colour,
+                width,
+                height,
+                step,
+                alpha,
+                jitter,
+                termination,
+                _pad
+            }
+        );
+        check!(tonemap, ToneUniforms { width, height, curve, srgb, exposure, _pad0, _pad1, _pad2 });
+    }
+}

@@ -1,0 +1,233 @@
+//! Ray casting: `shaders/render.wgsl`, mirroring `nebula::raycast::render`; and
+//! `shaders/tonemap.wgsl`, mirroring `nebula::tonemap::tone_pixel`, for the viewer's display.
+
+use nebula::camera::RayGenerator;
+use nebula::params::THESIS_STEP;
+use nebula::raycast::TERMINATION;
+use nebula::render::{ALPHA_PER_STEP, COLOUR_PER_STEP};
+use nebula::{Camera, Image, RenderParams, ToneMap, ToneParams};
+
+use crate::params::{RenderUniforms, ToneUniforms};
+use crate::{Gpu, GpuError, GpuVolume, Result, buffer_with, pipeline};
+
+#[derive(Debug)]
+pub(crate) struct Pipelines {
+    cast: wgpu::ComputePipeline,
+    tone: wgpu::ComputePipeline,
+    sampler: wgpu::Sampler,
+}
+
+impl Pipelines {
+    pub(crate) fn new(device: &wgpu::Device) -> Self {
+        let cast = device.create_shader_module(wgpu::include_wgsl!("../shaders/render.wgsl"));
+        let tone = device.create_shader_module(wgpu::include_wgsl!("../shaders/tonemap.wgsl"));
+        let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("emission"),
+            address_mode_u: wgpu::AddressMode::ClampToEdge,
+            address_mode_v: wgpu::AddressMode::ClampToEdge,
+            address_mode_w: wgpu::AddressMode::ClampToEdge,
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            ..Default::default()
+        });
+        Pipelines { cast: pipeline(device, &cast, "main"), tone: pipeline(device, &tone, "main"), sampler }
+    }
+}
+
+/// A window-sized image on the GPU: linear pixels and their 8-bit display copy, which the viewer
+/// shows as a texture.
+#[derive(Debug)]
+pub struct DisplayTarget {
+    pixels: wgpu::Buffer,
+    texture: wgpu::Texture,
+    view: wgpu::TextureView,
+    width: u32,
+    height: u32,
+}
+
+impl DisplayTarget {
+    /// The display texture (`Rgba8Unorm`), for sampling.
+    pub fn view(&self) -> &wgpu::TextureView {
+        &self.view
+    }
+
+    /// Its texture.
+    pub fn texture(&self) -> &wgpu::Texture {
+        &self.texture
+    }
+
+    /// Its size in pixels.
+    pub fn size(&self) -> (u32, u32) {
+        (self.width, self.height)
+    }
+}
+
+impl Gpu {
+    fn uniforms(&self, camera: &Camera, params: &RenderParams) -> Result<RenderUniforms> {
+        params.validate()?;
+        let rays = RayGenerator::new(camera, params.width, params.height)?;
+        let (forward, right, up) = rays.basis();
+        let ratio = params.step / THESIS_STEP;
+        let c = COLOUR_PER_STEP * ratio;
+        Ok(RenderUniforms {
+            eye: rays.eye().extend(0.0).to_array(),
+            forward: forward.extend(0.0).to_array(),
+            right: right.extend(0.0).to_array(),
+            up: up.extend(0.0).to_array(),
+            colour: [c, c, c, 0.0],
+            width: params.width,
+            height: params.height,
+            step: params.step,
+            alpha: ALPHA_PER_STEP * ratio,
+            jitter: u32::from(params.jitter),
+            termination: TERMINATION,
+            _pad: [0; 2],
+        })
+    }
+
+    fn pixel_buffer(&self, width: u32, height: u32, usage: wgpu::BufferUsages) -> Result<wgpu::Buffer> {
+        let bytes = u64::from(width) * u64::from(height) * 16;
+        let limit = self.device.limits().max_storage_buffer_binding_size;
+        if bytes > limit {
+            return Err(GpuError::TooLarge(format!(
+                "a {width}x{height} image needs {bytes} bytes; one binding holds {limit}"
+            )));
+        }
+        Ok(self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("pixels"),
+            size: bytes,
+            usage: wgpu::BufferUsages::STORAGE | usage,
+            mapped_at_creation: false,
+        }))
+    }
+
+    fn encode_cast(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        emission: &GpuVolume,
+        uniforms: &RenderUniforms,
+        pixels: &wgpu::Buffer,
+    ) {
+        let d = &self.device;
+        let uniform =
+            buffer_with(d, "render uniforms", bytemuck::bytes_of(uniforms), wgpu::BufferUsages::UNIFORM);
+        let group = d.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: None,
+            layout: &self.render.cast.get_bind_group_layout(0),
+            entries: &[
+                wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() },
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: wgpu::BindingResource::TextureView(&emission.view),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 2,
+                    resource: wgpu::BindingResource::Sampler(&self.render.sampler),
+                },
+                wgpu::BindGroupEntry { binding: 3, resource: pixels.as_entire_binding() },
+            ],
+        });
+        let mut pass = encoder
+            .begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("cast"), timestamp_writes: None });
+        pass.set_pipeline(&self.render.cast);
+        pass.set_bind_group(0, &group, &[]);
+        pass.dispatch_workgroups(uniforms.width.div_ceil(8), uniforms.height.div_ceil(8), 1);
+    }
+
+    /// Renders the emission volume, like `nebula::raycast::render`, and reads the image back.
+    pub fn render(&self, emission: &GpuVolume, camera: &Camera, params: &RenderParams) -> Result<Image> {
+        let uniforms = self.uniforms(camera, params)?;
+        let pixels = self.pixel_buffer(params.width, params.height, wgpu::BufferUsages::COPY_SRC)?;
+        let readback = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("pixel readback"),
+            size: pixels.size(),
+            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+            mapped_at_creation: false,
+        });
+        let mut encoder =
+            self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("render") });
+        self.encode_cast(&mut encoder, emission, &uniforms, &pixels);
+        encoder.copy_buffer_to_buffer(&pixels, 0, &readback, 0, pixels.size());
+        self.queue.submit([encoder.finish()]);
+        let data = self.read_buffer(&readback)?;
+        let floats: &[f32] = bytemuck::cast_slice(&data);
+        let pixels = floats.chunks_exact(4).map(|p| [p[0], p[1], p[2], p[3]]).collect();
+        Ok(Image { width: params.width, height: params.height, pixels })
+    }
+
+    /// A display target of the given size.
+    pub fn display_target(&self, width: u32, height: u32) -> Result<DisplayTarget> {
+        let pixels = self.pixel_buffer(width, height, wgpu::BufferUsages::empty())?;
+        let texture = self.device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("display"),
+            size: wgpu::Extent3d { width, height, depth_or_array_layers: 1 },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: wgpu::TextureFormat::Rgba8Unorm,
+            usage: wgpu::TextureUsages::STORAGE_BINDING
+                | wgpu::TextureUsages::TEXTURE_BINDING
+                | wgpu::TextureUsages::COPY_SRC,
+            view_formats: &[],
+        });
+        let view = texture.create_view(&wgpu::TextureViewDescriptor::default());
+        Ok(DisplayTarget { pixels, texture, view, width, height })
+    }
+
+    /// Renders into a display target and tone maps it there, without reading anything back.
+    pub fn render_to(
+        &self,
+        emission: &GpuVolume,
+        camera: &Camera,
+        params: &RenderParams,
+        tone: &ToneParams,
+        target: &DisplayTarget,
+    ) -> Result<()> {
+        let params = RenderParams { width: target.width, height: target.height, ..params.clone() };
+        let uniforms = self.uniforms(camera, &params)?;
+        tone.validate()?;
+        let tone_uniforms = ToneUniforms {
+            width: target.width,
+            height: target.height,
+            curve: match tone.tone_map {
+                ToneMap::Clamp => 0,
+                ToneMap::Exponential => 1,
+                ToneMap::Reinhard => 2,
+            },
+            srgb: u32::from(tone.srgb),
+            exposure: tone.exposure,
+            _pad0: 0.0,
+            _pad1: 0.0,
+            _pad2: 0.0,
+        };
+        let d = &self.device;
+        let mut encoder =
+            d.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("render to display") });
+        self.encode_cast(&mut encoder, emission, &uniforms, &target.pixels);
+        let uniform =
+            buffer_with(d, "tone uniforms", bytemuck::bytes_of(&tone_uniforms), wgpu::BufferUsages::UNIFORM);
+        let group = d.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: None,
+            layout: &self.render.tone.get_bind_group_layout(0),
+            entries: &[
+                wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 1, resource: target.pixels.as_entire_binding() },
+                wgpu::BindGroupEntry {
+                    binding: 2,
+                    resource: wgpu::BindingResource::TextureView(&target.view),
+                },
+            ],
+        });
+        {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("tone"),
+                timestamp_writes: None,
+            });
+            pass.set_pipeline(&self.render.tone);
+            pass.set_bind_group(0, &group, &[]);
+            pass.dispatch_workgroups(target.width.div_ceil(8), target.height.div_ceil(8), 1);
+        }
+        self.queue.submit([encoder.finish()]);
+        Ok(())
+    }
+}
