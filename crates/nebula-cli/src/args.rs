@@ -63,6 +63,9 @@ pub struct RenderArgs {
     /// The PNG to write.
     #[arg(short, long, value_name = "FILE.png", default_value = "nebula.png")]
     pub output: PathBuf,
+    /// Generate, bake and render on the GPU (Vulkan, Metal, DX12 or GL through wgpu).
+    #[arg(long)]
+    pub gpu: bool,
     /// Render the frame this many times and report the median frame time with --timings.
     #[arg(long, value_name = "N", default_value_t = 1, value_parser = parse_repeat, help_heading = "Reporting")]
     pub repeat: u32,

@@ -112,9 +112,25 @@ pub fn render(args: RenderArgs) -> Result<(), Failure> {
     let source = Source::new(&args.gas, &args.bake, args.density.as_deref(), args.emission.as_deref())?;
     expect_extension(&args.output, "png")?;
     source.check_memory(Some((render.width, render.height)))?;
+    #[cfg(feature = "gpu")]
+    let gpu = if args.gpu { Some(nebula_gpu::Gpu::headless().map_err(|e| Failure(format!("--gpu: {e}")))?) } else { None };
+    #[cfg(not(feature = "gpu"))]
+    if args.gpu {
+        return Err(Failure("--gpu: this build has no GPU support (built without the `gpu` feature)".into()));
+    }
     let output = open_output(&args.output)?;
 
     let report = Reporter::new(args.report.quiet, args.report.timings);
+    #[cfg(feature = "gpu")]
+    if let Some(gpu) = gpu {
+        let image = gpu_frames(&gpu, source, &camera, &render, args.repeat, &report)?;
+        report.stage("write", || {
+            let rgb = nebula::tonemap::to_rgb8(&image, &tone);
+            png::write_rgb8(output, image.width, image.height, &rgb)
+        })?;
+        report.print_timings();
+        return Ok(());
+    }
     let emission = source.emission(&report)?;
     let volume = report.stage("prepare", || RenderVolume::new(&emission))?;
     drop(emission);
@@ -125,6 +141,41 @@ pub fn render(args: RenderArgs) -> Result<(), Failure> {
     })?;
     report.print_timings();
     Ok(())
+}
+
+/// The whole pipeline on the GPU: files are read on the CPU and uploaded.
+#[cfg(feature = "gpu")]
+fn gpu_frames(
+    gpu: &nebula_gpu::Gpu,
+    source: Source,
+    camera: &nebula::Camera,
+    params: &nebula::RenderParams,
+    repeat: u32,
+    report: &Reporter,
+) -> Result<nebula::Image, Failure> {
+    let failed = |e: nebula_gpu::GpuError| Failure(format!("--gpu: {e}"));
+    let finished = |v| gpu.wait().map(|()| v);
+    let emission = match source {
+        Source::Emission { path, .. } => {
+            let emission = report.stage("read", || nrrd::load_emission(&path, report)).map_err(|e| input_error("--emission", e))?;
+            report.stage("upload", || gpu.upload(&emission.0).and_then(finished)).map_err(failed)?
+        }
+        Source::Density { path, bake, .. } => {
+            let density = report.stage("read", || nrrd::load_density(&path, report)).map_err(|e| input_error("--density", e))?;
+            let density = report.stage("upload", || gpu.upload(&density.0).and_then(finished)).map_err(failed)?;
+            report.stage("bake", || gpu.bake(&density, &bake).and_then(finished)).map_err(failed)?
+        }
+        Source::Generate { gas, bake } => {
+            let density = report.stage("generate", || gpu.generate(&gas).and_then(finished)).map_err(failed)?;
+            report.stage("bake", || gpu.bake(&density, &bake).and_then(finished)).map_err(failed)?
+        }
+    };
+    report.stage("prepare", || ());
+    let mut image = None;
+    for _ in 0..repeat.max(1) {
+        image = Some(report.frame(|| gpu.render(&emission, camera, params)).map_err(failed)?);
+    }
+    Ok(image.expect("at least one frame"))
 }
 
 /// Renders `repeat` times (for measuring frame time) and keeps the last image.

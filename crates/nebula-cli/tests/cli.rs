@@ -359,3 +359,22 @@ fn an_existing_output_survives_a_failed_run() {
     assert_eq!(out.status.code(), Some(2));
     assert_eq!(fs::read(dir.path().join("keep.png")).unwrap(), b"precious");
 }
+
+#[test]
+fn render_on_the_gpu_matches_the_cpu() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = nebula(dir.path(), &render_args(&["--gpu", "--preset", "thesis", "-o", "gpu.png"]));
+    if !out.status.success() {
+        let text = stderr(&out);
+        let required = std::env::var("NEBULA_REQUIRE_GPU").as_deref() == Ok("1");
+        assert!(!required && text.contains("--gpu: no GPU adapter"), "{text}");
+        eprintln!("skipped: {text}");
+        assert!(!dir.path().join("gpu.png").exists());
+        return;
+    }
+    assert_ok(&nebula(dir.path(), &render_args(&["--preset", "thesis", "-o", "cpu.png"])));
+    let (_, _, gpu) = decode(&dir.path().join("gpu.png"));
+    let (_, _, cpu) = decode(&dir.path().join("cpu.png"));
+    let psnr = nebula::compare::psnr_u8(&gpu, &cpu);
+    assert!(psnr >= 40.0, "GPU against CPU: {psnr:.1} dB");
+}
