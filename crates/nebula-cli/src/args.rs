@@ -33,6 +33,33 @@ pub enum Command {
     /// Write a density or emission volume as NRRD.
     #[command(subcommand)]
     Export(ExportCommand),
+    /// Open a window and explore the nebula live: orbit, zoom, fly through, move the star.
+    View(ViewerArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct ViewerArgs {
+    #[command(flatten)]
+    pub gas: GasArgs,
+    #[command(flatten)]
+    pub bake: BakeArgs,
+    #[command(flatten)]
+    pub view: ViewArgs,
+    /// Start from this scene file (TOML, as the viewer's Save writes) instead of the flags.
+    #[arg(long, value_name = "FILE.toml", help_heading = "Input",
+          conflicts_with_all = ["size", "seed", "frequency", "fade_radius", "density_scale",
+                               "star", "palette", "oxygen_ramp", "hydrogen_ramp", "sulfur_ramp",
+                               "eye", "target", "up", "fov", "preset", "step", "exposure", "tone_map", "jitter", "encoding"])]
+    pub scene: Option<PathBuf>,
+    /// Ray cast on the CPU even where there is a GPU.
+    #[arg(long)]
+    pub cpu: bool,
+    /// Render this many frames once the scene is ready, print their times, and exit.
+    #[arg(long, value_name = "N", value_parser = parse_repeat, help_heading = "Reporting")]
+    pub frames: Option<u32>,
+    /// With --frames: save the window's image to this PNG before exiting.
+    #[arg(long, value_name = "FILE.png", requires = "frames", help_heading = "Reporting")]
+    pub screenshot: Option<PathBuf>,
 }
 
 #[derive(Debug, Subcommand)]

@@ -113,7 +113,11 @@ pub fn render(args: RenderArgs) -> Result<(), Failure> {
     expect_extension(&args.output, "png")?;
     source.check_memory(Some((render.width, render.height)))?;
     #[cfg(feature = "gpu")]
-    let gpu = if args.gpu { Some(nebula_gpu::Gpu::headless().map_err(|e| Failure(format!("--gpu: {e}")))?) } else { None };
+    let gpu = if args.gpu {
+        Some(nebula_gpu::Gpu::headless().map_err(|e| Failure(format!("--gpu: {e}")))?)
+    } else {
+        None
+    };
     #[cfg(not(feature = "gpu"))]
     if args.gpu {
         return Err(Failure("--gpu: this build has no GPU support (built without the `gpu` feature)".into()));
@@ -157,16 +161,22 @@ fn gpu_frames(
     let finished = |v| gpu.wait().map(|()| v);
     let emission = match source {
         Source::Emission { path, .. } => {
-            let emission = report.stage("read", || nrrd::load_emission(&path, report)).map_err(|e| input_error("--emission", e))?;
+            let emission = report
+                .stage("read", || nrrd::load_emission(&path, report))
+                .map_err(|e| input_error("--emission", e))?;
             report.stage("upload", || gpu.upload(&emission.0).and_then(finished)).map_err(failed)?
         }
         Source::Density { path, bake, .. } => {
-            let density = report.stage("read", || nrrd::load_density(&path, report)).map_err(|e| input_error("--density", e))?;
-            let density = report.stage("upload", || gpu.upload(&density.0).and_then(finished)).map_err(failed)?;
+            let density = report
+                .stage("read", || nrrd::load_density(&path, report))
+                .map_err(|e| input_error("--density", e))?;
+            let density =
+                report.stage("upload", || gpu.upload(&density.0).and_then(finished)).map_err(failed)?;
             report.stage("bake", || gpu.bake(&density, &bake).and_then(finished)).map_err(failed)?
         }
         Source::Generate { gas, bake } => {
-            let density = report.stage("generate", || gpu.generate(&gas).and_then(finished)).map_err(failed)?;
+            let density =
+                report.stage("generate", || gpu.generate(&gas).and_then(finished)).map_err(failed)?;
             report.stage("bake", || gpu.bake(&density, &bake).and_then(finished)).map_err(failed)?
         }
     };
@@ -219,6 +229,51 @@ pub fn export_emission(args: ExportEmissionArgs) -> Result<(), Failure> {
     report.stage("write", || nrrd::write_file(output, &emission.0, nrrd::VolumeKind::Emission, &report))?;
     report.print_timings();
     Ok(())
+}
+
+/// `nebula view`.
+#[cfg(feature = "viewer")]
+pub fn view(args: crate::args::ViewerArgs) -> Result<(), Failure> {
+    use nebula_viewer::{Backend, Scene, ViewerOptions};
+    let scene = match &args.scene {
+        Some(path) => Scene::load(path).map_err(|e| Failure(format!("--scene {e}")))?,
+        None => {
+            let gas = config::gas(&args.gas)?;
+            let emission = config::emission(&args.bake)?;
+            let (camera, render, tone) = config::view(&args.view)?;
+            Scene {
+                gas: (&gas).into(),
+                emission: (&emission).into(),
+                camera: (&camera).into(),
+                render: nebula_viewer::scene::Quality { step: render.step, jitter: render.jitter },
+                tone: (&tone).into(),
+            }
+        }
+    };
+    if let Some(path) = &args.screenshot {
+        expect_extension(path, "png").map_err(|_| {
+            Failure(format!("--screenshot: expected a file name ending in .png, got {}", path.display()))
+        })?;
+        // Proves the folder can be written before the window opens; removed again on drop.
+        AtomicFile::create(path).map_err(|e| Failure(format!("--screenshot {e}")))?;
+    }
+    let (width, height) = (args.view.width, args.view.height);
+    // The panel takes about 270 points beside the view.
+    let options = ViewerOptions {
+        scene,
+        scene_path: args.scene.clone().unwrap_or_else(|| PathBuf::from("scene.toml")),
+        backend: if args.cpu { Backend::Cpu } else { Backend::Auto },
+        window: (width + 270, height),
+        frames: args.frames,
+        screenshot: args.screenshot,
+    };
+    nebula_viewer::run(options).map_err(Failure)
+}
+
+/// `nebula view` in a build without the viewer.
+#[cfg(not(feature = "viewer"))]
+pub fn view(_args: crate::args::ViewerArgs) -> Result<(), Failure> {
+    Err(Failure("view: this build has no viewer (built without the `viewer` feature)".into()))
 }
 
 /// An input file's error, prefixed with the option that named it.

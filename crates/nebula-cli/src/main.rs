@@ -50,6 +50,7 @@ fn main() -> ExitCode {
         Command::Render(args) => jobs::render(args),
         Command::Export(ExportCommand::Density(args)) => jobs::export_density(args),
         Command::Export(ExportCommand::Emission(args)) => jobs::export_emission(args),
+        Command::View(args) => jobs::view(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -378,3 +378,70 @@ fn render_on_the_gpu_matches_the_cpu() {
     let psnr = nebula::compare::psnr_u8(&gpu, &cpu);
     assert!(psnr >= 40.0, "GPU against CPU: {psnr:.1} dB");
 }
+
+/// Runs `nebula view` under Xvfb; `None` where there is no xvfb-run (allowed only without
+/// NEBULA_REQUIRE_GPU=1, which CI sets).
+fn view_under_xvfb(dir: &Path, extra: &[&str]) -> Option<Output> {
+    let has_xvfb =
+        Command::new("sh").args(["-c", "command -v xvfb-run"]).output().is_ok_and(|o| o.status.success());
+    if !has_xvfb {
+        assert!(
+            std::env::var("NEBULA_REQUIRE_GPU").as_deref() != Ok("1"),
+            "NEBULA_REQUIRE_GPU=1 but no xvfb-run"
+        );
+        eprintln!("skipped: no xvfb-run");
+        return None;
+    }
+    let mut args = vec!["-a", "-s", "-screen 0 1280x1024x24", env!("CARGO_BIN_EXE_nebula"), "view"];
+    args.extend_from_slice(&["--size", "40", "--width", "320", "--height", "240", "--frames", "3"]);
+    args.extend_from_slice(extra);
+    Some(Command::new("xvfb-run").current_dir(dir).args(&args).output().expect("xvfb-run runs"))
+}
+
+/// The window's image shows the nebula: the view (right of the 270-point panel) is neither black
+/// nor uniform, and the sho palette's oxygen blue is there.
+fn assert_shows_the_nebula(path: &Path) {
+    let (w, h, rgb) = decode(path);
+    assert!(w >= 500 && h >= 200, "window image {w}x{h}");
+    let view: Vec<[u8; 3]> = (0..h as usize)
+        .flat_map(|y| (280..w as usize).map(move |x| (x, y)))
+        .map(|(x, y)| {
+            let i = 3 * (y * w as usize + x);
+            [rgb[i], rgb[i + 1], rgb[i + 2]]
+        })
+        .collect();
+    let lit = view.iter().filter(|p| p.iter().any(|&c| c > 24)).count();
+    assert!(lit > view.len() / 20, "the view is nearly black: {lit} of {} pixels lit", view.len());
+    let blue = view.iter().filter(|p| p[2] > 60 && p[2] > p[0] + 20 && p[2] > p[1] + 20).count();
+    assert!(blue > 50, "no oxygen blue in the view ({blue} pixels)");
+    let distinct: std::collections::HashSet<[u8; 3]> = view.iter().copied().collect();
+    assert!(distinct.len() > 200, "a nearly uniform view: {} colours", distinct.len());
+}
+
+#[test]
+fn the_viewer_opens_a_window_and_shows_the_nebula() {
+    let dir = tempfile::tempdir().unwrap();
+    for (backend, name) in [(None, "gpu.png"), (Some("--cpu"), "cpu.png")] {
+        let mut extra = vec!["--screenshot", name];
+        extra.extend(backend);
+        let Some(out) = view_under_xvfb(dir.path(), &extra) else { return };
+        assert_ok(&out);
+        assert!(stderr(&out).contains("frames: "), "{}", stderr(&out));
+        assert_shows_the_nebula(&dir.path().join(name));
+    }
+}
+
+#[test]
+fn the_viewer_refuses_bad_input_like_render() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = nebula(dir.path(), &["view", "--size", "4"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(stderr(&out).contains("--size"));
+    let out = nebula(dir.path(), &["view", "--frames", "2", "--screenshot", "shot.jpg"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(stderr(&out).contains("--screenshot"), "{}", stderr(&out));
+    let out = nebula(dir.path(), &["view", "--scene", "missing.toml"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(stderr(&out).contains("missing.toml"), "{}", stderr(&out));
+    assert!(files_in(dir.path()).is_empty());
+}

@@ -1,0 +1,230 @@
+//! The two back ends behind the window: the GPU pipeline (`nebula-gpu`) on the window's own
+//! device, and the fast CPU pipeline (`nebula::raycast`) on worker threads. Long jobs (a new gas,
+//! a CPU bake, a CPU frame) run off the UI thread; the picture on screen stays until their result
+//! is ready.
+
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, Sender, channel};
+use std::sync::{Arc, Condvar, Mutex};
+use std::thread;
+use std::time::{Duration, Instant};
+
+use nebula::raycast::RenderVolume;
+use nebula::{Camera, Density, EmissionParams, GasParams, Progress, RenderParams, Stage, ToneParams};
+
+/// How far the current background job is, readable from the UI thread.
+#[derive(Debug, Default)]
+pub struct JobProgress {
+    stage: Mutex<Option<Stage>>,
+    done: AtomicU64,
+    total: AtomicU64,
+}
+
+impl JobProgress {
+    /// The running stage's label and fraction done, if a job runs.
+    pub fn status(&self) -> Option<(&'static str, f32)> {
+        let stage = (*self.stage.lock().expect("no panics while locked"))?;
+        let total = self.total.load(Ordering::Relaxed).max(1);
+        Some((stage.label(), self.done.load(Ordering::Relaxed) as f32 / total as f32))
+    }
+
+    fn idle(&self) {
+        *self.stage.lock().expect("no panics while locked") = None;
+    }
+}
+
+impl Progress for JobProgress {
+    fn start(&self, stage: Stage, total: u64) {
+        self.done.store(0, Ordering::Relaxed);
+        self.total.store(total, Ordering::Relaxed);
+        *self.stage.lock().expect("no panics while locked") = Some(stage);
+    }
+
+    fn advance(&self, units: u64) {
+        self.done.fetch_add(units, Ordering::Relaxed);
+    }
+}
+
+/// A slot holding the latest request: a worker takes whatever is newest, so that a burst of
+/// requests (a dragged star) costs one job, not one per frame.
+struct Latest<T> {
+    slot: Mutex<Option<T>>,
+    ready: Condvar,
+}
+
+impl<T> Latest<T> {
+    fn new() -> Arc<Self> {
+        Arc::new(Latest { slot: Mutex::new(None), ready: Condvar::new() })
+    }
+
+    fn put(&self, value: T) {
+        *self.slot.lock().expect("no panics while locked") = Some(value);
+        self.ready.notify_one();
+    }
+
+    fn take(&self) -> T {
+        let mut slot = self.slot.lock().expect("no panics while locked");
+        loop {
+            if let Some(value) = slot.take() {
+                return value;
+            }
+            slot = self.ready.wait(slot).expect("no panics while locked");
+        }
+    }
+}
+
+/// What the scene worker is asked to do.
+pub enum SceneJob {
+    /// New gas (and, with `bake`, its emission and render volume, for the CPU back end).
+    Generate { gas: GasParams, emission: EmissionParams, bake: bool },
+    /// A new emission volume from the gas already made (CPU back end).
+    Rebake { emission: EmissionParams },
+}
+
+/// What it hands back.
+pub enum SceneDone {
+    /// The gas, and the render volume where it was asked to bake.
+    Gas { density: Arc<Density>, volume: Option<Arc<RenderVolume>>, took: Duration },
+    /// A rebaked render volume.
+    Baked { volume: Arc<RenderVolume>, took: Duration },
+    /// The job failed; the old scene stays.
+    Failed(String),
+}
+
+/// Generates and bakes on the CPU, one job at a time, newest first.
+pub struct SceneWorker {
+    jobs: Arc<Latest<SceneJob>>,
+    results: Receiver<SceneDone>,
+    pub progress: Arc<JobProgress>,
+}
+
+impl SceneWorker {
+    pub fn spawn(wake: impl Fn() + Send + 'static) -> Self {
+        let jobs = Latest::new();
+        let (send, results) = channel();
+        let progress = Arc::new(JobProgress::default());
+        let (jobs_w, progress_w) = (Arc::clone(&jobs), Arc::clone(&progress));
+        thread::Builder::new()
+            .name("nebula scene".into())
+            .spawn(move || scene_loop(&jobs_w, &send, &progress_w, wake))
+            .expect("a thread can be started");
+        SceneWorker { jobs, results, progress }
+    }
+
+    pub fn request(&self, job: SceneJob) {
+        self.jobs.put(job);
+    }
+
+    pub fn poll(&self) -> Option<SceneDone> {
+        self.results.try_recv().ok()
+    }
+}
+
+fn scene_loop(jobs: &Latest<SceneJob>, send: &Sender<SceneDone>, progress: &JobProgress, wake: impl Fn()) {
+    let mut density: Option<Arc<Density>> = None;
+    loop {
+        let job = jobs.take();
+        let start = Instant::now();
+        let done = match job {
+            SceneJob::Generate { gas, emission, bake } => match nebula::generate(&gas, progress) {
+                Ok(d) => {
+                    let d = Arc::new(d);
+                    density = Some(Arc::clone(&d));
+                    let volume =
+                        if bake { render_volume(&d, &emission, progress).map(Some) } else { Ok(None) };
+                    match volume {
+                        Ok(volume) => SceneDone::Gas { density: d, volume, took: start.elapsed() },
+                        Err(e) => SceneDone::Failed(e),
+                    }
+                }
+                Err(e) => SceneDone::Failed(e.to_string()),
+            },
+            SceneJob::Rebake { emission } => match &density {
+                Some(d) => match render_volume(d, &emission, progress) {
+                    Ok(volume) => SceneDone::Baked { volume, took: start.elapsed() },
+                    Err(e) => SceneDone::Failed(e),
+                },
+                None => SceneDone::Failed("no gas to bake yet".into()),
+            },
+        };
+        progress.idle();
+        if send.send(done).is_err() {
+            return;
+        }
+        wake();
+    }
+}
+
+fn render_volume(
+    density: &Density,
+    emission: &EmissionParams,
+    progress: &JobProgress,
+) -> Result<Arc<RenderVolume>, String> {
+    let baked = nebula::bake(density, emission, progress).map_err(|e| e.to_string())?;
+    RenderVolume::new(&baked).map(Arc::new).map_err(|e| e.to_string())
+}
+
+/// A CPU frame request.
+pub struct FrameJob {
+    pub volume: Arc<RenderVolume>,
+    pub camera: Camera,
+    pub params: RenderParams,
+    pub tone: ToneParams,
+}
+
+/// A finished CPU frame: 8-bit RGBA rows, and how long the ray casting took.
+pub struct Frame {
+    pub size: [usize; 2],
+    pub rgba: Vec<u8>,
+    pub took: Duration,
+}
+
+/// Casts CPU frames off the UI thread, newest request first.
+pub struct FrameWorker {
+    jobs: Arc<Latest<FrameJob>>,
+    results: Receiver<Result<Frame, String>>,
+}
+
+impl FrameWorker {
+    pub fn spawn(wake: impl Fn() + Send + 'static) -> Self {
+        let jobs: Arc<Latest<FrameJob>> = Latest::new();
+        let (send, results) = channel();
+        let jobs_w = Arc::clone(&jobs);
+        thread::Builder::new()
+            .name("nebula frames".into())
+            .spawn(move || {
+                loop {
+                    let job = jobs_w.take();
+                    let start = Instant::now();
+                    let frame =
+                        nebula::raycast::render(&job.volume, &job.camera, &job.params, &nebula::Silent)
+                            .map_err(|e| e.to_string())
+                            .map(|image| {
+                                let took = start.elapsed();
+                                let rgb = nebula::tonemap::to_rgb8(&image, &job.tone);
+                                let rgba =
+                                    rgb.chunks_exact(3).flat_map(|p| [p[0], p[1], p[2], 255]).collect();
+                                Frame { size: [image.width as usize, image.height as usize], rgba, took }
+                            });
+                    if send.send(frame).is_err() {
+                        return;
+                    }
+                    wake();
+                }
+            })
+            .expect("a thread can be started");
+        FrameWorker { jobs, results }
+    }
+
+    pub fn request(&self, job: FrameJob) {
+        self.jobs.put(job);
+    }
+
+    pub fn poll(&self) -> Option<Result<Frame, String>> {
+        let mut newest = None;
+        while let Ok(frame) = self.results.try_recv() {
+            newest = Some(frame);
+        }
+        newest
+    }
+}

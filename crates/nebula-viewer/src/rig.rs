@@ -1,0 +1,140 @@
+//! Camera controls: orbit around the target, zoom toward it, fly through the cloud, and the
+//! projection that places the star's marker on screen.
+
+use nebula::Vec3;
+
+use crate::scene::View;
+
+/// Closest the eye may come to its target, in cube units.
+const MIN_DISTANCE: f32 = 0.02;
+/// Farthest.
+const MAX_DISTANCE: f32 = 40.0;
+/// Pitch stays this far from straight up or down, so that "up" stays defined.
+const MAX_PITCH: f32 = 1.54;
+
+fn parts(view: &View) -> (Vec3, Vec3, Vec3) {
+    (
+        Vec3::from_array(view.eye),
+        Vec3::from_array(view.target),
+        Vec3::from_array(view.up).normalize_or(Vec3::Y),
+    )
+}
+
+/// Turns the eye around the target: `yaw` about the up axis, `pitch` about the right axis
+/// (radians), keeping the distance.
+pub fn orbit(view: &mut View, yaw: f32, pitch: f32) {
+    let (eye, target, up) = parts(view);
+    let offset = eye - target;
+    let distance = offset.length().max(MIN_DISTANCE);
+    let dir = offset / distance;
+    // Current angles relative to `up`.
+    let height = dir.dot(up).clamp(-1.0, 1.0);
+    let current_pitch = height.asin();
+    let new_pitch = (current_pitch + pitch).clamp(-MAX_PITCH, MAX_PITCH);
+    let flat = (dir - up * height).normalize_or(up.any_orthonormal_vector());
+    let rotated = rotate_about(flat, up, yaw);
+    let new_dir = rotated * new_pitch.cos() + up * new_pitch.sin();
+    view.eye = (target + new_dir * distance).to_array();
+}
+
+/// Moves the eye toward (factor < 1) or away from (factor > 1) the target.
+pub fn zoom(view: &mut View, factor: f32) {
+    let (eye, target, _) = parts(view);
+    let offset = eye - target;
+    let distance = (offset.length() * factor).clamp(MIN_DISTANCE, MAX_DISTANCE);
+    view.eye = (target + offset.normalize_or(Vec3::Z) * distance).to_array();
+}
+
+/// Moves eye and target together: `forward` along the view, `right` and `up` across it.
+pub fn fly(view: &mut View, forward: f32, right: f32, up: f32) {
+    let (eye, target, world_up) = parts(view);
+    let ahead = (target - eye).normalize_or(Vec3::NEG_Z);
+    let side = ahead.cross(world_up).normalize_or(Vec3::X);
+    let delta = ahead * forward + side * right + world_up * up;
+    view.eye = (eye + delta).to_array();
+    view.target = (target + delta).to_array();
+}
+
+/// Rodrigues' rotation of `v` about the unit axis `k` by `angle`.
+fn rotate_about(v: Vec3, k: Vec3, angle: f32) -> Vec3 {
+    let (s, c) = angle.sin_cos();
+    v * c + k.cross(v) * s + k * k.dot(v) * (1.0 - c)
+}
+
+/// Where a world point appears in an image of `size` pixels, or `None` behind the eye.
+pub fn project(view: &View, point: Vec3, size: (f32, f32)) -> Option<(f32, f32)> {
+    let (eye, target, up) = parts(view);
+    let forward = (target - eye).normalize_or(Vec3::NEG_Z);
+    let right = forward.cross(up).normalize_or(Vec3::X);
+    let true_up = right.cross(forward);
+    let v = point - eye;
+    let depth = v.dot(forward);
+    if depth <= 1e-4 {
+        return None;
+    }
+    let half_h = (view.fov.to_radians() * 0.5).tan();
+    let half_w = half_h * size.0 / size.1;
+    let sx = v.dot(right) / (depth * half_w);
+    let sy = v.dot(true_up) / (depth * half_h);
+    Some(((sx + 1.0) * 0.5 * size.0, (1.0 - sy) * 0.5 * size.1))
+}
+
+/// Moves a world point by a screen drag of (dx, dy) pixels, keeping its depth.
+pub fn drag_point(view: &View, point: Vec3, drag: (f32, f32), size: (f32, f32)) -> Vec3 {
+    let (eye, target, up) = parts(view);
+    let forward = (target - eye).normalize_or(Vec3::NEG_Z);
+    let right = forward.cross(up).normalize_or(Vec3::X);
+    let true_up = right.cross(forward);
+    let depth = (point - eye).dot(forward).max(1e-3);
+    let half_h = (view.fov.to_radians() * 0.5).tan();
+    let per_pixel = 2.0 * half_h * depth / size.1;
+    point + right * (drag.0 * per_pixel) - true_up * (drag.1 * per_pixel)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn view() -> View {
+        View { eye: [0.0, 0.0, 3.0], target: [0.0; 3], up: [0.0, 1.0, 0.0], fov: 90.0 }
+    }
+
+    fn distance(v: &View) -> f32 {
+        (Vec3::from_array(v.eye) - Vec3::from_array(v.target)).length()
+    }
+
+    #[test]
+    fn orbiting_keeps_the_distance_and_turns_the_eye() {
+        let mut v = view();
+        orbit(&mut v, std::f32::consts::FRAC_PI_2, 0.0);
+        assert!((distance(&v) - 3.0).abs() < 1e-5);
+        // A quarter turn about +y takes the eye from +z to +x.
+        assert!((Vec3::from_array(v.eye) - Vec3::new(3.0, 0.0, 0.0)).length() < 1e-4, "{:?}", v.eye);
+        orbit(&mut v, 0.0, 10.0);
+        assert!(v.eye[1] < 3.0 && v.eye[1] > 2.9, "pitch is clamped short of the pole: {:?}", v.eye);
+    }
+
+    #[test]
+    fn zoom_and_fly() {
+        let mut v = view();
+        zoom(&mut v, 0.5);
+        assert!((distance(&v) - 1.5).abs() < 1e-5);
+        zoom(&mut v, 1e-9);
+        assert!((distance(&v) - MIN_DISTANCE).abs() < 1e-6);
+        let mut v = view();
+        fly(&mut v, 1.0, 0.5, 0.25);
+        assert_eq!(v.eye, [0.5, 0.25, 2.0]);
+        assert_eq!(v.target, [0.5, 0.25, -1.0]);
+    }
+
+    #[test]
+    fn projection_puts_the_target_in_the_middle_and_drags_invert_it() {
+        let v = view();
+        let size = (200.0, 100.0);
+        assert_eq!(project(&v, Vec3::ZERO, size), Some((100.0, 50.0)));
+        assert_eq!(project(&v, Vec3::new(0.0, 0.0, 5.0), size), None);
+        let moved = drag_point(&v, Vec3::ZERO, (20.0, -10.0), size);
+        let (x, y) = project(&v, moved, size).unwrap();
+        assert!((x - 120.0).abs() < 1e-3 && (y - 40.0).abs() < 1e-3, "({x}, {y})");
+    }
+}
