@@ -22,7 +22,7 @@ fn main() -> ExitCode {
     // (SIGKILL, e.g. from the out-of-memory killer, cannot be caught; memory is checked up front.)
     let _ = ctrlc::set_handler(|| {
         nebula::io::remove_pending();
-        eprintln!("\ninterrupted; no output written");
+        eprintln!("\ninterrupted; no partial file left behind");
         std::process::exit(130);
     });
     if let Ok(name) = std::env::var("NEBULA_SIMD") {

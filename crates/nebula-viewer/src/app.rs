@@ -362,7 +362,10 @@ impl ViewerApp {
         };
         if let Some(took) = took {
             self.last_render = took;
-            self.frame_times.push(took);
+            // Only --frames runs are timed, and only the frames asked for: later ones overlap the screenshot.
+            if self.frames.is_some_and(|n| self.frame_times.len() < n as usize) {
+                self.frame_times.push(took);
+            }
             self.adapt_scale(took);
         }
         let painter = ui.painter_at(rect);
