@@ -379,20 +379,32 @@ fn render_on_the_gpu_matches_the_cpu() {
     assert!(psnr >= 40.0, "GPU against CPU: {psnr:.1} dB");
 }
 
-/// Runs `nebula view` under Xvfb; `None` where there is no xvfb-run (allowed only without
-/// NEBULA_REQUIRE_GPU=1, which CI sets).
-fn view_under_xvfb(dir: &Path, extra: &[&str]) -> Option<Output> {
-    let has_xvfb =
-        Command::new("sh").args(["-c", "command -v xvfb-run"]).output().is_ok_and(|o| o.status.success());
-    if !has_xvfb {
+/// Whether `tool` is on the PATH; where it is not, the caller skips, which is allowed only
+/// without NEBULA_REQUIRE_GPU=1 (CI sets it and installs the tools).
+fn have_tool(tool: &str) -> bool {
+    let found = Command::new("sh")
+        .args(["-c", &format!("command -v {tool}")])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !found {
         assert!(
             std::env::var("NEBULA_REQUIRE_GPU").as_deref() != Ok("1"),
-            "NEBULA_REQUIRE_GPU=1 but no xvfb-run"
+            "NEBULA_REQUIRE_GPU=1 but no {tool}"
         );
-        eprintln!("skipped: no xvfb-run");
+        eprintln!("skipped: no {tool}");
+    }
+    found
+}
+
+const XVFB_SCREEN: [&str; 3] = ["-a", "-s", "-screen 0 1280x1024x24"];
+
+/// Runs `nebula view` under Xvfb; `None` where there is no xvfb-run.
+fn view_under_xvfb(dir: &Path, extra: &[&str]) -> Option<Output> {
+    if !have_tool("xvfb-run") {
         return None;
     }
-    let mut args = vec!["-a", "-s", "-screen 0 1280x1024x24", env!("CARGO_BIN_EXE_nebula"), "view"];
+    let mut args = XVFB_SCREEN.to_vec();
+    args.extend_from_slice(&[env!("CARGO_BIN_EXE_nebula"), "view"]);
     args.extend_from_slice(&["--size", "40", "--width", "320", "--height", "240", "--frames", "3"]);
     args.extend_from_slice(extra);
     Some(Command::new("xvfb-run").current_dir(dir).args(&args).output().expect("xvfb-run runs"))
@@ -428,6 +440,44 @@ fn the_viewer_opens_a_window_and_shows_the_nebula() {
         assert_ok(&out);
         assert!(stderr(&out).contains("frames: "), "{}", stderr(&out));
         assert_shows_the_nebula(&dir.path().join(name));
+    }
+}
+
+#[test]
+fn the_viewer_survives_resizing_hiding_and_input() {
+    if !have_tool("xvfb-run") || !have_tool("xdotool") {
+        return;
+    }
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/window_abuse.sh");
+    for backend in [None, Some("--cpu")] {
+        let dir = tempfile::tempdir().unwrap();
+        let mut args = XVFB_SCREEN.to_vec();
+        args.extend_from_slice(&[
+            "sh",
+            script.to_str().unwrap(),
+            "--size",
+            "32",
+            "--width",
+            "320",
+            "--height",
+            "240",
+        ]);
+        args.extend(backend);
+        let out = Command::new("xvfb-run")
+            .current_dir(dir.path())
+            .env("NEBULA", env!("CARGO_BIN_EXE_nebula"))
+            .args(&args)
+            .output()
+            .expect("xvfb-run runs");
+        let report = String::from_utf8_lossy(&out.stdout);
+        let log = std::fs::read_to_string(dir.path().join("viewer.log")).unwrap_or_default();
+        // Interrupted by the script's SIGINT, after every step: not a panic (101) or a crash.
+        assert!(
+            report.contains("alive after screenshot") && report.contains("exit 130"),
+            "{backend:?}:\n{report}\n{log}"
+        );
+        assert!(!log.contains("panicked"), "{log}");
+        assert_shows_the_nebula(&dir.path().join("nebula-screenshot-1.png"));
     }
 }
 
