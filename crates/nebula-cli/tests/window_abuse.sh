@@ -1,6 +1,7 @@
 #!/bin/sh
 # Run under xvfb-run by the viewer test: starts `nebula view "$@"`, resizes the window down to one
-# pixel and past the screen, hides and shows it, drags, flies and presses F12, then interrupts it.
+# pixel and past the screen, hides and shows it, drags with both buttons, flies and presses F12,
+# then interrupts it.
 # Prints "alive after <step>" for each step survived and "exit <code>" at the end.
 set -u
 "$NEBULA" view "$@" 2>viewer.log &
@@ -28,6 +29,8 @@ xdotool windowmap "$window"; alive "map"
 xdotool windowsize "$window" 600 300; alive "resize back"
 xdotool mousemove --window "$window" 450 150 mousedown 1 mousemove --window "$window" 520 190 mouseup 1
 alive "drag"
+xdotool mousemove --window "$window" 450 150 mousedown 3 mousemove --window "$window" 400 120 mouseup 3
+alive "right-drag"
 xdotool windowfocus "$window"; xdotool keydown w; sleep 0.5; xdotool keyup w; alive "fly"
 xdotool key F12
 for _ in $(seq 60); do

@@ -383,18 +383,22 @@ impl ViewerApp {
         }
     }
 
-    /// Mouse and keyboard on the view: orbit, zoom, fly, drag the star.
+    /// Mouse and keyboard on the view: orbit, look, zoom, fly, drag the star.
     fn controls(&mut self, ui: &mut egui::Ui, response: &egui::Response, rect: Rect) {
         let mut changed = false;
         let size = (rect.width(), rect.height());
-        if response.drag_started()
+        if response.drag_started_by(egui::PointerButton::Primary)
             && let Some(at) = response.interact_pointer_pos()
         {
             let star = Vec3::from_array(self.scene.emission.star);
             self.dragging_star = rig::project(&self.scene.camera, star, size)
                 .is_some_and(|(x, y)| (rect.min + Vec2::new(x, y)).distance(at) < 12.0);
         }
-        if response.dragged() {
+        if response.dragged_by(egui::PointerButton::Secondary) {
+            let delta = response.drag_delta();
+            rig::look(&mut self.scene.camera, delta.x * 0.004, -delta.y * 0.004);
+            changed = true;
+        } else if response.dragged() {
             let delta = response.drag_delta();
             if self.dragging_star {
                 let star = Vec3::from_array(self.scene.emission.star);
@@ -565,7 +569,7 @@ impl ViewerApp {
             }
         });
         ui.separator();
-        ui.small("drag: orbit · wheel: zoom · WASD/QE: fly · drag the ring: move the star · R: reset · F12: screenshot");
+        ui.small("drag: orbit · right-drag: look · wheel: zoom · WASD/QE: fly · drag the ring: move the star · R: reset · F12: screenshot");
     }
 }
 

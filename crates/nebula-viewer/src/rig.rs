@@ -1,4 +1,4 @@
-//! Camera controls: orbit around the target, zoom toward it, fly through the cloud, and the
+//! Camera controls: orbit around the target, zoom toward it, fly through the cloud and look about, and the
 //! projection that places the star's marker on screen.
 
 use nebula::Vec3;
@@ -24,17 +24,28 @@ fn parts(view: &View) -> (Vec3, Vec3, Vec3) {
 /// (radians), keeping the distance.
 pub fn orbit(view: &mut View, yaw: f32, pitch: f32) {
     let (eye, target, up) = parts(view);
-    let offset = eye - target;
+    view.eye = turn_about(target, eye, up, yaw, pitch).to_array();
+}
+
+/// Turns the view around the eye (looking about while flying): the target moves, the eye stays.
+/// Positive `yaw` turns right, positive `pitch` looks up, as dragging does.
+pub fn look(view: &mut View, yaw: f32, pitch: f32) {
+    let (eye, target, up) = parts(view);
+    view.target = turn_about(eye, target, up, -yaw, pitch).to_array();
+}
+
+/// Moves `point` around `centre`: `yaw` about `up`, then `pitch` toward `up`, keeping the
+/// distance, with the pitch clamped short of the poles.
+fn turn_about(centre: Vec3, point: Vec3, up: Vec3, yaw: f32, pitch: f32) -> Vec3 {
+    let offset = point - centre;
     let distance = offset.length().max(MIN_DISTANCE);
     let dir = offset / distance;
     // Current angles relative to `up`.
     let height = dir.dot(up).clamp(-1.0, 1.0);
-    let current_pitch = height.asin();
-    let new_pitch = (current_pitch + pitch).clamp(-MAX_PITCH, MAX_PITCH);
+    let new_pitch = (height.asin() + pitch).clamp(-MAX_PITCH, MAX_PITCH);
     let flat = (dir - up * height).normalize_or(up.any_orthonormal_vector());
     let rotated = rotate_about(flat, up, yaw);
-    let new_dir = rotated * new_pitch.cos() + up * new_pitch.sin();
-    view.eye = (target + new_dir * distance).to_array();
+    centre + (rotated * new_pitch.cos() + up * new_pitch.sin()) * distance
 }
 
 /// Moves the eye toward (factor < 1) or away from (factor > 1) the target.
@@ -112,6 +123,18 @@ mod tests {
         assert!((Vec3::from_array(v.eye) - Vec3::new(3.0, 0.0, 0.0)).length() < 1e-4, "{:?}", v.eye);
         orbit(&mut v, 0.0, 10.0);
         assert!(v.eye[1] < 3.0 && v.eye[1] > 2.9, "pitch is clamped short of the pole: {:?}", v.eye);
+    }
+
+    #[test]
+    fn looking_keeps_the_eye_and_turns_the_target() {
+        let mut v = view();
+        look(&mut v, std::f32::consts::FRAC_PI_2, 0.0);
+        assert_eq!(v.eye, [0.0, 0.0, 3.0]);
+        assert!((distance(&v) - 3.0).abs() < 1e-5);
+        // Looking down -z, a quarter turn right looks down +x.
+        assert!((Vec3::from_array(v.target) - Vec3::new(3.0, 0.0, 3.0)).length() < 1e-4, "{:?}", v.target);
+        look(&mut v, 0.0, 0.5);
+        assert!(v.target[1] > 1.0, "a positive pitch looks up: {:?}", v.target);
     }
 
     #[test]
