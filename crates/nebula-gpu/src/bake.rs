@@ -1,7 +1,7 @@
 //! The emission bake: `shaders/bake.wgsl`, mirroring `nebula::sweep` and `nebula::emission::emit`.
 
-use nebula::EmissionParams;
 use nebula::sweep::{Side, layout};
+use nebula::{BakeMethod, EmissionParams};
 
 use crate::params::{LayerUniforms, Octant, SweepUniforms};
 use crate::{Gpu, GpuError, GpuVolume, Result, buffer_with};
@@ -116,144 +116,158 @@ impl Gpu {
     /// Bakes the emission volume from a density volume on the GPU, like `nebula::bake` with the
     /// `sweep` method.
     pub fn bake(&self, density: &GpuVolume, params: &EmissionParams) -> Result<GpuVolume> {
-        params.validate()?;
-        let n = density.size as usize;
-        let (star, axes) = layout(n, params.star);
-        let mut octants = Vec::new();
-        let mut offset = 0u32;
-        for &z in &axes[2] {
-            for &y in &axes[1] {
-                for &x in &axes[0] {
-                    let sides = [x, y, z];
-                    let across = sides.map(|s| {
-                        let ghost = s.start as isize - s.step;
-                        u32::from(ghost >= 0 && ghost < n as isize)
-                    });
-                    // Whole voxels between the star and the first column, per axis.
-                    let shift = [0, 1, 2].map(|a| (sides[a].start as f32 - star[a]).abs().floor() as u32);
-                    octants.push(Octant {
-                        start: [x.start as i32, y.start as i32, z.start as i32, 0],
-                        step: [x.step as i32, y.step as i32, z.step as i32, 0],
-                        lens: [x.len as u32, y.len as u32, z.len as u32, 0],
-                        across: [across[0], across[1], across[2], 0],
-                        shift: [shift[0], shift[1], shift[2], 0],
-                        offset,
-                        _pad0: 0,
-                        _pad1: 0,
-                        _pad2: 0,
-                    });
-                    offset += ((x.len + 1) * (y.len + 1) * (z.len + 1)) as u32;
+        self.checked(|| {
+            params.validate()?;
+            if params.method != BakeMethod::Sweep {
+                return Err(GpuError::Unsupported(format!(
+                    "the GPU bakes with the sweep only, not `{}`",
+                    params.method.name()
+                )));
+            }
+            let n = density.size as usize;
+            let (star, axes) = layout(n, params.star);
+            let mut octants = Vec::new();
+            let mut offset = 0u32;
+            for &z in &axes[2] {
+                for &y in &axes[1] {
+                    for &x in &axes[0] {
+                        let sides = [x, y, z];
+                        let across = sides.map(|s| {
+                            let ghost = s.start as isize - s.step;
+                            u32::from(ghost >= 0 && ghost < n as isize)
+                        });
+                        // Whole voxels between the star and the first column, per axis.
+                        let shift = [0, 1, 2].map(|a| (sides[a].start as f32 - star[a]).abs().floor() as u32);
+                        octants.push(Octant {
+                            start: [x.start as i32, y.start as i32, z.start as i32, 0],
+                            step: [x.step as i32, y.step as i32, z.step as i32, 0],
+                            lens: [x.len as u32, y.len as u32, z.len as u32, 0],
+                            across: [across[0], across[1], across[2], 0],
+                            shift: [shift[0], shift[1], shift[2], 0],
+                            offset,
+                            _pad0: 0,
+                            _pad1: 0,
+                            _pad2: 0,
+                        });
+                        offset += ((x.len + 1) * (y.len + 1) * (z.len + 1)) as u32;
+                    }
                 }
             }
-        }
-        let mean_bytes = u64::from(offset) * 4;
-        let limits = self.device.limits();
-        if mean_bytes > limits.max_storage_buffer_binding_size || mean_bytes > limits.max_buffer_size {
-            return Err(GpuError::TooLarge(format!(
-                "the sweep needs a {mean_bytes}-byte buffer; this device binds at most {}",
-                limits.max_storage_buffer_binding_size
-            )));
-        }
-        let mut sides = [[0i32; 4]; 6];
-        for (axis, list) in axes.iter().enumerate() {
-            for (k, side) in list.iter().enumerate() {
-                sides[axis * 2 + k] = side_vec(*side);
+            let mean_bytes = u64::from(offset) * 4;
+            let limits = self.device.limits();
+            if mean_bytes > limits.max_storage_buffer_binding_size || mean_bytes > limits.max_buffer_size {
+                return Err(GpuError::TooLarge(format!(
+                    "the sweep needs a {mean_bytes}-byte buffer; this device binds at most {}",
+                    limits.max_storage_buffer_binding_size
+                )));
             }
-        }
-        let [hydrogen, oxygen, sulfur] = params.palette.colours().map(|c| [c.x, c.y, c.z, 0.0]);
-        let uniforms = SweepUniforms {
-            star: [star.x, star.y, star.z, 0.0],
-            size: n as u32,
-            octant_count: octants.len() as u32,
-            side_counts: [axes[0].len() as u32, axes[1].len() as u32],
-            sides,
-            hydrogen,
-            oxygen,
-            sulfur,
-            ramps: [
-                [params.hydrogen.a, params.hydrogen.b, params.oxygen.a, params.oxygen.b],
-                [params.sulfur.a, params.sulfur.b, 0.0, 0.0],
-            ],
-        };
-        // Layers run from the first voxel's to the farthest; per layer and phase, as many threads
-        // as the largest octant needs.
-        let first = octants.iter().map(|o| o.shift[0].max(o.shift[1]).max(o.shift[2])).min().unwrap_or(0);
-        let last = octants
-            .iter()
-            .map(|o| (0..3).map(|a| o.shift[a] + o.lens[a] - 1).max().unwrap_or(0))
-            .max()
-            .unwrap_or(0);
-        let dispatches: Vec<(u32, u32, u32)> = (first..=last)
-            .flat_map(|l| (1..=3u32).map(move |phase| (l, phase)))
-            .map(|(l, phase)| (l, phase, octants.iter().map(|o| phase_size(o, l, phase)).max().unwrap_or(0)))
-            .filter(|&(_, _, threads)| threads > 0)
-            .collect();
-        let mut layer_data = vec![0u8; dispatches.len().max(1) * LAYER_STRIDE as usize];
-        for (k, &(layer, phase, _)) in dispatches.iter().enumerate() {
-            let at = k * LAYER_STRIDE as usize;
-            let block = LayerUniforms { layer, phase, _pad: [0; 2] };
-            layer_data[at..at + std::mem::size_of::<LayerUniforms>()]
-                .copy_from_slice(bytemuck::bytes_of(&block));
-        }
-
-        let d = &self.device;
-        use wgpu::BufferUsages as U;
-        let uniform = buffer_with(d, "sweep uniforms", bytemuck::bytes_of(&uniforms), U::UNIFORM);
-        let octant_buffer = buffer_with(d, "octants", bytemuck::cast_slice(&octants), U::STORAGE);
-        let mean = d.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("mean opacity"),
-            size: mean_bytes.max(4),
-            usage: U::STORAGE,
-            mapped_at_creation: false,
-        });
-        let layer_buffer = buffer_with(d, "layers", &layer_data, U::UNIFORM);
-        let emission = self.volume(n as u32, "emission")?;
-        let common = |extra: wgpu::BindGroupEntry<'_>, layout: &wgpu::BindGroupLayout| {
-            d.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: None,
-                layout,
-                entries: &[
-                    wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() },
-                    wgpu::BindGroupEntry { binding: 1, resource: octant_buffer.as_entire_binding() },
-                    wgpu::BindGroupEntry { binding: 2, resource: mean.as_entire_binding() },
-                    wgpu::BindGroupEntry {
-                        binding: 3,
-                        resource: wgpu::BindingResource::TextureView(&density.view),
-                    },
-                    extra,
+            let mut sides = [[0i32; 4]; 6];
+            for (axis, list) in axes.iter().enumerate() {
+                for (k, side) in list.iter().enumerate() {
+                    sides[axis * 2 + k] = side_vec(*side);
+                }
+            }
+            let [hydrogen, oxygen, sulfur] = params.palette.colours().map(|c| [c.x, c.y, c.z, 0.0]);
+            let uniforms = SweepUniforms {
+                star: [star.x, star.y, star.z, 0.0],
+                size: n as u32,
+                octant_count: octants.len() as u32,
+                side_counts: [axes[0].len() as u32, axes[1].len() as u32],
+                sides,
+                hydrogen,
+                oxygen,
+                sulfur,
+                ramps: [
+                    [params.hydrogen.a, params.hydrogen.b, params.oxygen.a, params.oxygen.b],
+                    [params.sulfur.a, params.sulfur.b, 0.0, 0.0],
                 ],
-            })
-        };
-        let sweep_group = common(
-            wgpu::BindGroupEntry {
-                binding: 4,
-                resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
-                    buffer: &layer_buffer,
-                    offset: 0,
-                    size: wgpu::BufferSize::new(std::mem::size_of::<LayerUniforms>() as u64),
-                }),
-            },
-            &self.bake.sweep_layout,
-        );
-        let emit_group = common(
-            wgpu::BindGroupEntry { binding: 5, resource: wgpu::BindingResource::TextureView(&emission.view) },
-            &self.bake.emit_layout,
-        );
-
-        let mut encoder = d.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("bake") });
-        {
-            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor::default());
-            pass.set_pipeline(&self.bake.sweep);
-            for (k, &(_, _, threads)) in dispatches.iter().enumerate() {
-                pass.set_bind_group(0, &sweep_group, &[(k as u64 * LAYER_STRIDE) as u32]);
-                pass.dispatch_workgroups(threads.div_ceil(64), octants.len() as u32, 1);
+            };
+            // Layers run from the first voxel's to the farthest; per layer and phase, as many threads
+            // as the largest octant needs.
+            let first = octants.iter().map(|o| o.shift[0].max(o.shift[1]).max(o.shift[2])).min().unwrap_or(0);
+            let last = octants
+                .iter()
+                .map(|o| (0..3).map(|a| o.shift[a] + o.lens[a] - 1).max().unwrap_or(0))
+                .max()
+                .unwrap_or(0);
+            let dispatches: Vec<(u32, u32, u32)> = (first..=last)
+                .flat_map(|l| (1..=3u32).map(move |phase| (l, phase)))
+                .map(|(l, phase)| {
+                    (l, phase, octants.iter().map(|o| phase_size(o, l, phase)).max().unwrap_or(0))
+                })
+                .filter(|&(_, _, threads)| threads > 0)
+                .collect();
+            let mut layer_data = vec![0u8; dispatches.len().max(1) * LAYER_STRIDE as usize];
+            for (k, &(layer, phase, _)) in dispatches.iter().enumerate() {
+                let at = k * LAYER_STRIDE as usize;
+                let block = LayerUniforms { layer, phase, _pad: [0; 2] };
+                layer_data[at..at + std::mem::size_of::<LayerUniforms>()]
+                    .copy_from_slice(bytemuck::bytes_of(&block));
             }
-            pass.set_pipeline(&self.bake.emit);
-            pass.set_bind_group(0, &emit_group, &[]);
-            let groups = (n as u32).div_ceil(4);
-            pass.dispatch_workgroups(groups, groups, groups);
-        }
-        self.queue.submit([encoder.finish()]);
-        Ok(emission)
+
+            let d = &self.device;
+            use wgpu::BufferUsages as U;
+            let uniform = buffer_with(d, "sweep uniforms", bytemuck::bytes_of(&uniforms), U::UNIFORM);
+            let octant_buffer = buffer_with(d, "octants", bytemuck::cast_slice(&octants), U::STORAGE);
+            let mean = d.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("mean opacity"),
+                size: mean_bytes.max(4),
+                usage: U::STORAGE,
+                mapped_at_creation: false,
+            });
+            let layer_buffer = buffer_with(d, "layers", &layer_data, U::UNIFORM);
+            let emission = self.volume(n as u32, "emission")?;
+            let common = |extra: wgpu::BindGroupEntry<'_>, layout: &wgpu::BindGroupLayout| {
+                d.create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: None,
+                    layout,
+                    entries: &[
+                        wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 1, resource: octant_buffer.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 2, resource: mean.as_entire_binding() },
+                        wgpu::BindGroupEntry {
+                            binding: 3,
+                            resource: wgpu::BindingResource::TextureView(&density.view),
+                        },
+                        extra,
+                    ],
+                })
+            };
+            let sweep_group = common(
+                wgpu::BindGroupEntry {
+                    binding: 4,
+                    resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                        buffer: &layer_buffer,
+                        offset: 0,
+                        size: wgpu::BufferSize::new(std::mem::size_of::<LayerUniforms>() as u64),
+                    }),
+                },
+                &self.bake.sweep_layout,
+            );
+            let emit_group = common(
+                wgpu::BindGroupEntry {
+                    binding: 5,
+                    resource: wgpu::BindingResource::TextureView(&emission.view),
+                },
+                &self.bake.emit_layout,
+            );
+
+            let mut encoder =
+                d.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("bake") });
+            {
+                let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor::default());
+                pass.set_pipeline(&self.bake.sweep);
+                for (k, &(_, _, threads)) in dispatches.iter().enumerate() {
+                    pass.set_bind_group(0, &sweep_group, &[(k as u64 * LAYER_STRIDE) as u32]);
+                    pass.dispatch_workgroups(threads.div_ceil(64), octants.len() as u32, 1);
+                }
+                pass.set_pipeline(&self.bake.emit);
+                pass.set_bind_group(0, &emit_group, &[]);
+                let groups = (n as u32).div_ceil(4);
+                pass.dispatch_workgroups(groups, groups, groups);
+            }
+            self.queue.submit([encoder.finish()]);
+            Ok(emission)
+        })
     }
 }

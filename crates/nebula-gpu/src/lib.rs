@@ -28,8 +28,10 @@ pub enum GpuError {
     TooLarge(String),
     /// A parameter is invalid (the CPU's validation, shared).
     Invalid(nebula::Error),
-    /// The device was lost or a readback failed.
+    /// The device was lost, rejected the work, or a readback failed.
     Lost(String),
+    /// Something the CPU path does that the GPU path does not.
+    Unsupported(String),
 }
 
 impl fmt::Display for GpuError {
@@ -40,6 +42,7 @@ impl fmt::Display for GpuError {
             GpuError::TooLarge(why) => write!(f, "too large for this GPU: {why}"),
             GpuError::Invalid(e) => write!(f, "{e}"),
             GpuError::Lost(why) => write!(f, "GPU failure: {why}"),
+            GpuError::Unsupported(why) => write!(f, "{why}"),
         }
     }
 }
@@ -168,69 +171,106 @@ impl Gpu {
 
     /// Uploads a CPU volume (density or emission), rounding each channel to half precision.
     pub fn upload(&self, volume: &nebula::Volume) -> Result<GpuVolume> {
-        let n = volume.size() as u32;
-        let gpu = self.volume(n, "uploaded volume")?;
-        let halves: Vec<u16> =
-            volume.voxels().iter().flatten().map(|&v| half::f16::from_f32(v).to_bits()).collect();
-        let row = 8 * n;
-        for z in 0..n {
-            let slice = &halves[(z * n * n * 4) as usize..((z + 1) * n * n * 4) as usize];
-            self.queue.write_texture(
-                wgpu::TexelCopyTextureInfo {
-                    texture: &gpu.texture,
-                    mip_level: 0,
-                    origin: wgpu::Origin3d { x: 0, y: 0, z },
-                    aspect: wgpu::TextureAspect::All,
-                },
-                bytemuck::cast_slice(slice),
-                wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(row), rows_per_image: Some(n) },
-                wgpu::Extent3d { width: n, height: n, depth_or_array_layers: 1 },
-            );
-        }
-        Ok(gpu)
+        self.checked(|| {
+            let n = volume.size() as u32;
+            let gpu = self.volume(n, "uploaded volume")?;
+            let halves: Vec<u16> =
+                volume.voxels().iter().flatten().map(|&v| half::f16::from_f32(v).to_bits()).collect();
+            let row = 8 * n;
+            for z in 0..n {
+                let slice = &halves[(z * n * n * 4) as usize..((z + 1) * n * n * 4) as usize];
+                self.queue.write_texture(
+                    wgpu::TexelCopyTextureInfo {
+                        texture: &gpu.texture,
+                        mip_level: 0,
+                        origin: wgpu::Origin3d { x: 0, y: 0, z },
+                        aspect: wgpu::TextureAspect::All,
+                    },
+                    bytemuck::cast_slice(slice),
+                    wgpu::TexelCopyBufferLayout {
+                        offset: 0,
+                        bytes_per_row: Some(row),
+                        rows_per_image: Some(n),
+                    },
+                    wgpu::Extent3d { width: n, height: n, depth_or_array_layers: 1 },
+                );
+            }
+            Ok(gpu)
+        })
     }
 
     /// Reads a volume back to the CPU, widening half precision to `f32`.
     pub fn download(&self, volume: &GpuVolume) -> Result<nebula::Volume> {
-        let n = volume.size;
-        // Rows of a copy must be 256-byte aligned.
-        let row = (8 * n).next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT);
-        let bytes = u64::from(row) * u64::from(n) * u64::from(n);
-        let buffer = self.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("volume readback"),
-            size: bytes,
-            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
-            mapped_at_creation: false,
-        });
-        let mut encoder = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor::default());
-        encoder.copy_texture_to_buffer(
-            wgpu::TexelCopyTextureInfo {
-                texture: &volume.texture,
-                mip_level: 0,
-                origin: wgpu::Origin3d::ZERO,
-                aspect: wgpu::TextureAspect::All,
-            },
-            wgpu::TexelCopyBufferInfo {
-                buffer: &buffer,
-                layout: wgpu::TexelCopyBufferLayout {
-                    offset: 0,
-                    bytes_per_row: Some(row),
-                    rows_per_image: Some(n),
+        self.checked(|| {
+            let n = volume.size;
+            // Rows of a copy must be 256-byte aligned.
+            let row = (8 * n).next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT);
+            let bytes = u64::from(row) * u64::from(n) * u64::from(n);
+            let limit = self.device.limits().max_buffer_size;
+            if bytes > limit {
+                return Err(GpuError::TooLarge(format!(
+                    "reading a {n}^3 volume back needs a {bytes}-byte buffer; the device allows {limit}"
+                )));
+            }
+            let buffer = self.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("volume readback"),
+                size: bytes,
+                usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+                mapped_at_creation: false,
+            });
+            let mut encoder = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor::default());
+            encoder.copy_texture_to_buffer(
+                wgpu::TexelCopyTextureInfo {
+                    texture: &volume.texture,
+                    mip_level: 0,
+                    origin: wgpu::Origin3d::ZERO,
+                    aspect: wgpu::TextureAspect::All,
                 },
-            },
-            wgpu::Extent3d { width: n, height: n, depth_or_array_layers: n },
-        );
-        self.queue.submit([encoder.finish()]);
-        let data = self.read_buffer(&buffer)?;
-        let n = n as usize;
-        let mut voxels = Vec::with_capacity(n * n * n);
-        for line in data.chunks_exact(row as usize) {
-            let halves: &[u16] = bytemuck::cast_slice(&line[..8 * n]);
-            voxels.extend(
-                halves.chunks_exact(4).map(|v| std::array::from_fn(|c| half::f16::from_bits(v[c]).to_f32())),
+                wgpu::TexelCopyBufferInfo {
+                    buffer: &buffer,
+                    layout: wgpu::TexelCopyBufferLayout {
+                        offset: 0,
+                        bytes_per_row: Some(row),
+                        rows_per_image: Some(n),
+                    },
+                },
+                wgpu::Extent3d { width: n, height: n, depth_or_array_layers: n },
             );
+            self.queue.submit([encoder.finish()]);
+            let data = self.read_buffer(&buffer)?;
+            let n = n as usize;
+            let mut voxels = Vec::with_capacity(n * n * n);
+            for line in data.chunks_exact(row as usize) {
+                let halves: &[u16] = bytemuck::cast_slice(&line[..8 * n]);
+                voxels.extend(
+                    halves
+                        .chunks_exact(4)
+                        .map(|v| std::array::from_fn(|c| half::f16::from_bits(v[c]).to_f32())),
+                );
+            }
+            Ok(nebula::Volume::from_voxels(n, voxels)?)
+        })
+    }
+
+    /// Runs `work` with the device errors it causes (out of memory, validation, internal)
+    /// returned as errors, instead of reaching wgpu's default handler, which panics.
+    fn checked<T>(&self, work: impl FnOnce() -> Result<T>) -> Result<T> {
+        let scopes =
+            [wgpu::ErrorFilter::OutOfMemory, wgpu::ErrorFilter::Validation, wgpu::ErrorFilter::Internal]
+                .map(|filter| self.device.push_error_scope(filter));
+        let result = work();
+        // Scopes pop in the reverse order of pushing; the first error found wins.
+        let mut first = None;
+        for scope in scopes.into_iter().rev() {
+            if let Some(error) = pollster::block_on(scope.pop()) {
+                first.get_or_insert(error);
+            }
         }
-        Ok(nebula::Volume::from_voxels(n, voxels)?)
+        match first {
+            None => result,
+            Some(error @ wgpu::Error::OutOfMemory { .. }) => Err(GpuError::TooLarge(one_line(&error))),
+            Some(error) => Err(GpuError::Lost(one_line(&error))),
+        }
     }
 
     /// Maps a buffer and copies its content out.
@@ -248,6 +288,11 @@ impl Gpu {
         buffer.unmap();
         Ok(data)
     }
+}
+
+/// wgpu's error text, which spans several lines, as one.
+fn one_line(error: &wgpu::Error) -> String {
+    error.to_string().split_whitespace().collect::<Vec<_>>().join(" ")
 }
 
 /// Creates a compute pipeline with the layout derived from the shader.

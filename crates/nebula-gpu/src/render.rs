@@ -136,42 +136,52 @@ impl Gpu {
 
     /// Renders the emission volume, like `nebula::raycast::render`, and reads the image back.
     pub fn render(&self, emission: &GpuVolume, camera: &Camera, params: &RenderParams) -> Result<Image> {
-        let uniforms = self.uniforms(camera, params)?;
-        let pixels = self.pixel_buffer(params.width, params.height, wgpu::BufferUsages::COPY_SRC)?;
-        let readback = self.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("pixel readback"),
-            size: pixels.size(),
-            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
-            mapped_at_creation: false,
-        });
-        let mut encoder =
-            self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("render") });
-        self.encode_cast(&mut encoder, emission, &uniforms, &pixels);
-        encoder.copy_buffer_to_buffer(&pixels, 0, &readback, 0, pixels.size());
-        self.queue.submit([encoder.finish()]);
-        let data = self.read_buffer(&readback)?;
-        let floats: &[f32] = bytemuck::cast_slice(&data);
-        let pixels = floats.chunks_exact(4).map(|p| [p[0], p[1], p[2], p[3]]).collect();
-        Ok(Image { width: params.width, height: params.height, pixels })
+        self.checked(|| {
+            let uniforms = self.uniforms(camera, params)?;
+            let pixels = self.pixel_buffer(params.width, params.height, wgpu::BufferUsages::COPY_SRC)?;
+            let readback = self.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("pixel readback"),
+                size: pixels.size(),
+                usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+                mapped_at_creation: false,
+            });
+            let mut encoder =
+                self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("render") });
+            self.encode_cast(&mut encoder, emission, &uniforms, &pixels);
+            encoder.copy_buffer_to_buffer(&pixels, 0, &readback, 0, pixels.size());
+            self.queue.submit([encoder.finish()]);
+            let data = self.read_buffer(&readback)?;
+            let floats: &[f32] = bytemuck::cast_slice(&data);
+            let pixels = floats.chunks_exact(4).map(|p| [p[0], p[1], p[2], p[3]]).collect();
+            Ok(Image { width: params.width, height: params.height, pixels })
+        })
     }
 
     /// A display target of the given size.
     pub fn display_target(&self, width: u32, height: u32) -> Result<DisplayTarget> {
-        let pixels = self.pixel_buffer(width, height, wgpu::BufferUsages::empty())?;
-        let texture = self.device.create_texture(&wgpu::TextureDescriptor {
-            label: Some("display"),
-            size: wgpu::Extent3d { width, height, depth_or_array_layers: 1 },
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: wgpu::TextureFormat::Rgba8Unorm,
-            usage: wgpu::TextureUsages::STORAGE_BINDING
-                | wgpu::TextureUsages::TEXTURE_BINDING
-                | wgpu::TextureUsages::COPY_SRC,
-            view_formats: &[],
-        });
-        let view = texture.create_view(&wgpu::TextureViewDescriptor::default());
-        Ok(DisplayTarget { pixels, texture, view, width, height })
+        self.checked(|| {
+            let limit = self.device.limits().max_texture_dimension_2d;
+            if width > limit || height > limit {
+                return Err(GpuError::TooLarge(format!(
+                    "a {width}x{height} display exceeds the 2D texture limit of {limit}"
+                )));
+            }
+            let pixels = self.pixel_buffer(width, height, wgpu::BufferUsages::empty())?;
+            let texture = self.device.create_texture(&wgpu::TextureDescriptor {
+                label: Some("display"),
+                size: wgpu::Extent3d { width, height, depth_or_array_layers: 1 },
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format: wgpu::TextureFormat::Rgba8Unorm,
+                usage: wgpu::TextureUsages::STORAGE_BINDING
+                    | wgpu::TextureUsages::TEXTURE_BINDING
+                    | wgpu::TextureUsages::COPY_SRC,
+                view_formats: &[],
+            });
+            let view = texture.create_view(&wgpu::TextureViewDescriptor::default());
+            Ok(DisplayTarget { pixels, texture, view, width, height })
+        })
     }
 
     /// Renders into a display target and tone maps it there, without reading anything back.
@@ -183,51 +193,57 @@ impl Gpu {
         tone: &ToneParams,
         target: &DisplayTarget,
     ) -> Result<()> {
-        let params = RenderParams { width: target.width, height: target.height, ..params.clone() };
-        let uniforms = self.uniforms(camera, &params)?;
-        tone.validate()?;
-        let tone_uniforms = ToneUniforms {
-            width: target.width,
-            height: target.height,
-            curve: match tone.tone_map {
-                ToneMap::Clamp => 0,
-                ToneMap::Exponential => 1,
-                ToneMap::Reinhard => 2,
-            },
-            srgb: u32::from(tone.srgb),
-            exposure: tone.exposure,
-            _pad0: 0.0,
-            _pad1: 0.0,
-            _pad2: 0.0,
-        };
-        let d = &self.device;
-        let mut encoder =
-            d.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("render to display") });
-        self.encode_cast(&mut encoder, emission, &uniforms, &target.pixels);
-        let uniform =
-            buffer_with(d, "tone uniforms", bytemuck::bytes_of(&tone_uniforms), wgpu::BufferUsages::UNIFORM);
-        let group = d.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: None,
-            layout: &self.render.tone.get_bind_group_layout(0),
-            entries: &[
-                wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 1, resource: target.pixels.as_entire_binding() },
-                wgpu::BindGroupEntry {
-                    binding: 2,
-                    resource: wgpu::BindingResource::TextureView(&target.view),
+        self.checked(|| {
+            let params = RenderParams { width: target.width, height: target.height, ..params.clone() };
+            let uniforms = self.uniforms(camera, &params)?;
+            tone.validate()?;
+            let tone_uniforms = ToneUniforms {
+                width: target.width,
+                height: target.height,
+                curve: match tone.tone_map {
+                    ToneMap::Clamp => 0,
+                    ToneMap::Exponential => 1,
+                    ToneMap::Reinhard => 2,
                 },
-            ],
-        });
-        {
-            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                label: Some("tone"),
-                timestamp_writes: None,
+                srgb: u32::from(tone.srgb),
+                exposure: tone.exposure,
+                _pad0: 0.0,
+                _pad1: 0.0,
+                _pad2: 0.0,
+            };
+            let d = &self.device;
+            let mut encoder = d
+                .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("render to display") });
+            self.encode_cast(&mut encoder, emission, &uniforms, &target.pixels);
+            let uniform = buffer_with(
+                d,
+                "tone uniforms",
+                bytemuck::bytes_of(&tone_uniforms),
+                wgpu::BufferUsages::UNIFORM,
+            );
+            let group = d.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: None,
+                layout: &self.render.tone.get_bind_group_layout(0),
+                entries: &[
+                    wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 1, resource: target.pixels.as_entire_binding() },
+                    wgpu::BindGroupEntry {
+                        binding: 2,
+                        resource: wgpu::BindingResource::TextureView(&target.view),
+                    },
+                ],
             });
-            pass.set_pipeline(&self.render.tone);
-            pass.set_bind_group(0, &group, &[]);
-            pass.dispatch_workgroups(target.width.div_ceil(8), target.height.div_ceil(8), 1);
-        }
-        self.queue.submit([encoder.finish()]);
-        Ok(())
+            {
+                let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                    label: Some("tone"),
+                    timestamp_writes: None,
+                });
+                pass.set_pipeline(&self.render.tone);
+                pass.set_bind_group(0, &group, &[]);
+                pass.dispatch_workgroups(target.width.div_ceil(8), target.height.div_ceil(8), 1);
+            }
+            self.queue.submit([encoder.finish()]);
+            Ok(())
+        })
     }
 }

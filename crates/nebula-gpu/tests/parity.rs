@@ -4,7 +4,10 @@
 
 use nebula::compare::psnr_u8;
 use nebula::raycast::RenderVolume;
-use nebula::{Camera, EmissionParams, GasParams, Preset, RenderParams, Silent, Vec3};
+use nebula::{
+    BakeMethod, Camera, EmissionParams, GasParams, Preset, Ramp, RenderParams, Silent, ToneMap, ToneParams,
+    Vec3,
+};
 use nebula_gpu::Gpu;
 
 fn gpu() -> Option<Gpu> {
@@ -25,9 +28,14 @@ fn gpu() -> Option<Gpu> {
 }
 
 fn differences(a: &nebula::Volume, b: &nebula::Volume) -> (f32, f32) {
+    differences_in(a, b, 0..4)
+}
+
+/// Largest and mean absolute difference over the given channels.
+fn differences_in(a: &nebula::Volume, b: &nebula::Volume, channels: std::ops::Range<usize>) -> (f32, f32) {
     let (mut worst, mut sum, mut count) = (0.0f32, 0.0f64, 0usize);
     for (x, y) in a.voxels().iter().zip(b.voxels()) {
-        for c in 0..4 {
+        for c in channels.clone() {
             let d = (x[c] - y[c]).abs();
             worst = worst.max(d);
             sum += f64::from(d);
@@ -88,6 +96,45 @@ fn bake_matches_the_cpu() {
 }
 
 #[test]
+fn baked_optical_depths_match_the_cpu() {
+    // With the default ramps most voxels lie beyond every band (x > 0.4) and emit nothing on
+    // either side, hiding depth errors there. Ramps spanning the volume's whole range of depths
+    // make every voxel's colour depend on its depth.
+    let Some(gpu) = gpu() else { return };
+    let gas = nebula::generate(&GasParams { size: 40, seed: 8, ..GasParams::default() }, &Silent).unwrap();
+    let on_gpu = gpu.upload(&gas.0).unwrap();
+    let rounded = nebula::Density(gpu.download(&on_gpu).unwrap());
+    for star in [Vec3::new(0.1, -0.3, 0.2), Vec3::new(-2.0, 0.5, 0.3)] {
+        let depths = nebula::sweep::optical_depths(&rounded, star).unwrap();
+        let deepest = depths.iter().fold(0.0f32, |m, &x| m.max(x)) * 1.05;
+        assert!(deepest > 1.0, "a test gas this thin proves little: deepest {deepest}");
+        let ramp = |a: f32, b: f32| Ramp { a: a * deepest, b: b * deepest };
+        let params = EmissionParams {
+            star,
+            oxygen: ramp(-1.0, 1.0),
+            hydrogen: ramp(0.0, 1.0),
+            sulfur: ramp(0.25, 1.0),
+            ..EmissionParams::default()
+        };
+        let cpu = nebula::bake(&rounded, &params, &Silent).unwrap();
+        let baked = gpu.download(&gpu.bake(&on_gpu, &params).unwrap()).unwrap();
+        let (worst, mean) = differences_in(&cpu.0, &baked, 0..3);
+        eprintln!("bake across all depths, star {star}: largest difference {worst:.2e}, mean {mean:.2e}");
+        assert!(worst < 5e-3, "star {star}: largest difference {worst}");
+        assert!(mean < 2e-4, "star {star}: mean difference {mean}");
+    }
+}
+
+#[test]
+fn the_exact_bake_is_refused_on_the_gpu() {
+    let Some(gpu) = gpu() else { return };
+    let gas = gpu.generate(&GasParams { size: 16, ..GasParams::default() }).unwrap();
+    let params = EmissionParams { method: BakeMethod::Exact, ..EmissionParams::default() };
+    let error = gpu.bake(&gas, &params).unwrap_err();
+    assert!(error.to_string().contains("sweep"), "{error}");
+}
+
+#[test]
 fn the_thesis_image_matches_the_cpu() {
     let Some(gpu) = gpu() else { return };
     let gas_params = GasParams { size: 48, ..GasParams::default() };
@@ -103,8 +150,12 @@ fn the_thesis_image_matches_the_cpu() {
         let uploaded = gpu.upload(&emission.0).unwrap();
         let same_volume = gpu.render(&uploaded, &camera, &params).unwrap();
         let psnr = psnr_u8(&to8(&cpu), &to8(&same_volume));
-        eprintln!("render from {}: {psnr:.1} dB", camera.eye);
-        assert!(psnr >= 40.0, "render from {}: {psnr:.1} dB", camera.eye);
+        let worst = largest_pixel_difference(&cpu, &same_volume);
+        eprintln!("render from {}: {psnr:.1} dB, largest difference {worst:.2e}", camera.eye);
+        // The same volume: only half precision and the hardware's filter weights differ, so this
+        // is held tighter than the CPU's own fast caster against its reference (45 dB, 2e-3).
+        assert!(psnr >= 50.0, "render from {}: {psnr:.1} dB", camera.eye);
+        assert!(worst < 2e-3, "render from {}: largest difference {worst}", camera.eye);
         // ...and the whole pipeline on the GPU.
         let density = gpu.generate(&gas_params).unwrap();
         let baked = gpu.bake(&density, &emission_params).unwrap();
@@ -113,6 +164,100 @@ fn the_thesis_image_matches_the_cpu() {
         eprintln!("pipeline from {}: {psnr:.1} dB", camera.eye);
         assert!(psnr >= 40.0, "pipeline from {}: {psnr:.1} dB", camera.eye);
     }
+}
+
+/// Largest difference of any channel of any pixel, in linear light.
+fn largest_pixel_difference(a: &nebula::Image, b: &nebula::Image) -> f32 {
+    assert_eq!((a.width, a.height), (b.width, b.height));
+    a.pixels.iter().zip(&b.pixels).flat_map(|(p, q)| (0..4).map(|c| (p[c] - q[c]).abs())).fold(0.0, f32::max)
+}
+
+#[test]
+fn jittered_fine_steps_match_the_cpu() {
+    // The default preset: half the thesis's step (blend factors scaled) and jittered starts.
+    let Some(gpu) = gpu() else { return };
+    let gas = nebula::generate(&GasParams { size: 48, seed: 2, ..GasParams::default() }, &Silent).unwrap();
+    let emission = nebula::bake(&gas, &EmissionParams::default(), &Silent).unwrap();
+    let params = RenderParams { width: 160, height: 120, ..Preset::default().render_params() };
+    assert!(params.jitter && params.step < Preset::Thesis.render_params().step);
+    let camera = Camera::default();
+    let cpu =
+        nebula::raycast::render(&RenderVolume::new(&emission).unwrap(), &camera, &params, &Silent).unwrap();
+    let on_gpu = gpu.render(&gpu.upload(&emission.0).unwrap(), &camera, &params).unwrap();
+    let tone = Preset::default().tone_params();
+    let psnr = psnr_u8(&nebula::tonemap::to_rgb8(&cpu, &tone), &nebula::tonemap::to_rgb8(&on_gpu, &tone));
+    let worst = largest_pixel_difference(&cpu, &on_gpu);
+    eprintln!("jittered render: {psnr:.1} dB, largest difference {worst:.2e}");
+    assert!(psnr >= 50.0, "{psnr:.1} dB");
+    assert!(worst < 2e-3, "largest difference {worst}");
+}
+
+#[test]
+fn tone_mapping_on_the_gpu_matches_the_cpu() {
+    let Some(gpu) = gpu() else { return };
+    let gas = nebula::generate(&GasParams { size: 48, seed: 2, ..GasParams::default() }, &Silent).unwrap();
+    let emission = gpu.upload(&nebula::bake(&gas, &EmissionParams::default(), &Silent).unwrap().0).unwrap();
+    let (width, height) = (96, 64);
+    let params = RenderParams { width, height, ..Preset::default().render_params() };
+    let camera = Camera::default();
+    let linear = gpu.render(&emission, &camera, &params).unwrap();
+    let target = gpu.display_target(width, height).unwrap();
+    // An exposure that takes the brightest pixel to the top of the range, so that every curve is
+    // exercised over most of its levels.
+    let brightest = linear.pixels.iter().flat_map(|p| p[..3].to_vec()).fold(0.0f32, f32::max);
+    assert!(brightest > 0.0, "an empty test image");
+    for tone_map in [ToneMap::Clamp, ToneMap::Exponential, ToneMap::Reinhard] {
+        for srgb in [false, true] {
+            let tone = ToneParams { exposure: 1.2 / brightest, tone_map, srgb };
+            gpu.render_to(&emission, &camera, &params, &tone, &target).unwrap();
+            let shown = read_display(&gpu, &target);
+            let expected = nebula::tonemap::to_rgb8(&linear, &tone);
+            let worst = shown
+                .chunks_exact(4)
+                .zip(expected.chunks_exact(3))
+                .flat_map(|(s, e)| (0..3).map(move |c| s[c].abs_diff(e[c])))
+                .max()
+                .unwrap();
+            // Rounding of the last level is the only difference allowed.
+            assert!(worst <= 1, "{tone_map:?}, srgb {srgb}: {worst} levels apart");
+            let lit = expected.iter().filter(|&&v| v > 8).count();
+            let brightest = expected.iter().max().copied().unwrap_or(0);
+            assert!(
+                lit > expected.len() / 50,
+                "{tone_map:?}, srgb {srgb}: a nearly black test image ({lit} lit, brightest {brightest})"
+            );
+        }
+    }
+}
+
+/// The display target's RGBA8 pixels, read back through a buffer.
+fn read_display(gpu: &Gpu, target: &nebula_gpu::DisplayTarget) -> Vec<u8> {
+    let (width, height) = target.size();
+    let row = (4 * width).next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT);
+    let buffer = gpu.device().create_buffer(&wgpu::BufferDescriptor {
+        label: Some("display readback"),
+        size: u64::from(row * height),
+        usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+        mapped_at_creation: false,
+    });
+    let mut encoder = gpu.device().create_command_encoder(&wgpu::CommandEncoderDescriptor::default());
+    encoder.copy_texture_to_buffer(
+        target.texture().as_image_copy(),
+        wgpu::TexelCopyBufferInfo {
+            buffer: &buffer,
+            layout: wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(row),
+                rows_per_image: Some(height),
+            },
+        },
+        wgpu::Extent3d { width, height, depth_or_array_layers: 1 },
+    );
+    gpu.queue().submit([encoder.finish()]);
+    buffer.map_async(wgpu::MapMode::Read, .., |result| result.expect("display readback maps"));
+    gpu.wait().unwrap();
+    let data = buffer.get_mapped_range(..).unwrap();
+    data.chunks_exact(row as usize).flat_map(|line| line[..4 * width as usize].to_vec()).collect()
 }
 
 #[test]
