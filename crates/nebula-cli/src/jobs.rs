@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use nebula::io::{AtomicFile, nrrd, png};
 use nebula::memory::{self, Peak};
 use nebula::raycast::{self, RenderVolume};
-use nebula::{Density, Emission, EmissionParams, Error, GasParams, human_bytes};
+use nebula::{BakeMethod, Density, Emission, EmissionParams, Error, GasParams, human_bytes};
 
 use crate::args::{BakeArgs, ExportDensityArgs, ExportEmissionArgs, GasArgs, RenderArgs};
 use crate::config;
@@ -112,6 +112,12 @@ pub fn render(args: RenderArgs) -> Result<(), Failure> {
     let source = Source::new(&args.gas, &args.bake, args.density.as_deref(), args.emission.as_deref())?;
     expect_extension(&args.output, "png")?;
     source.check_memory(Some((render.width, render.height)))?;
+    if args.gpu && args.bake.bake != BakeMethod::Sweep {
+        return Err(Failure(format!(
+            "--bake {}: the GPU bakes with the sweep only; drop --gpu to bake on the CPU",
+            args.bake.bake.name()
+        )));
+    }
     #[cfg(feature = "gpu")]
     let gpu = if args.gpu {
         Some(nebula_gpu::Gpu::headless().map_err(|e| Failure(format!("--gpu: {e}")))?)
@@ -238,6 +244,13 @@ pub fn view(args: crate::args::ViewerArgs) -> Result<(), Failure> {
     let scene = match &args.scene {
         Some(path) => Scene::load(path).map_err(|e| Failure(format!("--scene {e}")))?,
         None => {
+            if args.bake.bake != BakeMethod::Sweep {
+                return Err(Failure(format!(
+                    "--bake {}: the viewer re-bakes live with the sweep; render stills with the reference \
+                     bake with `nebula render --bake exact`",
+                    args.bake.bake.name()
+                )));
+            }
             let gas = config::gas(&args.gas)?;
             let emission = config::emission(&args.bake)?;
             let (camera, render, tone) = config::view(&args.view)?;

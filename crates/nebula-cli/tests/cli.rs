@@ -490,6 +490,13 @@ fn the_viewer_refuses_bad_input_like_render() {
     let out = nebula(dir.path(), &["view", "--frames", "2", "--screenshot", "shot.jpg"]);
     assert_eq!(out.status.code(), Some(2));
     assert!(stderr(&out).contains("--screenshot"), "{}", stderr(&out));
+    // The viewer and the GPU bake with the sweep only: asking for `exact` is refused, not ignored.
+    for args in [&["view", "--bake", "exact"][..], &["render", "--gpu", "--bake", "exact", "--size", "8"]] {
+        let out = nebula(dir.path(), args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        assert!(stderr(&out).starts_with("error: --bake exact:"), "{}", stderr(&out));
+        assert_eq!(stderr(&out).lines().count(), 1, "{}", stderr(&out));
+    }
     let out = nebula(dir.path(), &["view", "--scene", "missing.toml"]);
     assert_eq!(out.status.code(), Some(2));
     assert!(stderr(&out).contains("missing.toml"), "{}", stderr(&out));
