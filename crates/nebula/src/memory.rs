@@ -9,7 +9,7 @@ use crate::volume::volume_bytes;
 pub enum Peak {
     /// One `f32` volume (generating or reading a density, or reading an emission volume to export).
     OneVolume,
-    /// A density and an emission volume at once (baking).
+    /// A density and an emission volume at once, and the sweep's boxes (baking).
     TwoVolumes,
     /// An emission volume and its compact copy for the fast ray caster.
     VolumeAndRenderCopy,
@@ -22,11 +22,19 @@ pub fn job_bytes(size: usize, peak: Peak, image: Option<(u32, u32)>) -> Option<u
     let volume = volume_bytes(size)?;
     let volumes = match peak {
         Peak::OneVolume => volume,
-        Peak::TwoVolumes => volume.checked_mul(2)?,
+        Peak::TwoVolumes => volume.checked_mul(2)?.checked_add(sweep_bytes(size)?)?,
         Peak::VolumeAndRenderCopy => volume.checked_add(RenderVolume::bytes(size)?)?,
     };
     let image = image.map_or(0, |(w, h)| image_bytes(w, h) + u64::from(w) * u64::from(h) * 3);
     volumes.checked_add(image)
+}
+
+/// The sweep's buffers at their peak: every octant's mean-opacity box (one `f32` a voxel, with a
+/// ghost layer) is kept until the emission is written, and running octants hold a box of opacities
+/// (one `f32` a voxel) beside it.
+fn sweep_bytes(size: usize) -> Option<u64> {
+    let padded = u64::try_from(size).ok()?.checked_add(1)?;
+    padded.checked_pow(3)?.checked_mul(8)
 }
 
 #[cfg(test)]
@@ -35,9 +43,11 @@ mod tests {
 
     #[test]
     fn counts_every_buffer() {
-        // Two 256^3 volumes of 16-byte voxels: 512 MiB; a 1024x768 image: 12 + 2.25 MiB.
-        assert_eq!(job_bytes(256, Peak::TwoVolumes, None), Some(512 << 20));
-        assert_eq!(job_bytes(256, Peak::TwoVolumes, Some((1024, 768))), Some((512 << 20) + 1024 * 768 * 19));
+        // Two 256^3 volumes of 16-byte voxels: 512 MiB, and the sweep's 8 bytes a voxel over 257^3;
+        // a 1024x768 image: 12 + 2.25 MiB.
+        let bake = (512 << 20) + 8 * 257u64.pow(3);
+        assert_eq!(job_bytes(256, Peak::TwoVolumes, None), Some(bake));
+        assert_eq!(job_bytes(256, Peak::TwoVolumes, Some((1024, 768))), Some(bake + 1024 * 768 * 19));
         // The render copy is 8 bytes a voxel plus a cache line of padding per row and slice.
         let copy = job_bytes(256, Peak::VolumeAndRenderCopy, None).unwrap() - (256 << 20);
         assert!(copy > 128 << 20 && copy < 136 << 20, "{copy}");

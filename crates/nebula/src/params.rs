@@ -204,7 +204,7 @@ impl Default for EmissionParams {
 impl EmissionParams {
     /// Checks every field; the error names the first one at fault.
     pub fn validate(&self) -> Result<()> {
-        if !(self.star.abs().max_element() <= MAX_COORDINATE) {
+        if !(self.star.is_finite() && self.star.abs().max_element() <= MAX_COORDINATE) {
             return Err(Error::invalid("star", coordinate_expectation(), fmt_vec(self.star)));
         }
         self.oxygen.validate("oxygen-ramp")?;
@@ -238,7 +238,7 @@ impl Camera {
     /// every test.
     pub fn validate(&self) -> Result<()> {
         for (v, name) in [(self.eye, "eye"), (self.target, "target")] {
-            if !(v.abs().max_element() <= MAX_COORDINATE) {
+            if !(v.is_finite() && v.abs().max_element() <= MAX_COORDINATE) {
                 return Err(Error::invalid(name, coordinate_expectation(), fmt_vec(v)));
             }
         }
@@ -476,6 +476,12 @@ mod tests {
         assert_eq!(camera(|c| c.target = c.eye), "target");
         assert_eq!(camera(|c| c.up = c.target - c.eye), "up");
         assert_eq!(camera(|c| c.eye.x = f32::INFINITY), "eye");
+        assert_eq!(camera(|c| c.eye.y = f32::NAN), "eye");
+        assert_eq!(camera(|c| c.target.z = f32::NAN), "target");
+        for star in [Vec3::new(f32::NAN, 0.0, 0.0), Vec3::new(0.0, 0.0, f32::NEG_INFINITY)] {
+            let e = EmissionParams { star, ..EmissionParams::default() };
+            assert_eq!(name(e.validate().unwrap_err()), "star");
+        }
 
         let e = EmissionParams { hydrogen: Ramp { a: 0.4, b: 0.15 }, ..EmissionParams::default() };
         assert_eq!(name(e.validate().unwrap_err()), "hydrogen-ramp");

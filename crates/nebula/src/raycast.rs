@@ -8,7 +8,8 @@
 //!   sample beyond it; the samples skipped would have added exactly nothing, so the image is
 //!   unchanged.
 //! - **Early termination.** A ray stops once its transmittance is below 1/8192: what it could
-//!   still add is then below a thousandth of the 8-bit step in any scene with emission under 1.
+//!   still add across the rest of the cube is then under 7e-4 of full brightness in any scene
+//!   with emission under 1, a fifth of an 8-bit level at exposure 1.
 //! - **Sampling.** The eight corners are fetched as four pairs of neighbours along x and blended z,
 //!   y, x with 256-bit vector instructions (AVX2, also used at the AVX-512 level: a 512-bit first
 //!   stage measured no faster); position, cell and fractions are one 128-bit vector. The scalar
