@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 
 use eframe::egui_wgpu;
 use eframe::wgpu;
-use egui::{Color32, Key, Pos2, Rect, Sense, Vec2};
+use egui::{Color32, Key, Pos2, Rect, Sense, SliderClamping, Vec2};
 use nebula::raycast::RenderVolume;
 use nebula::{Palette, ToneMap, Vec3};
 use nebula_gpu::{DisplayTarget, Gpu, GpuVolume};
@@ -79,10 +79,18 @@ pub struct ViewerApp {
     screenshot_count: u32,
     screenshot_done: std::sync::mpsc::Receiver<Result<PathBuf, String>>,
     screenshot_send: std::sync::mpsc::Sender<Result<PathBuf, String>>,
+    /// The size the last frame was cast at: a resize needs a new frame even when still.
+    last_cast: (u32, u32),
+    /// With --frames: the first error, which ends the run (read by [`crate::run`]).
+    failure: Arc<std::sync::Mutex<Option<String>>>,
 }
 
 impl ViewerApp {
-    pub fn new(cc: &eframe::CreationContext<'_>, options: ViewerOptions) -> Result<Self, String> {
+    pub fn new(
+        cc: &eframe::CreationContext<'_>,
+        options: ViewerOptions,
+        failure: Arc<std::sync::Mutex<Option<String>>>,
+    ) -> Result<Self, String> {
         let ctx = cc.egui_ctx.clone();
         let wake = move || ctx.request_repaint();
         let scenes = SceneWorker::spawn(wake.clone());
@@ -138,6 +146,8 @@ impl ViewerApp {
             screenshot_count: 0,
             screenshot_done: std::sync::mpsc::channel().1,
             screenshot_send: std::sync::mpsc::channel().0,
+            last_cast: (0, 0),
+            failure,
         };
         let (send, receive) = std::sync::mpsc::channel();
         app.screenshot_send = send;
@@ -221,11 +231,15 @@ impl ViewerApp {
                                 Ok((d, e)) => {
                                     g.density = Some(d);
                                     g.emission = Some(e);
+                                    self.error = None;
                                 }
                                 Err(e) => self.error = Some(e.to_string()),
                             }
                         }
-                        Engine::Cpu(c) => c.volume = volume,
+                        Engine::Cpu(c) => {
+                            c.volume = volume;
+                            self.error = None;
+                        }
                     }
                     self.status_line(format!("new gas in {:.2} s", took.as_secs_f64()));
                     self.ready = true;
@@ -235,11 +249,20 @@ impl ViewerApp {
                     if let Engine::Cpu(c) = &mut self.engine {
                         c.volume = Some(volume);
                     }
+                    self.error = None;
                     self.status_line(format!("baked in {:.0} ms", took.as_secs_f64() * 1e3));
                     self.dirty.frame = true;
                 }
                 SceneDone::Failed(e) => self.error = Some(e),
             }
+        }
+    }
+
+    /// Which back end casts the frames, for reports.
+    fn backend_name(&self) -> &'static str {
+        match self.engine {
+            Engine::Gpu(_) => "GPU",
+            Engine::Cpu(_) => "CPU",
         }
     }
 
@@ -279,6 +302,10 @@ impl ViewerApp {
         let (width, height) = self.cast_size(rect.size(), ppp);
         if rect.width() < 1.0 || rect.height() < 1.0 {
             return; // minimised
+        }
+        if (width, height) != self.last_cast {
+            self.last_cast = (width, height);
+            self.dirty.frame = true;
         }
         let settled = self.settled();
         let want_frame = self.dirty.frame || (settled && !self.full_size_shown) || self.frames.is_some();
@@ -403,7 +430,9 @@ impl ViewerApp {
             if self.dragging_star {
                 let star = Vec3::from_array(self.scene.emission.star);
                 let moved = rig::drag_point(&self.scene.camera, star, (delta.x, delta.y), size);
-                self.scene.emission.star = moved.clamp(Vec3::splat(-1.5), Vec3::splat(1.5)).to_array();
+                // Within the sliders' range, or wherever the star was put beyond it.
+                let reach = star.abs().max(Vec3::splat(1.5));
+                self.scene.emission.star = moved.clamp(-reach, reach).to_array();
             } else {
                 rig::orbit(&mut self.scene.camera, -delta.x * 0.008, delta.y * 0.008);
             }
@@ -446,8 +475,14 @@ impl ViewerApp {
 
     fn request_screenshot(&mut self, ctx: &egui::Context, path: Option<PathBuf>) {
         let path = path.unwrap_or_else(|| {
-            self.screenshot_count += 1;
-            PathBuf::from(format!("nebula-screenshot-{}.png", self.screenshot_count))
+            // The first free number: screenshots of earlier sessions are kept.
+            loop {
+                self.screenshot_count += 1;
+                let path = PathBuf::from(format!("nebula-screenshot-{}.png", self.screenshot_count));
+                if !path.exists() {
+                    break path;
+                }
+            }
         });
         let send = self.screenshot_send.clone();
         let wake = ctx.clone();
@@ -496,11 +531,13 @@ impl ViewerApp {
             );
             ui.end_row();
             ui.label("frequency");
-            ui.add(egui::Slider::new(&mut s.gas.frequency, 0.5..=12.0));
+            ui.add(egui::Slider::new(&mut s.gas.frequency, 0.5..=12.0).clamping(SliderClamping::Edits));
             ui.end_row();
             for (axis, name) in ["star x", "star y", "star z"].iter().enumerate() {
                 ui.label(*name);
-                ui.add(egui::Slider::new(&mut s.emission.star[axis], -1.5..=1.5));
+                ui.add(
+                    egui::Slider::new(&mut s.emission.star[axis], -1.5..=1.5).clamping(SliderClamping::Edits),
+                );
                 ui.end_row();
             }
             ui.label("palette");
@@ -514,7 +551,11 @@ impl ViewerApp {
             );
             ui.end_row();
             ui.label("exposure");
-            ui.add(egui::Slider::new(&mut s.tone.exposure, 0.1..=10.0).logarithmic(true));
+            ui.add(
+                egui::Slider::new(&mut s.tone.exposure, 0.1..=10.0)
+                    .logarithmic(true)
+                    .clamping(SliderClamping::Edits),
+            );
             ui.end_row();
             ui.label("tone map");
             egui::ComboBox::from_id_salt("tone").selected_text(s.tone.tone_map.clone()).show_ui(ui, |ui| {
@@ -528,7 +569,14 @@ impl ViewerApp {
             ui.end_row();
             ui.label("samples per side");
             let mut per_side = (2.0 / s.render.step).round();
-            if ui.add(egui::Slider::new(&mut per_side, 50.0..=1000.0).logarithmic(true)).changed() {
+            if ui
+                .add(
+                    egui::Slider::new(&mut per_side, 50.0..=1000.0)
+                        .logarithmic(true)
+                        .clamping(SliderClamping::Edits),
+                )
+                .changed()
+            {
                 s.render.step = 2.0 / per_side;
             }
             ui.end_row();
@@ -536,7 +584,11 @@ impl ViewerApp {
             ui.checkbox(&mut s.render.jitter, "");
             ui.end_row();
             ui.label("field of view");
-            ui.add(egui::Slider::new(&mut s.camera.fov, 10.0..=120.0).suffix("°"));
+            ui.add(
+                egui::Slider::new(&mut s.camera.fov, 10.0..=120.0)
+                    .suffix("°")
+                    .clamping(SliderClamping::Edits),
+            );
             ui.end_row();
         });
         ui.separator();
@@ -561,6 +613,8 @@ impl ViewerApp {
             if ui.button("Load").clicked() {
                 match Scene::load(&PathBuf::from(&self.scene_path)) {
                     Ok(scene) => {
+                        // R now returns to the loaded scene's view.
+                        self.initial_view = scene.camera.clone();
                         self.scene = scene;
                         self.error = None;
                     }
@@ -588,7 +642,7 @@ impl eframe::App for ViewerApp {
                 Ok(path) => {
                     self.status_line(format!("saved {}", path.display()));
                     if self.screenshot.as_ref() == Some(&path) {
-                        report_frames(&self.frame_times);
+                        report_frames(&self.frame_times, self.backend_name());
                         ui.ctx().send_viewport_cmd(egui::ViewportCommand::Close);
                     }
                 }
@@ -605,6 +659,14 @@ impl eframe::App for ViewerApp {
             self.apply_changes();
             self.draw(ui, rect);
         });
+        // A --frames run is unattended: its first error ends it, and `run` reports it.
+        if self.frames.is_some()
+            && let Some(error) = &self.error
+        {
+            self.failure.lock().unwrap_or_else(|p| p.into_inner()).get_or_insert_with(|| error.clone());
+            ui.ctx().send_viewport_cmd(egui::ViewportCommand::Close);
+            return;
+        }
         // --frames counts finished pictures of the nebula, not passes of the UI.
         if let (Some(frames), false) = (self.frames, self.screenshot_requested)
             && self.ready
@@ -614,7 +676,7 @@ impl eframe::App for ViewerApp {
             match self.screenshot.clone() {
                 Some(path) => self.request_screenshot(ui.ctx(), Some(path)),
                 None => {
-                    report_frames(&self.frame_times);
+                    report_frames(&self.frame_times, self.backend_name());
                     ui.ctx().send_viewport_cmd(egui::ViewportCommand::Close);
                 }
             }
@@ -633,7 +695,7 @@ impl eframe::App for ViewerApp {
 }
 
 /// With --frames: what the frames cost, on stderr, for benchmarks.
-fn report_frames(times: &[Duration]) {
+fn report_frames(times: &[Duration], backend: &str) {
     if times.is_empty() {
         return;
     }
@@ -641,7 +703,7 @@ fn report_frames(times: &[Duration]) {
     sorted.sort();
     let median = sorted[sorted.len() / 2];
     eprintln!(
-        "frames: {}, median frame {:.2} ms ({:.1} fps), fastest {:.2} ms",
+        "frames: {} on the {backend}, median frame {:.2} ms ({:.1} fps), fastest {:.2} ms",
         times.len(),
         median.as_secs_f64() * 1e3,
         1.0 / median.as_secs_f64().max(1e-9),

@@ -57,8 +57,14 @@ impl<T> Latest<T> {
         Arc::new(Latest { slot: Mutex::new(None), ready: Condvar::new() })
     }
 
-    fn put(&self, value: T) {
-        *self.slot.lock().expect("no panics while locked") = Some(value);
+    /// Puts `value` in the slot, or what `merge` makes of it and the request still waiting.
+    fn put(&self, value: T, merge: impl FnOnce(T, T) -> T) {
+        let mut slot = self.slot.lock().expect("no panics while locked");
+        let merged = match slot.take() {
+            Some(waiting) => merge(waiting, value),
+            None => value,
+        };
+        *slot = Some(merged);
         self.ready.notify_one();
     }
 
@@ -112,11 +118,22 @@ impl SceneWorker {
     }
 
     pub fn request(&self, job: SceneJob) {
-        self.jobs.put(job);
+        self.jobs.put(job, merge_scene_jobs);
     }
 
     pub fn poll(&self) -> Option<SceneDone> {
         self.results.try_recv().ok()
+    }
+}
+
+/// The job to run of one still waiting and a newer one: the newer, except that a rebake must
+/// not displace new gas (the gas is then baked with the rebake's emission).
+fn merge_scene_jobs(waiting: SceneJob, newer: SceneJob) -> SceneJob {
+    match (waiting, newer) {
+        (SceneJob::Generate { gas, bake, .. }, SceneJob::Rebake { emission }) => {
+            SceneJob::Generate { gas, emission, bake }
+        }
+        (_, newer) => newer,
     }
 }
 
@@ -217,7 +234,7 @@ impl FrameWorker {
     }
 
     pub fn request(&self, job: FrameJob) {
-        self.jobs.put(job);
+        self.jobs.put(job, |_, newest| newest);
     }
 
     pub fn poll(&self) -> Option<Result<Frame, String>> {
@@ -226,5 +243,35 @@ impl FrameWorker {
             newest = Some(frame);
         }
         newest
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_rebake_does_not_displace_new_gas() {
+        let gas = GasParams { seed: 9, ..GasParams::default() };
+        let moved = EmissionParams { star: nebula::Vec3::new(0.5, 0.0, 0.0), ..EmissionParams::default() };
+        let waiting =
+            SceneJob::Generate { gas: gas.clone(), emission: EmissionParams::default(), bake: true };
+        match merge_scene_jobs(waiting, SceneJob::Rebake { emission: moved.clone() }) {
+            SceneJob::Generate { gas: g, emission, bake } => {
+                assert_eq!((g.seed, emission.star, bake), (9, moved.star, true));
+            }
+            SceneJob::Rebake { .. } => panic!("the new gas was lost"),
+        }
+        // Newer gas replaces older gas, and a rebake replaces a rebake.
+        let newer = GasParams { seed: 10, ..GasParams::default() };
+        let waiting = SceneJob::Generate { gas, emission: EmissionParams::default(), bake: true };
+        let merged =
+            merge_scene_jobs(waiting, SceneJob::Generate { gas: newer, emission: moved.clone(), bake: true });
+        assert!(matches!(merged, SceneJob::Generate { gas, .. } if gas.seed == 10));
+        let merged = merge_scene_jobs(
+            SceneJob::Rebake { emission: EmissionParams::default() },
+            SceneJob::Rebake { emission: moved.clone() },
+        );
+        assert!(matches!(merged, SceneJob::Rebake { emission } if emission.star == moved.star));
     }
 }

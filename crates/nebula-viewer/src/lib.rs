@@ -69,15 +69,21 @@ pub fn run(options: ViewerOptions) -> Result<(), String> {
         });
     }
     let options = ViewerOptions { backend: if use_wgpu { options.backend } else { Backend::Cpu }, ..options };
+    let failure = Arc::new(std::sync::Mutex::new(None));
+    let failure_app = Arc::clone(&failure);
     eframe::run_native(
         "nebula",
         native,
         Box::new(move |cc| {
             Ok(Box::new(
-                app::ViewerApp::new(cc, options)
+                app::ViewerApp::new(cc, options, failure_app)
                     .map_err(|e| -> Box<dyn std::error::Error + Send + Sync> { e.into() })?,
             ))
         }),
     )
-    .map_err(|e| format!("the window could not be opened: {e}"))
+    .map_err(|e| format!("the window could not be opened: {e}"))?;
+    match failure.lock().unwrap_or_else(|p| p.into_inner()).take() {
+        Some(error) => Err(error),
+        None => Ok(()),
+    }
 }
