@@ -271,6 +271,17 @@ pub fn view(args: crate::args::ViewerArgs) -> Result<(), Failure> {
         AtomicFile::create(path).map_err(|e| Failure(format!("--screenshot {e}")))?;
     }
     let (width, height) = (args.view.width, args.view.height);
+    // The viewer holds what `render` holds (the CPU back end bakes and casts on the CPU).
+    let size = scene.gas.size;
+    check_memory(
+        size,
+        &[Peak::TwoVolumes, Peak::VolumeAndRenderCopy],
+        Some((width, height)),
+        || match &args.scene {
+            Some(path) => format!("--scene {}: size {size}", path.display()),
+            None => format!("--size {size}"),
+        },
+    )?;
     // The panel takes about 270 points beside the view.
     let options = ViewerOptions {
         scene,

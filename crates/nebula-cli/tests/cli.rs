@@ -398,6 +398,24 @@ fn have_tool(tool: &str) -> bool {
 
 const XVFB_SCREEN: [&str; 3] = ["-a", "-s", "-screen 0 1280x1024x24"];
 
+/// Concurrent `xvfb-run -a` calls can race for a display number, so window tests take turns.
+static XVFB: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// Runs `xvfb-run ARGS` in `dir`, one at a time, killed after five minutes rather than hanging.
+fn xvfb_run(dir: &Path, args: &[&str], env: &[(&str, &str)]) -> Output {
+    let _turn = XVFB.lock().unwrap_or_else(|p| p.into_inner());
+    let out = Command::new("timeout")
+        .current_dir(dir)
+        .envs(env.iter().copied())
+        .arg("300")
+        .arg("xvfb-run")
+        .args(args)
+        .output()
+        .expect("timeout and xvfb-run run");
+    assert_ne!(out.status.code(), Some(124), "timed out after 300 s: {}", stderr(&out));
+    out
+}
+
 /// Runs `nebula view` under Xvfb; `None` where there is no xvfb-run.
 fn view_under_xvfb(dir: &Path, extra: &[&str]) -> Option<Output> {
     if !have_tool("xvfb-run") {
@@ -407,7 +425,7 @@ fn view_under_xvfb(dir: &Path, extra: &[&str]) -> Option<Output> {
     args.extend_from_slice(&[env!("CARGO_BIN_EXE_nebula"), "view"]);
     args.extend_from_slice(&["--size", "40", "--width", "320", "--height", "240", "--frames", "3"]);
     args.extend_from_slice(extra);
-    Some(Command::new("xvfb-run").current_dir(dir).args(&args).output().expect("xvfb-run runs"))
+    Some(xvfb_run(dir, &args, &[]))
 }
 
 /// The window's image shows the nebula: the view (right of the 270-point panel) is neither black
@@ -438,7 +456,13 @@ fn the_viewer_opens_a_window_and_shows_the_nebula() {
         extra.extend(backend);
         let Some(out) = view_under_xvfb(dir.path(), &extra) else { return };
         assert_ok(&out);
-        assert!(stderr(&out).contains("frames: "), "{}", stderr(&out));
+        // CI has a device (lavapipe): the default back end must be the GPU, not a quiet fallback.
+        let expected = match backend {
+            Some(_) => "on the CPU",
+            None if std::env::var("NEBULA_REQUIRE_GPU").as_deref() == Ok("1") => "on the GPU",
+            None => "frames: ",
+        };
+        assert!(stderr(&out).contains(expected), "expected {expected:?}: {}", stderr(&out));
         assert_shows_the_nebula(&dir.path().join(name));
     }
 }
@@ -463,12 +487,7 @@ fn the_viewer_survives_resizing_hiding_and_input() {
             "240",
         ]);
         args.extend(backend);
-        let out = Command::new("xvfb-run")
-            .current_dir(dir.path())
-            .env("NEBULA", env!("CARGO_BIN_EXE_nebula"))
-            .args(&args)
-            .output()
-            .expect("xvfb-run runs");
+        let out = xvfb_run(dir.path(), &args, &[("NEBULA", env!("CARGO_BIN_EXE_nebula"))]);
         let report = String::from_utf8_lossy(&out.stdout);
         let log = std::fs::read_to_string(dir.path().join("viewer.log")).unwrap_or_default();
         // Interrupted by the script's SIGINT, after every step: not a panic (101) or a crash.
@@ -479,6 +498,24 @@ fn the_viewer_survives_resizing_hiding_and_input() {
         assert!(!log.contains("panicked"), "{log}");
         assert_shows_the_nebula(&dir.path().join("nebula-screenshot-1.png"));
     }
+}
+
+#[test]
+fn an_unattended_viewer_run_ends_on_a_failure() {
+    // The screenshot's folder is removed as soon as the window shows, long before 400 frames are
+    // done, so saving fails: the run must end with the error and exit 2, not wait forever.
+    if !have_tool("xvfb-run") || !have_tool("xdotool") {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir(dir.path().join("shots")).unwrap();
+    let script = "\"$NEBULA\" view --size 16 --width 160 --height 120 --frames 400 --screenshot shots/out.png & \
+                  xdotool search --sync --name nebula >/dev/null; rm -r shots; wait $!";
+    let mut args = XVFB_SCREEN.to_vec();
+    args.extend_from_slice(&["sh", "-c", script]);
+    let out = xvfb_run(dir.path(), &args, &[("NEBULA", env!("CARGO_BIN_EXE_nebula"))]);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(stderr(&out).contains("out.png"), "{}", stderr(&out));
 }
 
 #[test]
