@@ -30,7 +30,7 @@ struct Octant {
     start: vec4<i32>,
     step: vec4<i32>,
     lens: vec4<u32>,
-    across: vec4<u32>,      // per axis: 1 where the ghost layer lies inside the cube
+    across: vec4<u32>,      // per axis: ghost density 0: none, 1: across the star's plane, 2: own first voxel
     shift: vec4<u32>,       // per axis: floor(|offset|) of the first column
     offset: u32,            // where the octant's box starts in `mean`
     _pad0: u32,
@@ -61,6 +61,9 @@ fn kappa(rho: vec4<f32>) -> f32 {
 
 // Global index along `axis` of outward index `o` (-1 is the ghost); -1 outside the cube.
 fn global_index(oct: Octant, axis: u32, o: i32) -> i32 {
+    if o < 0 && oct.across[axis] == 2u {
+        return oct.start[axis];
+    }
     let g = oct.start[axis] + oct.step[axis] * o;
     return select(-1, g, g >= 0 && g < i32(u.size));
 }

@@ -1,6 +1,6 @@
 //! The emission bake: `shaders/bake.wgsl`, mirroring `nebula::sweep` and `nebula::emission::emit`.
 
-use nebula::sweep::{Side, layout};
+use nebula::sweep::{Side, ghost_source, layout};
 use nebula::{BakeMethod, EmissionParams};
 
 use crate::params::{LayerUniforms, Octant, SweepUniforms};
@@ -132,9 +132,12 @@ impl Gpu {
                 for &y in &axes[1] {
                     for &x in &axes[0] {
                         let sides = [x, y, z];
-                        let across = sides.map(|s| {
-                            let ghost = s.start as isize - s.step;
-                            u32::from(ghost >= 0 && ghost < n as isize)
+                        // 0: the ghost holds zero density; 1: the voxel across the star's plane;
+                        // 2: the side's own first voxel (a star in the cube's outer half voxel).
+                        let across = [0, 1, 2].map(|a| match ghost_source(sides[a], n, star[a]) {
+                            None => 0,
+                            Some(g) if g == sides[a].start => 2,
+                            Some(_) => 1,
                         });
                         // Whole voxels between the star and the first column, per axis.
                         let shift = [0, 1, 2].map(|a| (sides[a].start as f32 - star[a]).abs().floor() as u32);

@@ -83,6 +83,8 @@ fn bake_matches_the_cpu() {
         Vec3::new(0.025, 0.025, -0.475),
         Vec3::new(2.5, 0.4, -0.1),
         Vec3::new(3.0, 2.5, -2.0),
+        // In the cube's outer half voxel (grid x = -0.25 of 40).
+        Vec3::new(-1.0 + 0.25 / 20.0, 0.1, 0.2),
     ];
     for star in stars {
         let params = EmissionParams { star, ..EmissionParams::default() };
@@ -101,10 +103,13 @@ fn baked_optical_depths_match_the_cpu() {
     // either side, hiding depth errors there. Ramps spanning the volume's whole range of depths
     // make every voxel's colour depend on its depth.
     let Some(gpu) = gpu() else { return };
-    let gas = nebula::generate(&GasParams { size: 40, seed: 8, ..GasParams::default() }, &Silent).unwrap();
+    // The widest fade leaves gas at the faces, where a star in the outer half voxel reads it.
+    let params = GasParams { size: 40, seed: 8, fade_radius: 3f32.sqrt(), ..GasParams::default() };
+    let gas = nebula::generate(&params, &Silent).unwrap();
     let on_gpu = gpu.upload(&gas.0).unwrap();
     let rounded = nebula::Density(gpu.download(&on_gpu).unwrap());
-    for star in [Vec3::new(0.1, -0.3, 0.2), Vec3::new(-2.0, 0.5, 0.3)] {
+    for star in [Vec3::new(0.1, -0.3, 0.2), Vec3::new(-2.0, 0.5, 0.3), Vec3::new(0.2, 1.0 - 0.3 / 20.0, -0.1)]
+    {
         let depths = nebula::sweep::optical_depths(&rounded, star).unwrap();
         let deepest = depths.iter().fold(0.0f32, |m, &x| m.max(x)) * 1.05;
         assert!(deepest > 1.0, "a test gas this thin proves little: deepest {deepest}");

@@ -175,9 +175,27 @@ struct Octant {
     lens: [usize; 3],
     /// Per axis and outward index: |grid offset from the star|.
     offsets: [Vec<f32>; 3],
-    /// Per axis: whether the ghost layer lies inside the cube (across the star's plane).
+    /// Per axis: whether the ghost layer lies inside the cube (across the star's plane), so that
+    /// mean opacity must not flow from it.
     across: [bool; 3],
+    /// Per axis: the voxel the ghost layer reads its density from, if any (see [`ghost_source`]).
+    ghosts: [Option<usize>; 3],
     n: usize,
+}
+
+/// The voxel whose density the ghost layer of `side` holds: the one across the star's plane; the
+/// side's own first voxel when the star sits in the cube's outer half voxel (between the last
+/// voxel centre and the face, where sampling clamps the edge voxel outward); none (zero density)
+/// when the star is outside the cube on this axis.
+pub fn ghost_source(side: Side, n: usize, star: f32) -> Option<usize> {
+    let ghost = side.start as isize - side.step;
+    if ghost >= 0 && ghost < n as isize {
+        Some(ghost as usize)
+    } else if (-0.5..=n as f32 - 0.5).contains(&star) {
+        Some(side.start)
+    } else {
+        None
+    }
 }
 
 impl Octant {
@@ -186,11 +204,9 @@ impl Octant {
         let offsets = std::array::from_fn(|axis| {
             (0..lens[axis]).map(|o| (sides[axis].index(o) as f32 - star[axis]).abs()).collect()
         });
-        let across = std::array::from_fn(|axis| {
-            let ghost = sides[axis].start as isize - sides[axis].step;
-            ghost >= 0 && ghost < n as isize
-        });
-        Octant { sides, lens, offsets, across, n }
+        let ghosts = std::array::from_fn(|axis| ghost_source(sides[axis], n, star[axis]));
+        let across = ghosts.map(|g| g.is_some());
+        Octant { sides, lens, offsets, across, ghosts, n }
     }
 
     /// Where voxel (0, b, c)'s value sits in a box, ghosts included.
@@ -198,11 +214,14 @@ impl Octant {
         1 + (lens[0] + 1) * ((b + 1) + (lens[1] + 1) * (c + 1))
     }
 
-    /// The global index along `axis` of outward index `o`, where -1 is the ghost; `None` outside
-    /// the cube.
+    /// The global index along `axis` of outward index `o`, where -1 is the ghost; `None` for
+    /// zero density.
     fn global(&self, axis: usize, o: isize) -> Option<usize> {
+        if o < 0 {
+            return self.ghosts[axis];
+        }
         let g = self.sides[axis].start as isize + self.sides[axis].step * o;
-        (g >= 0 && g < self.n as isize).then_some(g as usize)
+        (g < self.n as isize).then_some(g as usize)
     }
 
     /// The opacity per unit length of every voxel of the box, ghosts included (zero outside the
@@ -442,7 +461,16 @@ mod tests {
         let rho = [0.3, 0.2, 0.1, 0.002];
         let density = uniform(24, rho);
         let k = kappa(rho);
-        for star in [Vec3::ZERO, Vec3::new(0.31, -0.42, 0.17), Vec3::new(0.9, 0.9, -0.95)] {
+        // The last two lie in the cube's outer half voxel (grid x = -0.25, then z = 23.3), inside
+        // the cube but beyond the last voxel centre: the edge voxel's density is clamped outward.
+        let stars = [
+            Vec3::ZERO,
+            Vec3::new(0.31, -0.42, 0.17),
+            Vec3::new(0.9, 0.9, -0.95),
+            Vec3::new(-1.0 + 0.25 / 12.0, 0.1, -0.2),
+            Vec3::new(0.3, -0.6, (23.3 + 0.5) / 12.0 - 1.0),
+        ];
+        for star in stars {
             let depths = optical_depths(&density, star).unwrap();
             let v = &density.0;
             for (i, &x) in depths.iter().enumerate() {
