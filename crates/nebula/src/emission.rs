@@ -181,27 +181,33 @@ mod tests {
     #[test]
     fn bake_applies_bands_and_palette() {
         // Pure element gas with no neutral gas: x grows 3 * 0.5 * 0.2 = 0.3 per unit of distance.
+        // Both methods are exact in uniform gas.
         let density = uniform(16, [0.5, 0.5, 0.5, 0.0]);
-        let params = EmissionParams { method: BakeMethod::Exact, ..EmissionParams::default() };
-        let emission = bake(&density, &params, &Silent).unwrap();
-        let v = &emission.0;
-        for &(x, y, z) in &[(8, 8, 8), (15, 8, 8), (0, 0, 0), (3, 12, 7)] {
-            let p = v.centre(x, y, z);
-            let depth = 0.3 * p.length();
-            let [r, g, b, a] = v.voxel(x, y, z);
-            assert!((b - 0.5 * Ramp::OXYGEN.strength(depth)).abs() < 1e-3, "oxygen at {p}");
-            assert!((g - 0.5 * Ramp::HYDROGEN.strength(depth)).abs() < 1e-3, "hydrogen at {p}");
-            assert!((r - 0.5 * Ramp::SULFUR.strength(depth)).abs() < 1e-3, "sulfur at {p}");
-            assert_eq!(a, 0.0);
-        }
-        // Next to the star only oxygen glows, near its peak.
-        let [r, g, b, _] = v.voxel(8, 8, 8);
-        assert!(b > 0.44 && r == 0.0 && g == 0.0);
+        for method in BakeMethod::ALL {
+            let params = EmissionParams { method, ..EmissionParams::default() };
+            let emission = bake(&density, &params, &Silent).unwrap();
+            let v = &emission.0;
+            for &(x, y, z) in &[(8, 8, 8), (15, 8, 8), (0, 0, 0), (3, 12, 7)] {
+                let p = v.centre(x, y, z);
+                let depth = 0.3 * p.length();
+                let [r, g, b, a] = v.voxel(x, y, z);
+                assert!((b - 0.5 * Ramp::OXYGEN.strength(depth)).abs() < 1e-3, "{method:?}: oxygen at {p}");
+                assert!(
+                    (g - 0.5 * Ramp::HYDROGEN.strength(depth)).abs() < 1e-3,
+                    "{method:?}: hydrogen at {p}"
+                );
+                assert!((r - 0.5 * Ramp::SULFUR.strength(depth)).abs() < 1e-3, "{method:?}: sulfur at {p}");
+                assert_eq!(a, 0.0);
+            }
+            // Next to the star only oxygen glows, near its peak.
+            let [r, g, b, _] = v.voxel(8, 8, 8);
+            assert!(b > 0.44 && r == 0.0 && g == 0.0, "{method:?}");
 
-        let natural =
-            bake(&density, &EmissionParams { palette: Palette::Hydrogen, ..params }, &Silent).unwrap();
-        for voxel in natural.0.voxels() {
-            assert_eq!((voxel[1], voxel[2]), (0.0, 0.0));
+            let natural =
+                bake(&density, &EmissionParams { palette: Palette::Hydrogen, ..params }, &Silent).unwrap();
+            for voxel in natural.0.voxels() {
+                assert_eq!((voxel[1], voxel[2]), (0.0, 0.0), "{method:?}");
+            }
         }
     }
 
