@@ -2,9 +2,8 @@
 //! `shaders/tonemap.wgsl`, mirroring `nebula::tonemap::tone_pixel`, for the viewer's display.
 
 use nebula::camera::RayGenerator;
-use nebula::params::THESIS_STEP;
 use nebula::raycast::TERMINATION;
-use nebula::render::{ALPHA_PER_STEP, COLOUR_PER_STEP};
+use nebula::render::Blend;
 use nebula::{Camera, Image, RenderParams, ToneMap, ToneParams};
 
 use crate::params::{RenderUniforms, ToneUniforms};
@@ -67,8 +66,8 @@ impl Gpu {
         params.validate()?;
         let rays = RayGenerator::new(camera, params.width, params.height)?;
         let (forward, right, up) = rays.basis();
-        let ratio = params.step / THESIS_STEP;
-        let c = COLOUR_PER_STEP * ratio;
+        let blend = Blend::for_step(params.step);
+        let c = blend.colour;
         Ok(RenderUniforms {
             eye: rays.eye().extend(0.0).to_array(),
             forward: forward.extend(0.0).to_array(),
@@ -78,7 +77,7 @@ impl Gpu {
             width: params.width,
             height: params.height,
             step: params.step,
-            alpha: ALPHA_PER_STEP * ratio,
+            alpha: blend.alpha,
             jitter: u32::from(params.jitter),
             termination: TERMINATION,
             _pad: [0; 2],

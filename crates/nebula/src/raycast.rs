@@ -20,9 +20,9 @@ use rayon::prelude::*;
 
 use crate::camera::RayGenerator;
 use crate::error::Result;
-use crate::params::{Camera, RenderParams, THESIS_STEP};
+use crate::params::{Camera, RenderParams};
 use crate::progress::{Progress, Stage};
-use crate::render::{ALPHA_PER_STEP, COLOUR_PER_STEP, Image, jitter_offset};
+use crate::render::{Blend, Image, jitter_offset};
 use crate::simd::{self, Level};
 use crate::volume::{Emission, intersect_cube};
 
@@ -176,12 +176,12 @@ pub fn render_at(
     let rays = RayGenerator::new(camera, params.width, params.height)?;
     let (width, height) = (params.width as usize, params.height as usize);
     let mut pixels = crate::alloc::filled(width * height, [0.0f32; 4], "the image")?;
-    let ratio = params.step / THESIS_STEP;
+    let blend = Blend::for_step(params.step);
     let march = March {
         volume,
         step: params.step,
-        colour: volume.scale.map(|s| s * COLOUR_PER_STEP * ratio),
-        alpha: volume.scale[3] * ALPHA_PER_STEP * ratio,
+        colour: volume.scale.map(|s| s * blend.colour),
+        alpha: volume.scale[3] * blend.alpha,
     };
     const BAND: usize = 8;
     progress.start(Stage::Render, height.div_ceil(BAND) as u64);

@@ -42,15 +42,19 @@ pub fn image_bytes(width: u32, height: u32) -> u64 {
     u64::from(width) * u64::from(height) * 16
 }
 
-/// The blending factors for a step `s`.
-#[derive(Debug, Clone, Copy)]
-struct Blend {
-    colour: f32,
-    alpha: f32,
+/// The blending factors for a step `s`: the thesis's, scaled so that a finer step keeps the
+/// brightness. Every caster (reference, fast, GPU) takes them from here.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Blend {
+    /// Multiplies the sample's colour.
+    pub colour: f32,
+    /// Multiplies the sample's opacity.
+    pub alpha: f32,
 }
 
 impl Blend {
-    fn for_step(step: f32) -> Self {
+    /// The factors for a step of `step` cube units.
+    pub fn for_step(step: f32) -> Self {
         let ratio = step / THESIS_STEP;
         Blend { colour: COLOUR_PER_STEP * ratio, alpha: ALPHA_PER_STEP * ratio }
     }
