@@ -19,7 +19,7 @@ pub struct GenerateUniforms {
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Pod, Zeroable)]
 pub struct SweepUniforms {
-    /// The star in grid coordinates (xyz) and kappa at the star (w).
+    /// The star in grid coordinates (xyz; w unused: the shader samples kappa at the star itself).
     pub star: [f32; 4],
     pub size: u32,
     pub octant_count: u32,
