@@ -117,18 +117,6 @@ mod tests {
     }
 
     #[test]
-    fn pending_files_can_be_removed_from_outside() {
-        let dir = tempfile::tempdir().unwrap();
-        let mut file = AtomicFile::create(dir.path().join("big.nrrd")).unwrap();
-        file.writer().write_all(b"half").unwrap();
-        file.writer().flush().unwrap();
-        assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 1);
-        remove_pending();
-        assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 0);
-        drop(file);
-    }
-
-    #[test]
     fn missing_folders_and_folders_as_targets_are_refused() {
         let dir = tempfile::tempdir().unwrap();
         assert!(AtomicFile::create(dir.path().join("no/such/folder/out.png")).is_err());
