@@ -1,14 +1,10 @@
-// The emission bake on the GPU. Mirrors `nebula::sweep` (the mean opacity toward the star by
-// short characteristics, octant by octant) and `nebula::emission::emit`.
+// The emission bake on the GPU. Mirrors `nebula::bake::sweep` (the mean opacity toward the star
+// by short characteristics, octant by octant) and `nebula::bake::emit`, in the layer order of
+// `nebula::bake::schedule`, whose tests check it.
 //
-// The CPU sweeps each octant in lexicographic order. Here an octant is swept in layers of
-// l = max over axes of floor(|offset from the star|), that is the outward index plus the whole
-// voxels between the star and the octant's first column (zero for a star inside the cube). The
-// axis the segment to the star steps along has the largest offset, so it is among those at l,
-// and a voxel's upwind square lies in layer l - 1, except that on the layer's edges (two axes at
-// l) it may lie on the layer's faces, and at its corner on its edges. So each layer runs as three
-// dispatches: faces, edges, corner. The value each voxel gets does not depend on the order, only
-// on its neighbours'.
+// The CPU sweeps each octant in lexicographic order; here an octant is swept in layers, each in
+// three dispatches (faces, edges, corner), as `nebula::bake::schedule` explains. The value each
+// voxel gets does not depend on the order, only on its neighbours'.
 
 // Keep in sync with `SweepUniforms` in src/params.rs.
 struct SweepUniforms {
@@ -54,7 +50,7 @@ struct LayerUniforms {
 
 const H: f32 = 2.0 / 400.0;
 
-// `nebula::sweep::kappa`.
+// `nebula::bake::opacity::kappa`.
 fn kappa(rho: vec4<f32>) -> f32 {
     return (rho.x + rho.y + rho.z) / (1000.0 * H) + rho.w / (10.0 * H);
 }
@@ -76,7 +72,7 @@ fn kappa_at(oct: Octant, o: vec3<i32>) -> f32 {
     return kappa(textureLoad(density, g, 0));
 }
 
-// kappa at the star: `nebula::volume::Volume::sample` (trilinear, clamped to the edge, zero
+// kappa at the star: `nebula::grid::Volume::sample` (trilinear, clamped to the edge, zero
 // outside the cube) at the star's grid position.
 fn kappa_star() -> f32 {
     let n = i32(u.size);
@@ -105,7 +101,8 @@ fn box_index(oct: Octant, o: vec3<i32>) -> u32 {
     return oct.offset + s.x + l.x * (s.y + l.y * s.z);
 }
 
-// `nebula::sweep::Octant::voxel`: the general rule for one voxel.
+// `nebula::bake::sweep::Octant::voxel`: the general rule for one voxel, ending in
+// `nebula::bake::sweep::cell_update`.
 fn sweep_voxel(oct: Octant, o: vec3<i32>) {
     var d: vec3<f32>;
     for (var axis = 0u; axis < 3u; axis++) {
@@ -151,9 +148,10 @@ fn sweep_voxel(oct: Octant, o: vec3<i32>) {
     mean[box_index(oct, o)] = mu_q + (0.5 * (kp + k_q) - mu_q) * inv;
 }
 
-// The `t`-th voxel of phase `phase` of layer `l` in an octant of lengths `len` and shifts
-// `shift`, or (-1, -1, -1). Phase 1: exactly one axis at l (the layer's faces); 2: exactly two
-// (its edges); 3: all three (its corner). An axis is at l where its outward index is l - shift.
+// `nebula::bake::schedule::layer_voxel`: the `t`-th voxel of phase `phase` of layer `l` in an
+// octant of lengths `len` and shifts `shift`, or (-1, -1, -1). Phase 1: exactly one axis at l
+// (the layer's faces); 2: exactly two (its edges); 3: all three (its corner). An axis is at l
+// where its outward index is l - shift.
 fn layer_voxel(len: vec3<i32>, shift: vec3<i32>, l: i32, phase: u32, t_in: i32) -> vec3<i32> {
     var t = t_in;
     let at = vec3<i32>(l) - shift;                   // the outward index that puts an axis at l
@@ -243,7 +241,7 @@ fn side_of(axis: u32, g: i32) -> vec2<i32> {
     return vec2<i32>(0, 0);
 }
 
-// `nebula::sweep::MeanOpacity::depth_row` and `nebula::emission::emit`.
+// `nebula::bake::sweep::MeanOpacity::depth_row` and `nebula::bake::emit`.
 @compute @workgroup_size(4, 4, 4)
 fn emit(@builtin(global_invocation_id) id: vec3<u32>) {
     if any(id >= vec3<u32>(u.size)) {

@@ -1,5 +1,5 @@
-// Gas generation on the GPU. Mirrors `nebula::generate::generate_reference` (point-by-point
-// improved noise, `nebula::noise::Fbm::sample`) and `finish` (normalise, clip, fade, scale).
+// Gas generation on the GPU. Mirrors `nebula::gas::generate_reference` (point-by-point
+// improved noise, `nebula::gas::noise::Fbm::sample`) and `finish` (normalise, clip, fade, scale).
 //
 // Two passes over the grid: `ranges` evaluates every voxel's four octave sums and reduces their
 // minimum and maximum; `store` evaluates them again, normalises with those ranges and writes the
@@ -42,7 +42,7 @@ fn p(channel: u32, i: u32) -> u32 {
     return perm[channel * 512u + i];
 }
 
-// `nebula::noise::ImprovedNoise::sample`.
+// `nebula::gas::noise::ImprovedNoise::sample`.
 fn noise(channel: u32, at: vec3<f32>) -> f32 {
     let fl = floor(at);
     let xi = u32(i32(fl.x) & 255);
@@ -75,7 +75,7 @@ fn noise(channel: u32, at: vec3<f32>) -> f32 {
     );
 }
 
-// `nebula::noise::Fbm::sample` at noise coordinates `at` (units of the base wavelength).
+// `nebula::gas::noise::Fbm::sample` at noise coordinates `at` (units of the base wavelength).
 fn fbm(channel: u32, at: vec3<f32>) -> f32 {
     var sum = 0.0;
     var frequency = 1.0;
@@ -133,7 +133,7 @@ fn voxel_centre(i: u32) -> f32 {
     return -1.0 + (f32(i) + 0.5) * 2.0 / f32(u.size);
 }
 
-// `nebula::generate::fade`.
+// `nebula::gas::fade`.
 fn sphere_fade(distance: f32) -> f32 {
     let m = min(distance / u.fade_radius, 1.0);
     let v = m * m;

@@ -1,7 +1,7 @@
-// The ray caster on the GPU. Mirrors `nebula::raycast::render` (the fast CPU caster: samples at
+// The ray caster on the GPU. Mirrors `nebula::render::fast::render` (the fast CPU caster: samples at
 // t0 + (k + offset) s from the cube's entry, front-to-back blending with step-scaled factors,
 // transmittance cut-off) with the emission volume in a 3D texture sampled with hardware
-// trilinear filtering; texel centres sit at (i + 0.5) / N, the convention of `nebula::volume`.
+// trilinear filtering; texel centres sit at (i + 0.5) / N, the convention of `nebula::grid`.
 
 // Keep in sync with `RenderUniforms` in src/params.rs.
 struct RenderUniforms {
@@ -38,7 +38,7 @@ fn jitter_offset(i: u32, j: u32) -> f32 {
     return f32(h >> 8u) * (1.0 / 16777216.0);
 }
 
-// `nebula::volume::intersect_cube`: (t_near, t_far), or t_near > t_far when the ray misses.
+// `nebula::grid::intersect_cube`: (t_near, t_far), or t_near > t_far when the ray misses.
 fn intersect_cube(origin: vec3<f32>, dir: vec3<f32>) -> vec2<f32> {
     var t_near = -3.4e38;
     var t_far = 3.4e38;
@@ -59,7 +59,7 @@ fn intersect_cube(origin: vec3<f32>, dir: vec3<f32>) -> vec2<f32> {
     return vec2<f32>(t_near, t_far);
 }
 
-// `nebula::raycast::sample_count`: how many k >= 0 have (k + offset) step < length.
+// `nebula::render::sample_count`: how many k >= 0 have (k + offset) step < length.
 fn sample_count(length: f32, offset: f32) -> u32 {
     var k = u32(max(ceil(length / u.step - offset), 0.0));
     while k > 0u && (f32(k - 1u) + offset) * u.step >= length {

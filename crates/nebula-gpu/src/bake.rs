@@ -1,6 +1,8 @@
-//! The emission bake: `shaders/bake.wgsl`, mirroring `nebula::sweep` and `nebula::emission::emit`.
+//! The emission bake: `shaders/bake.wgsl`, mirroring `nebula::bake::sweep` and
+//! `nebula::bake::emit`, in the order `nebula::bake::schedule` lays out and tests.
 
-use nebula::sweep::{Side, ghost_source, layout};
+use nebula::bake::schedule::{self, LayerOctant};
+use nebula::bake::sweep::Side;
 use nebula::{BakeMethod, EmissionParams};
 
 use crate::params::{LayerUniforms, Octant, SweepUniforms};
@@ -93,19 +95,21 @@ impl Pipelines {
     }
 }
 
-/// How many voxels of `octant` lie in phase `phase` of layer `l`: what `layer_voxel` in
-/// `shaders/bake.wgsl` enumerates.
-fn phase_size(octant: &Octant, l: u32, phase: u32) -> u32 {
-    let at: [i64; 3] = std::array::from_fn(|a| i64::from(l) - i64::from(octant.shift[a]));
-    let on: [bool; 3] = std::array::from_fn(|a| at[a] >= 0 && at[a] < i64::from(octant.lens[a]));
-    let below: [i64; 3] = std::array::from_fn(|a| at[a].clamp(0, i64::from(octant.lens[a])));
-    let others = |a: usize| ((a + 1) % 3, (a + 2) % 3);
-    let count: i64 = match phase {
-        1 => (0..3).filter(|&a| on[a]).map(|a| below[others(a).0] * below[others(a).1]).sum(),
-        2 => (0..3).filter(|&a| on[others(a).0] && on[others(a).1]).map(|a| below[a]).sum(),
-        _ => i64::from(on.iter().all(|&o| o)),
-    };
-    count as u32
+/// The shader's view of one octant.
+fn octant_uniforms(octant: &LayerOctant) -> Octant {
+    let [x, y, z] = octant.sides;
+    let ghosts = octant.ghosts.map(|g| g as u32);
+    Octant {
+        start: [x.start as i32, y.start as i32, z.start as i32, 0],
+        step: [x.step as i32, y.step as i32, z.step as i32, 0],
+        lens: [x.len as u32, y.len as u32, z.len as u32, 0],
+        across: [ghosts[0], ghosts[1], ghosts[2], 0],
+        shift: [octant.shift[0], octant.shift[1], octant.shift[2], 0],
+        offset: octant.offset,
+        _pad0: 0,
+        _pad1: 0,
+        _pad2: 0,
+    }
 }
 
 fn side_vec(side: Side) -> [i32; 4] {
@@ -125,38 +129,10 @@ impl Gpu {
                 )));
             }
             let n = density.size as usize;
-            let (star, axes) = layout(n, params.star);
-            let mut octants = Vec::new();
-            let mut offset = 0u32;
-            for &z in &axes[2] {
-                for &y in &axes[1] {
-                    for &x in &axes[0] {
-                        let sides = [x, y, z];
-                        // 0: the ghost holds zero density; 1: the voxel across the star's plane;
-                        // 2: the side's own first voxel (a star in the cube's outer half voxel).
-                        let across = [0, 1, 2].map(|a| match ghost_source(sides[a], n, star[a]) {
-                            None => 0,
-                            Some(g) if g == sides[a].start => 2,
-                            Some(_) => 1,
-                        });
-                        // Whole voxels between the star and the first column, per axis.
-                        let shift = [0, 1, 2].map(|a| (sides[a].start as f32 - star[a]).abs().floor() as u32);
-                        octants.push(Octant {
-                            start: [x.start as i32, y.start as i32, z.start as i32, 0],
-                            step: [x.step as i32, y.step as i32, z.step as i32, 0],
-                            lens: [x.len as u32, y.len as u32, z.len as u32, 0],
-                            across: [across[0], across[1], across[2], 0],
-                            shift: [shift[0], shift[1], shift[2], 0],
-                            offset,
-                            _pad0: 0,
-                            _pad1: 0,
-                            _pad2: 0,
-                        });
-                        offset += ((x.len + 1) * (y.len + 1) * (z.len + 1)) as u32;
-                    }
-                }
-            }
-            let mean_bytes = u64::from(offset) * 4;
+            let (star, axes, layer_octants) = schedule::octants(n, params.star)?;
+            let octants: Vec<Octant> = layer_octants.iter().map(octant_uniforms).collect();
+            let offset = layer_octants.iter().map(LayerOctant::box_len).sum::<u64>();
+            let mean_bytes = offset * 4;
             let limits = self.device.limits();
             if mean_bytes > limits.max_storage_buffer_binding_size || mean_bytes > limits.max_buffer_size {
                 return Err(GpuError::TooLarge(format!(
@@ -185,21 +161,7 @@ impl Gpu {
                     [params.sulfur.a, params.sulfur.b, 0.0, 0.0],
                 ],
             };
-            // Layers run from the first voxel's to the farthest; per layer and phase, as many threads
-            // as the largest octant needs.
-            let first = octants.iter().map(|o| o.shift[0].max(o.shift[1]).max(o.shift[2])).min().unwrap_or(0);
-            let last = octants
-                .iter()
-                .map(|o| (0..3).map(|a| o.shift[a] + o.lens[a] - 1).max().unwrap_or(0))
-                .max()
-                .unwrap_or(0);
-            let dispatches: Vec<(u32, u32, u32)> = (first..=last)
-                .flat_map(|l| (1..=3u32).map(move |phase| (l, phase)))
-                .map(|(l, phase)| {
-                    (l, phase, octants.iter().map(|o| phase_size(o, l, phase)).max().unwrap_or(0))
-                })
-                .filter(|&(_, _, threads)| threads > 0)
-                .collect();
+            let dispatches = schedule::dispatches(&layer_octants);
             let mut layer_data = vec![0u8; dispatches.len().max(1) * LAYER_STRIDE as usize];
             for (k, &(layer, phase, _)) in dispatches.iter().enumerate() {
                 let at = k * LAYER_STRIDE as usize;

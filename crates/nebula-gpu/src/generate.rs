@@ -1,8 +1,8 @@
-//! Gas generation: `shaders/generate.wgsl`, mirroring `nebula::generate::generate_reference`.
+//! Gas generation: `shaders/generate.wgsl`, mirroring `nebula::gas::generate_reference`.
 
 use nebula::GasParams;
-use nebula::generate::channel_seed;
-use nebula::noise::{Fbm, octave_count};
+use nebula::gas::channel_seed;
+use nebula::gas::noise::{Fbm, octave_count};
 
 use crate::params::GenerateUniforms;
 use crate::{Gpu, GpuVolume, Result, buffer_with, pipeline};

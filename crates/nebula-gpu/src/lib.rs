@@ -174,11 +174,17 @@ impl Gpu {
         self.checked(|| {
             let n = volume.size() as u32;
             let gpu = self.volume(n, "uploaded volume")?;
-            let halves: Vec<u16> =
-                volume.voxels().iter().flatten().map(|&v| half::f16::from_f32(v).to_bits()).collect();
             let row = 8 * n;
-            for z in 0..n {
-                let slice = &halves[(z * n * n * 4) as usize..((z + 1) * n * n * 4) as usize];
+            // One slice at a time: no second copy of the volume in memory.
+            let slice_len = (n * n * 4) as usize;
+            let mut halves: Vec<u16> = Vec::new();
+            halves.try_reserve_exact(slice_len).map_err(|_| nebula::Error::OutOfMemory {
+                what: "the upload buffer",
+                bytes: slice_len as u64 * 2,
+            })?;
+            for (z, voxels) in (0..n).zip(volume.voxels().chunks_exact(slice_len / 4)) {
+                halves.clear();
+                halves.extend(voxels.iter().flatten().map(|&v| half::f16::from_f32(v).to_bits()));
                 self.queue.write_texture(
                     wgpu::TexelCopyTextureInfo {
                         texture: &gpu.texture,
@@ -186,7 +192,7 @@ impl Gpu {
                         origin: wgpu::Origin3d { x: 0, y: 0, z },
                         aspect: wgpu::TextureAspect::All,
                     },
-                    bytemuck::cast_slice(slice),
+                    bytemuck::cast_slice(&halves),
                     wgpu::TexelCopyBufferLayout {
                         offset: 0,
                         bytes_per_row: Some(row),
@@ -237,17 +243,16 @@ impl Gpu {
                 wgpu::Extent3d { width: n, height: n, depth_or_array_layers: n },
             );
             self.queue.submit([encoder.finish()]);
-            let data = self.read_buffer(&buffer)?;
             let n = n as usize;
-            let mut voxels = Vec::with_capacity(n * n * n);
-            for line in data.chunks_exact(row as usize) {
-                let halves: &[u16] = bytemuck::cast_slice(&line[..8 * n]);
-                voxels.extend(
-                    halves
-                        .chunks_exact(4)
-                        .map(|v| std::array::from_fn(|c| half::f16::from_bits(v[c]).to_f32())),
-                );
-            }
+            let mut voxels = nebula::sys::alloc::filled(n * n * n, [0.0f32; 4], "the downloaded volume")?;
+            self.read_buffer(&buffer, |data| {
+                for (line, out) in data.chunks_exact(row as usize).zip(voxels.chunks_exact_mut(n)) {
+                    let halves: &[u16] = bytemuck::cast_slice(&line[..8 * n]);
+                    for (voxel, v) in out.iter_mut().zip(halves.chunks_exact(4)) {
+                        *voxel = std::array::from_fn(|c| half::f16::from_bits(v[c]).to_f32());
+                    }
+                }
+            })?;
             Ok(nebula::Volume::from_voxels(n, voxels)?)
         })
     }
@@ -273,8 +278,8 @@ impl Gpu {
         }
     }
 
-    /// Maps a buffer and copies its content out.
-    fn read_buffer(&self, buffer: &wgpu::Buffer) -> Result<Vec<u8>> {
+    /// Maps a buffer and hands its content to `read`, without copying it.
+    fn read_buffer<T>(&self, buffer: &wgpu::Buffer, read: impl FnOnce(&[u8]) -> T) -> Result<T> {
         let (sender, receiver) = std::sync::mpsc::channel();
         buffer.map_async(wgpu::MapMode::Read, .., move |result| {
             let _ = sender.send(result);
@@ -284,9 +289,9 @@ impl Gpu {
             .recv()
             .map_err(|e| GpuError::Lost(e.to_string()))?
             .map_err(|e| GpuError::Lost(e.to_string()))?;
-        let data = buffer.get_mapped_range(..).map_err(|e| GpuError::Lost(e.to_string()))?.to_vec();
+        let out = read(&buffer.get_mapped_range(..).map_err(|e| GpuError::Lost(e.to_string()))?);
         buffer.unmap();
-        Ok(data)
+        Ok(out)
     }
 }
 

@@ -1,9 +1,9 @@
-//! Ray casting: `shaders/render.wgsl`, mirroring `nebula::raycast::render`; and
+//! Ray casting: `shaders/render.wgsl`, mirroring `nebula::render::fast::render`; and
 //! `shaders/tonemap.wgsl`, mirroring `nebula::tonemap::tone_pixel`, for the viewer's display.
 
-use nebula::camera::RayGenerator;
-use nebula::raycast::TERMINATION;
 use nebula::render::Blend;
+use nebula::render::camera::RayGenerator;
+use nebula::render::fast::TERMINATION;
 use nebula::{Camera, Image, RenderParams, ToneMap, ToneParams};
 
 use crate::params::{RenderUniforms, ToneUniforms};
@@ -133,7 +133,7 @@ impl Gpu {
         pass.dispatch_workgroups(uniforms.width.div_ceil(8), uniforms.height.div_ceil(8), 1);
     }
 
-    /// Renders the emission volume, like `nebula::raycast::render`, and reads the image back.
+    /// Renders the emission volume, like `nebula::render::fast::render`, and reads the image back.
     pub fn render(&self, emission: &GpuVolume, camera: &Camera, params: &RenderParams) -> Result<Image> {
         self.checked(|| {
             let uniforms = self.uniforms(camera, params)?;
@@ -149,9 +149,14 @@ impl Gpu {
             self.encode_cast(&mut encoder, emission, &uniforms, &pixels);
             encoder.copy_buffer_to_buffer(&pixels, 0, &readback, 0, pixels.size());
             self.queue.submit([encoder.finish()]);
-            let data = self.read_buffer(&readback)?;
-            let floats: &[f32] = bytemuck::cast_slice(&data);
-            let pixels = floats.chunks_exact(4).map(|p| [p[0], p[1], p[2], p[3]]).collect();
+            let count = params.width as usize * params.height as usize;
+            let mut pixels = nebula::sys::alloc::filled(count, [0.0f32; 4], "the image")?;
+            self.read_buffer(&readback, |data| {
+                let floats: &[f32] = bytemuck::cast_slice(data);
+                for (pixel, p) in pixels.iter_mut().zip(floats.chunks_exact(4)) {
+                    *pixel = [p[0], p[1], p[2], p[3]];
+                }
+            })?;
             Ok(Image { width: params.width, height: params.height, pixels })
         })
     }

@@ -8,8 +8,8 @@ use std::hint::black_box;
 use std::time::Duration;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use nebula::noise::octave_count;
-use nebula::raycast::RenderVolume;
+use nebula::gas::noise::octave_count;
+use nebula::render::fast::RenderVolume;
 use nebula::{BakeMethod, Camera, EmissionParams, GasParams, Preset, Silent};
 
 fn one_thread<T: Send>(work: impl FnOnce() -> T + Send) -> T {
@@ -94,7 +94,7 @@ fn render(c: &mut Criterion) {
     group.sample_size(10).warm_up_time(Duration::from_secs(1));
     group.throughput(Throughput::Elements(u64::from(params.width * params.height)));
     group.bench_function("fast, thesis, 1024x768, 256^3", |b| {
-        b.iter(|| nebula::raycast::render(&volume, black_box(&camera), &params, &Silent).unwrap())
+        b.iter(|| nebula::render::fast::render(&volume, black_box(&camera), &params, &Silent).unwrap())
     });
     group.bench_function("reference, thesis, 1024x768, 256^3", |b| {
         b.iter(|| nebula::render(&emission, black_box(&camera), &params, &Silent).unwrap())

@@ -1,6 +1,6 @@
 //! How close the fast bake is to `exact`: optical depth, emission volume and the `thesis` image.
 //! `cargo run --release -p nebula --example bake_fidelity -- 64 128`
-use nebula::compare::{mean_abs_diff, psnr_u8};
+use nebula::sys::compare::{mean_abs_diff, psnr_u8};
 use nebula::{BakeMethod, Camera, EmissionParams, GasParams, Preset, Silent};
 
 fn main() {
@@ -9,10 +9,10 @@ fn main() {
         let gas = nebula::generate(&GasParams { size, ..GasParams::default() }, &Silent).unwrap();
         for star in [nebula::Vec3::ZERO, nebula::Vec3::new(0.3, -0.2, 0.1)] {
             let t = std::time::Instant::now();
-            let exact_x = nebula::emission::optical_depths_exact(&gas, star);
+            let exact_x = nebula::bake::exact::optical_depths_exact(&gas, star).unwrap();
             let t_exact = t.elapsed();
             let t = std::time::Instant::now();
-            let sweep_x = nebula::sweep::optical_depths(&gas, star).unwrap();
+            let sweep_x = nebula::bake::sweep::optical_depths(&gas, star).unwrap();
             let t_sweep = t.elapsed();
             let band: Vec<(f32, f32)> =
                 exact_x.iter().zip(&sweep_x).filter(|(e, _)| **e < 0.5).map(|(e, s)| (*e, *s)).collect();
@@ -22,7 +22,7 @@ fn main() {
                 let emission = nebula::bake(&gas, &params, &Silent).unwrap();
                 let rp = nebula::RenderParams { ..Preset::Thesis.render_params() };
                 let image = nebula::render(&emission, &Camera::default(), &rp, &Silent).unwrap();
-                (emission, nebula::tonemap::to_rgb8(&image, &Preset::Thesis.tone_params()))
+                (emission, nebula::tonemap::to_rgb8(&image, &Preset::Thesis.tone_params()).unwrap())
             };
             let (e_exact, img_exact) = render(BakeMethod::Exact);
             let (e_sweep, img_sweep) = render(BakeMethod::Sweep);

@@ -7,16 +7,16 @@ fn main() {
     let gas = generate(&GasParams { size, ..GasParams::default() }, &Silent).unwrap();
     let emission = bake(&gas, &EmissionParams::default(), &Silent).unwrap();
     let t = Instant::now();
-    let volume = nebula::raycast::RenderVolume::new(&emission).unwrap();
+    let volume = nebula::render::fast::RenderVolume::new(&emission).unwrap();
     println!("prepare {:?}, empty blocks {:.1}%", t.elapsed(), volume.empty_fraction() * 100.0);
     for preset in Preset::ALL {
         let params = preset.render_params();
-        for level in nebula::simd::Level::ALL {
+        for level in nebula::sys::simd::Level::ALL {
             let mut best = f64::MAX;
             for _ in 0..5 {
                 let t = Instant::now();
-                let _ =
-                    nebula::raycast::render_at(&volume, &Camera::default(), &params, level, &Silent).unwrap();
+                let _ = nebula::render::fast::render_at(&volume, &Camera::default(), &params, level, &Silent)
+                    .unwrap();
                 best = best.min(t.elapsed().as_secs_f64());
             }
             println!("{preset:?} {level:?}: {:.1} ms", best * 1e3);

@@ -2,6 +2,11 @@
 //! nebulae": gas from octaves of improved Perlin noise, an emission volume baked from the optical
 //! depth toward an ionizing star, and front-to-back ray casting.
 //!
+//! The modules follow the pipeline, and each imports only from those above it in this list:
+//! `sys` (SIMD, allocation, progress), `grid` (volumes and the cube), `params`, then the stages
+//! `gas` (stage 1), `bake` (stage 2), `render` (stage 3) and `tonemap`, and last `io` and
+//! `memory`, which know every stage. A test (`layers_import_downward`) checks it.
+//!
 //! The library does no IO except in [`io`], never prints, and returns an [`Error`] (never panics)
 //! on bad input. Every stage is deterministic whatever the number of threads.
 //!
@@ -15,32 +20,32 @@
 //! # Ok::<(), nebula::Error>(())
 //! ```
 
-pub mod alloc;
-pub mod camera;
-pub mod compare;
-pub mod emission;
 mod error;
-pub mod generate;
+pub mod sys;
+
+pub mod grid;
+pub mod params;
+
+pub mod gas;
+
+pub mod bake;
+
+pub mod render;
+
+pub mod tonemap;
+
 pub mod io;
 pub mod memory;
-pub mod noise;
-pub mod noise_grid;
-pub mod params;
-mod progress;
-pub mod raycast;
-pub mod render;
-pub mod simd;
-pub mod sweep;
-pub mod tonemap;
-pub mod volume;
 
-pub use emission::bake;
+pub use bake::bake;
 pub use error::{Error, Result, human_bytes};
-pub use generate::generate;
+pub use gas::generate;
 pub use glam::{Vec3, Vec4};
+pub use grid::{Density, Emission, Volume};
 pub use params::{
-    BakeMethod, Camera, EmissionParams, GasParams, Palette, Preset, Ramp, RenderParams, ToneMap, ToneParams,
+    BakeMethod, Camera, EmissionParams, GasParams, Palette, Preset, Ramp, RenderParams, Scene, ToneMap,
+    ToneParams,
 };
-pub use progress::{Progress, Silent, Stage};
-pub use render::{Image, render};
-pub use volume::{Density, Emission, Volume};
+pub use render::Image;
+pub use render::reference::render;
+pub use sys::progress::{Progress, Silent, Stage};

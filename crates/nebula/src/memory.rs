@@ -1,8 +1,8 @@
 //! How much memory a job needs, so that a front end can refuse it before allocating anything.
 
-use crate::raycast::RenderVolume;
+use crate::grid::volume_bytes;
+use crate::render::fast::RenderVolume;
 use crate::render::image_bytes;
-use crate::volume::volume_bytes;
 
 /// What a job holds at its peak, per voxel of its volumes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -25,7 +25,10 @@ pub fn job_bytes(size: usize, peak: Peak, image: Option<(u32, u32)>) -> Option<u
         Peak::TwoVolumes => volume.checked_mul(2)?.checked_add(sweep_bytes(size)?)?,
         Peak::VolumeAndRenderCopy => volume.checked_add(RenderVolume::bytes(size)?)?,
     };
-    let image = image.map_or(0, |(w, h)| image_bytes(w, h) + u64::from(w) * u64::from(h) * 3);
+    let image = match image {
+        Some((w, h)) => image_bytes(w, h).checked_add((u64::from(w) * u64::from(h)).checked_mul(3)?)?,
+        None => 0,
+    };
     volumes.checked_add(image)
 }
 

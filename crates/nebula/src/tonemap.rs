@@ -1,5 +1,6 @@
 //! From linear light to 8-bit display values: exposure, a tone curve, and the sRGB encoding.
 
+use crate::error::{Error, Result};
 use crate::params::{ToneMap, ToneParams};
 use crate::render::Image;
 
@@ -49,9 +50,20 @@ pub fn quantise(v: f32) -> u8 {
     (v.clamp(0.0, 1.0) * 255.0).round() as u8
 }
 
-/// The image's rgb as 8-bit rows, top to bottom, on a black background.
-pub fn to_rgb8(image: &Image, params: &ToneParams) -> Vec<u8> {
-    image.pixels.iter().flat_map(|p| tone_pixel([p[0], p[1], p[2]], params).map(quantise)).collect()
+/// The image's rgb as 8-bit rows, top to bottom, on a black background. Refuses, rather than
+/// aborts, when the memory cannot be had.
+pub fn to_rgb8(image: &Image, params: &ToneParams) -> Result<Vec<u8>> {
+    params.validate()?;
+    let bytes = image
+        .pixels
+        .len()
+        .checked_mul(3)
+        .ok_or(Error::OutOfMemory { what: "the 8-bit image", bytes: u64::MAX })?;
+    let mut out = Vec::new();
+    out.try_reserve_exact(bytes)
+        .map_err(|_| Error::OutOfMemory { what: "the 8-bit image", bytes: bytes as u64 })?;
+    out.extend(image.pixels.iter().flat_map(|p| tone_pixel([p[0], p[1], p[2]], params).map(quantise)));
+    Ok(out)
 }
 
 #[cfg(test)]
@@ -107,6 +119,29 @@ mod tests {
                 last = v;
             }
         }
+    }
+
+    #[test]
+    fn reinhard_is_v_over_one_plus_v_on_the_brightest_channel() {
+        assert_eq!(curve(0.0, ToneMap::Reinhard), 0.0);
+        assert_eq!(curve(1.0, ToneMap::Reinhard), 0.5);
+        assert_eq!(curve(3.0, ToneMap::Reinhard), 0.75);
+        assert!((curve(1e6, ToneMap::Reinhard) - 1.0).abs() < 1e-5);
+        let p = ToneParams { exposure: 1.0, tone_map: ToneMap::Reinhard, srgb: false };
+        // The peak 2 maps to 2/3, and the others keep their ratio to it.
+        let [r, g, b] = tone_pixel([2.0, 1.0, 0.0], &p);
+        assert!((r - 2.0 / 3.0).abs() < 1e-6 && (g - 1.0 / 3.0).abs() < 1e-6 && b == 0.0, "{r} {g} {b}");
+        // Exposure 4 on 0.25: the peak is 1, which maps to a half.
+        let bright = ToneParams { exposure: 4.0, ..p };
+        assert_eq!(grey(0.25, &bright), 128);
+    }
+
+    #[test]
+    fn whole_images_tone_map_pixel_by_pixel() {
+        let image = Image { width: 2, height: 1, pixels: vec![[0.5, 0.25, 0.0, 1.0], [2.0, 0.0, 1.0, 0.3]] };
+        assert_eq!(to_rgb8(&image, &thesis()).unwrap(), vec![128, 64, 0, 255, 0, 255]);
+        let bad = ToneParams { exposure: f32::NAN, ..thesis() };
+        assert!(matches!(to_rgb8(&image, &bad), Err(Error::InvalidParameter { name: "exposure", .. })));
     }
 
     #[test]

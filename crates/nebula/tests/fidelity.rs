@@ -2,8 +2,8 @@
 //! volume must stay within 35 dB PSNR of the image of the exact bake (issue 3's bar), for a star
 //! inside the cloud and one off-centre.
 
-use nebula::compare::psnr_u8;
-use nebula::raycast::RenderVolume;
+use nebula::render::fast::RenderVolume;
+use nebula::sys::compare::psnr_u8;
 use nebula::{BakeMethod, Camera, EmissionParams, GasParams, Preset, RenderParams, Silent, Vec3};
 
 #[test]
@@ -16,8 +16,8 @@ fn the_sweep_keeps_the_thesis_image_within_35_db_of_exact() {
             let emission =
                 nebula::bake(&gas, &EmissionParams { star, method, ..EmissionParams::default() }, &Silent);
             let volume = RenderVolume::new(&emission.unwrap()).unwrap();
-            let image = nebula::raycast::render(&volume, &Camera::default(), &params, &Silent).unwrap();
-            nebula::tonemap::to_rgb8(&image, &tone)
+            let image = nebula::render::fast::render(&volume, &Camera::default(), &params, &Silent).unwrap();
+            nebula::tonemap::to_rgb8(&image, &tone).unwrap()
         };
         let (exact, sweep) = (image(BakeMethod::Exact), image(BakeMethod::Sweep));
         assert!(exact.iter().filter(|&&v| v > 16).count() > exact.len() / 20, "a nearly black test image");

@@ -6,5 +6,7 @@
 mod atomic;
 pub mod nrrd;
 pub mod png;
+#[cfg(feature = "serde")]
+pub mod scene;
 
 pub use atomic::{AtomicFile, remove_pending};

@@ -10,9 +10,9 @@ use std::io::{BufRead, BufReader, Read, Write};
 use std::path::Path;
 
 use crate::error::{Error, Result};
+use crate::grid::{Density, Emission, Volume, volume_bytes};
 use crate::io::AtomicFile;
-use crate::progress::{Progress, Stage};
-use crate::volume::{Density, Emission, Volume, volume_bytes};
+use crate::sys::progress::{Progress, Stage};
 
 /// What a volume file holds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -457,6 +457,36 @@ mod tests {
         assert!(
             error_of(&with("sizes: 4 4 4 4", "sizes: 4 99999999 99999999 99999999"), VolumeKind::Emission)
                 .contains("too large")
+        );
+    }
+
+    #[test]
+    fn detached_data_and_skips_are_refused() {
+        let good = write_bytes(&sample_volume(2), VolumeKind::Emission);
+        let header_end = good.windows(2).position(|w| w == b"\n\n").unwrap() + 1;
+        let with_line = |line: &str| {
+            let mut b = good[..header_end].to_vec();
+            b.extend_from_slice(line.as_bytes());
+            b.extend_from_slice(&good[header_end..]);
+            b
+        };
+        for line in ["data file: v.raw\n", "datafile: LIST\n"] {
+            let reason = error_of(&with_line(line), VolumeKind::Emission);
+            assert!(reason.contains("detached data ('data file') is not supported"), "{line}: {reason}");
+        }
+        for (line, key) in [
+            ("line skip: 1\n", "line skip"),
+            ("lineskip: 2\n", "lineskip"),
+            ("byte skip: 16\n", "byte skip"),
+            ("byteskip: -1\n", "byteskip"),
+        ] {
+            let reason = error_of(&with_line(line), VolumeKind::Emission);
+            assert!(reason.contains(&format!("'{key}' is not supported")), "{line}: {reason}");
+        }
+        // A skip of zero is what the file has anyway.
+        let dir = tempfile::tempdir().unwrap();
+        assert!(
+            read(file_with(&dir, &with_line("byte skip: 0\n")), VolumeKind::Emission, &crate::Silent).is_ok()
         );
     }
 

@@ -68,6 +68,26 @@ mod tests {
     }
 
     #[test]
+    fn rgba_files_load_without_their_alpha() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("rgba.png");
+        let rgba: Vec<u8> = (0..3 * 2 * 4).map(|i| (i * 11) as u8).collect();
+        let mut encoder = png::Encoder::new(std::fs::File::create(&path).unwrap(), 3, 2);
+        encoder.set_color(png::ColorType::Rgba);
+        encoder.set_depth(png::BitDepth::Eight);
+        encoder.write_header().unwrap().write_image_data(&rgba).unwrap();
+        let rgb: Vec<u8> = rgba.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect();
+        assert_eq!(load_rgb8(&path).unwrap(), (3, 2, rgb));
+        // Other kinds are refused by name.
+        let grey = dir.path().join("grey.png");
+        let mut encoder = png::Encoder::new(std::fs::File::create(&grey).unwrap(), 2, 2);
+        encoder.set_color(png::ColorType::Grayscale);
+        encoder.write_header().unwrap().write_image_data(&[0, 64, 128, 255]).unwrap();
+        let e = load_rgb8(&grey).unwrap_err().to_string();
+        assert!(e.contains("expected 8-bit RGB or RGBA"), "{e}");
+    }
+
+    #[test]
     fn garbage_is_a_format_error() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("b.png");

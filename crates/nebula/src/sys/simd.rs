@@ -85,7 +85,7 @@ pub fn active() -> Level {
 /// `$body` must be `#[inline(always)]` so that each instance is compiled with its level's features.
 macro_rules! kernel {
     ($vis:vis fn $name:ident => $body:ident ( $($arg:ident : $ty:ty),* $(,)? ) $(-> $ret:ty)?) => {
-        $vis fn $name(level: $crate::simd::Level, $($arg: $ty),*) $(-> $ret)? {
+        $vis fn $name(level: $crate::sys::simd::Level, $($arg: $ty),*) $(-> $ret)? {
             #[cfg(target_arch = "x86_64")]
             #[target_feature(enable = "avx512f,avx512vl,avx512bw,avx512dq,avx2,fma")]
             fn avx512($($arg: $ty),*) $(-> $ret)? {
@@ -100,16 +100,34 @@ macro_rules! kernel {
                 #[cfg(target_arch = "x86_64")]
                 // SAFETY: `level` is only ever a level the CPU supports (`Level::active` never
                 // exceeds `Level::detect`, and callers pass nothing else).
-                $crate::simd::Level::Avx512 if level.is_supported() => unsafe { avx512($($arg),*) },
+                $crate::sys::simd::Level::Avx512 if level.is_supported() => unsafe { avx512($($arg),*) },
                 #[cfg(target_arch = "x86_64")]
                 // SAFETY: as above.
-                $crate::simd::Level::Avx2 if level.is_supported() => unsafe { avx2($($arg),*) },
+                $crate::sys::simd::Level::Avx2 if level.is_supported() => unsafe { avx2($($arg),*) },
                 _ => $body($($arg),*),
             }
         }
     };
 }
 pub(crate) use kernel;
+
+/// The levels a test compares: every level this CPU runs. The others are reported as skipped, or
+/// fail the test under `NEBULA_REQUIRE_SIMD=1`, so that a comparison of scalar with scalar never
+/// passes for one of all levels.
+#[cfg(test)]
+pub(crate) fn levels_under_test(test: &str) -> Vec<Level> {
+    Level::ALL
+        .into_iter()
+        .filter(|level| {
+            let supported = level.is_supported();
+            if !supported {
+                let reason = format!("this CPU cannot run the {} kernels", level.name());
+                nebula_testkit::skip(test, &reason, nebula_testkit::REQUIRE_SIMD);
+            }
+            supported
+        })
+        .collect()
+}
 
 #[cfg(test)]
 mod tests {

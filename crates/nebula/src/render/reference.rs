@@ -1,4 +1,4 @@
-//! The ray caster: front-to-back blending of the emission volume along one ray per pixel.
+//! The reference ray caster: front-to-back blending of the emission volume along one ray per pixel.
 //!
 //! Samples lie at `t0 + (k + 0.5) s` while `t < t1`, where [t0, t1] is the ray's stretch inside the
 //! cube (t0 = 0 for an eye inside it). Each sample blends `C += (1 - A) 0.016 c` and
@@ -8,61 +8,16 @@
 use glam::{Vec3, Vec4};
 use rayon::prelude::*;
 
-use crate::camera::RayGenerator;
+use super::camera::RayGenerator;
+use super::{Blend, Image, image_bytes, jitter_offset, sample_count};
 use crate::error::{Error, Result};
-use crate::params::{Camera, RenderParams, THESIS_STEP};
-use crate::progress::{Progress, Stage};
-use crate::volume::{Emission, Volume, intersect_cube};
-
-/// Colour factor per sample at the thesis's step.
-pub const COLOUR_PER_STEP: f32 = 0.016;
-/// Opacity factor per sample at the thesis's step.
-pub const ALPHA_PER_STEP: f32 = 0.02;
-
-/// A rendered image: linear light in rgb and accumulated opacity in alpha, rows top to bottom.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Image {
-    /// Pixels per row.
-    pub width: u32,
-    /// Rows.
-    pub height: u32,
-    /// `width * height` pixels, row-major from the top left.
-    pub pixels: Vec<[f32; 4]>,
-}
-
-impl Image {
-    /// The pixel at column `i`, row `j`.
-    pub fn pixel(&self, i: u32, j: u32) -> [f32; 4] {
-        self.pixels[(j * self.width + i) as usize]
-    }
-}
-
-/// Bytes an image of this size takes while rendering.
-pub fn image_bytes(width: u32, height: u32) -> u64 {
-    u64::from(width) * u64::from(height) * 16
-}
-
-/// The blending factors for a step `s`: the thesis's, scaled so that a finer step keeps the
-/// brightness. Every caster (reference, fast, GPU) takes them from here.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Blend {
-    /// Multiplies the sample's colour.
-    pub colour: f32,
-    /// Multiplies the sample's opacity.
-    pub alpha: f32,
-}
-
-impl Blend {
-    /// The factors for a step of `step` cube units.
-    pub fn for_step(step: f32) -> Self {
-        let ratio = step / THESIS_STEP;
-        Blend { colour: COLOUR_PER_STEP * ratio, alpha: ALPHA_PER_STEP * ratio }
-    }
-}
+use crate::grid::{Emission, Volume, intersect_cube};
+use crate::params::{Camera, RenderParams};
+use crate::sys::progress::{Progress, Stage};
 
 /// Casts one ray and returns (C, A): linear light and opacity. `offset` in [0, 1) places the
 /// samples within their steps; 0.5 is the thesis's midpoint.
-pub fn cast(volume: &Volume, origin: Vec3, dir: Vec3, step: f32, offset: f32) -> Vec4 {
+pub(crate) fn cast(volume: &Volume, origin: Vec3, dir: Vec3, step: f32, offset: f32) -> Vec4 {
     let Some((t_near, t_far)) = intersect_cube(origin, dir) else {
         return Vec4::ZERO;
     };
@@ -72,7 +27,7 @@ pub fn cast(volume: &Volume, origin: Vec3, dir: Vec3, step: f32, offset: f32) ->
     }
     // Positions are taken from the entry point, which keeps their precision for a distant eye.
     let entry = origin + dir * t0;
-    let samples = crate::raycast::sample_count(t_far - t0, step, offset);
+    let samples = sample_count(t_far - t0, step, offset);
     let blend = Blend::for_step(step);
     let mut colour = Vec3::ZERO;
     let mut alpha = 0.0f32;
@@ -84,23 +39,6 @@ pub fn cast(volume: &Volume, origin: Vec3, dir: Vec3, step: f32, offset: f32) ->
         alpha += transmittance * (blend.alpha * sample.w).min(1.0);
     }
     colour.extend(alpha)
-}
-
-/// The per-pixel start offset of jittered sampling: a hash of the pixel, fixed, so that renders
-/// stay deterministic. 32-bit integer arithmetic only, so that the GPU shader computes the same
-/// offsets (`shaders/render.wgsl`, `jitter_offset`).
-#[inline]
-pub fn jitter_offset(i: u32, j: u32) -> f32 {
-    // Two rounds of the "lowbias32" integer hash (Wellons) over the pixel's coordinates.
-    let mut h = i.wrapping_mul(0x9e37_79b9) ^ j.wrapping_mul(0x85eb_ca6b).rotate_left(16);
-    for _ in 0..2 {
-        h ^= h >> 16;
-        h = h.wrapping_mul(0x7feb_352d);
-        h ^= h >> 15;
-        h = h.wrapping_mul(0x846c_a68b);
-        h ^= h >> 16;
-    }
-    (h >> 8) as f32 * (1.0 / (1u32 << 24) as f32)
 }
 
 /// Renders the emission volume seen by `camera`. Deterministic: each pixel is computed on its own.
@@ -138,7 +76,8 @@ pub fn render(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::progress::Silent;
+    use crate::Silent;
+    use crate::params::THESIS_STEP;
 
     fn uniform(size: usize, value: [f32; 4]) -> Emission {
         Emission(Volume::from_voxels(size, vec![value; size.pow(3)]).unwrap())
@@ -230,7 +169,7 @@ mod tests {
         let n = 16;
         let mut ramp = Volume::try_zeroed(n).unwrap();
         for i in 0..n.pow(3) {
-            let z = crate::volume::voxel_centre(i / (n * n), n);
+            let z = crate::grid::voxel_centre(i / (n * n), n);
             ramp.voxels_mut()[i] = [0.5 + 0.25 * z, 0.0, 0.0, 0.0];
         }
         // Within half a voxel of each face the clamped ramp is flat; avoid those: start and end
@@ -254,15 +193,5 @@ mod tests {
             Camera { eye: Vec3::new(0.0, 3.0, 3.0), target: Vec3::new(0.0, 3.0, 0.0), ..axis_camera() };
         let image = render(&uniform(8, [1.0; 4]), &camera, &thesis(4, 4), &Silent).unwrap();
         assert!(image.pixels.iter().all(|p| *p == [0.0; 4]));
-    }
-
-    #[test]
-    fn jitter_offsets_cover_the_unit_interval() {
-        let offsets: Vec<f32> = (0..64).flat_map(|j| (0..64).map(move |i| jitter_offset(i, j))).collect();
-        assert!(offsets.iter().all(|o| (0.0..1.0).contains(o)));
-        let mean = offsets.iter().sum::<f32>() / offsets.len() as f32;
-        assert!((mean - 0.5).abs() < 0.02);
-        let low = offsets.iter().filter(|&&o| o < 0.1).count();
-        assert!((300..520).contains(&low), "{low} of 4096 below 0.1");
     }
 }

@@ -26,15 +26,26 @@
 use glam::Vec3;
 use rayon::prelude::*;
 
-use crate::emission::H;
+use super::opacity::kappa;
 use crate::error::{Error, Result};
-use crate::volume::{Density, Volume, channel};
+use crate::grid::{Density, Volume};
 
-/// kappa of one voxel's densities: the optical depth per unit length.
-#[inline]
-pub fn kappa(rho: [f32; 4]) -> f32 {
-    (rho[channel::HYDROGEN] + rho[channel::OXYGEN] + rho[channel::SULFUR]) / (1000.0 * H)
-        + rho[channel::NEUTRAL] / (10.0 * H)
+/// The short-characteristics update of one voxel: its mean opacity toward the star from the mean
+/// opacity `mu_q` and opacity `k_q` interpolated at q, its own opacity `k_p`, and `inv` = 1/|d_m|
+/// (the fraction of the segment from p to the star that p to q covers). `shaders/bake.wgsl`'s
+/// `sweep_voxel` ends with the same expression.
+#[inline(always)]
+pub fn cell_update(mu_q: f32, k_p: f32, k_q: f32, inv: f32) -> f32 {
+    mu_q + (0.5 * (k_p + k_q) - mu_q) * inv
+}
+
+/// [`cell_update`] rearranged as `mu = alpha mu_previous + beta` for rows led by x, where `mu_q`
+/// is linear in the previous voxel's value: `weight` is that value's weight in `mu_q`, `rest` the
+/// rest of `mu_q`. Algebraically equal; rounding may differ in the last bits.
+#[inline(always)]
+fn recurrence(weight: f32, rest: f32, k_p: f32, k_q: f32, inv: f32) -> (f32, f32) {
+    let keep = 1.0 - inv;
+    (keep * weight, keep * rest + 0.5 * inv * (k_p + k_q))
 }
 
 /// One side of the star along one axis: voxel indices visited outward from the star.
@@ -52,7 +63,7 @@ pub struct Side {
 /// coordinates): the star in grid coordinates (voxel centres at integers) and, per axis, the one
 /// or two sides of the star. Octants take one side per axis, x side fastest. The GPU bake mirrors
 /// this split.
-pub fn layout(size: usize, star: Vec3) -> (Vec3, [Vec<Side>; 3]) {
+pub(crate) fn layout(size: usize, star: Vec3) -> (Vec3, [Vec<Side>; 3]) {
     let grid_star = (star + 1.0) * (size as f32 * 0.5) - 0.5;
     (grid_star, [0, 1, 2].map(|a| sides(grid_star[a], size)))
 }
@@ -82,9 +93,10 @@ fn sides(s: f32, n: usize) -> Vec<Side> {
 
 /// Optical depth at every voxel centre, in storage order.
 pub fn optical_depths(density: &Density, star: Vec3) -> Result<Vec<f32>> {
+    super::check_star(star)?;
     let n = density.0.size();
     let field = MeanOpacity::sweep(density, star)?;
-    let mut depths = crate::alloc::filled(n * n * n, 0.0f32, "the optical depth")?;
+    let mut depths = crate::sys::alloc::filled(n * n * n, 0.0f32, "the optical depth")?;
     depths.par_chunks_mut(n * n).enumerate().for_each(|(z, slice)| {
         for (y, row) in slice.chunks_exact_mut(n).enumerate() {
             field.depth_row(y, z, row);
@@ -107,6 +119,7 @@ pub(crate) struct MeanOpacity {
 
 impl MeanOpacity {
     pub(crate) fn sweep(density: &Density, star: Vec3) -> Result<Self> {
+        super::check_star(star)?;
         let volume = &density.0;
         let n = volume.size();
         let (grid_star, axes) = layout(n, star);
@@ -187,7 +200,7 @@ struct Octant {
 /// side's own first voxel when the star sits in the cube's outer half voxel (between the last
 /// voxel centre and the face, where sampling clamps the edge voxel outward); none (zero density)
 /// when the star is outside the cube on this axis.
-pub fn ghost_source(side: Side, n: usize, star: f32) -> Option<usize> {
+pub(crate) fn ghost_source(side: Side, n: usize, star: f32) -> Option<usize> {
     let ghost = side.start as isize - side.step;
     if ghost >= 0 && ghost < n as isize {
         Some(ghost as usize)
@@ -252,7 +265,7 @@ impl Octant {
     /// Sweeps the octant outward and returns its box of mean opacities.
     fn sweep(&self, volume: &Volume, kappa_star: f32) -> Result<Vec<f32>> {
         let k = self.kappas(volume)?;
-        let mut mu = crate::alloc::filled(k.len(), 0.0f32, "the sweep")?;
+        let mut mu = crate::sys::alloc::filled(k.len(), 0.0f32, "the sweep")?;
         let [lx, ly, lz] = self.lens;
         let stride_b = lx + 1;
         let stride_c = (lx + 1) * (ly + 1);
@@ -354,7 +367,7 @@ impl Octant {
                 mu_q += wmp * wmq * mu[at];
             }
         }
-        mu_q + (0.5 * (k[here] + k_q) - mu_q) * inv
+        cell_update(mu_q, k[here], k_q, inv)
     }
 }
 
@@ -393,8 +406,7 @@ fn lead_plane(
             + f * ((1.0 - fx) * rows.k[n1 + a + 1] + fx * rows.k[n1 + a]);
         let mu_q = (1.0 - m) * ((1.0 - fx) * mu[n0 + a + 1] + fx * mu[n0 + a])
             + m * ((1.0 - fx) * mu[n1 + a + 1] + fx * mu[n1 + a]);
-        let kp = rows.k[rows.here + a + 1];
-        mu[rows.here + a + 1] = mu_q + (0.5 * (kp + k_q) - mu_q) * inv;
+        mu[rows.here + a + 1] = cell_update(mu_q, rows.k[rows.here + a + 1], k_q, inv);
     }
 }
 
@@ -423,9 +435,7 @@ fn lead_x(
         let k_q = (1.0 - fz) * ((1.0 - fy) * rows.k[h + a] + fy * rows.k[nb + a])
             + fz * ((1.0 - fy) * rows.k[nc + a] + fy * rows.k[nbc + a]);
         let rest = (1.0 - mz) * (my * mu[nb + a]) + mz * ((1.0 - my) * mu[nc + a] + my * mu[nbc + a]);
-        let keep = 1.0 - inv;
-        alpha[a] = keep * ((1.0 - mz) * (1.0 - my));
-        beta[a] = keep * rest + 0.5 * inv * (rows.k[h + a + 1] + k_q);
+        (alpha[a], beta[a]) = recurrence((1.0 - mz) * (1.0 - my), rest, rows.k[h + a + 1], k_q, inv);
     }
     let mut previous = mu[h + lo];
     for a in lo..hi {
@@ -437,7 +447,7 @@ fn lead_x(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::emission::optical_depths_exact;
+    use crate::bake::exact::optical_depths_exact;
 
     fn uniform(size: usize, rho: [f32; 4]) -> Density {
         Density(Volume::from_voxels(size, vec![rho; size.pow(3)]).unwrap())
@@ -489,7 +499,7 @@ mod tests {
         let density = uniform(16, [0.2, 0.2, 0.2, 0.0]);
         let star = Vec3::new(3.0, 0.5, -0.25);
         let sweep = optical_depths(&density, star).unwrap();
-        let exact = optical_depths_exact(&density, star);
+        let exact = optical_depths_exact(&density, star).unwrap();
         for (i, (s, e)) in sweep.iter().zip(&exact).enumerate() {
             assert!((s - e).abs() < 2e-3 * e.max(1.0), "voxel {i}: {s} vs {e}");
         }
@@ -501,7 +511,7 @@ mod tests {
         let density = crate::generate(&params, &crate::Silent).unwrap();
         for star in [Vec3::ZERO, Vec3::new(0.2, -0.1, 0.3), Vec3::new(-2.0, 0.5, 0.0)] {
             let sweep = optical_depths(&density, star).unwrap();
-            let exact = optical_depths_exact(&density, star);
+            let exact = optical_depths_exact(&density, star).unwrap();
             // Interpolation spreads sharp shadows a little. Where the bands lie (x < 0.5, the
             // bands are 0.25 to 0.6 wide) the depth stays within a small fraction of a band.
             let (sum, count) = sweep

@@ -1,6 +1,6 @@
 //! Octave sums of improved noise evaluated over a whole grid, fast.
 //!
-//! [`Fbm::sample`](crate::noise::Fbm::sample) evaluates the eight lattice corners of every point.
+//! [`Fbm::sample`](crate::gas::noise::Fbm::sample) evaluates the eight lattice corners of every point.
 //! On a grid most of that work is shared: noise is a trilinear blend (with quintic weights) of
 //! eight corner terms `g · (p - corner)`, and blends commute, so the z blend can be done once per
 //! z-slice for each lattice point of the slab's two lattice planes, the y blend once per row for
@@ -14,14 +14,14 @@
 //! branch-free and compiled per SIMD level (gathers for `a[X]`, `b[X]`). The result equals the
 //! reference up to float rounding (the order of the blends differs); tests bound the difference.
 
-use crate::noise::{Fbm, ImprovedNoise};
-use crate::simd::{Level, kernel};
+use crate::gas::noise::{Fbm, ImprovedNoise};
+use crate::sys::simd::{Level, kernel};
 
 /// Gradient components of the 16 hash cases of improved noise, read off the reference `grad`:
 /// `grad(h, x, y, z) = G[0][h] x + G[1][h] y + G[2][h] z`.
 fn gradient_components() -> [[f32; 16]; 3] {
     [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
-        .map(|[x, y, z]| std::array::from_fn(|h| crate::noise::grad(h as u8, x, y, z)))
+        .map(|[x, y, z]| std::array::from_fn(|h| crate::gas::noise::grad(h as u8, x, y, z)))
 }
 
 #[inline]
@@ -340,7 +340,7 @@ mod x86 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::noise::{ImprovedNoise, SplitMix64};
+    use crate::gas::noise::{ImprovedNoise, SplitMix64};
 
     #[test]
     fn gradients_are_the_twelve_cube_edges() {
@@ -382,7 +382,7 @@ mod tests {
         let mut scratch = Scratch::default();
         let mut scalar = vec![0.0; n * n];
         grid.slice(17, &mut scalar, &mut scratch, Level::Scalar);
-        for level in Level::ALL.into_iter().filter(|l| l.is_supported()) {
+        for level in crate::sys::simd::levels_under_test("every_simd_level_gives_identical_bits") {
             let mut out = vec![0.0; n * n];
             grid.slice(17, &mut out, &mut scratch, level);
             assert!(out.iter().zip(&scalar).all(|(a, b)| a.to_bits() == b.to_bits()), "{level:?} differs");
@@ -391,14 +391,29 @@ mod tests {
 
     #[test]
     fn negative_offsets_and_wrapping_lattices_work() {
-        // A hand-made field whose offsets put lattice indices across the 255/256 wrap.
+        // Hand-made fields whose offsets are negative (so lattice coordinates are too, on both
+        // sides of zero across the grid) or put lattice indices across the 255/256 wrap.
         let noise = ImprovedNoise::from_seed(8);
-        let fbm = Fbm::from_parts(noise, vec![[254.7, 255.2, 253.9], [1.5, 0.25, 255.75]]);
+        let fields = [
+            vec![[-3.3, -0.6, -255.2], [-0.25, -1.75, -7.5]],
+            vec![[-1.0, 2.5, -0.125], [-300.4, -511.9, -1.0]],
+            vec![[254.7, 255.2, 253.9], [1.5, 0.25, 255.75]],
+        ];
         let n = 20;
-        let grid = GridFbm::new(&fbm, n, 4.0);
-        let mut out = vec![0.0; n * n];
-        grid.slice(11, &mut out, &mut Scratch::default(), Level::Scalar);
-        let expected = reference_slice(&fbm, n, 4.0, 11);
-        assert!(out.iter().zip(&expected).all(|(a, b)| (a - b).abs() < 2e-5));
+        for offsets in fields {
+            let fbm = Fbm::from_parts(noise.clone(), offsets.clone());
+            let grid = GridFbm::new(&fbm, n, 4.0);
+            for z in [0, 11, n - 1] {
+                let expected = reference_slice(&fbm, n, 4.0, z);
+                for level in
+                    crate::sys::simd::levels_under_test("negative_offsets_and_wrapping_lattices_work")
+                {
+                    let mut out = vec![0.0; n * n];
+                    grid.slice(z, &mut out, &mut Scratch::default(), level);
+                    let worst = out.iter().zip(&expected).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+                    assert!(worst < 2e-5, "offsets {offsets:?}, slice {z}, {level:?}: off by {worst}");
+                }
+            }
+        }
     }
 }

@@ -1,8 +1,11 @@
 //! Measures of how far one result is from another: for checking fast paths against references.
 
 /// Peak signal-to-noise ratio of two 8-bit images of equal size, in dB (infinite when equal).
+/// NaN for images of different sizes, which then fails every bound a test sets.
 pub fn psnr_u8(a: &[u8], b: &[u8]) -> f64 {
-    assert_eq!(a.len(), b.len(), "images of equal size");
+    if a.len() != b.len() {
+        return f64::NAN;
+    }
     let sum: f64 = a.iter().zip(b).map(|(&x, &y)| (f64::from(x) - f64::from(y)).powi(2)).sum();
     if sum == 0.0 {
         return f64::INFINITY;

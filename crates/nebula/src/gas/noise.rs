@@ -274,13 +274,16 @@ mod tests {
     }
 
     #[test]
-    fn deterministic() {
-        let a = ImprovedNoise::from_seed(123);
-        let b = ImprovedNoise::from_seed(123);
-        assert_eq!(a.permutation(), b.permutation());
-        for [x, y, z] in points(1000, 5, 10.0) {
-            assert_eq!(a.sample(x, y, z).to_bits(), b.sample(x, y, z).to_bits());
-        }
+    fn a_seed_gives_the_same_noise_in_every_build() {
+        // Recorded values: a change to the permutation shuffle, the hash or the gradients breaks
+        // every saved scene, and must show here. (Comparing two fresh instances could not fail.)
+        let noise = ImprovedNoise::from_seed(123);
+        assert_eq!(&noise.permutation()[..8], &[123, 37, 223, 117, 67, 74, 158, 128]);
+        let samples = [[0.3f32, 1.7, -2.2], [10.5, 0.25, 3.75], [-7.1, -0.9, 100.3]]
+            .map(|[x, y, z]| noise.sample(x, y, z));
+        assert_eq!(samples.map(f32::to_bits), [0xbed1_3c88, 0x3e4c_5f20, 0x3e47_dfbd], "{samples:?}");
+        assert_eq!(Fbm::new(123, 5).sample([0.3, 1.7, -2.2]).to_bits(), 0x3e99_e40b);
+        assert_ne!(ImprovedNoise::from_seed(124).permutation(), noise.permutation());
     }
 
     #[test]

@@ -8,12 +8,15 @@
 use rayon::prelude::*;
 
 use crate::error::Result;
-use crate::noise::{Fbm, SplitMix64, octave_count};
-use crate::noise_grid::{GridFbm, Scratch};
+pub mod grid_fbm;
+pub mod noise;
+
+use crate::grid::{Density, Volume, channel, voxel_centre};
 use crate::params::GasParams;
-use crate::progress::{Progress, Stage};
-use crate::simd::{self, Level};
-use crate::volume::{Density, Volume, channel, voxel_centre};
+use crate::sys::progress::{Progress, Stage};
+use crate::sys::simd::{self, Level};
+use grid_fbm::{GridFbm, Scratch};
+use noise::{Fbm, SplitMix64, octave_count};
 
 /// The seed of one channel's noise field, derived from the nebula's seed.
 pub fn channel_seed(seed: u64, channel: usize) -> u64 {
@@ -42,9 +45,10 @@ pub fn generate(params: &GasParams, progress: &dyn Progress) -> Result<Density> 
 pub fn generate_at(params: &GasParams, level: Level, progress: &dyn Progress) -> Result<Density> {
     params.validate()?;
     let n = params.size;
+    // The volume first: a size that cannot be had is refused before anything else is built.
+    let mut volume = Volume::try_zeroed(n)?;
     let fields = channel_fields(params);
     let grids: Vec<GridFbm> = fields.iter().map(|f| GridFbm::new(f, n, params.base_frequency)).collect();
-    let mut volume = Volume::try_zeroed(n)?;
     progress.start(Stage::Generate, 2 * n as u64);
     // The channel ranges are taken while each slice is still in cache.
     let range = volume
@@ -145,7 +149,7 @@ fn merge_ranges(mut a: Ranges, b: Ranges) -> Ranges {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::progress::Silent;
+    use crate::sys::progress::Silent;
 
     fn small(seed: u64) -> Density {
         generate(&GasParams { size: 32, seed, ..GasParams::default() }, &Silent).unwrap()
@@ -239,7 +243,7 @@ mod tests {
     fn simd_levels_give_identical_volumes() {
         let params = GasParams { size: 40, seed: 8, ..GasParams::default() };
         let scalar = generate_at(&params, Level::Scalar, &Silent).unwrap();
-        for level in Level::ALL.into_iter().filter(|l| l.is_supported()) {
+        for level in crate::sys::simd::levels_under_test("simd_levels_give_identical_volumes") {
             assert_eq!(generate_at(&params, level, &Silent).unwrap(), scalar, "{level:?}");
         }
     }

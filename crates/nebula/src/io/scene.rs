@@ -1,0 +1,113 @@
+//! Scene files: a [`Scene`] as TOML, one table per stage, keys named as the command line's flags
+//! (`[gas] frequency`, `[emission] oxygen_ramp`, `[camera] fov`). Missing keys take their
+//! defaults; unknown keys, wrong types and invalid values are refused with the key named.
+
+use std::path::Path;
+
+use crate::error::{Error, Result};
+use crate::io::AtomicFile;
+use crate::params::Scene;
+
+/// Parses and validates a scene. The error is one line that names the key at fault.
+pub fn from_toml(text: &str) -> std::result::Result<Scene, String> {
+    let scene: Scene = toml::from_str(text).map_err(|e| describe(text, &e))?;
+    scene.validate().map_err(|e| e.to_string())?;
+    Ok(scene)
+}
+
+/// The scene as TOML; [`from_toml`] reads it back equal.
+pub fn to_toml(scene: &Scene) -> String {
+    // Every field is a number, a string, an array or a table: serialising cannot fail.
+    toml::to_string_pretty(scene).unwrap_or_else(|e| unreachable!("a scene always serialises: {e}"))
+}
+
+/// Reads a scene file; every part must be valid.
+pub fn read(path: &Path) -> Result<Scene> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    from_toml(&text).map_err(|reason| Error::format(path, reason))
+}
+
+/// Writes a scene file atomically.
+pub fn write(scene: &Scene, path: &Path) -> Result<()> {
+    AtomicFile::create(path)?.write_all_and_commit(to_toml(scene).as_bytes())
+}
+
+/// A TOML error as one line: `[table] key: message` where the position is known.
+fn describe(text: &str, error: &toml::de::Error) -> String {
+    let message = error.message().trim().replace('\n', " ");
+    let Some(span) = error.span() else {
+        return message;
+    };
+    let start = span.start.min(text.len());
+    let line_start = text[..start].rfind('\n').map_or(0, |i| i + 1);
+    let line = text[line_start..].lines().next().unwrap_or("").trim();
+    let table = text[..line_start]
+        .lines()
+        .rev()
+        .map(str::trim)
+        .find(|l| l.starts_with('['))
+        .map(|l| l.trim_matches(|c| c == '[' || c == ']').trim().to_string());
+    match (line.split_once('=').map(|(key, _)| key.trim()), table) {
+        (Some(key), Some(table)) if !line.starts_with('[') => format!("{table}.{key}: {message}"),
+        (Some(key), None) => format!("{key}: {message}"),
+        _ if line.starts_with('[') => format!("{line}: {message}"),
+        _ => format!("line {}: {message}", text[..start].lines().count().max(1)),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Palette, ToneMap, Vec3};
+
+    #[test]
+    fn the_empty_file_is_the_default_scene() {
+        assert_eq!(from_toml("").unwrap(), Scene::default());
+    }
+
+    #[test]
+    fn keys_are_the_command_lines_names() {
+        let text = "[gas]\nfrequency = 4.5\n[emission]\nstar = [0.25, -0.5, 0.0]\npalette = \"hydrogen\"\n\
+                    oxygen_ramp = [-0.1, 0.3]\n[camera]\nfov = 60.0\n[tone]\ntone_map = \"reinhard\"\n";
+        let scene = from_toml(text).unwrap();
+        assert_eq!(scene.gas.base_frequency, 4.5);
+        assert_eq!(scene.emission.star, Vec3::new(0.25, -0.5, 0.0));
+        assert_eq!(scene.emission.palette, Palette::Hydrogen);
+        assert_eq!((scene.emission.oxygen.a, scene.emission.oxygen.b), (-0.1, 0.3));
+        assert_eq!(scene.camera.fov_y_degrees, 60.0);
+        assert_eq!(scene.tone.tone_map, ToneMap::Reinhard);
+    }
+
+    #[test]
+    fn scenes_round_trip_through_text_and_files() {
+        let mut scene = Scene::default();
+        scene.gas.seed = 77;
+        scene.emission.star = Vec3::new(0.25, -0.5, 0.0);
+        scene.camera.eye = Vec3::new(0.1, 0.2, 0.3);
+        scene.tone.tone_map = ToneMap::Reinhard;
+        assert_eq!(from_toml(&to_toml(&scene)).unwrap(), scene);
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("scene.toml");
+        write(&scene, &path).unwrap();
+        assert_eq!(read(&path).unwrap(), scene);
+    }
+
+    #[test]
+    fn bad_files_name_the_key() {
+        let error = |text: &str| from_toml(text).unwrap_err();
+        assert!(error("[gas]\nsize = 4\n").starts_with("size: expected"), "{}", error("[gas]\nsize = 4\n"));
+        let unknown = error("[gas]\ncolour = 1\n");
+        assert!(unknown.contains("colour"), "{unknown}");
+        let wrong_type = error("[gas]\nseed = \"five\"\n");
+        assert!(wrong_type.starts_with("gas.seed: "), "{wrong_type}");
+        let palette = error("[emission]\npalette = \"rainbow\"\n");
+        assert!(palette.starts_with("emission.palette: ") && palette.contains("rainbow"), "{palette}");
+        let table = error("[lights]\nstar = [0, 0, 0]\n");
+        assert!(table.contains("lights"), "{table}");
+        for e in [unknown, wrong_type, palette, table] {
+            assert!(!e.contains('\n'), "one line: {e}");
+        }
+        let missing = read(Path::new("/nonexistent/scene.toml")).unwrap_err();
+        assert!(missing.to_string().starts_with("/nonexistent/scene.toml: "), "{missing}");
+    }
+}

@@ -1,0 +1,74 @@
+//! Gas generation's parameters.
+
+use crate::error::{Error, Result};
+use crate::grid::MIN_SIZE;
+
+/// Gas generation.
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(default, deny_unknown_fields)
+)]
+pub struct GasParams {
+    /// Voxels per side of the cube (at least 8). Default 256, as in the thesis.
+    pub size: usize,
+    /// Picks the nebula; every seed gives a different one. Default 5 (chosen by eye: its star
+    /// sits in a cavity, so the fronts light up around it).
+    pub seed: u64,
+    /// Noise cycles across the cube's side in the first octave. Default 3.
+    #[cfg_attr(feature = "serde", serde(rename = "frequency"))]
+    pub base_frequency: f32,
+    /// Distance from the centre (the cube's half-side is 1) at which the fade reaches zero, in
+    /// (0, √3] so that the corners are dark. Default 1: the gas fills the inscribed sphere.
+    pub fade_radius: f32,
+    /// Multiplier per channel: hydrogen, oxygen, sulfur, neutral. Default 1 each.
+    pub density_scale: [f32; 4],
+}
+
+impl Default for GasParams {
+    fn default() -> Self {
+        GasParams { size: 256, seed: 5, base_frequency: 3.0, fade_radius: 1.0, density_scale: [1.0; 4] }
+    }
+}
+
+impl GasParams {
+    /// The lowest base frequency: a hundredth of a cycle across the cube is already flat.
+    pub const MIN_FREQUENCY: f32 = 0.01;
+
+    /// Checks every field; the error names the first one at fault.
+    pub fn validate(&self) -> Result<()> {
+        if self.size < MIN_SIZE {
+            return Err(Error::invalid("size", format!("an integer of at least {MIN_SIZE}"), self.size));
+        }
+        let max_frequency = self.size as f32 / 2.0;
+        if !(self.base_frequency >= Self::MIN_FREQUENCY && self.base_frequency <= max_frequency) {
+            return Err(Error::invalid(
+                "frequency",
+                format!(
+                    "a number in [{}, {max_frequency}] (cycles across the cube; the first octave must span two voxels)",
+                    Self::MIN_FREQUENCY
+                ),
+                self.base_frequency,
+            ));
+        }
+        let corner = 3f32.sqrt();
+        if !(self.fade_radius.is_finite() && self.fade_radius > 0.0 && self.fade_radius <= corner) {
+            return Err(Error::invalid(
+                "fade-radius",
+                "a number in (0, 1.732] (zero by the cube's corners at √3)",
+                self.fade_radius,
+            ));
+        }
+        for (&scale, name) in self.density_scale.iter().zip(["hydrogen", "oxygen", "sulfur", "neutral"]) {
+            if !(0.0..=1000.0).contains(&scale) {
+                return Err(Error::invalid(
+                    "density-scale",
+                    format!("a number in [0, 1000] for {name}"),
+                    scale,
+                ));
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,48 @@
+//! Named sets of render and tone settings.
+
+use super::{RenderParams, THESIS_STEP, ToneMap, ToneParams};
+
+/// A named set of render and tone settings.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize), serde(rename_all = "lowercase"))]
+pub enum Preset {
+    /// Step 2/400 with jittered starts, exposure 1.6, the exponential tone curve, linear output.
+    /// The thesis tuned its constants by eye on linear output; sRGB encoding lifts the faint
+    /// oxygen haze and washes the colours out, so it is an option, not the default.
+    #[default]
+    Default,
+    /// The thesis exactly: step 2/200, samples at t0 + (k + 0.5) s, output round(255 clamp(C)),
+    /// no gamma.
+    Thesis,
+}
+
+impl Preset {
+    /// Every preset, in the order the help lists them.
+    pub const ALL: [Preset; 2] = [Preset::Default, Preset::Thesis];
+
+    /// Its name on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Preset::Default => "default",
+            Preset::Thesis => "thesis",
+        }
+    }
+
+    /// Ray-caster settings at the default image size.
+    pub fn render_params(self) -> RenderParams {
+        match self {
+            Preset::Default => {
+                RenderParams { width: 1024, height: 768, step: THESIS_STEP / 2.0, jitter: true }
+            }
+            Preset::Thesis => RenderParams { width: 1024, height: 768, step: THESIS_STEP, jitter: false },
+        }
+    }
+
+    /// Tone settings.
+    pub fn tone_params(self) -> ToneParams {
+        match self {
+            Preset::Default => ToneParams { exposure: 1.6, tone_map: ToneMap::Exponential, srgb: false },
+            Preset::Thesis => ToneParams { exposure: 1.0, tone_map: ToneMap::Clamp, srgb: false },
+        }
+    }
+}

@@ -1,0 +1,36 @@
+//! A scene: every parameter that decides the picture, as one value. Scene files (TOML, through
+//! `io::scene`) hold it, with the command line's names for the keys.
+
+use super::{Camera, EmissionParams, GasParams, RenderParams, ToneParams};
+use crate::error::Result;
+
+/// Gas, light, camera, ray caster and tone: a whole picture.
+#[derive(Debug, Clone, PartialEq, Default)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(default, deny_unknown_fields)
+)]
+pub struct Scene {
+    /// `[gas]`.
+    pub gas: GasParams,
+    /// `[emission]`.
+    pub emission: EmissionParams,
+    /// `[camera]`.
+    pub camera: Camera,
+    /// `[render]`.
+    pub render: RenderParams,
+    /// `[tone]`.
+    pub tone: ToneParams,
+}
+
+impl Scene {
+    /// Checks every part; the error names the first parameter at fault.
+    pub fn validate(&self) -> Result<()> {
+        self.gas.validate()?;
+        self.emission.validate()?;
+        self.camera.validate()?;
+        self.render.validate()?;
+        self.tone.validate()
+    }
+}

@@ -1,0 +1,167 @@
+//! What the picture is taken with: the camera, the ray caster and the tone curve.
+
+use glam::Vec3;
+
+use super::{MAX_IMAGE_SIDE, Preset, check_coordinate, fmt_vec};
+use crate::error::{Error, Result};
+
+/// A pinhole camera.
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(default, deny_unknown_fields)
+)]
+pub struct Camera {
+    /// Where the eye is. Default (1.3, 0.75, 2.2): a three-quarter view from outside, the gas
+    /// filling the frame.
+    pub eye: Vec3,
+    /// The point looked at. Default the centre.
+    pub target: Vec3,
+    /// Which way is up. Default +y.
+    pub up: Vec3,
+    /// Vertical field of view in degrees, in (0, 180). Default 45.
+    #[cfg_attr(feature = "serde", serde(rename = "fov"))]
+    pub fov_y_degrees: f32,
+}
+
+impl Default for Camera {
+    fn default() -> Self {
+        Camera { eye: Vec3::new(1.3, 0.75, 2.2), target: Vec3::ZERO, up: Vec3::Y, fov_y_degrees: 45.0 }
+    }
+}
+
+impl Camera {
+    /// Checks every field; the error names the first one at fault. Written so that NaN fails
+    /// every test.
+    pub fn validate(&self) -> Result<()> {
+        check_coordinate("eye", self.eye)?;
+        check_coordinate("target", self.target)?;
+        if !(self.up.is_finite() && self.up.length() > 1e-6) {
+            return Err(Error::invalid("up", "a finite, non-zero direction x,y,z", fmt_vec(self.up)));
+        }
+        if !(self.fov_y_degrees > 0.0 && self.fov_y_degrees < 180.0) {
+            return Err(Error::invalid("fov", "degrees in (0, 180)", self.fov_y_degrees));
+        }
+        let forward = self.target - self.eye;
+        if !(forward.length() >= 1e-6) {
+            return Err(Error::invalid("target", "a point different from the eye", fmt_vec(self.target)));
+        }
+        if !(forward.normalize().cross(self.up.normalize()).length() >= 1e-5) {
+            return Err(Error::invalid(
+                "up",
+                "a direction not parallel to the view direction",
+                fmt_vec(self.up),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The ray caster.
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(default, deny_unknown_fields)
+)]
+pub struct RenderParams {
+    /// Image width in pixels. Default 1024.
+    pub width: u32,
+    /// Image height in pixels. Default 768.
+    pub height: u32,
+    /// Distance between samples along a ray, in cube units (the side is 2). The blending factors
+    /// 0.016 and 0.02 belong to the thesis's step 2/200 and are rescaled for other steps.
+    pub step: f32,
+    /// Start each ray at a per-pixel pseudo-random fraction of a step instead of half a step,
+    /// which trades the wood-grain pattern of regular sampling for fine, fixed noise.
+    pub jitter: bool,
+}
+
+impl Default for RenderParams {
+    fn default() -> Self {
+        Preset::default().render_params()
+    }
+}
+
+impl RenderParams {
+    /// Smallest accepted step: finer gains nothing visible and makes rays very long.
+    pub const MIN_STEP: f32 = 1e-4;
+
+    /// Checks every field; the error names the first one at fault.
+    pub fn validate(&self) -> Result<()> {
+        for (v, name) in [(self.width, "width"), (self.height, "height")] {
+            if v == 0 || v > MAX_IMAGE_SIDE {
+                return Err(Error::invalid(name, format!("pixels in 1..={MAX_IMAGE_SIDE}"), v));
+            }
+        }
+        if !(self.step >= Self::MIN_STEP && self.step <= 0.5) {
+            return Err(Error::invalid(
+                "step",
+                format!("a number in [{}, 0.5] (cube units; the side is 2)", Self::MIN_STEP),
+                self.step,
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The curve that maps exposed linear light to display values in [0, 1].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize), serde(rename_all = "lowercase"))]
+pub enum ToneMap {
+    /// Clip at 1, as the thesis does.
+    Clamp,
+    /// `1 - exp(-v)` on the brightest channel, the others scaled alike: bright cores roll off and keep their hue.
+    #[default]
+    Exponential,
+    /// `v / (1 + v)` on the brightest channel, the others scaled alike: a softer, flatter roll-off.
+    Reinhard,
+}
+
+impl ToneMap {
+    /// Every curve, in the order the help lists them.
+    pub const ALL: [ToneMap; 3] = [ToneMap::Clamp, ToneMap::Exponential, ToneMap::Reinhard];
+
+    /// Its name on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            ToneMap::Clamp => "clamp",
+            ToneMap::Exponential => "exponential",
+            ToneMap::Reinhard => "reinhard",
+        }
+    }
+}
+
+/// From linear light to 8-bit pixels.
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(default, deny_unknown_fields)
+)]
+pub struct ToneParams {
+    /// Multiplies the light before the curve.
+    pub exposure: f32,
+    /// The curve.
+    pub tone_map: ToneMap,
+    /// Encode with the sRGB transfer function (what displays expect) instead of writing linear
+    /// values.
+    pub srgb: bool,
+}
+
+impl Default for ToneParams {
+    fn default() -> Self {
+        Preset::default().tone_params()
+    }
+}
+
+impl ToneParams {
+    /// Checks every field.
+    pub fn validate(&self) -> Result<()> {
+        if !(self.exposure.is_finite() && self.exposure > 0.0) {
+            return Err(Error::invalid("exposure", "a finite number > 0", self.exposure));
+        }
+        Ok(())
+    }
+}

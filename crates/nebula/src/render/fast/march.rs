@@ -1,0 +1,226 @@
+//! One ray's march through a [`RenderVolume`]: positions in grid coordinates, empty blocks
+//! jumped over, trilinear samples blended front to back, early termination. The scalar form;
+//! `x86` holds the same loop in vector registers.
+
+use glam::Vec3;
+
+use super::storage::{BLOCK_SHIFT, RenderVolume};
+use crate::grid::intersect_cube;
+use crate::render::sample_count;
+use crate::sys::simd::Level;
+
+/// A ray stops once its transmittance falls below this.
+pub const TERMINATION: f32 = 1.0 / 8192.0;
+
+pub(super) struct March<'a> {
+    pub(super) volume: &'a RenderVolume,
+    pub(super) step: f32,
+    /// Per channel: the blending factor times the quantisation step.
+    pub(super) colour: [f32; 4],
+    pub(super) alpha: f32,
+}
+
+impl March<'_> {
+    /// Where a ray's samples lie, in grid coordinates; `None` when it misses the cube.
+    pub(super) fn setup(&self, origin: Vec3, dir: Vec3, offset: f32) -> Option<RaySetup> {
+        let (t_near, t_far) = intersect_cube(origin, dir)?;
+        let t0 = t_near.max(0.0);
+        if !(t0 < t_far && t0.is_finite() && t_far.is_finite()) {
+            return None;
+        }
+        let samples = sample_count(t_far - t0, self.step, offset);
+        let half = self.volume.size as f32 * 0.5;
+        // Grid coordinates, where voxel centres sit at integers, of the entry and of one step.
+        let entry = origin + dir * t0;
+        Some(RaySetup {
+            g0: entry * half + Vec3::splat(half - 0.5),
+            dg: dir * (self.step * half),
+            offset,
+            samples,
+        })
+    }
+
+    /// Marches one ray.
+    pub(super) fn ray(&self, level: Level, ray: RaySetup) -> [f32; 4] {
+        match level {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: the level is supported by this CPU (checked).
+            Level::Avx512 if level.is_supported() => unsafe { super::x86::march_avx512(self, ray) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: as above.
+            Level::Avx2 if level.is_supported() => unsafe { super::x86::march_avx2(self, ray) },
+            _ => march_body(self, ray.g0, ray.dg, ray.offset, ray.samples, trilinear_scalar),
+        }
+    }
+}
+
+/// One ray's samples: `samples` of them at grid positions g0 + (k + offset) dg.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct RaySetup {
+    pub(super) g0: Vec3,
+    pub(super) dg: Vec3,
+    pub(super) offset: f32,
+    pub(super) samples: u32,
+}
+
+/// The voxel data a sample reads: the storage index of its lower corner and its fractions.
+#[derive(Clone, Copy)]
+pub(super) struct Corner {
+    pub(super) base: usize,
+    pub(super) f: [f32; 3],
+}
+
+/// Marches one ray: `samples` samples at grid positions g0 + (k + offset) dg.
+#[inline(always)]
+pub(super) fn march_body(
+    march: &March,
+    g0: Vec3,
+    dg: Vec3,
+    offset: f32,
+    samples: u32,
+    fetch: impl Fn(&RenderVolume, Corner) -> [f32; 4],
+) -> [f32; 4] {
+    let volume = march.volume;
+    let n = volume.size;
+    let max = (n - 1) as f32;
+    let last = n - 2;
+    let (sy, sz) = (volume.stride_y, volume.stride_z);
+    let [cr, cg, cb, _] = march.colour;
+    let alpha = march.alpha;
+    let (mut r, mut g, mut b) = (0.0f32, 0.0f32, 0.0f32);
+    let mut transmittance = 1.0f32;
+    let mut k = 0u32;
+    while k < samples {
+        let t = k as f32 + offset;
+        let (px, py, pz) = (
+            (g0.x + dg.x * t).clamp(0.0, max),
+            (g0.y + dg.y * t).clamp(0.0, max),
+            (g0.z + dg.z * t).clamp(0.0, max),
+        );
+        // Clamped coordinates are >= 0, so truncation is the floor.
+        let (ix, iy, iz) = ((px as usize).min(last), (py as usize).min(last), (pz as usize).min(last));
+        if volume.block_empty([ix, iy, iz]) {
+            k = next_sample_after_block(volume, [ix, iy, iz], g0, dg, offset, k);
+            continue;
+        }
+        let corner =
+            Corner { base: ix + sy * iy + sz * iz, f: [px - ix as f32, py - iy as f32, pz - iz as f32] };
+        let v = fetch(volume, corner);
+        r += transmittance * (cr * v[0]);
+        g += transmittance * (cg * v[1]);
+        b += transmittance * (cb * v[2]);
+        // Capped at 1 so that very dense gas saturates instead of overshooting.
+        transmittance -= transmittance * (alpha * v[3]).min(1.0);
+        if transmittance < TERMINATION {
+            break;
+        }
+        k += 1;
+    }
+    [r, g, b, 1.0 - transmittance]
+}
+
+/// The first sample index past the empty block holding `cell`, at least k + 1. Conservative:
+/// it never passes a sample that lies outside the block.
+pub(super) fn next_sample_after_block(
+    volume: &RenderVolume,
+    cell: [usize; 3],
+    g0: Vec3,
+    dg: Vec3,
+    offset: f32,
+    k: u32,
+) -> u32 {
+    let n = volume.size;
+    let mut exit = f32::INFINITY;
+    for a in 0..3 {
+        let block = cell[a] >> BLOCK_SHIFT;
+        // Positions whose clamped cell lies in this block: [8b, 8b + 8), open-ended at the edges.
+        let bound = if dg[a] > 0.0 {
+            let hi = (block + 1) << BLOCK_SHIFT;
+            if hi > n - 2 {
+                continue;
+            }
+            hi as f32
+        } else if dg[a] < 0.0 {
+            let lo = block << BLOCK_SHIFT;
+            if lo == 0 {
+                continue;
+            }
+            lo as f32
+        } else {
+            continue;
+        };
+        exit = exit.min((bound - g0[a]) / dg[a] - offset);
+    }
+    // A sample index below exit - margin is inside the block by a safe margin.
+    let next = (exit - 1e-3).ceil();
+    if next.is_finite() && next > k as f32 {
+        (next.min(u32::MAX as f32) as u32).max(k + 1)
+    } else if exit.is_infinite() {
+        u32::MAX
+    } else {
+        k + 1
+    }
+}
+
+/// Trilinear sample in quantised units: z, then y, then x, as the vector versions do.
+#[inline(always)]
+pub(super) fn trilinear_scalar(volume: &RenderVolume, at: Corner) -> [f32; 4] {
+    let (sy, sz) = (volume.stride_y, volume.stride_z);
+    let cell = &volume.voxels[at.base..at.base + sz + sy + 2];
+    let v = |k: usize| cell[k].map(f32::from);
+    let [fx, fy, fz] = at.f;
+    let lerp =
+        |a: [f32; 4], b: [f32; 4], t: f32| -> [f32; 4] { std::array::from_fn(|c| a[c] + t * (b[c] - a[c])) };
+    // Rows (x, x+1) at (y, z), (y+1, z), (y, z+1), (y+1, z+1).
+    let z0 = lerp(v(0), v(sz), fz);
+    let z1 = lerp(v(1), v(sz + 1), fz);
+    let z2 = lerp(v(sy), v(sy + sz), fz);
+    let z3 = lerp(v(sy + 1), v(sy + sz + 1), fz);
+    let y0 = lerp(z0, z2, fy);
+    let y1 = lerp(z1, z3, fy);
+    lerp(y0, y1, fx)
+}
+
+#[cfg(test)]
+mod tests {
+    use std::cell::Cell;
+
+    use super::*;
+    use crate::grid::{Emission, Volume};
+    use crate::render::Blend;
+
+    /// Marches the ray along the cube's axis through uniform gas, counting the samples read.
+    fn samples_read(alpha_density: f32) -> (u32, u32, [f32; 4]) {
+        let n = 16;
+        let voxels = vec![[0.5, 0.5, 0.5, alpha_density]; n * n * n];
+        let volume = RenderVolume::new(&Emission(Volume::from_voxels(n, voxels).unwrap())).unwrap();
+        let step = crate::params::THESIS_STEP;
+        let blend = Blend::for_step(step);
+        let march = March {
+            volume: &volume,
+            step,
+            colour: volume.scale.map(|s| s * blend.colour),
+            alpha: volume.scale[3] * blend.alpha,
+        };
+        let ray = march.setup(Vec3::new(0.0, 0.0, 3.0), Vec3::NEG_Z, 0.5).unwrap();
+        let read = Cell::new(0u32);
+        let pixel = march_body(&march, ray.g0, ray.dg, ray.offset, ray.samples, |v, at| {
+            read.set(read.get() + 1);
+            trilinear_scalar(v, at)
+        });
+        (read.get(), ray.samples, pixel)
+    }
+
+    #[test]
+    fn dense_gas_stops_the_ray_once_it_is_opaque() {
+        // Opacity 0.02 * 40 = 0.8 per sample: the transmittance is 0.2^k, below 1/8192 after
+        // k = 6 samples (0.2^6 = 6.4e-5), against 200 samples across the cube.
+        let (read, samples, pixel) = samples_read(40.0);
+        assert_eq!(samples, 200);
+        assert_eq!(read, 6, "early termination reads 6 samples");
+        assert!(1.0 - pixel[3] < TERMINATION);
+        // Thin gas never gets there: every sample is read.
+        let (read, samples, _) = samples_read(0.1);
+        assert_eq!(read, samples);
+    }
+}

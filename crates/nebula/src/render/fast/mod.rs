@@ -1,0 +1,187 @@
+//! The fast ray caster: compact storage, empty-space skipping, early termination, SIMD trilinear
+//! sampling, and rays in tiles over all cores. [`crate::render::reference::render`] is its reference.
+//!
+//! - **Storage.** Emission is quantised to 16 bits per channel with a scale per channel (the
+//!   scales fold into the blending factors), half the memory of `f32`.
+//! - **Empty space.** A grid of 8^3-voxel blocks marks those whose samples are exactly zero (every
+//!   voxel their trilinear footprint touches is zero). A ray jumps over such a block to its first
+//!   sample beyond it; the samples skipped would have added exactly nothing, so the image is
+//!   unchanged.
+//! - **Early termination.** A ray stops once its transmittance is below 1/8192: what it could
+//!   still add across the rest of the cube is then under 7e-4 of full brightness in any scene
+//!   with emission under 1, a fifth of an 8-bit level at exposure 1.
+//! - **Sampling.** The eight corners are fetched as four pairs of neighbours along x and blended z,
+//!   y, x with 256-bit vector instructions (AVX2, also used at the AVX-512 level: a 512-bit first
+//!   stage measured no faster); position, cell and fractions are one 128-bit vector. The scalar
+//!   version does the same operations in the same order, so every level gives the same image.
+
+mod march;
+mod storage;
+#[cfg(target_arch = "x86_64")]
+mod x86;
+
+use rayon::prelude::*;
+
+use crate::error::Result;
+use crate::params::{Camera, RenderParams};
+use crate::render::camera::RayGenerator;
+use crate::render::{Blend, Image, jitter_offset};
+use crate::sys::progress::{Progress, Stage};
+use crate::sys::simd::{self, Level};
+use march::March;
+pub use march::TERMINATION;
+pub use storage::RenderVolume;
+
+/// Renders like [`crate::render::reference::render`], fast, at the active SIMD level.
+pub fn render(
+    volume: &RenderVolume,
+    camera: &Camera,
+    params: &RenderParams,
+    progress: &dyn Progress,
+) -> Result<Image> {
+    render_at(volume, camera, params, simd::active(), progress)
+}
+
+/// [`render`] at a given SIMD level (one the CPU supports; others fall back to scalar).
+pub fn render_at(
+    volume: &RenderVolume,
+    camera: &Camera,
+    params: &RenderParams,
+    level: Level,
+    progress: &dyn Progress,
+) -> Result<Image> {
+    params.validate()?;
+    let rays = RayGenerator::new(camera, params.width, params.height)?;
+    let (width, height) = (params.width as usize, params.height as usize);
+    let mut pixels = crate::sys::alloc::filled(width * height, [0.0f32; 4], "the image")?;
+    let blend = Blend::for_step(params.step);
+    let march = March {
+        volume,
+        step: params.step,
+        colour: volume.scale.map(|s| s * blend.colour),
+        alpha: volume.scale[3] * blend.alpha,
+    };
+    const BAND: usize = 8;
+    progress.start(Stage::Render, height.div_ceil(BAND) as u64);
+    pixels.par_chunks_mut(width * BAND).enumerate().for_each(|(band, rows)| {
+        let rows_here = rows.len() / width;
+        // Tiles of 8x8 pixels keep neighbouring rays, which read the same voxels, together.
+        for tile_x in (0..width).step_by(BAND) {
+            for r in 0..rows_here {
+                let j = (band * BAND + r) as u32;
+                for i in tile_x..(tile_x + BAND).min(width) {
+                    let offset = if params.jitter { jitter_offset(i as u32, j) } else { 0.5 };
+                    let ray = march.setup(rays.eye(), rays.direction(i as u32, j), offset);
+                    rows[r * width + i] = ray.map_or([0.0; 4], |ray| march.ray(level, ray));
+                }
+            }
+        }
+        progress.advance(1);
+    });
+    progress.finish();
+    Ok(Image { width: params.width, height: params.height, pixels })
+}
+
+#[cfg(test)]
+mod tests {
+    use glam::Vec3;
+
+    use super::*;
+    use crate::grid::Emission;
+    use crate::grid::Volume;
+    use crate::params::Preset;
+    use crate::sys::compare::psnr_u8;
+    use crate::sys::progress::Silent;
+
+    fn scene(size: usize) -> Emission {
+        let gas =
+            crate::generate(&crate::GasParams { size, ..crate::GasParams::default() }, &Silent).unwrap();
+        crate::bake(&gas, &crate::EmissionParams::default(), &Silent).unwrap()
+    }
+
+    fn to8(image: &Image, preset: Preset) -> Vec<u8> {
+        crate::tonemap::to_rgb8(image, &preset.tone_params()).unwrap()
+    }
+
+    #[test]
+    fn matches_the_reference_renderer() {
+        let emission = scene(48);
+        let fast_volume = RenderVolume::new(&emission).unwrap();
+        assert!(fast_volume.empty_fraction() > 0.1, "the faded corners should be skipped");
+        for preset in Preset::ALL {
+            let params = RenderParams { width: 96, height: 72, ..preset.render_params() };
+            for camera in [Camera::default(), Camera { eye: Vec3::new(0.1, 0.05, 0.2), ..Camera::default() }]
+            {
+                let reference =
+                    crate::render::reference::render(&emission, &camera, &params, &Silent).unwrap();
+                let fast = render(&fast_volume, &camera, &params, &Silent).unwrap();
+                let psnr = psnr_u8(&to8(&reference, preset), &to8(&fast, preset));
+                assert!(psnr >= 45.0, "{preset:?} from {}: {psnr:.1} dB", camera.eye);
+                let worst = reference
+                    .pixels
+                    .iter()
+                    .zip(&fast.pixels)
+                    .flat_map(|(a, b)| a.iter().zip(b).map(|(x, y)| (x - y).abs()))
+                    .fold(0.0f32, f32::max);
+                assert!(worst < 2e-3, "{preset:?}: largest difference {worst}");
+            }
+        }
+    }
+
+    #[test]
+    fn every_simd_level_gives_the_same_image() {
+        let volume = RenderVolume::new(&scene(32)).unwrap();
+        let params = RenderParams { width: 64, height: 48, ..Preset::Default.render_params() };
+        let scalar = render_at(&volume, &Camera::default(), &params, Level::Scalar, &Silent).unwrap();
+        for level in crate::sys::simd::levels_under_test("every_simd_level_gives_the_same_image") {
+            let image = render_at(&volume, &Camera::default(), &params, level, &Silent).unwrap();
+            assert_eq!(image, scalar, "{level:?}");
+        }
+    }
+
+    #[test]
+    fn skipping_empty_blocks_changes_nothing() {
+        // A volume that is empty but for one small lit cube: most blocks are skipped, and the
+        // image must equal the reference's to within quantisation.
+        let n = 40;
+        let mut volume = Volume::try_zeroed(n).unwrap();
+        for z in 17..23 {
+            for y in 9..14 {
+                for x in 25..31 {
+                    let i = volume.index(x, y, z);
+                    volume.voxels_mut()[i] = [0.8, 0.4, 0.2, 0.3];
+                }
+            }
+        }
+        let emission = Emission(volume);
+        let fast_volume = RenderVolume::new(&emission).unwrap();
+        assert!(fast_volume.empty_fraction() > 0.8);
+        let params = RenderParams { width: 80, height: 60, ..Preset::Thesis.render_params() };
+        for eye in [Vec3::new(2.0, 1.0, 2.5), Vec3::new(-3.0, 0.2, 0.1), Vec3::new(0.3, 0.3, 0.3)] {
+            let camera = Camera { eye, fov_y_degrees: 60.0, ..Camera::default() };
+            let reference = crate::render::reference::render(&emission, &camera, &params, &Silent).unwrap();
+            let fast = render(&fast_volume, &camera, &params, &Silent).unwrap();
+            for (a, b) in reference.pixels.iter().zip(&fast.pixels) {
+                for c in 0..4 {
+                    assert!((a[c] - b[c]).abs() < 1e-4, "from {eye}: {a:?} vs {b:?}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn dense_gas_terminates_rays_without_changing_them() {
+        let n = 16;
+        let emission = Emission(Volume::from_voxels(n, vec![[0.5, 0.5, 0.5, 40.0]; n * n * n]).unwrap());
+        let volume = RenderVolume::new(&emission).unwrap();
+        let params = RenderParams { width: 8, height: 6, ..Preset::Thesis.render_params() };
+        let reference =
+            crate::render::reference::render(&emission, &Camera::default(), &params, &Silent).unwrap();
+        let fast = render(&volume, &Camera::default(), &params, &Silent).unwrap();
+        for (a, b) in reference.pixels.iter().zip(&fast.pixels) {
+            for c in 0..4 {
+                assert!((a[c] - b[c]).abs() < 1e-3, "{a:?} vs {b:?}");
+            }
+        }
+    }
+}

@@ -1,0 +1,159 @@
+//! The fast caster's storage: emission quantised to 16 bits, padded strides, and the map of
+//! empty 8^3-voxel blocks.
+
+use rayon::prelude::*;
+
+use crate::error::Result;
+use crate::grid::Emission;
+
+/// Blocks are 2^BLOCK_SHIFT voxels on a side.
+pub(super) const BLOCK_SHIFT: usize = 3;
+
+/// An emission volume prepared for fast rendering.
+///
+/// Rows and slices are padded by one cache line: with power-of-two strides every slice of a
+/// column maps to the same cache sets, and a ray marching through slices evicts its own data
+/// (that alone made rendering several times slower).
+#[derive(Clone)]
+pub struct RenderVolume {
+    pub(super) size: usize,
+    /// Voxels between rows (y) and between slices (z).
+    pub(super) stride_y: usize,
+    pub(super) stride_z: usize,
+    pub(super) voxels: Vec<[u16; 4]>,
+    /// Per channel: the value of one quantisation step.
+    pub(super) scale: [f32; 4],
+    pub(super) blocks_per_axis: usize,
+    /// Per block, x fastest: true where every sample inside is exactly zero.
+    pub(super) empty: Vec<bool>,
+}
+
+impl std::fmt::Debug for RenderVolume {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RenderVolume")
+            .field("size", &self.size)
+            .field("scale", &self.scale)
+            .finish_non_exhaustive()
+    }
+}
+
+impl RenderVolume {
+    /// Bytes a render volume of side `size` takes.
+    pub fn bytes(size: usize) -> Option<u64> {
+        let size = u64::try_from(size).ok()?;
+        let stride_z = size.checked_add(8)?.checked_mul(size)?.checked_add(8)?;
+        stride_z.checked_mul(size)?.checked_mul(8)
+    }
+
+    /// Row and slice strides in voxels: one cache line (eight voxels) of padding each.
+    fn strides(size: usize) -> (usize, usize) {
+        let stride_y = size + 8;
+        (stride_y, stride_y * size + 8)
+    }
+
+    /// Quantises an emission volume: each channel to 16 bits of its own maximum.
+    pub fn new(emission: &Emission) -> Result<Self> {
+        let volume = &emission.0;
+        let n = volume.size();
+        let range = volume.channel_range();
+        let scale = range.map(|(_, hi)| if hi > 0.0 { hi / 65535.0 } else { 1.0 });
+        let inv = scale.map(|s| 1.0 / s);
+        let (stride_y, stride_z) = Self::strides(n);
+        let mut voxels = crate::sys::alloc::filled(stride_z * n, [0u16; 4], "the render volume")?;
+        voxels.par_chunks_mut(stride_z).zip(volume.voxels().par_chunks(n * n)).for_each(|(out, slice)| {
+            for (out_row, row) in out.chunks_mut(stride_y).zip(slice.chunks_exact(n)) {
+                for (q, v) in out_row.iter_mut().zip(row) {
+                    // Values are >= 0 and at most the channel's maximum: adding a half and truncating
+                    // (saturating) rounds to nearest.
+                    *q = std::array::from_fn(|c| (v[c] * inv[c] + 0.5) as u16);
+                }
+            }
+        });
+        let blocks_per_axis = (n - 1).div_ceil(1 << BLOCK_SHIFT);
+        let empty = empty_blocks(&voxels, n, stride_y, stride_z, blocks_per_axis);
+        Ok(RenderVolume { size: n, stride_y, stride_z, voxels, scale, blocks_per_axis, empty })
+    }
+
+    /// Voxels per side.
+    pub fn size(&self) -> usize {
+        self.size
+    }
+
+    /// The fraction of blocks that are skipped as empty.
+    pub fn empty_fraction(&self) -> f64 {
+        self.empty.iter().filter(|&&e| e).count() as f64 / self.empty.len() as f64
+    }
+
+    #[inline]
+    pub(super) fn block_empty(&self, cell: [usize; 3]) -> bool {
+        let b = self.blocks_per_axis;
+        let [x, y, z] = cell.map(|c| c >> BLOCK_SHIFT);
+        self.empty[x + b * (y + b * z)]
+    }
+}
+
+/// The blocks whose samples are all exactly zero. Block b along an axis holds samples whose lower
+/// corner lies in [8b, 8b + 8), which read voxels 8b..=8b + 8; so a non-zero voxel at i makes
+/// block i >> 3 non-empty, and block (i >> 3) - 1 too when i is a multiple of 8. One pass over the
+/// voxels, slice by slice in parallel.
+fn empty_blocks(voxels: &[[u16; 4]], n: usize, stride_y: usize, stride_z: usize, blocks: usize) -> Vec<bool> {
+    let touched = |i: usize| {
+        let b = i >> BLOCK_SHIFT;
+        let below = (i > 0 && i.is_multiple_of(1 << BLOCK_SHIFT)).then(|| b - 1);
+        [Some(b.min(blocks - 1)), below]
+    };
+    let layers: Vec<Vec<bool>> = (0..n)
+        .into_par_iter()
+        .map(|z| {
+            let mut lit = vec![false; blocks * blocks];
+            for y in 0..n {
+                let row = &voxels[stride_y * y + stride_z * z..][..n];
+                for (x, v) in row.iter().enumerate() {
+                    if *v != [0; 4] {
+                        for by in touched(y).into_iter().flatten() {
+                            for bx in touched(x).into_iter().flatten() {
+                                lit[bx + blocks * by] = true;
+                            }
+                        }
+                    }
+                }
+            }
+            lit
+        })
+        .collect();
+    let mut empty = vec![true; blocks.pow(3)];
+    for (z, lit) in layers.iter().enumerate() {
+        for bz in touched(z).into_iter().flatten() {
+            for (e, &l) in empty[bz * blocks * blocks..(bz + 1) * blocks * blocks].iter_mut().zip(lit) {
+                *e &= !l;
+            }
+        }
+    }
+    empty
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn empty_blocks_are_exactly_those_with_nothing_to_read() {
+        // The straightforward definition: every voxel a block's samples read is zero.
+        let gas =
+            crate::generate(&crate::GasParams { size: 37, ..crate::GasParams::default() }, &crate::Silent)
+                .unwrap();
+        let emission = crate::bake(&gas, &crate::EmissionParams::default(), &crate::Silent).unwrap();
+        let v = RenderVolume::new(&emission).unwrap();
+        let (n, b) = (v.size, v.blocks_per_axis);
+        for block in 0..b.pow(3) {
+            let at = [block % b, block / b % b, block / (b * b)];
+            let range = at.map(|i| (i << BLOCK_SHIFT)..((i + 1) << BLOCK_SHIFT).saturating_add(1).min(n));
+            let all_zero = range[2].clone().all(|z| {
+                range[1].clone().all(|y| {
+                    range[0].clone().all(|x| v.voxels[x + v.stride_y * y + v.stride_z * z] == [0; 4])
+                })
+            });
+            assert_eq!(v.empty[block], all_zero, "block {at:?}");
+        }
+    }
+}

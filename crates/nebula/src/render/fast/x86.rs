@@ -1,0 +1,106 @@
+//! The march loop with its per-sample arithmetic in vector registers: position, clamp, cell
+//! and fractions in one 128-bit vector, the trilinear blend in 256- or 512-bit vectors, the
+//! colour in a 128-bit accumulator. Same operations, same order as `march_body`.
+
+use std::arch::x86_64::*;
+
+use super::march::{March, RaySetup, TERMINATION, next_sample_after_block};
+use super::storage::{BLOCK_SHIFT, RenderVolume};
+
+/// The four 16-byte rows (voxels x and x + 1) of a sample's 2x2x2 neighbourhood, at offsets
+/// 0, sy, sz and sy + sz from `base`; one bounds check for all.
+#[inline(always)]
+fn rows(volume: &RenderVolume, base: usize) -> [__m128i; 4] {
+    let (sy, sz) = (volume.stride_y, volume.stride_z);
+    let cell = &volume.voxels[base..base + sz + sy + 2];
+    let p = cell.as_ptr();
+    // SAFETY: each row is two [u16; 4] (16 bytes) at an offset whose pair lies inside
+    // `cell`, checked by the slice above; unaligned loads.
+    unsafe {
+        [
+            _mm_loadu_si128(p.cast()),
+            _mm_loadu_si128(p.add(sy).cast()),
+            _mm_loadu_si128(p.add(sz).cast()),
+            _mm_loadu_si128(p.add(sy + sz).cast()),
+        ]
+    }
+}
+
+/// Trilinear blend with 256-bit vectors; `f` holds (fx, fy, fz, _).
+#[inline]
+#[target_feature(enable = "avx2")]
+fn trilinear_avx2(volume: &RenderVolume, base: usize, f: __m128) -> __m128 {
+    let [a, b, c, d] = rows(volume, base);
+    let widen = |raw| _mm256_cvtepi32_ps(_mm256_cvtepu16_epi32(raw));
+    let (r00, r10, r01, r11) = (widen(a), widen(b), widen(c), widen(d));
+    let fz = _mm256_broadcastss_ps(_mm_permute_ps::<0b10_10_10_10>(f));
+    let fy = _mm256_broadcastss_ps(_mm_permute_ps::<0b01_01_01_01>(f));
+    let y0 = _mm256_add_ps(r00, _mm256_mul_ps(fz, _mm256_sub_ps(r01, r00)));
+    let y1 = _mm256_add_ps(r10, _mm256_mul_ps(fz, _mm256_sub_ps(r11, r10)));
+    let x = _mm256_add_ps(y0, _mm256_mul_ps(fy, _mm256_sub_ps(y1, y0)));
+    let (lo, hi) = (_mm256_castps256_ps128(x), _mm256_extractf128_ps::<1>(x));
+    let fx = _mm_permute_ps::<0>(f);
+    _mm_add_ps(lo, _mm_mul_ps(fx, _mm_sub_ps(hi, lo)))
+}
+
+/// The loop of `march_body`, vectorised, sampling with `fetch`.
+#[inline(always)]
+fn march(march: &March, ray: RaySetup, fetch: impl Fn(&RenderVolume, usize, __m128) -> __m128) -> [f32; 4] {
+    let volume = march.volume;
+    let n = volume.size;
+    let (sy, sz) = (volume.stride_y, volume.stride_z);
+    let blocks = volume.blocks_per_axis;
+    let RaySetup { g0, dg, offset, samples } = ray;
+    // SAFETY (all intrinsics below): SSE4.1 is part of every level this is compiled for.
+    unsafe {
+        let g0v = _mm_setr_ps(g0.x, g0.y, g0.z, 0.0);
+        let dgv = _mm_setr_ps(dg.x, dg.y, dg.z, 0.0);
+        let maxv = _mm_set1_ps((n - 1) as f32);
+        let lastv = _mm_set1_epi32((n - 2) as i32);
+        let colour_factor = _mm_setr_ps(march.colour[0], march.colour[1], march.colour[2], 0.0);
+        let mut colour = _mm_setzero_ps();
+        let mut transmittance = 1.0f32;
+        let mut k = 0u32;
+        while k < samples {
+            let t = _mm_set1_ps(k as f32 + offset);
+            let p = _mm_min_ps(_mm_max_ps(_mm_add_ps(g0v, _mm_mul_ps(dgv, t)), _mm_setzero_ps()), maxv);
+            // Clamped coordinates are >= 0, so truncation is the floor.
+            let cell = _mm_min_epi32(_mm_cvttps_epi32(p), lastv);
+            let (ix, iy, iz) = (
+                _mm_cvtsi128_si32(cell) as usize,
+                _mm_extract_epi32::<1>(cell) as usize,
+                _mm_extract_epi32::<2>(cell) as usize,
+            );
+            let block = (ix >> BLOCK_SHIFT) + blocks * ((iy >> BLOCK_SHIFT) + blocks * (iz >> BLOCK_SHIFT));
+            if volume.empty[block] {
+                k = next_sample_after_block(volume, [ix, iy, iz], g0, dg, offset, k);
+                continue;
+            }
+            k += 1;
+            let f = _mm_sub_ps(p, _mm_cvtepi32_ps(cell));
+            let v = fetch(volume, ix + sy * iy + sz * iz, f);
+            colour = _mm_add_ps(colour, _mm_mul_ps(_mm_set1_ps(transmittance), _mm_mul_ps(colour_factor, v)));
+            let a = (march.alpha * _mm_cvtss_f32(_mm_permute_ps::<0b11_11_11_11>(v))).min(1.0);
+            transmittance -= transmittance * a;
+            if transmittance < TERMINATION {
+                break;
+            }
+        }
+        let mut out = [0.0f32; 4];
+        _mm_storeu_ps(out.as_mut_ptr(), colour);
+        out[3] = 1.0 - transmittance;
+        out
+    }
+}
+
+#[target_feature(enable = "avx2,fma")]
+pub(super) fn march_avx2(m: &March, ray: RaySetup) -> [f32; 4] {
+    march(m, ray, |v, base, f| trilinear_avx2(v, base, f))
+}
+
+#[target_feature(enable = "avx512f,avx512dq,avx2,fma")]
+pub(super) fn march_avx512(m: &March, ray: RaySetup) -> [f32; 4] {
+    // A 512-bit first stage (two rows per vector) measured no faster: the same kernel, with
+    // AVX-512's encodings and registers.
+    march(m, ray, |v, base, f| trilinear_avx2(v, base, f))
+}

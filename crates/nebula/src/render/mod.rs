@@ -1,0 +1,11 @@
+//! Stage 3: rendering. The image and the blending rules every caster shares, the pinhole camera,
+//! the straightforward reference caster, and the fast caster the front ends use.
+
+pub mod camera;
+pub mod fast;
+mod image;
+pub mod reference;
+mod sampling;
+
+pub use image::{Image, image_bytes};
+pub use sampling::{ALPHA_PER_STEP, Blend, COLOUR_PER_STEP, jitter_offset, sample_count};
