@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use nebula::io::{AtomicFile, nrrd, png};
 use nebula::memory::{self, Peak};
-use nebula::raycast::{self, RenderVolume};
+use nebula::render::fast::{self, RenderVolume};
 use nebula::{BakeMethod, Density, Emission, EmissionParams, Error, GasParams, human_bytes};
 
 use crate::args::{BakeArgs, ExportDensityArgs, ExportEmissionArgs, GasArgs, RenderArgs};
@@ -135,7 +135,7 @@ pub fn render(args: RenderArgs) -> Result<(), Failure> {
     if let Some(gpu) = gpu {
         let image = gpu_frames(&gpu, source, &camera, &render, args.repeat, &report)?;
         report.stage("write", || {
-            let rgb = nebula::tonemap::to_rgb8(&image, &tone);
+            let rgb = nebula::tonemap::to_rgb8(&image, &tone)?;
             png::write_rgb8(output, image.width, image.height, &rgb)
         })?;
         report.print_timings();
@@ -146,7 +146,7 @@ pub fn render(args: RenderArgs) -> Result<(), Failure> {
     drop(emission);
     let image = render_frames(&volume, &camera, &render, args.repeat, &report)?;
     report.stage("write", || {
-        let rgb = nebula::tonemap::to_rgb8(&image, &tone);
+        let rgb = nebula::tonemap::to_rgb8(&image, &tone)?;
         png::write_rgb8(output, image.width, image.height, &rgb)
     })?;
     report.print_timings();
@@ -164,6 +164,8 @@ fn gpu_frames(
     report: &Reporter,
 ) -> Result<nebula::Image, Failure> {
     let failed = |e: nebula_gpu::GpuError| Failure(format!("--gpu: {e}"));
+    let adapter = gpu.adapter();
+    report.note("gpu", format!("{} ({:?}, {:?})", adapter.name, adapter.backend, adapter.device_type));
     let finished = |v| gpu.wait().map(|()| v);
     let emission = match source {
         Source::Emission { path, .. } => {
@@ -204,7 +206,7 @@ fn render_frames(
 ) -> Result<nebula::Image, Failure> {
     let mut image = None;
     for _ in 0..repeat.max(1) {
-        image = Some(report.frame(|| raycast::render(volume, camera, params, report))?);
+        image = Some(report.frame(|| fast::render(volume, camera, params, report))?);
     }
     Ok(image.expect("at least one frame"))
 }
@@ -242,7 +244,7 @@ pub fn export_emission(args: ExportEmissionArgs) -> Result<(), Failure> {
 pub fn view(args: crate::args::ViewerArgs) -> Result<(), Failure> {
     use nebula_viewer::{Backend, Scene, ViewerOptions};
     let scene = match &args.scene {
-        Some(path) => Scene::load(path).map_err(|e| Failure(format!("--scene {e}")))?,
+        Some(path) => nebula_viewer::scene::load(path).map_err(|e| Failure(format!("--scene {e}")))?,
         None => {
             if args.bake.bake != BakeMethod::Sweep {
                 return Err(Failure(format!(
@@ -251,15 +253,13 @@ pub fn view(args: crate::args::ViewerArgs) -> Result<(), Failure> {
                     args.bake.bake.name()
                 )));
             }
-            let gas = config::gas(&args.gas)?;
-            let emission = config::emission(&args.bake)?;
             let (camera, render, tone) = config::view(&args.view)?;
             Scene {
-                gas: (&gas).into(),
-                emission: (&emission).into(),
-                camera: (&camera).into(),
-                render: nebula_viewer::scene::Quality { step: render.step, jitter: render.jitter },
-                tone: (&tone).into(),
+                gas: config::gas(&args.gas)?,
+                emission: config::emission(&args.bake)?,
+                camera,
+                render,
+                tone,
             }
         }
     };

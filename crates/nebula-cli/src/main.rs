@@ -26,8 +26,8 @@ fn main() -> ExitCode {
         std::process::exit(130);
     });
     if let Ok(name) = std::env::var("NEBULA_SIMD") {
-        match nebula::simd::Level::from_name(&name) {
-            Some(level) => nebula::simd::set_cap(level),
+        match nebula::sys::simd::Level::from_name(&name) {
+            Some(level) => nebula::sys::simd::set_cap(level),
             None => {
                 eprintln!("error: NEBULA_SIMD: expected scalar, avx2 or avx512, got {name}");
                 return ExitCode::from(2);

@@ -26,6 +26,8 @@ pub struct Reporter {
     current: Mutex<Option<Bar>>,
     times: Mutex<Vec<(&'static str, Duration)>>,
     frames: Mutex<Vec<Duration>>,
+    /// What the job ran on (the SIMD level, the GPU adapter), printed with the timings.
+    notes: Mutex<Vec<(&'static str, String)>>,
     started: Instant,
 }
 
@@ -37,6 +39,7 @@ impl Reporter {
             current: Mutex::new(None),
             times: Mutex::new(Vec::new()),
             frames: Mutex::new(Vec::new()),
+            notes: Mutex::new(vec![("simd", nebula::sys::simd::active().name().to_string())]),
             started: Instant::now(),
         }
     }
@@ -55,6 +58,11 @@ impl Reporter {
         let out = work();
         self.frames.lock().expect("no panics while locked").push(start.elapsed());
         out
+    }
+
+    /// Records what the job runs on, for the timings.
+    pub fn note(&self, name: &'static str, text: String) {
+        self.notes.lock().expect("no panics while locked").push((name, text));
     }
 
     /// Prints the timings, if asked for.
@@ -78,6 +86,9 @@ impl Reporter {
             }
         }
         eprintln!("{:>10} {:>9.3} s", "total", self.started.elapsed().as_secs_f64());
+        for (name, text) in self.notes.lock().expect("no panics while locked").iter() {
+            eprintln!("{name:>10} {text}");
+        }
     }
 }
 

@@ -1,5 +1,5 @@
 //! The two back ends behind the window: the GPU pipeline (`nebula-gpu`) on the window's own
-//! device, and the fast CPU pipeline (`nebula::raycast`) on worker threads. Long jobs (a new gas,
+//! device, and the fast CPU pipeline (`nebula::render::fast`) on worker threads. Long jobs (a new gas,
 //! a CPU bake, a CPU frame) run off the UI thread; the picture on screen stays until their result
 //! is ready.
 
@@ -9,7 +9,7 @@ use std::sync::{Arc, Condvar, Mutex};
 use std::thread;
 use std::time::{Duration, Instant};
 
-use nebula::raycast::RenderVolume;
+use nebula::render::fast::RenderVolume;
 use nebula::{Camera, Density, EmissionParams, GasParams, Progress, RenderParams, Stage, ToneParams};
 
 /// How far the current background job is, readable from the UI thread.
@@ -214,15 +214,15 @@ impl FrameWorker {
                     let job = jobs_w.take();
                     let start = Instant::now();
                     let frame =
-                        nebula::raycast::render(&job.volume, &job.camera, &job.params, &nebula::Silent)
-                            .map_err(|e| e.to_string())
-                            .map(|image| {
+                        nebula::render::fast::render(&job.volume, &job.camera, &job.params, &nebula::Silent)
+                            .and_then(|image| {
                                 let took = start.elapsed();
-                                let rgb = nebula::tonemap::to_rgb8(&image, &job.tone);
+                                let rgb = nebula::tonemap::to_rgb8(&image, &job.tone)?;
                                 let rgba =
                                     rgb.chunks_exact(3).flat_map(|p| [p[0], p[1], p[2], 255]).collect();
-                                Frame { size: [image.width as usize, image.height as usize], rgba, took }
-                            });
+                                Ok(Frame { size: [image.width as usize, image.height as usize], rgba, took })
+                            })
+                            .map_err(|e| e.to_string());
                     if send.send(frame).is_err() {
                         return;
                     }

@@ -14,7 +14,7 @@ pub mod scene;
 use std::path::PathBuf;
 use std::sync::Arc;
 
-pub use scene::Scene;
+pub use nebula::Scene;
 
 /// Which back end draws the nebula.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -51,7 +51,7 @@ fn wgpu_adapter_exists() -> bool {
 
 /// Opens the window and runs until it is closed.
 pub fn run(options: ViewerOptions) -> Result<(), String> {
-    options.scene.validate().map_err(|e| e.to_string())?;
+    scene::check_viewable(&options.scene)?;
     let use_wgpu = wgpu_adapter_exists();
     let mut native = eframe::NativeOptions {
         viewport: egui::ViewportBuilder::default()

@@ -1,9 +1,7 @@
 //! Camera controls: orbit around the target, zoom toward it, fly through the cloud and look about, and the
 //! projection that places the star's marker on screen.
 
-use nebula::Vec3;
-
-use crate::scene::View;
+use nebula::{Camera, Vec3};
 
 /// Closest the eye may come to its target, in cube units.
 const MIN_DISTANCE: f32 = 0.02;
@@ -12,26 +10,22 @@ const MAX_DISTANCE: f32 = 40.0;
 /// Pitch stays this far from straight up or down, so that "up" stays defined.
 const MAX_PITCH: f32 = 1.54;
 
-fn parts(view: &View) -> (Vec3, Vec3, Vec3) {
-    (
-        Vec3::from_array(view.eye),
-        Vec3::from_array(view.target),
-        Vec3::from_array(view.up).normalize_or(Vec3::Y),
-    )
+fn parts(view: &Camera) -> (Vec3, Vec3, Vec3) {
+    (view.eye, view.target, view.up.normalize_or(Vec3::Y))
 }
 
 /// Turns the eye around the target: `yaw` about the up axis, `pitch` about the right axis
 /// (radians), keeping the distance.
-pub fn orbit(view: &mut View, yaw: f32, pitch: f32) {
+pub fn orbit(view: &mut Camera, yaw: f32, pitch: f32) {
     let (eye, target, up) = parts(view);
-    view.eye = turn_about(target, eye, up, yaw, pitch).to_array();
+    view.eye = turn_about(target, eye, up, yaw, pitch);
 }
 
 /// Turns the view around the eye (looking about while flying): the target moves, the eye stays.
 /// Positive `yaw` turns right, positive `pitch` looks up, as dragging does.
-pub fn look(view: &mut View, yaw: f32, pitch: f32) {
+pub fn look(view: &mut Camera, yaw: f32, pitch: f32) {
     let (eye, target, up) = parts(view);
-    view.target = turn_about(eye, target, up, -yaw, pitch).to_array();
+    view.target = turn_about(eye, target, up, -yaw, pitch);
 }
 
 /// Moves `point` around `centre`: `yaw` about `up`, then `pitch` toward `up`, keeping the
@@ -49,21 +43,21 @@ fn turn_about(centre: Vec3, point: Vec3, up: Vec3, yaw: f32, pitch: f32) -> Vec3
 }
 
 /// Moves the eye toward (factor < 1) or away from (factor > 1) the target.
-pub fn zoom(view: &mut View, factor: f32) {
+pub fn zoom(view: &mut Camera, factor: f32) {
     let (eye, target, _) = parts(view);
     let offset = eye - target;
     let distance = (offset.length() * factor).clamp(MIN_DISTANCE, MAX_DISTANCE);
-    view.eye = (target + offset.normalize_or(Vec3::Z) * distance).to_array();
+    view.eye = target + offset.normalize_or(Vec3::Z) * distance;
 }
 
 /// Moves eye and target together: `forward` along the view, `right` and `up` across it.
-pub fn fly(view: &mut View, forward: f32, right: f32, up: f32) {
+pub fn fly(view: &mut Camera, forward: f32, right: f32, up: f32) {
     let (eye, target, world_up) = parts(view);
     let ahead = (target - eye).normalize_or(Vec3::NEG_Z);
     let side = ahead.cross(world_up).normalize_or(Vec3::X);
     let delta = ahead * forward + side * right + world_up * up;
-    view.eye = (eye + delta).to_array();
-    view.target = (target + delta).to_array();
+    view.eye = eye + delta;
+    view.target = target + delta;
 }
 
 /// Rodrigues' rotation of `v` about the unit axis `k` by `angle`.
@@ -73,7 +67,7 @@ fn rotate_about(v: Vec3, k: Vec3, angle: f32) -> Vec3 {
 }
 
 /// Where a world point appears in an image of `size` pixels, or `None` behind the eye.
-pub fn project(view: &View, point: Vec3, size: (f32, f32)) -> Option<(f32, f32)> {
+pub fn project(view: &Camera, point: Vec3, size: (f32, f32)) -> Option<(f32, f32)> {
     let (eye, target, up) = parts(view);
     let forward = (target - eye).normalize_or(Vec3::NEG_Z);
     let right = forward.cross(up).normalize_or(Vec3::X);
@@ -83,7 +77,7 @@ pub fn project(view: &View, point: Vec3, size: (f32, f32)) -> Option<(f32, f32)>
     if depth <= 1e-4 {
         return None;
     }
-    let half_h = (view.fov.to_radians() * 0.5).tan();
+    let half_h = (view.fov_y_degrees.to_radians() * 0.5).tan();
     let half_w = half_h * size.0 / size.1;
     let sx = v.dot(right) / (depth * half_w);
     let sy = v.dot(true_up) / (depth * half_h);
@@ -91,13 +85,13 @@ pub fn project(view: &View, point: Vec3, size: (f32, f32)) -> Option<(f32, f32)>
 }
 
 /// Moves a world point by a screen drag of (dx, dy) pixels, keeping its depth.
-pub fn drag_point(view: &View, point: Vec3, drag: (f32, f32), size: (f32, f32)) -> Vec3 {
+pub fn drag_point(view: &Camera, point: Vec3, drag: (f32, f32), size: (f32, f32)) -> Vec3 {
     let (eye, target, up) = parts(view);
     let forward = (target - eye).normalize_or(Vec3::NEG_Z);
     let right = forward.cross(up).normalize_or(Vec3::X);
     let true_up = right.cross(forward);
     let depth = (point - eye).dot(forward).max(1e-3);
-    let half_h = (view.fov.to_radians() * 0.5).tan();
+    let half_h = (view.fov_y_degrees.to_radians() * 0.5).tan();
     let per_pixel = 2.0 * half_h * depth / size.1;
     point + right * (drag.0 * per_pixel) - true_up * (drag.1 * per_pixel)
 }
@@ -106,12 +100,12 @@ pub fn drag_point(view: &View, point: Vec3, drag: (f32, f32), size: (f32, f32)) 
 mod tests {
     use super::*;
 
-    fn view() -> View {
-        View { eye: [0.0, 0.0, 3.0], target: [0.0; 3], up: [0.0, 1.0, 0.0], fov: 90.0 }
+    fn view() -> Camera {
+        Camera { eye: Vec3::new(0.0, 0.0, 3.0), target: Vec3::ZERO, up: Vec3::Y, fov_y_degrees: 90.0 }
     }
 
-    fn distance(v: &View) -> f32 {
-        (Vec3::from_array(v.eye) - Vec3::from_array(v.target)).length()
+    fn distance(v: &Camera) -> f32 {
+        (v.eye - v.target).length()
     }
 
     #[test]
@@ -120,21 +114,21 @@ mod tests {
         orbit(&mut v, std::f32::consts::FRAC_PI_2, 0.0);
         assert!((distance(&v) - 3.0).abs() < 1e-5);
         // A quarter turn about +y takes the eye from +z to +x.
-        assert!((Vec3::from_array(v.eye) - Vec3::new(3.0, 0.0, 0.0)).length() < 1e-4, "{:?}", v.eye);
+        assert!((v.eye - Vec3::new(3.0, 0.0, 0.0)).length() < 1e-4, "{:?}", v.eye);
         orbit(&mut v, 0.0, 10.0);
-        assert!(v.eye[1] < 3.0 && v.eye[1] > 2.9, "pitch is clamped short of the pole: {:?}", v.eye);
+        assert!(v.eye.y < 3.0 && v.eye.y > 2.9, "pitch is clamped short of the pole: {:?}", v.eye);
     }
 
     #[test]
     fn looking_keeps_the_eye_and_turns_the_target() {
         let mut v = view();
         look(&mut v, std::f32::consts::FRAC_PI_2, 0.0);
-        assert_eq!(v.eye, [0.0, 0.0, 3.0]);
+        assert_eq!(v.eye, Vec3::new(0.0, 0.0, 3.0));
         assert!((distance(&v) - 3.0).abs() < 1e-5);
         // Looking down -z, a quarter turn right looks down +x.
-        assert!((Vec3::from_array(v.target) - Vec3::new(3.0, 0.0, 3.0)).length() < 1e-4, "{:?}", v.target);
+        assert!((v.target - Vec3::new(3.0, 0.0, 3.0)).length() < 1e-4, "{:?}", v.target);
         look(&mut v, 0.0, 0.5);
-        assert!(v.target[1] > 1.0, "a positive pitch looks up: {:?}", v.target);
+        assert!(v.target.y > 1.0, "a positive pitch looks up: {:?}", v.target);
     }
 
     #[test]
@@ -146,8 +140,8 @@ mod tests {
         assert!((distance(&v) - MIN_DISTANCE).abs() < 1e-6);
         let mut v = view();
         fly(&mut v, 1.0, 0.5, 0.25);
-        assert_eq!(v.eye, [0.5, 0.25, 2.0]);
-        assert_eq!(v.target, [0.5, 0.25, -1.0]);
+        assert_eq!(v.eye, Vec3::new(0.5, 0.25, 2.0));
+        assert_eq!(v.target, Vec3::new(0.5, 0.25, -1.0));
     }
 
     #[test]

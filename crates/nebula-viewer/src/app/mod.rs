@@ -1,0 +1,378 @@
+//! The window: the nebula in the middle, a panel of controls on the left.
+//!
+//! `backends` draws frames (GPU or CPU), `input` turns mouse and keys into camera and star moves,
+//! `panel` is the controls, `frames` the screenshots and the unattended `--frames` harness. This
+//! module holds the state and the loop: what changed, what must be redone, and at what size
+//! frames are cast while the view moves.
+
+mod backends;
+mod frames;
+mod input;
+mod panel;
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use egui::{Color32, Pos2, Rect, Sense, Vec2};
+use nebula::{Camera, Scene};
+
+use crate::engine::{SceneDone, SceneJob, SceneWorker};
+use crate::rig;
+use crate::{Backend, ViewerOptions};
+use backends::{Engine, FrameRequest};
+
+/// While the view moves, frames aim at this time; idle, the picture is refined to full size.
+const MOVING_FRAME: Duration = Duration::from_millis(40);
+/// How long the view must be still before a full-size frame.
+const SETTLE: Duration = Duration::from_millis(250);
+
+/// What needs redoing before the next picture.
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
+struct Dirty {
+    gas: bool,
+    bake: bool,
+    frame: bool,
+}
+
+impl Dirty {
+    /// What a change of scene from `old` to `new` makes stale.
+    fn between(old: &Scene, new: &Scene) -> Dirty {
+        Dirty {
+            gas: old.gas != new.gas,
+            bake: old.emission != new.emission,
+            frame: old.camera != new.camera || old.render != new.render || old.tone != new.tone,
+        }
+    }
+}
+
+pub struct ViewerApp {
+    scene: Scene,
+    applied: Scene,
+    initial_view: Camera,
+    engine: Engine,
+    scenes: SceneWorker,
+    dirty: Dirty,
+    error: Option<String>,
+    scene_path: String,
+    status: String,
+    /// Fraction of the window's pixels that frames are cast at.
+    scale: f32,
+    last_move: Instant,
+    full_size_shown: bool,
+    frame_times: Vec<Duration>,
+    last_render: Duration,
+    last_ui: Instant,
+    ui_dt: Duration,
+    dragging_star: bool,
+    ready: bool,
+    frames: Option<u32>,
+    screenshot: Option<PathBuf>,
+    screenshot_requested: bool,
+    screenshot_count: u32,
+    screenshot_done: std::sync::mpsc::Receiver<Result<PathBuf, String>>,
+    screenshot_send: std::sync::mpsc::Sender<Result<PathBuf, String>>,
+    /// The size the last frame was cast at: a resize needs a new frame even when still.
+    last_cast: (u32, u32),
+    /// With --frames: the first error, which ends the run (read by [`crate::run`]).
+    failure: Arc<std::sync::Mutex<Option<String>>>,
+}
+
+impl ViewerApp {
+    pub fn new(
+        cc: &eframe::CreationContext<'_>,
+        options: ViewerOptions,
+        failure: Arc<std::sync::Mutex<Option<String>>>,
+    ) -> Result<Self, String> {
+        let ctx = cc.egui_ctx.clone();
+        let wake = move || ctx.request_repaint();
+        let scenes = SceneWorker::spawn(wake.clone());
+        let state = match options.backend {
+            Backend::Auto => cc.wgpu_render_state.as_ref(),
+            Backend::Cpu => None,
+        };
+        let engine = Engine::new(state, wake);
+        let status = engine.describe();
+        let (screenshot_send, screenshot_done) = std::sync::mpsc::channel();
+        Ok(ViewerApp {
+            initial_view: options.scene.camera.clone(),
+            applied: options.scene.clone(),
+            scene: options.scene,
+            engine,
+            scenes,
+            dirty: Dirty { gas: true, bake: true, frame: true },
+            error: None,
+            scene_path: options.scene_path.display().to_string(),
+            status,
+            scale: 0.5,
+            last_move: Instant::now(),
+            full_size_shown: false,
+            frame_times: Vec::new(),
+            last_render: Duration::ZERO,
+            last_ui: Instant::now(),
+            ui_dt: Duration::ZERO,
+            dragging_star: false,
+            ready: false,
+            frames: options.frames,
+            screenshot: options.screenshot,
+            screenshot_requested: false,
+            screenshot_count: 0,
+            screenshot_done,
+            screenshot_send,
+            last_cast: (0, 0),
+            failure,
+        })
+    }
+
+    /// Starts whatever the scene's changes need: new gas, a new bake, a new frame.
+    fn apply_changes(&mut self) {
+        let changes = Dirty::between(&self.applied, &self.scene);
+        self.dirty.gas |= changes.gas;
+        self.dirty.bake |= changes.bake;
+        if changes.frame {
+            self.dirty.frame = true;
+            self.moved();
+        }
+        self.applied = self.scene.clone();
+        if let Err(e) = crate::scene::check_viewable(&self.scene) {
+            self.error = Some(e);
+            return;
+        }
+        let (gas, emission) = (self.scene.gas.clone(), self.scene.emission.clone());
+        if self.dirty.gas {
+            self.dirty.gas = false;
+            self.dirty.bake = false;
+            match &mut self.engine {
+                Engine::Gpu(g) if g.generate_on_gpu => {
+                    let result = g.gpu.generate(&gas).and_then(|d| g.gpu.bake(&d, &emission).map(|e| (d, e)));
+                    match result {
+                        Ok((d, e)) => {
+                            g.density = Some(d);
+                            g.emission = Some(e);
+                            self.dirty.frame = true;
+                            self.ready = true;
+                            self.error = None;
+                        }
+                        Err(e) => self.error = Some(e.to_string()),
+                    }
+                }
+                Engine::Gpu(_) => self.scenes.request(SceneJob::Generate { gas, emission, bake: false }),
+                Engine::Cpu(_) => self.scenes.request(SceneJob::Generate { gas, emission, bake: true }),
+            }
+        } else if self.dirty.bake {
+            self.dirty.bake = false;
+            match &mut self.engine {
+                Engine::Gpu(g) => {
+                    if let Some(density) = &g.density {
+                        match g.gpu.bake(density, &emission) {
+                            Ok(e) => {
+                                g.emission = Some(e);
+                                self.dirty.frame = true;
+                                self.error = None;
+                            }
+                            Err(e) => self.error = Some(e.to_string()),
+                        }
+                    }
+                }
+                Engine::Cpu(_) => self.scenes.request(SceneJob::Rebake { emission }),
+            }
+        }
+    }
+
+    /// Takes the background workers' results.
+    fn collect(&mut self) {
+        while let Some(done) = self.scenes.poll() {
+            match done {
+                SceneDone::Gas { density, volume, took } => {
+                    match &mut self.engine {
+                        Engine::Gpu(g) => {
+                            let result = g
+                                .gpu
+                                .upload(&density.0)
+                                .and_then(|d| g.gpu.bake(&d, &self.scene.emission).map(|e| (d, e)));
+                            match result {
+                                Ok((d, e)) => {
+                                    g.density = Some(d);
+                                    g.emission = Some(e);
+                                    self.error = None;
+                                }
+                                Err(e) => self.error = Some(e.to_string()),
+                            }
+                        }
+                        Engine::Cpu(c) => {
+                            c.volume = volume;
+                            self.error = None;
+                        }
+                    }
+                    self.status_line(format!("new gas in {:.2} s", took.as_secs_f64()));
+                    self.ready = true;
+                    self.dirty.frame = true;
+                }
+                SceneDone::Baked { volume, took } => {
+                    if let Engine::Cpu(c) = &mut self.engine {
+                        c.volume = Some(volume);
+                    }
+                    self.error = None;
+                    self.status_line(format!("baked in {:.0} ms", took.as_secs_f64() * 1e3));
+                    self.dirty.frame = true;
+                }
+                SceneDone::Failed(e) => self.error = Some(e),
+            }
+        }
+    }
+
+    fn status_line(&mut self, text: String) {
+        let backend = self.status.split(" | ").next().unwrap_or("").to_string();
+        self.status = format!("{backend} | {text}");
+    }
+
+    fn moved(&mut self) {
+        self.last_move = Instant::now();
+        self.full_size_shown = false;
+    }
+
+    fn settled(&self) -> bool {
+        self.last_move.elapsed() >= SETTLE && !self.dragging_star
+    }
+
+    /// Renders the nebula into the rectangle `rect` of the central panel.
+    fn draw(&mut self, ui: &mut egui::Ui, rect: Rect) {
+        let scale = if self.settled() || self.frames.is_some() { 1.0 } else { self.scale };
+        let (width, height) = cast_size(rect.size(), ui.ctx().pixels_per_point(), scale);
+        if rect.width() < 1.0 || rect.height() < 1.0 {
+            return; // minimised
+        }
+        if (width, height) != self.last_cast {
+            self.last_cast = (width, height);
+            self.dirty.frame = true;
+        }
+        let settled = self.settled();
+        let wanted = self.dirty.frame || (settled && !self.full_size_shown) || self.frames.is_some();
+        let params = nebula::RenderParams { width, height, ..self.scene.render.clone() };
+        if params.validate().is_err() {
+            return;
+        }
+        let request =
+            FrameRequest { camera: self.scene.camera.clone(), params, tone: self.scene.tone.clone(), wanted };
+        let outcome = self.engine.frame(ui.ctx(), request);
+        if let Some(e) = outcome.error {
+            self.error = Some(e);
+        }
+        if outcome.served {
+            self.dirty.frame = false;
+        }
+        if let Some(took) = outcome.took {
+            self.full_size_shown = outcome.full_size && settled;
+            self.last_render = took;
+            // Only --frames runs are timed, and only the frames asked for: later ones overlap the screenshot.
+            if self.frames.is_some_and(|n| self.frame_times.len() < n as usize) {
+                self.frame_times.push(took);
+            }
+            if !self.settled() {
+                self.scale = adapted_scale(self.scale, took);
+            }
+        }
+        let painter = ui.painter_at(rect);
+        painter.rect_filled(rect, 0.0, Color32::BLACK);
+        if let Some(id) = outcome.texture {
+            painter.image(id, rect, Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0)), Color32::WHITE);
+        }
+        // The star's marker.
+        if let Some((x, y)) =
+            rig::project(&self.scene.camera, self.scene.emission.star, (rect.width(), rect.height()))
+        {
+            let at = rect.min + Vec2::new(x, y);
+            if rect.contains(at) {
+                painter.circle_stroke(at, 6.0, (1.5, Color32::from_rgba_unmultiplied(255, 230, 120, 200)));
+            }
+        }
+    }
+}
+
+/// The size frames are cast at: the view's in pixels, times `scale`, at least 1x1.
+fn cast_size(view: Vec2, pixels_per_point: f32, scale: f32) -> (u32, u32) {
+    let full = (view * pixels_per_point).max(Vec2::splat(1.0));
+    ((full.x * scale).round().max(1.0) as u32, (full.y * scale).round().max(1.0) as u32)
+}
+
+/// The moving scale after a frame that took `took`, so that frames take about [`MOVING_FRAME`]:
+/// pixels scale with the square of the side, and one step changes it at most twofold.
+fn adapted_scale(scale: f32, took: Duration) -> f32 {
+    if took.is_zero() {
+        return scale;
+    }
+    let ratio = (MOVING_FRAME.as_secs_f32() / took.as_secs_f32()).sqrt();
+    (scale * ratio.clamp(0.5, 2.0)).clamp(0.1, 1.0)
+}
+
+impl eframe::App for ViewerApp {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        let now = Instant::now();
+        self.ui_dt = now - self.last_ui;
+        self.last_ui = now;
+        self.collect();
+        self.collect_screenshots(ui.ctx());
+        egui::Panel::left("controls").resizable(true).default_size(260.0).show(ui, |ui| {
+            egui::ScrollArea::vertical().show(ui, |ui| self.panel(ui));
+        });
+        egui::CentralPanel::no_frame().show(ui, |ui| {
+            let rect = ui.max_rect();
+            let response = ui.interact(rect, ui.scope_id().with("view"), Sense::click_and_drag());
+            self.controls(ui, &response, rect);
+            self.apply_changes();
+            self.draw(ui, rect);
+        });
+        if self.drive_unattended(ui.ctx()) {
+            return;
+        }
+        // Keep frames coming while anything is in flight or the picture is not final.
+        let busy = self.scenes.progress.status().is_some()
+            || !self.full_size_shown
+            || self.frames.is_some()
+            || matches!(&self.engine, Engine::Cpu(c) if c.pending);
+        if busy {
+            ui.ctx().request_repaint();
+        } else {
+            ui.ctx().request_repaint_after(Duration::from_millis(200));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn each_change_redoes_only_what_depends_on_it() {
+        let old = Scene::default();
+        let mut new = old.clone();
+        assert_eq!(Dirty::between(&old, &new), Dirty::default());
+        new.camera.eye.x += 0.1;
+        assert_eq!(Dirty::between(&old, &new), Dirty { frame: true, ..Dirty::default() });
+        let mut new = old.clone();
+        new.emission.star.y = 0.3;
+        assert_eq!(Dirty::between(&old, &new), Dirty { bake: true, ..Dirty::default() });
+        let mut new = old.clone();
+        new.gas.seed += 1;
+        new.tone.exposure = 3.0;
+        assert_eq!(Dirty::between(&old, &new), Dirty { gas: true, frame: true, ..Dirty::default() });
+    }
+
+    #[test]
+    fn frames_are_cast_at_the_scaled_pixel_size_and_never_empty() {
+        assert_eq!(cast_size(Vec2::new(400.0, 300.0), 2.0, 1.0), (800, 600));
+        assert_eq!(cast_size(Vec2::new(400.0, 300.0), 1.0, 0.5), (200, 150));
+        assert_eq!(cast_size(Vec2::new(0.0, 0.0), 1.0, 0.1), (1, 1));
+    }
+
+    #[test]
+    fn the_moving_scale_aims_at_the_frame_budget() {
+        // Four times too slow: half the side, a quarter of the pixels.
+        assert!((adapted_scale(0.8, MOVING_FRAME * 4) - 0.4).abs() < 1e-6);
+        // Far too fast: at most twice the side, and never above full size.
+        assert_eq!(adapted_scale(0.3, MOVING_FRAME / 100), 0.6);
+        assert_eq!(adapted_scale(0.9, MOVING_FRAME / 100), 1.0);
+        assert_eq!(adapted_scale(0.12, MOVING_FRAME * 1000), 0.1);
+        assert_eq!(adapted_scale(0.5, Duration::ZERO), 0.5);
+    }
+}

@@ -1,0 +1,140 @@
+//! The control panel: status, the scene's parameters, view reset, screenshots, scene files.
+
+use std::path::PathBuf;
+
+use egui::{Color32, SliderClamping};
+use nebula::{Palette, ToneMap};
+
+use super::ViewerApp;
+use crate::scene;
+
+impl ViewerApp {
+    pub(super) fn panel(&mut self, ui: &mut egui::Ui) {
+        ui.heading("nebula");
+        ui.label(&self.status);
+        let fps = if self.ui_dt.is_zero() { 0.0 } else { 1.0 / self.ui_dt.as_secs_f64() };
+        ui.label(format!(
+            "frame {:.1} ms · {:.1} fps · cast at {:.0}%",
+            self.last_render.as_secs_f64() * 1e3,
+            fps,
+            if self.settled() { 100.0 } else { self.scale * 100.0 }
+        ));
+        if let Some((label, fraction)) = self.scenes.progress.status() {
+            ui.add(egui::ProgressBar::new(fraction).text(label));
+        }
+        if let Some(e) = &self.error {
+            ui.colored_label(Color32::from_rgb(255, 120, 100), e);
+        }
+        ui.separator();
+
+        let s = &mut self.scene;
+        egui::Grid::new("scene").num_columns(2).show(ui, |ui| {
+            ui.label("seed");
+            ui.add(egui::DragValue::new(&mut s.gas.seed));
+            ui.end_row();
+            ui.label("size");
+            egui::ComboBox::from_id_salt("size").selected_text(format!("{}³", s.gas.size)).show_ui(
+                ui,
+                |ui| {
+                    for size in [64, 128, 192, 256, 384, 512] {
+                        ui.selectable_value(&mut s.gas.size, size, format!("{size}³"));
+                    }
+                },
+            );
+            ui.end_row();
+            ui.label("frequency");
+            ui.add(egui::Slider::new(&mut s.gas.base_frequency, 0.5..=12.0).clamping(SliderClamping::Edits));
+            ui.end_row();
+            for (axis, name) in ["star x", "star y", "star z"].iter().enumerate() {
+                ui.label(*name);
+                ui.add(
+                    egui::Slider::new(&mut s.emission.star[axis], -1.5..=1.5).clamping(SliderClamping::Edits),
+                );
+                ui.end_row();
+            }
+            ui.label("palette");
+            egui::ComboBox::from_id_salt("palette").selected_text(s.emission.palette.name()).show_ui(
+                ui,
+                |ui| {
+                    for p in Palette::ALL {
+                        ui.selectable_value(&mut s.emission.palette, p, p.name());
+                    }
+                },
+            );
+            ui.end_row();
+            ui.label("exposure");
+            ui.add(
+                egui::Slider::new(&mut s.tone.exposure, 0.1..=10.0)
+                    .logarithmic(true)
+                    .clamping(SliderClamping::Edits),
+            );
+            ui.end_row();
+            ui.label("tone map");
+            egui::ComboBox::from_id_salt("tone").selected_text(s.tone.tone_map.name()).show_ui(ui, |ui| {
+                for t in ToneMap::ALL {
+                    ui.selectable_value(&mut s.tone.tone_map, t, t.name());
+                }
+            });
+            ui.end_row();
+            ui.label("sRGB");
+            ui.checkbox(&mut s.tone.srgb, "");
+            ui.end_row();
+            ui.label("samples per side");
+            let mut per_side = (2.0 / s.render.step).round();
+            if ui
+                .add(
+                    egui::Slider::new(&mut per_side, 50.0..=1000.0)
+                        .logarithmic(true)
+                        .clamping(SliderClamping::Edits),
+                )
+                .changed()
+            {
+                s.render.step = 2.0 / per_side;
+            }
+            ui.end_row();
+            ui.label("jitter");
+            ui.checkbox(&mut s.render.jitter, "");
+            ui.end_row();
+            ui.label("field of view");
+            ui.add(
+                egui::Slider::new(&mut s.camera.fov_y_degrees, 10.0..=120.0)
+                    .suffix("°")
+                    .clamping(SliderClamping::Edits),
+            );
+            ui.end_row();
+        });
+        ui.separator();
+        if ui.button("Reset view (R)").clicked() {
+            self.scene.camera = self.initial_view.clone();
+        }
+        if ui.button("Screenshot (F12)").clicked() {
+            self.request_screenshot(ui.ctx(), None);
+        }
+        ui.horizontal(|ui| {
+            ui.label("scene");
+            ui.text_edit_singleline(&mut self.scene_path);
+        });
+        ui.horizontal(|ui| {
+            if ui.button("Save").clicked() {
+                let path = PathBuf::from(&self.scene_path);
+                match scene::save(&self.scene, &path) {
+                    Ok(()) => self.status_line(format!("saved {}", path.display())),
+                    Err(e) => self.error = Some(e),
+                }
+            }
+            if ui.button("Load").clicked() {
+                match scene::load(&PathBuf::from(&self.scene_path)) {
+                    Ok(scene) => {
+                        // R now returns to the loaded scene's view.
+                        self.initial_view = scene.camera.clone();
+                        self.scene = scene;
+                        self.error = None;
+                    }
+                    Err(e) => self.error = Some(e),
+                }
+            }
+        });
+        ui.separator();
+        ui.small("drag: orbit · right-drag: look · wheel: zoom · WASD/QE: fly · drag the ring: move the star · R: reset · F12: screenshot");
+    }
+}
