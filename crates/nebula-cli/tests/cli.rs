@@ -184,15 +184,33 @@ fn every_simd_level_writes_the_same_bytes() {
         let out = Command::new(env!("CARGO_BIN_EXE_nebula"))
             .current_dir(dir.path())
             .env("NEBULA_SIMD", level)
-            .args(render_args(&["--seed", "12", "-o", name]))
+            .args(render_args(&["--seed", "12", "--timings", "-o", name]))
             .output()
             .unwrap();
         assert_ok(&out);
-        fs::read(dir.path().join(name)).unwrap()
+        (fs::read(dir.path().join(name)).unwrap(), stderr(&out))
     };
-    let scalar = run("scalar", "scalar.png");
-    assert_eq!(run("avx2", "avx2.png"), scalar);
-    assert_eq!(run("avx512", "avx512.png"), scalar);
+    let (scalar, report) = run("scalar", "scalar.png");
+    assert!(report.contains("      simd scalar"), "{report}");
+    for level in [nebula::sys::simd::Level::Avx2, nebula::sys::simd::Level::Avx512] {
+        let name = level.name();
+        if !level.is_supported() {
+            // NEBULA_SIMD caps the level: here it would quietly run a lower one.
+            let reason = format!("this CPU cannot run the {name} kernels");
+            nebula_testkit::skip(
+                "every_simd_level_writes_the_same_bytes",
+                &reason,
+                nebula_testkit::REQUIRE_SIMD,
+            );
+            continue;
+        }
+        let (bytes, report) = run(name, &format!("{name}.png"));
+        assert!(
+            report.contains(&format!("      simd {name}")),
+            "NEBULA_SIMD={name} ran at another level: {report}"
+        );
+        assert_eq!(bytes, scalar, "{name}");
+    }
     let bad =
         Command::new(env!("CARGO_BIN_EXE_nebula")).env("NEBULA_SIMD", "sse9").arg("--help").output().unwrap();
     assert_eq!(bad.status.code(), Some(2));
@@ -363,19 +381,21 @@ fn an_existing_output_survives_a_failed_run() {
 #[test]
 fn render_on_the_gpu_matches_the_cpu() {
     let dir = tempfile::tempdir().unwrap();
-    let out = nebula(dir.path(), &render_args(&["--gpu", "--preset", "thesis", "-o", "gpu.png"]));
+    let out =
+        nebula(dir.path(), &render_args(&["--gpu", "--timings", "--preset", "thesis", "-o", "gpu.png"]));
     if !out.status.success() {
         let text = stderr(&out);
-        let required = std::env::var("NEBULA_REQUIRE_GPU").as_deref() == Ok("1");
-        assert!(!required && text.contains("--gpu: no GPU adapter"), "{text}");
-        eprintln!("skipped: {text}");
+        assert!(text.contains("--gpu: no GPU adapter"), "{text}");
         assert!(!dir.path().join("gpu.png").exists());
+        nebula_testkit::skip("render_on_the_gpu_matches_the_cpu", text.trim(), nebula_testkit::REQUIRE_GPU);
         return;
     }
+    // The run names the adapter it ran on: the GPU path, not the CPU's.
+    assert!(stderr(&out).lines().any(|l| l.trim_start().starts_with("gpu ")), "{}", stderr(&out));
     assert_ok(&nebula(dir.path(), &render_args(&["--preset", "thesis", "-o", "cpu.png"])));
     let (_, _, gpu) = decode(&dir.path().join("gpu.png"));
     let (_, _, cpu) = decode(&dir.path().join("cpu.png"));
-    let psnr = nebula::compare::psnr_u8(&gpu, &cpu);
+    let psnr = nebula::sys::compare::psnr_u8(&gpu, &cpu);
     assert!(psnr >= 40.0, "GPU against CPU: {psnr:.1} dB");
 }
 
@@ -387,11 +407,8 @@ fn have_tool(tool: &str) -> bool {
         .output()
         .is_ok_and(|o| o.status.success());
     if !found {
-        assert!(
-            std::env::var("NEBULA_REQUIRE_GPU").as_deref() != Ok("1"),
-            "NEBULA_REQUIRE_GPU=1 but no {tool}"
-        );
-        eprintln!("skipped: no {tool}");
+        let test = std::thread::current().name().unwrap_or("a window test").to_string();
+        nebula_testkit::skip(&test, &format!("no {tool} on the PATH"), nebula_testkit::REQUIRE_GPU);
     }
     found
 }
@@ -457,12 +474,18 @@ fn the_viewer_opens_a_window_and_shows_the_nebula() {
         let Some(out) = view_under_xvfb(dir.path(), &extra) else { return };
         assert_ok(&out);
         // CI has a device (lavapipe): the default back end must be the GPU, not a quiet fallback.
-        let expected = match backend {
-            Some(_) => "on the CPU",
-            None if std::env::var("NEBULA_REQUIRE_GPU").as_deref() == Ok("1") => "on the GPU",
-            None => "frames: ",
-        };
-        assert!(stderr(&out).contains(expected), "expected {expected:?}: {}", stderr(&out));
+        // Elsewhere a fallback to the CPU is reported as a skip of the GPU half.
+        let text = stderr(&out);
+        if backend.is_none() && text.contains("on the CPU") {
+            nebula_testkit::skip(
+                "the_viewer_opens_a_window_and_shows_the_nebula",
+                "no GPU adapter: the default back end fell back to the CPU",
+                nebula_testkit::REQUIRE_GPU,
+            );
+        } else {
+            let expected = if backend.is_some() { "on the CPU" } else { "on the GPU" };
+            assert!(text.contains(expected), "expected {expected:?}: {text}");
+        }
         assert_shows_the_nebula(&dir.path().join(name));
     }
 }

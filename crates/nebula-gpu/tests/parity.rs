@@ -2,8 +2,8 @@
 //! on CI). Without an adapter these tests report themselves skipped, unless NEBULA_REQUIRE_GPU=1,
 //! under which a missing adapter is a failure.
 
-use nebula::compare::psnr_u8;
-use nebula::raycast::RenderVolume;
+use nebula::render::fast::RenderVolume;
+use nebula::sys::compare::psnr_u8;
 use nebula::{
     BakeMethod, Camera, EmissionParams, GasParams, Preset, Ramp, RenderParams, Silent, ToneMap, ToneParams,
     Vec3,
@@ -17,11 +17,9 @@ fn gpu() -> Option<Gpu> {
             eprintln!("GPU: {} ({:?}, {:?})", info.name, info.backend, info.device_type);
             Some(gpu)
         }
-        Err(e) if std::env::var("NEBULA_REQUIRE_GPU").as_deref() == Ok("1") => {
-            panic!("NEBULA_REQUIRE_GPU=1, but {e}")
-        }
         Err(e) => {
-            eprintln!("skipped: {e}");
+            let test = std::thread::current().name().unwrap_or("a GPU test").to_string();
+            nebula_testkit::skip(&test, &e.to_string(), nebula_testkit::REQUIRE_GPU);
             None
         }
     }
@@ -50,7 +48,7 @@ fn thesis(width: u32, height: u32) -> RenderParams {
 }
 
 fn to8(image: &nebula::Image) -> Vec<u8> {
-    nebula::tonemap::to_rgb8(image, &Preset::Thesis.tone_params())
+    nebula::tonemap::to_rgb8(image, &Preset::Thesis.tone_params()).unwrap()
 }
 
 #[test]
@@ -110,7 +108,7 @@ fn baked_optical_depths_match_the_cpu() {
     let rounded = nebula::Density(gpu.download(&on_gpu).unwrap());
     for star in [Vec3::new(0.1, -0.3, 0.2), Vec3::new(-2.0, 0.5, 0.3), Vec3::new(0.2, 1.0 - 0.3 / 20.0, -0.1)]
     {
-        let depths = nebula::sweep::optical_depths(&rounded, star).unwrap();
+        let depths = nebula::bake::sweep::optical_depths(&rounded, star).unwrap();
         let deepest = depths.iter().fold(0.0f32, |m, &x| m.max(x)) * 1.05;
         assert!(deepest > 1.0, "a test gas this thin proves little: deepest {deepest}");
         let ramp = |a: f32, b: f32| Ramp { a: a * deepest, b: b * deepest };
@@ -149,8 +147,9 @@ fn the_thesis_image_matches_the_cpu() {
     let cameras = [Camera::default(), Camera { eye: Vec3::new(0.2, -0.1, 0.3), ..Camera::default() }];
     for camera in cameras {
         let params = thesis(160, 120);
-        let cpu = nebula::raycast::render(&RenderVolume::new(&emission).unwrap(), &camera, &params, &Silent)
-            .unwrap();
+        let cpu =
+            nebula::render::fast::render(&RenderVolume::new(&emission).unwrap(), &camera, &params, &Silent)
+                .unwrap();
         // The CPU's emission volume rendered on the GPU...
         let uploaded = gpu.upload(&emission.0).unwrap();
         let same_volume = gpu.render(&uploaded, &camera, &params).unwrap();
@@ -186,11 +185,14 @@ fn jittered_fine_steps_match_the_cpu() {
     let params = RenderParams { width: 160, height: 120, ..Preset::default().render_params() };
     assert!(params.jitter && params.step < Preset::Thesis.render_params().step);
     let camera = Camera::default();
-    let cpu =
-        nebula::raycast::render(&RenderVolume::new(&emission).unwrap(), &camera, &params, &Silent).unwrap();
+    let cpu = nebula::render::fast::render(&RenderVolume::new(&emission).unwrap(), &camera, &params, &Silent)
+        .unwrap();
     let on_gpu = gpu.render(&gpu.upload(&emission.0).unwrap(), &camera, &params).unwrap();
     let tone = Preset::default().tone_params();
-    let psnr = psnr_u8(&nebula::tonemap::to_rgb8(&cpu, &tone), &nebula::tonemap::to_rgb8(&on_gpu, &tone));
+    let psnr = psnr_u8(
+        &nebula::tonemap::to_rgb8(&cpu, &tone).unwrap(),
+        &nebula::tonemap::to_rgb8(&on_gpu, &tone).unwrap(),
+    );
     let worst = largest_pixel_difference(&cpu, &on_gpu);
     eprintln!("jittered render: {psnr:.1} dB, largest difference {worst:.2e}");
     assert!(psnr >= 50.0, "{psnr:.1} dB");
@@ -216,7 +218,7 @@ fn tone_mapping_on_the_gpu_matches_the_cpu() {
             let tone = ToneParams { exposure: 1.2 / brightest, tone_map, srgb };
             gpu.render_to(&emission, &camera, &params, &tone, &target).unwrap();
             let shown = read_display(&gpu, &target);
-            let expected = nebula::tonemap::to_rgb8(&linear, &tone);
+            let expected = nebula::tonemap::to_rgb8(&linear, &tone).unwrap();
             let worst = shown
                 .chunks_exact(4)
                 .zip(expected.chunks_exact(3))
@@ -280,4 +282,28 @@ fn the_gpu_is_deterministic() {
         .unwrap()
     };
     assert_eq!(once(), once());
+}
+
+#[test]
+fn jobs_beyond_the_devices_limits_are_refused_as_too_large() {
+    let Some(gpu) = gpu() else { return };
+    let limits = gpu.device().limits();
+    let too_large = |result: Result<(), nebula_gpu::GpuError>, what: &str| match result {
+        Err(nebula_gpu::GpuError::TooLarge(why)) => assert!(!why.is_empty(), "{what}"),
+        other => panic!("{what}: expected TooLarge, got {other:?}"),
+    };
+    // A display wider than the 2D texture limit.
+    let wide = limits.max_texture_dimension_2d + 1;
+    too_large(gpu.display_target(wide, 1).map(drop), "a display target");
+    // A volume deeper than the 3D texture limit, before anything is generated.
+    let deep = limits.max_texture_dimension_3d as usize + 1;
+    let gas = GasParams { size: deep, ..GasParams::default() };
+    too_large(gpu.generate(&gas).map(drop), "a volume");
+    // An image whose pixels exceed one storage binding.
+    let emission = gpu.generate(&GasParams { size: 16, ..GasParams::default() }).unwrap();
+    let side = nebula::params::MAX_IMAGE_SIDE;
+    if u64::from(side) * u64::from(side) * 16 > limits.max_storage_buffer_binding_size {
+        let params = RenderParams { width: side, height: side, ..Preset::Default.render_params() };
+        too_large(gpu.render(&emission, &Camera::default(), &params).map(drop), "an image");
+    }
 }

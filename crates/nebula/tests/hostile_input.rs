@@ -1,0 +1,235 @@
+//! Every public entry point of the library, given NaN, infinite and extreme values: it returns
+//! an error or a finite, bounded answer, and never panics. Index accessors (`Volume::voxel`,
+//! `Image::pixel`) are the exception, and panic out of range as slices do.
+
+use nebula::bake::{exact, schedule, sweep};
+use nebula::gas::grid_fbm::{GridFbm, Scratch};
+use nebula::gas::noise::{Fbm, ImprovedNoise, octave_count};
+use nebula::grid::{Density, Emission, Volume, intersect_cube, voxel_centre};
+use nebula::render::camera::RayGenerator;
+use nebula::render::fast::{self, RenderVolume};
+use nebula::render::{Blend, Image, sample_count};
+use nebula::sys::simd::Level;
+use nebula::{
+    Camera, EmissionParams, GasParams, Preset, Ramp, RenderParams, Silent, ToneMap, ToneParams, Vec3, Vec4,
+};
+
+const WILD: [f32; 7] = [f32::NAN, f32::INFINITY, f32::NEG_INFINITY, f32::MAX, -f32::MAX, 1e-40, -0.0];
+
+fn wild_points() -> Vec<Vec3> {
+    let mut points = Vec::new();
+    for &w in &WILD {
+        points.push(Vec3::new(w, 0.0, 0.0));
+        points.push(Vec3::new(0.1, w, -0.2));
+        points.push(Vec3::splat(w));
+    }
+    points
+}
+
+fn small_gas() -> Density {
+    nebula::generate(&GasParams { size: 12, ..GasParams::default() }, &Silent).unwrap()
+}
+
+fn uniform(value: [f32; 4]) -> Volume {
+    Volume::from_voxels(8, vec![value; 512]).unwrap()
+}
+
+#[test]
+fn generation_refuses_wild_parameters() {
+    for &w in &WILD {
+        for params in [
+            GasParams { base_frequency: w, ..GasParams::default() },
+            GasParams { fade_radius: w, ..GasParams::default() },
+            GasParams { density_scale: [1.0, w, 1.0, 1.0], ..GasParams::default() },
+        ] {
+            let valid = params.validate().is_ok();
+            let small = GasParams { size: 8, ..params };
+            assert_eq!(nebula::generate(&small, &Silent).is_ok(), valid && small.validate().is_ok());
+            assert_eq!(nebula::gas::generate_reference(&small, &Silent).is_ok(), small.validate().is_ok());
+            for level in Level::ALL {
+                assert_eq!(
+                    nebula::gas::generate_at(&small, level, &Silent).is_ok(),
+                    small.validate().is_ok()
+                );
+            }
+        }
+    }
+    for size in [0, 1, 7, usize::MAX, 1 << 40] {
+        assert!(
+            nebula::generate(&GasParams { size, ..GasParams::default() }, &Silent).is_err(),
+            "size {size}"
+        );
+    }
+}
+
+#[test]
+fn noise_and_octaves_take_any_number() {
+    let noise = ImprovedNoise::from_seed(3);
+    let fbm = Fbm::new(3, 4);
+    for &w in &WILD {
+        let v = noise.sample(w, 0.5, -w);
+        assert!(v.is_nan() || v.abs() <= 1.5, "{w}: {v}");
+        let f = fbm.sample([w, w, 0.25]);
+        assert!(!f.is_finite() || f.abs() <= 3.0, "{w}: {f}");
+        for size in [0, 1, 8, usize::MAX] {
+            let _ = octave_count(size, w);
+        }
+        // A distance is never negative; any other value fades into [0, 1].
+        let fade = nebula::gas::fade(w.abs(), 1.0);
+        assert!(fade.is_nan() || (0.0..=1.0).contains(&fade), "{w}: {fade}");
+    }
+    let grid = GridFbm::new(&fbm, 8, f32::NAN);
+    let mut out = vec![0.0; 64];
+    grid.slice(3, &mut out, &mut Scratch::default(), Level::Scalar);
+    assert!(Fbm::new(1, 0).sample([0.5, 0.5, 0.5]).is_finite());
+}
+
+#[test]
+fn volumes_and_the_cube_take_any_point() {
+    let volume = uniform([1.0, 0.5, 0.25, 0.0]);
+    for p in wild_points() {
+        let s = volume.sample(p);
+        assert!(s == Vec4::ZERO || s.is_finite(), "{p}: {s}");
+        let _ = intersect_cube(p, Vec3::Z);
+        let _ = intersect_cube(Vec3::ZERO, p);
+        assert!(exact::columns_exact(&volume, p, Vec3::ZERO).is_finite(), "{p}");
+        assert!(exact::columns_exact(&volume, Vec3::ZERO, p).is_finite(), "{p}");
+    }
+    assert!(voxel_centre(usize::MAX, 1).is_finite());
+    for size in [0, 1, usize::MAX] {
+        assert!(Volume::try_zeroed(size).is_err());
+        assert!(Volume::from_voxels(size, Vec::new()).is_err());
+    }
+    assert!(Volume::from_voxels(8, vec![[0.0; 4]; 511]).is_err());
+}
+
+#[test]
+fn bakes_refuse_wild_stars_and_ramps() {
+    let gas = small_gas();
+    for star in wild_points() {
+        let params = EmissionParams { star, ..EmissionParams::default() };
+        let valid = params.validate().is_ok();
+        for method in nebula::BakeMethod::ALL {
+            assert_eq!(
+                nebula::bake(&gas, &EmissionParams { method, ..params.clone() }, &Silent).is_ok(),
+                valid
+            );
+        }
+        assert_eq!(sweep::optical_depths(&gas, star).is_ok(), valid, "{star}");
+        assert_eq!(exact::optical_depths_exact(&gas, star).is_ok(), valid, "{star}");
+        assert_eq!(schedule::octants(12, star).is_ok(), valid, "{star}");
+    }
+    for &w in &WILD {
+        let ramp = Ramp { a: w, b: 0.4 };
+        let params = EmissionParams { oxygen: ramp, ..EmissionParams::default() };
+        assert!(nebula::bake(&gas, &params, &Silent).is_err() || ramp.a < ramp.b, "{w}");
+        assert!(ramp.strength(w).is_nan() || (0.0..=1.0).contains(&ramp.strength(w)));
+    }
+    // Dense or wild gas is baked without panicking.
+    for &w in &WILD {
+        let density = Density(uniform([w, 0.5, w, w]));
+        let _ = nebula::bake(&density, &EmissionParams::default(), &Silent);
+    }
+}
+
+#[test]
+fn the_gpu_schedule_refuses_what_it_cannot_lay_out() {
+    for size in [0, 1, usize::MAX] {
+        assert!(schedule::octants(size, Vec3::ZERO).is_err(), "size {size}");
+    }
+    let (_, _, octants) = schedule::octants(8, Vec3::new(500.0, -500.0, 0.3)).unwrap();
+    assert!(!schedule::dispatches(&octants).is_empty());
+    for octant in &octants {
+        for layer in [0, 7, u32::MAX] {
+            for phase in [0, 1, 2, 3, u32::MAX] {
+                let _ = schedule::phase_size(octant, layer, phase);
+                for t in [0, 1, u32::MAX] {
+                    let _ = schedule::layer_voxel(octant.lens(), octant.shift, layer, phase, t);
+                }
+            }
+        }
+    }
+    assert!(schedule::dispatches(&[]).is_empty());
+}
+
+#[test]
+fn renders_refuse_wild_cameras_and_steps() {
+    let emission = nebula::bake(&small_gas(), &EmissionParams::default(), &Silent).unwrap();
+    let fast_volume = RenderVolume::new(&emission).unwrap();
+    let base = RenderParams { width: 8, height: 6, ..Preset::Default.render_params() };
+    let mut cameras = Vec::new();
+    for p in wild_points() {
+        cameras.push(Camera { eye: p, ..Camera::default() });
+        cameras.push(Camera { target: p, ..Camera::default() });
+        cameras.push(Camera { up: p, ..Camera::default() });
+    }
+    for &w in &WILD {
+        cameras.push(Camera { fov_y_degrees: w, ..Camera::default() });
+    }
+    for camera in cameras {
+        let valid = camera.validate().is_ok();
+        assert_eq!(nebula::render(&emission, &camera, &base, &Silent).is_ok(), valid, "{camera:?}");
+        assert_eq!(fast::render(&fast_volume, &camera, &base, &Silent).is_ok(), valid, "{camera:?}");
+        assert_eq!(RayGenerator::new(&camera, 8, 6).is_ok(), valid, "{camera:?}");
+    }
+    for &w in &WILD {
+        let params = RenderParams { step: w, ..base.clone() };
+        assert!(nebula::render(&emission, &Camera::default(), &params, &Silent).is_err(), "step {w}");
+        assert!(fast::render_at(&fast_volume, &Camera::default(), &params, Level::Avx512, &Silent).is_err());
+        let _ = Blend::for_step(w);
+        let _ = sample_count(w, w, w);
+        let _ = sample_count(2.0, 1e-30, 0.5);
+    }
+    for (width, height) in [(0, 6), (8, 0), (u32::MAX, 1), (1, u32::MAX)] {
+        let params = RenderParams { width, height, ..base.clone() };
+        assert!(nebula::render(&emission, &Camera::default(), &params, &Silent).is_err());
+        assert!(fast::render(&fast_volume, &Camera::default(), &params, &Silent).is_err());
+        // A ray generator holds no pixels: any size is fine for it.
+        let _ = RayGenerator::new(&Camera::default(), width, height);
+    }
+    // Wild emission values are rendered, not panicked over.
+    for &w in &WILD {
+        let wild = Emission(uniform([w, 1.0, w, w]));
+        let _ = RenderVolume::new(&wild).map(|v| fast::render(&v, &Camera::default(), &base, &Silent));
+        let _ = nebula::render(&wild, &Camera::default(), &base, &Silent);
+    }
+}
+
+#[test]
+fn tone_mapping_refuses_wild_exposures_and_maps_wild_light() {
+    let image =
+        Image { width: 2, height: 1, pixels: vec![[f32::NAN, f32::INFINITY, -1.0, 0.5], [f32::MAX; 4]] };
+    for tone_map in ToneMap::ALL {
+        for &w in &WILD {
+            let params = ToneParams { exposure: w, tone_map, srgb: true };
+            assert_eq!(nebula::tonemap::to_rgb8(&image, &params).is_ok(), params.validate().is_ok());
+            let mapped = nebula::tonemap::tone_pixel([w, 0.5, -w], &ToneParams { exposure: 1.0, ..params });
+            assert!(
+                mapped.iter().all(|v| v.is_nan() || (0.0..=1.0).contains(v)),
+                "{tone_map:?} {w}: {mapped:?}"
+            );
+        }
+        let params = ToneParams { exposure: 1.0, tone_map, srgb: false };
+        assert_eq!(nebula::tonemap::to_rgb8(&image, &params).unwrap().len(), 6);
+    }
+    assert_eq!(nebula::tonemap::quantise(f32::NAN), 0);
+    assert_eq!(nebula::tonemap::quantise(f32::INFINITY), 255);
+}
+
+#[test]
+fn measures_and_estimates_take_extremes() {
+    assert!(
+        nebula::sys::compare::psnr_u8(&[], &[]).is_nan()
+            || nebula::sys::compare::psnr_u8(&[], &[]).is_infinite()
+    );
+    let _ = nebula::sys::compare::psnr_u8(&[1, 2, 3], &[1]);
+    let _ = nebula::sys::compare::mean_abs_diff([f32::NAN], [1.0]);
+    for size in [0, 1, usize::MAX] {
+        for peak in [nebula::memory::Peak::TwoVolumes, nebula::memory::Peak::VolumeAndRenderCopy] {
+            let _ = nebula::memory::job_bytes(size, peak, Some((u32::MAX, u32::MAX)));
+        }
+        let _ = RenderVolume::bytes(size);
+        let _ = nebula::grid::volume_bytes(size);
+    }
+    assert!(!nebula::human_bytes(u64::MAX).is_empty());
+}
