@@ -199,6 +199,8 @@ fn layer_voxel(len: vec3<i32>, shift: vec3<i32>, l: i32, phase: u32, t_in: i32) 
     return none;
 }
 
+// `nebula::bake::sweep::Octant::sweep`, one phase of one layer of every octant at a time, in the
+// order of `nebula::bake::schedule::layer_voxel`.
 @compute @workgroup_size(64)
 fn sweep(@builtin(global_invocation_id) id: vec3<u32>) {
     if id.y >= u.octant_count {

@@ -107,6 +107,8 @@ fn from_key(k: u32) -> f32 {
 
 var<workgroup> group_keys: array<atomic<u32>, 8>;
 
+// `nebula::gas::generate_reference`: each voxel's octave sums, and the channel ranges that
+// `finish` normalises by.
 @compute @workgroup_size(4, 4, 4)
 fn ranges(@builtin(global_invocation_id) id: vec3<u32>, @builtin(local_invocation_index) local: u32) {
     if local < 4u {
@@ -140,6 +142,7 @@ fn sphere_fade(distance: f32) -> f32 {
     return 1.0 - v * v * (3.0 - 2.0 * v);
 }
 
+// `nebula::gas::finish`: normalise, clip, fade and scale each voxel, and store it.
 @compute @workgroup_size(4, 4, 4)
 fn store(@builtin(global_invocation_id) id: vec3<u32>) {
     if any(id >= vec3<u32>(u.size)) {

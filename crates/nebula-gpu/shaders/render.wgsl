@@ -98,6 +98,7 @@ fn cast_ray(i: u32, j: u32) -> vec4<f32> {
     return vec4<f32>(colour, 1.0 - transmittance);
 }
 
+// `nebula::render::fast::render`: one ray per pixel.
 @compute @workgroup_size(8, 8)
 fn main(@builtin(global_invocation_id) id: vec3<u32>) {
     if id.x >= u.width || id.y >= u.height {

@@ -30,6 +30,7 @@ fn curve(v: f32) -> f32 {
     return v / (1.0 + v);
 }
 
+// `nebula::tonemap::tone_pixel` for each pixel, into the display texture.
 @compute @workgroup_size(8, 8)
 fn main(@builtin(global_invocation_id) id: vec3<u32>) {
     if id.x >= u.width || id.y >= u.height {

@@ -58,9 +58,7 @@ pub fn optical_depths_exact(density: &Density, star: Vec3) -> Result<Vec<f32>> {
 mod tests {
     use super::*;
 
-    fn uniform(size: usize, rho: [f32; 4]) -> Density {
-        Density(Volume::from_voxels(size, vec![rho; size.pow(3)]).unwrap())
-    }
+    use crate::bake::uniform;
 
     #[test]
     fn uniform_gas_gives_depth_proportional_to_distance() {

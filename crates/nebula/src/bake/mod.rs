@@ -19,6 +19,12 @@ use crate::sys::progress::{Progress, Stage};
 use exact::columns_exact;
 use opacity::optical_depth;
 
+/// Uniform gas, for tests.
+#[cfg(test)]
+pub(crate) fn uniform(size: usize, rho: [f32; 4]) -> Density {
+    Density(Volume::from_voxels(size, vec![rho; size.pow(3)]).unwrap())
+}
+
 /// The star, checked where a bake function is entered directly.
 pub(crate) fn check_star(star: glam::Vec3) -> Result<()> {
     crate::params::check_coordinate("star", star)
@@ -83,10 +89,6 @@ mod tests {
     use super::*;
     use crate::Silent;
     use crate::params::{Palette, Ramp};
-
-    fn uniform(size: usize, rho: [f32; 4]) -> Density {
-        Density(Volume::from_voxels(size, vec![rho; size.pow(3)]).unwrap())
-    }
 
     #[test]
     fn bake_applies_bands_and_palette() {

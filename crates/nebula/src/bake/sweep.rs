@@ -449,9 +449,7 @@ mod tests {
     use super::*;
     use crate::bake::exact::optical_depths_exact;
 
-    fn uniform(size: usize, rho: [f32; 4]) -> Density {
-        Density(Volume::from_voxels(size, vec![rho; size.pow(3)]).unwrap())
-    }
+    use crate::bake::uniform;
 
     #[test]
     fn sides_split_at_the_star() {

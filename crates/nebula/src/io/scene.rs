@@ -93,6 +93,19 @@ mod tests {
     }
 
     #[test]
+    fn the_readmes_example_is_the_default_scene() {
+        let readme = include_str!("../../../../README.md");
+        let start = readme.find("```toml\n[gas]").expect("a scene example in the README") + "```toml\n".len();
+        let example = &readme[start..start + readme[start..].find("```").unwrap()];
+        assert_eq!(from_toml(example).unwrap(), Scene::default());
+        // And it names every key a saved scene holds.
+        let keys = |text: &str| -> Vec<String> {
+            text.lines().filter_map(|l| l.split_once(" = ").map(|(k, _)| k.trim().to_string())).collect()
+        };
+        assert_eq!(keys(example), keys(&to_toml(&Scene::default())));
+    }
+
+    #[test]
     fn bad_files_name_the_key() {
         let error = |text: &str| from_toml(text).unwrap_err();
         assert!(error("[gas]\nsize = 4\n").starts_with("size: expected"), "{}", error("[gas]\nsize = 4\n"));
