@@ -8,7 +8,10 @@ use std::str::FromStr;
 
 use clap::builder::{PossibleValuesParser, TypedValueParser};
 use clap::{Args, Parser, Subcommand};
-use nebula::{BakeMethod, Camera, EmissionParams, GasParams, Palette, Preset, Ramp, RenderParams, ToneMap};
+use nebula::{
+    BakeMethod, Camera, EmissionParams, GasParams, Palette, Preset, Ramp, RenderParams, StarPlacement,
+    ToneMap, Vec3,
+};
 
 #[derive(Debug, Parser)]
 #[command(
@@ -151,9 +154,11 @@ pub struct GasArgs {
 #[derive(Debug, Args)]
 #[command(next_help_heading = "Emission")]
 pub struct BakeArgs {
-    /// Position of the ionizing star in cube coordinates (the cube is [-1, 1]^3; the star may be outside).
-    #[arg(long, allow_hyphen_values = true, value_name = "X,Y,Z", default_value_t = Numbers(EmissionParams::default().star.to_array()))]
-    pub star: Numbers<3>,
+    /// The ionizing star: `auto` places it from the gas (in a cavity near the centre, where it lights
+    /// a large region), or X,Y,Z in cube coordinates (the cube is [-1, 1]^3; the star may be outside)
+    /// [default: auto; 0,0,0 under --preset thesis].
+    #[arg(long, allow_hyphen_values = true, value_name = "auto|X,Y,Z", value_parser = parse_star)]
+    pub star: Option<StarPlacement>,
     /// Element colours: sho (sulfur red, hydrogen green, oxygen blue) or hydrogen (hydrogen alone, red).
     #[arg(long, default_value = EmissionParams::default().palette.name(), value_parser = named(&Palette::ALL, Palette::name))]
     pub palette: Palette,
@@ -192,7 +197,7 @@ pub struct ViewArgs {
     /// Image height in pixels.
     #[arg(long, allow_hyphen_values = true, value_name = "PIXELS", default_value_t = RenderParams::default().height, value_parser = parse_integer::<u32>)]
     pub height: u32,
-    /// default: step 2/400, jittered samples, exposure 1.6, exponential tone curve, linear output.
+    /// default: star placed from the gas, step 2/400, jittered samples, exposure 1.6, asinh stretch, linear output.
     /// thesis: step 2/200, midpoint samples, round(255 clamp(C)), no gamma.
     #[arg(long, default_value = Preset::default().name(), value_parser = named(&Preset::ALL, Preset::name))]
     pub preset: Preset,
@@ -242,6 +247,15 @@ fn parse_repeat(s: &str) -> Result<u32, String> {
         Ok(v) if (1..=10_000).contains(&v) => Ok(v),
         _ => Err("expected a whole number from 1 to 10000".to_string()),
     }
+}
+
+fn parse_star(s: &str) -> Result<StarPlacement, String> {
+    if s == "auto" {
+        return Ok(StarPlacement::Auto);
+    }
+    let Numbers([x, y, z]) =
+        s.parse::<Numbers<3>>().map_err(|_| "expected auto or three finite numbers X,Y,Z".to_string())?;
+    Ok(StarPlacement::At(Vec3::new(x, y, z)))
 }
 
 fn parse_finite(s: &str) -> Result<f32, String> {

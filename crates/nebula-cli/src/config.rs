@@ -1,7 +1,9 @@
 //! From parsed flags to the library's parameters, validated. Every check lives in the library's
 //! `validate` methods; this module only translates.
 
-use nebula::{Camera, EmissionParams, GasParams, Ramp, RenderParams, ToneParams, Vec3};
+use nebula::{
+    Camera, EmissionParams, GasParams, Preset, Ramp, RenderParams, StarPlacement, ToneParams, Vec3,
+};
 
 use crate::args::{BakeArgs, GasArgs, Numbers, ViewArgs};
 
@@ -22,11 +24,16 @@ pub fn gas(args: &GasArgs) -> nebula::Result<GasParams> {
     Ok(params)
 }
 
-/// Emission parameters from the flags, validated.
-pub fn emission(args: &BakeArgs) -> nebula::Result<EmissionParams> {
+/// Emission parameters from the flags, validated, and whether the star is still to be placed
+/// from the gas (then `star` is the centre until it is).
+pub fn emission(args: &BakeArgs, preset: Preset) -> nebula::Result<(EmissionParams, bool)> {
     let ramp = |n: Numbers<2>| Ramp { a: n.0[0], b: n.0[1] };
+    let (star, auto) = match args.star.unwrap_or(preset.star()) {
+        StarPlacement::Auto => (Vec3::ZERO, true),
+        StarPlacement::At(star) => (star, false),
+    };
     let params = EmissionParams {
-        star: vec3(args.star.0),
+        star,
         palette: args.palette,
         oxygen: ramp(args.oxygen_ramp),
         hydrogen: ramp(args.hydrogen_ramp),
@@ -34,7 +41,7 @@ pub fn emission(args: &BakeArgs) -> nebula::Result<EmissionParams> {
         method: args.bake,
     };
     params.validate()?;
-    Ok(params)
+    Ok((params, auto))
 }
 
 /// Camera, ray-caster and tone settings from the flags: the preset's, with any override applied.

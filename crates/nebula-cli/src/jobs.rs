@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use nebula::io::{AtomicFile, nrrd, png};
 use nebula::memory::{self, Peak};
 use nebula::render::fast::{self, RenderVolume};
-use nebula::{BakeMethod, Density, Emission, EmissionParams, Error, GasParams, human_bytes};
+use nebula::{BakeMethod, Density, Emission, EmissionParams, Error, GasParams, Preset, human_bytes};
 
 use crate::args::{BakeArgs, ExportDensityArgs, ExportEmissionArgs, GasArgs, RenderArgs};
 use crate::config;
@@ -36,10 +36,29 @@ impl From<Error> for Failure {
     }
 }
 
+/// How to bake: the parameters, and whether the star is still to be placed from the gas.
+#[derive(Debug, Clone)]
+struct Bake {
+    params: EmissionParams,
+    auto_star: bool,
+}
+
+impl Bake {
+    /// The parameters with the star placed, where it is left to the program.
+    fn place(mut self, density: &Density, report: &Reporter) -> EmissionParams {
+        if self.auto_star {
+            let star = report.stage("place", || nebula::bake::placement::auto_star(density));
+            report.note("star", format!("{},{},{} (auto)", star.x, star.y, star.z));
+            self.params.star = star;
+        }
+        self.params
+    }
+}
+
 /// Where the emission volume comes from.
 enum Source {
-    Generate { gas: GasParams, bake: EmissionParams },
-    Density { path: PathBuf, size: usize, bake: EmissionParams },
+    Generate { gas: GasParams, bake: Bake },
+    Density { path: PathBuf, size: usize, bake: Bake },
     Emission { path: PathBuf, size: usize },
 }
 
@@ -47,6 +66,7 @@ impl Source {
     fn new(
         gas: &GasArgs,
         bake: &BakeArgs,
+        preset: Preset,
         density: Option<&Path>,
         emission: Option<&Path>,
     ) -> Result<Self, Failure> {
@@ -54,7 +74,8 @@ impl Source {
             let size = nrrd::read_header(path).map_err(|e| input_error("--emission", e))?.size;
             return Ok(Source::Emission { path: path.to_path_buf(), size });
         }
-        let bake = config::emission(bake)?;
+        let (params, auto_star) = config::emission(bake, preset)?;
+        let bake = Bake { params, auto_star };
         if let Some(path) = density {
             let size = nrrd::read_header(path).map_err(|e| input_error("--density", e))?.size;
             return Ok(Source::Density { path: path.to_path_buf(), size, bake });
@@ -98,6 +119,7 @@ impl Source {
                 (report.stage("generate", || nebula::generate(&gas, report))?, bake)
             }
         };
+        let bake = bake.place(&density, report);
         bake_stage(&density, &bake, report)
     }
 }
@@ -109,7 +131,13 @@ fn bake_stage(density: &Density, bake: &EmissionParams, report: &Reporter) -> Re
 /// `nebula render`.
 pub fn render(args: RenderArgs) -> Result<(), Failure> {
     let (camera, render, tone) = config::view(&args.view)?;
-    let source = Source::new(&args.gas, &args.bake, args.density.as_deref(), args.emission.as_deref())?;
+    let source = Source::new(
+        &args.gas,
+        &args.bake,
+        args.view.preset,
+        args.density.as_deref(),
+        args.emission.as_deref(),
+    )?;
     expect_extension(&args.output, "png")?;
     source.check_memory(Some((render.width, render.height)))?;
     if args.gpu && args.bake.bake != BakeMethod::Sweep {
@@ -178,6 +206,7 @@ fn gpu_frames(
             let density = report
                 .stage("read", || nrrd::load_density(&path, report))
                 .map_err(|e| input_error("--density", e))?;
+            let bake = bake.place(&density, report);
             let density =
                 report.stage("upload", || gpu.upload(&density.0).and_then(finished)).map_err(failed)?;
             report.stage("bake", || gpu.bake(&density, &bake).and_then(finished)).map_err(failed)?
@@ -185,6 +214,13 @@ fn gpu_frames(
         Source::Generate { gas, bake } => {
             let density =
                 report.stage("generate", || gpu.generate(&gas).and_then(finished)).map_err(failed)?;
+            // The star is placed from the gas on the CPU: read it back (in half precision).
+            let bake = if bake.auto_star {
+                let cpu = report.stage("download", || gpu.download(&density)).map_err(failed)?;
+                bake.place(&Density(cpu), report)
+            } else {
+                bake.params
+            };
             report.stage("bake", || gpu.bake(&density, &bake).and_then(finished)).map_err(failed)?
         }
     };
@@ -227,7 +263,8 @@ pub fn export_density(args: ExportDensityArgs) -> Result<(), Failure> {
 
 /// `nebula export emission`.
 pub fn export_emission(args: ExportEmissionArgs) -> Result<(), Failure> {
-    let source = Source::new(&args.gas, &args.bake, args.density.as_deref(), None)?;
+    // Export has no preset: the default's placement applies unless --star is given.
+    let source = Source::new(&args.gas, &args.bake, Preset::Default, args.density.as_deref(), None)?;
     expect_extension(&args.output, "nrrd")?;
     source.check_memory(None)?;
     let output = open_output(&args.output)?;
@@ -254,13 +291,15 @@ pub fn view(args: crate::args::ViewerArgs) -> Result<(), Failure> {
                 )));
             }
             let (camera, render, tone) = config::view(&args.view)?;
-            Scene {
-                gas: config::gas(&args.gas)?,
-                emission: config::emission(&args.bake)?,
-                camera,
-                render,
-                tone,
+            let gas = config::gas(&args.gas)?;
+            let (mut emission, auto_star) = config::emission(&args.bake, args.view.preset)?;
+            if auto_star {
+                // Placed once, from the gas the window will show; the user drags it from there.
+                check_memory(gas.size, &[Peak::OneVolume], None, || format!("--size {}", gas.size))?;
+                let density = nebula::generate(&gas, &nebula::Silent)?;
+                emission.star = nebula::bake::placement::auto_star(&density);
             }
+            Scene { gas, emission, camera, render, tone }
         }
     };
     if let Some(path) = &args.screenshot {

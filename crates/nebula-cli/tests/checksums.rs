@@ -47,7 +47,27 @@ fn stills_and_volumes_are_unchanged() {
         ],
     );
     check(d, "thesis.png", 0xbd16_eae1_0368_1924);
-    run(d, &["render", "-q", "--size", "48", "--width", "96", "--height", "72", "-o", "default.png"]);
+    // The default preset's look moves on (its star is placed from the gas since, and its tone is
+    // the asinh stretch); with the star and the curve where they were, its pixels must not.
+    run(
+        d,
+        &[
+            "render",
+            "-q",
+            "--size",
+            "48",
+            "--star",
+            "0,0,0",
+            "--tone-map",
+            "exponential",
+            "--width",
+            "96",
+            "--height",
+            "72",
+            "-o",
+            "default.png",
+        ],
+    );
     check(d, "default.png", 0xaf7e_d27d_fb94_0ae7);
     run(
         d,
@@ -80,6 +100,10 @@ fn stills_and_volumes_are_unchanged() {
             "-q",
             "--bake",
             "exact",
+            "--star",
+            "0,0,0",
+            "--tone-map",
+            "exponential",
             "--size",
             "24",
             "--width",
@@ -97,7 +121,20 @@ fn stills_and_volumes_are_unchanged() {
     check(d, "emission.nrrd", 0x5599_5667_1f79_5559);
     run(
         d,
-        &["render", "-q", "--emission", "emission.nrrd", "--width", "40", "--height", "30", "-o", "from.png"],
+        &[
+            "render",
+            "-q",
+            "--emission",
+            "emission.nrrd",
+            "--tone-map",
+            "exponential",
+            "--width",
+            "40",
+            "--height",
+            "30",
+            "-o",
+            "from.png",
+        ],
     );
     check(d, "from.png", 0xa26f_6c99_6eae_4f18);
 }

@@ -69,6 +69,43 @@ fn render_args<'a>(extra: &[&'a str]) -> Vec<&'a str> {
     v
 }
 
+fn lit_fraction(path: &Path) -> f64 {
+    let (_, _, rgb) = decode(path);
+    rgb.chunks(3).filter(|p| p.iter().any(|&c| c > 25)).count() as f64 / (rgb.len() / 3) as f64
+}
+
+#[test]
+fn auto_placement_lights_a_seed_the_centre_leaves_dark() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |extra: &[&str], name: &str| {
+        let mut args =
+            vec!["render", "--size", "48", "--width", "64", "--height", "48", "--seed", "4", "--timings"];
+        args.extend_from_slice(extra);
+        args.extend_from_slice(&["-o", name]);
+        let out = nebula(dir.path(), &args);
+        assert_ok(&out);
+        (lit_fraction(&dir.path().join(name)), stderr(&out))
+    };
+    // Seed 4's centre is buried in dense gas: the star there lights nothing visible.
+    let (centre, report) = run(&["--star", "0,0,0"], "centre.png");
+    assert!(centre < 0.01, "the centre star lit {:.1} %", 100.0 * centre);
+    assert!(!report.contains("(auto)"), "{report}");
+    // The default places the star from the gas, and says where.
+    let (auto, report) = run(&[], "auto.png");
+    assert!(auto > 0.10, "auto placement lit only {:.1} %", 100.0 * auto);
+    let line = report.lines().find(|l| l.trim_start().starts_with("star ")).expect("the star's position");
+    assert!(line.ends_with("(auto)"), "{line}");
+    let (same, _) = run(&["--star", "auto"], "auto2.png");
+    assert_eq!(
+        fs::read(dir.path().join("auto.png")).unwrap(),
+        fs::read(dir.path().join("auto2.png")).unwrap()
+    );
+    assert_eq!(same, auto);
+    // The thesis keeps its star at the centre.
+    let (thesis, report) = run(&["--preset", "thesis"], "thesis.png");
+    assert!(thesis < 0.01 && !report.contains("(auto)"), "{report}");
+}
+
 #[test]
 fn the_hydrogen_palette_is_red_only() {
     let dir = tempfile::tempdir().unwrap();
@@ -306,6 +343,9 @@ fn bad_input_is_refused_with_one_line_and_no_file() {
     assert_refused(&["render", "--eye", "1,2"], "--eye");
     assert_refused(&["render", "--up", "0,0,-1", "--eye", "0,0,3"], "--up");
     assert_refused(&["render", "--star", "1,x,0"], "--star");
+    assert_refused(&["render", "--star", "auto,1"], "--star");
+    assert_refused(&["render", "--star", "Auto"], "--star");
+    assert_refused(&["export", "emission", "--star", "nan,0,0"], "--star");
     assert_refused(&["render", "--hydrogen-ramp", "0.4,0.1"], "--hydrogen-ramp");
     assert_refused(&["render", "--palette", "rainbow"], "--palette");
     assert_refused(&["render", "--preset", "fancy"], "--preset");
@@ -392,6 +432,10 @@ fn render_on_the_gpu_matches_the_cpu() {
     }
     // The run names the adapter it ran on: the GPU path, not the CPU's.
     assert!(stderr(&out).lines().any(|l| l.trim_start().starts_with("gpu ")), "{}", stderr(&out));
+    // The default preset places the star from the gas read back from the device.
+    let auto = nebula(dir.path(), &render_args(&["--gpu", "--timings", "--seed", "4", "-o", "auto.png"]));
+    assert_ok(&auto);
+    assert!(stderr(&auto).lines().any(|l| l.trim_start().starts_with("star ") && l.ends_with("(auto)")));
     assert_ok(&nebula(dir.path(), &render_args(&["--preset", "thesis", "-o", "cpu.png"])));
     let (_, _, gpu) = decode(&dir.path().join("gpu.png"));
     let (_, _, cpu) = decode(&dir.path().join("cpu.png"));

@@ -4,7 +4,7 @@
 struct ToneUniforms {
     width: u32,
     height: u32,
-    curve: u32,     // 0 clamp, 1 exponential, 2 reinhard
+    curve: u32,     // 0 clamp, 1 exponential, 2 reinhard, 3 asinh
     srgb: u32,
     exposure: f32,
     _pad0: f32,
@@ -23,9 +23,13 @@ fn srgb_encode(linear: f32) -> f32 {
     return 1.055 * pow(linear, 1.0 / 2.4) - 0.055;
 }
 
+// `nebula::tonemap::curve`, with `ASINH_SOFTENING` 0.1 and `ASINH_WHITE` 4.
 fn curve(v: f32) -> f32 {
     if u.curve == 1u {
         return 1.0 - exp(-v);
+    }
+    if u.curve == 3u {
+        return min(asinh(v / 0.1) / asinh(4.0 / 0.1), 1.0);
     }
     return v / (1.0 + v);
 }

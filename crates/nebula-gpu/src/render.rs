@@ -208,6 +208,7 @@ impl Gpu {
                     ToneMap::Clamp => 0,
                     ToneMap::Exponential => 1,
                     ToneMap::Reinhard => 2,
+                    ToneMap::Asinh => 3,
                 },
                 srgb: u32::from(tone.srgb),
                 exposure: tone.exposure,

@@ -213,7 +213,7 @@ fn tone_mapping_on_the_gpu_matches_the_cpu() {
     // exercised over most of its levels.
     let brightest = linear.pixels.iter().flat_map(|p| p[..3].to_vec()).fold(0.0f32, f32::max);
     assert!(brightest > 0.0, "an empty test image");
-    for tone_map in [ToneMap::Clamp, ToneMap::Exponential, ToneMap::Reinhard] {
+    for tone_map in ToneMap::ALL {
         for srgb in [false, true] {
             let tone = ToneParams { exposure: 1.2 / brightest, tone_map, srgb };
             gpu.render_to(&emission, &camera, &params, &tone, &target).unwrap();

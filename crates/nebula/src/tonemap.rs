@@ -10,6 +10,11 @@ pub fn srgb_encode(linear: f32) -> f32 {
     if linear <= 0.003_130_8 { linear * 12.92 } else { 1.055 * linear.powf(1.0 / 2.4) - 0.055 }
 }
 
+/// The asinh stretch's softening: below it the curve is nearly linear, above it logarithmic.
+pub const ASINH_SOFTENING: f32 = 0.1;
+/// The exposed value the asinh stretch maps to 1.
+pub const ASINH_WHITE: f32 = 4.0;
+
 /// The tone curve alone, for an exposed value >= 0.
 #[inline]
 pub fn curve(v: f32, tone_map: ToneMap) -> f32 {
@@ -17,6 +22,7 @@ pub fn curve(v: f32, tone_map: ToneMap) -> f32 {
         ToneMap::Clamp => v.min(1.0),
         ToneMap::Exponential => 1.0 - (-v).exp(),
         ToneMap::Reinhard => v / (1.0 + v),
+        ToneMap::Asinh => ((v / ASINH_SOFTENING).asinh() / (ASINH_WHITE / ASINH_SOFTENING).asinh()).min(1.0),
     }
 }
 
@@ -134,6 +140,20 @@ mod tests {
         // Exposure 4 on 0.25: the peak is 1, which maps to a half.
         let bright = ToneParams { exposure: 4.0, ..p };
         assert_eq!(grey(0.25, &bright), 128);
+    }
+
+    #[test]
+    fn asinh_lifts_faint_light_and_reaches_white_at_four() {
+        let asinh = |v: f32| curve(v, ToneMap::Asinh);
+        let norm = 40f32.asinh();
+        assert_eq!(asinh(0.0), 0.0);
+        assert!((asinh(0.1) - 1f32.asinh() / norm).abs() < 1e-6);
+        assert!((asinh(1.0) - 10f32.asinh() / norm).abs() < 1e-6);
+        assert_eq!(asinh(4.0), 1.0);
+        assert_eq!(asinh(100.0), 1.0);
+        // Faint gas comes out about twice as bright as under the exponential curve.
+        let lift = asinh(0.05) / curve(0.05, ToneMap::Exponential);
+        assert!(lift > 1.8 && lift < 2.6, "{lift}");
     }
 
     #[test]

@@ -125,10 +125,12 @@ fn bakes_refuse_wild_stars_and_ramps() {
         assert!(nebula::bake(&gas, &params, &Silent).is_err() || ramp.a < ramp.b, "{w}");
         assert!(ramp.strength(w).is_nan() || (0.0..=1.0).contains(&ramp.strength(w)));
     }
-    // Dense or wild gas is baked without panicking.
+    // Dense or wild gas is baked, and the star placed in it, without panicking.
     for &w in &WILD {
         let density = Density(uniform([w, 0.5, w, w]));
         let _ = nebula::bake(&density, &EmissionParams::default(), &Silent);
+        let star = nebula::bake::placement::auto_star(&density);
+        assert!(star.length() <= nebula::bake::placement::SEARCH_RADIUS, "{w}: {star}");
     }
 }
 

@@ -7,6 +7,7 @@
 
 pub mod exact;
 pub mod opacity;
+pub mod placement;
 pub mod schedule;
 pub mod sweep;
 

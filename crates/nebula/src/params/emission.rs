@@ -96,6 +96,15 @@ impl Palette {
     }
 }
 
+/// Where the ionizing star goes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum StarPlacement {
+    /// Chosen from the gas: in a cavity near the centre (`bake::placement::auto_star`).
+    Auto,
+    /// At this point, in cube coordinates.
+    At(Vec3),
+}
+
 /// How the optical depth toward the star is computed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize), serde(rename_all = "lowercase"))]

@@ -9,7 +9,7 @@ mod view;
 
 use glam::Vec3;
 
-pub use emission::{BakeMethod, EmissionParams, Palette, Ramp};
+pub use emission::{BakeMethod, EmissionParams, Palette, Ramp, StarPlacement};
 pub use gas::GasParams;
 pub use preset::Preset;
 pub use scene::Scene;

@@ -1,18 +1,21 @@
 //! Named sets of render and tone settings.
 
-use super::{RenderParams, THESIS_STEP, ToneMap, ToneParams};
+use glam::Vec3;
+
+use super::{RenderParams, StarPlacement, THESIS_STEP, ToneMap, ToneParams};
 
 /// A named set of render and tone settings.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize), serde(rename_all = "lowercase"))]
 pub enum Preset {
-    /// Step 2/400 with jittered starts, exposure 1.6, the exponential tone curve, linear output.
+    /// The star placed from the gas (`--star auto`), step 2/400 with jittered starts, exposure
+    /// 1.6, the asinh stretch (faint outer gas shows, the centre does not clip), linear output.
     /// The thesis tuned its constants by eye on linear output; sRGB encoding lifts the faint
     /// oxygen haze and washes the colours out, so it is an option, not the default.
     #[default]
     Default,
-    /// The thesis exactly: step 2/200, samples at t0 + (k + 0.5) s, output round(255 clamp(C)),
-    /// no gamma.
+    /// The thesis exactly: the star at the centre, step 2/200, samples at t0 + (k + 0.5) s,
+    /// output round(255 clamp(C)), no gamma.
     Thesis,
 }
 
@@ -38,10 +41,18 @@ impl Preset {
         }
     }
 
+    /// Where the star goes unless placed: chosen from the gas, or at the centre as in the thesis.
+    pub fn star(self) -> StarPlacement {
+        match self {
+            Preset::Default => StarPlacement::Auto,
+            Preset::Thesis => StarPlacement::At(Vec3::ZERO),
+        }
+    }
+
     /// Tone settings.
     pub fn tone_params(self) -> ToneParams {
         match self {
-            Preset::Default => ToneParams { exposure: 1.6, tone_map: ToneMap::Exponential, srgb: false },
+            Preset::Default => ToneParams { exposure: 1.6, tone_map: ToneMap::Asinh, srgb: false },
             Preset::Thesis => ToneParams { exposure: 1.0, tone_map: ToneMap::Clamp, srgb: false },
         }
     }

@@ -117,11 +117,15 @@ pub enum ToneMap {
     Exponential,
     /// `v / (1 + v)` on the brightest channel, the others scaled alike: a softer, flatter roll-off.
     Reinhard,
+    /// `asinh(v / 0.1) / asinh(4 / 0.1)` on the brightest channel, the others scaled alike: the
+    /// astronomers' stretch for colour composites (Lupton et al. 2004, PASP 116, 133), which lifts
+    /// faint gas about twofold and reaches white only at 4.
+    Asinh,
 }
 
 impl ToneMap {
     /// Every curve, in the order the help lists them.
-    pub const ALL: [ToneMap; 3] = [ToneMap::Clamp, ToneMap::Exponential, ToneMap::Reinhard];
+    pub const ALL: [ToneMap; 4] = [ToneMap::Clamp, ToneMap::Exponential, ToneMap::Reinhard, ToneMap::Asinh];
 
     /// Its name on the command line.
     pub fn name(self) -> &'static str {
@@ -129,6 +133,7 @@ impl ToneMap {
             ToneMap::Clamp => "clamp",
             ToneMap::Exponential => "exponential",
             ToneMap::Reinhard => "reinhard",
+            ToneMap::Asinh => "asinh",
         }
     }
 }
