@@ -107,6 +107,9 @@ pub struct RenderArgs {
 pub struct ExportDensityArgs {
     #[command(flatten)]
     pub gas: GasArgs,
+    /// The preset whose gas this is: default (octave gain 0.6) or thesis (gain 0.5).
+    #[arg(long, default_value = Preset::default().name(), value_parser = named(&Preset::ALL, Preset::name))]
+    pub preset: Preset,
     /// The NRRD file to write.
     #[arg(short, long, value_name = "FILE.nrrd", default_value = "density.nrrd")]
     pub output: PathBuf,
@@ -120,6 +123,10 @@ pub struct ExportEmissionArgs {
     pub gas: GasArgs,
     #[command(flatten)]
     pub bake: BakeArgs,
+    /// The preset whose gas and star these are: default (octave gain 0.6, the star placed from
+    /// the gas) or thesis (gain 0.5, the star at the centre).
+    #[arg(long, default_value = Preset::default().name(), value_parser = named(&Preset::ALL, Preset::name))]
+    pub preset: Preset,
     /// Bake this exported density volume instead of generating one.
     #[arg(long, value_name = "FILE.nrrd", help_heading = "Input",
           conflicts_with_all = ["size", "seed", "frequency", "fade_radius", "density_scale"])]
@@ -149,6 +156,12 @@ pub struct GasArgs {
     /// Density multipliers for hydrogen, oxygen, sulfur and neutral gas.
     #[arg(long, allow_hyphen_values = true, value_name = "H,O,S,N", default_value_t = Numbers(GasParams::default().density_scale))]
     pub density_scale: Numbers<4>,
+    /// Each octave's amplitude relative to the one before, in (0, 1]: more puts structure at small scales [default: from the preset].
+    #[arg(long, allow_hyphen_values = true, value_name = "G", value_parser = parse_finite)]
+    pub gain: Option<f32>,
+    /// Density contrast in [0, 20]: dense clumps in thin gas, as in turbulence (0: the thesis's linear gas) [default: from the preset].
+    #[arg(long, allow_hyphen_values = true, value_name = "C", value_parser = parse_finite)]
+    pub contrast: Option<f32>,
 }
 
 #[derive(Debug, Args)]

@@ -11,14 +11,17 @@ fn vec3(n: [f32; 3]) -> Vec3 {
     Vec3::from_array(n)
 }
 
-/// Gas parameters from the flags, validated.
-pub fn gas(args: &GasArgs) -> nebula::Result<GasParams> {
+/// Gas parameters from the flags, validated: the preset's shape, with any override applied.
+pub fn gas(args: &GasArgs, preset: Preset) -> nebula::Result<GasParams> {
+    let shape = preset.gas();
     let params = GasParams {
         size: args.size,
         seed: args.seed,
         base_frequency: args.frequency,
         fade_radius: args.fade_radius,
         density_scale: args.density_scale.0,
+        gain: args.gain.unwrap_or(shape.gain),
+        contrast: args.contrast.unwrap_or(shape.contrast),
     };
     params.validate()?;
     Ok(params)

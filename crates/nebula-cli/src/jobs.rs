@@ -80,7 +80,7 @@ impl Source {
             let size = nrrd::read_header(path).map_err(|e| input_error("--density", e))?.size;
             return Ok(Source::Density { path: path.to_path_buf(), size, bake });
         }
-        Ok(Source::Generate { gas: config::gas(gas)?, bake })
+        Ok(Source::Generate { gas: config::gas(gas, preset)?, bake })
     }
 
     /// Refuses the job if its volumes (and image) would not fit in the memory available now.
@@ -249,7 +249,7 @@ fn render_frames(
 
 /// `nebula export density`.
 pub fn export_density(args: ExportDensityArgs) -> Result<(), Failure> {
-    let gas = config::gas(&args.gas)?;
+    let gas = config::gas(&args.gas, args.preset)?;
     expect_extension(&args.output, "nrrd")?;
     check_memory(gas.size, &[Peak::OneVolume], None, || format!("--size {}", gas.size))?;
     let output = open_output(&args.output)?;
@@ -263,8 +263,7 @@ pub fn export_density(args: ExportDensityArgs) -> Result<(), Failure> {
 
 /// `nebula export emission`.
 pub fn export_emission(args: ExportEmissionArgs) -> Result<(), Failure> {
-    // Export has no preset: the default's placement applies unless --star is given.
-    let source = Source::new(&args.gas, &args.bake, Preset::Default, args.density.as_deref(), None)?;
+    let source = Source::new(&args.gas, &args.bake, args.preset, args.density.as_deref(), None)?;
     expect_extension(&args.output, "nrrd")?;
     source.check_memory(None)?;
     let output = open_output(&args.output)?;
@@ -291,7 +290,7 @@ pub fn view(args: crate::args::ViewerArgs) -> Result<(), Failure> {
                 )));
             }
             let (camera, render, tone) = config::view(&args.view)?;
-            let gas = config::gas(&args.gas)?;
+            let gas = config::gas(&args.gas, args.view.preset)?;
             let (mut emission, auto_star) = config::emission(&args.bake, args.view.preset)?;
             if auto_star {
                 // Placed once, from the gas the window will show; the user drags it from there.

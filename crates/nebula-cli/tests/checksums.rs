@@ -47,13 +47,15 @@ fn stills_and_volumes_are_unchanged() {
         ],
     );
     check(d, "thesis.png", 0xbd16_eae1_0368_1924);
-    // The default preset's look moves on (its star is placed from the gas since, and its tone is
-    // the asinh stretch); with the star and the curve where they were, its pixels must not.
+    // The default preset's look moves on (its star is placed from the gas since, its tone is the
+    // asinh stretch and its octave gain 0.6); with those where they were, its pixels must not.
     run(
         d,
         &[
             "render",
             "-q",
+            "--gain",
+            "0.5",
             "--size",
             "48",
             "--star",
@@ -74,6 +76,8 @@ fn stills_and_volumes_are_unchanged() {
         &[
             "render",
             "-q",
+            "--gain",
+            "0.5",
             "--size",
             "40",
             "--star",
@@ -98,6 +102,8 @@ fn stills_and_volumes_are_unchanged() {
         &[
             "render",
             "-q",
+            "--gain",
+            "0.5",
             "--bake",
             "exact",
             "--star",
@@ -115,9 +121,27 @@ fn stills_and_volumes_are_unchanged() {
         ],
     );
     check(d, "exact.png", 0x81f2_9216_70d4_b9de);
-    run(d, &["export", "density", "-q", "--size", "24", "--seed", "11", "-o", "density.nrrd"]);
+    run(
+        d,
+        &["export", "density", "-q", "--gain", "0.5", "--size", "24", "--seed", "11", "-o", "density.nrrd"],
+    );
     check(d, "density.nrrd", 0x4723_457f_8c34_fac1);
-    run(d, &["export", "emission", "-q", "--size", "24", "--star", "2,0.5,0", "-o", "emission.nrrd"]);
+    run(
+        d,
+        &[
+            "export",
+            "emission",
+            "-q",
+            "--gain",
+            "0.5",
+            "--size",
+            "24",
+            "--star",
+            "2,0.5,0",
+            "-o",
+            "emission.nrrd",
+        ],
+    );
     check(d, "emission.nrrd", 0x5599_5667_1f79_5559);
     run(
         d,

@@ -151,7 +151,7 @@ fn exported_volumes_render_like_the_direct_path() {
     direct.extend(["-o", "direct.png"]);
     assert_ok(&nebula(d, &direct));
 
-    let mut density = vec!["export", "density"];
+    let mut density = vec!["export", "density", "--preset", "thesis"];
     density.extend(scene);
     density.extend(["-o", "gas.nrrd"]);
     assert_ok(&nebula(d, &density));
@@ -344,6 +344,8 @@ fn bad_input_is_refused_with_one_line_and_no_file() {
     assert_refused(&["render", "--up", "0,0,-1", "--eye", "0,0,3"], "--up");
     assert_refused(&["render", "--star", "1,x,0"], "--star");
     assert_refused(&["render", "--star", "auto,1"], "--star");
+    assert_refused(&["render", "--gain", "0"], "--gain");
+    assert_refused(&["export", "density", "--contrast", "50"], "--contrast");
     assert_refused(&["render", "--star", "Auto"], "--star");
     assert_refused(&["export", "emission", "--star", "nan,0,0"], "--star");
     assert_refused(&["render", "--hydrogen-ramp", "0.4,0.1"], "--hydrogen-ramp");

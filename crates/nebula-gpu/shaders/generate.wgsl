@@ -12,6 +12,9 @@ struct GenerateUniforms {
     base_frequency: f32,
     fade_radius: f32,
     density_scale: vec4<f32>,
+    gain: f32,
+    contrast: f32,
+    _pad: vec2<f32>,
 }
 
 @group(0) @binding(0) var<uniform> u: GenerateUniforms;
@@ -84,7 +87,7 @@ fn fbm(channel: u32, at: vec3<f32>) -> f32 {
         let offset = offsets[channel * u.octaves + o].xyz;
         sum += amplitude * noise(channel, at * frequency + offset);
         frequency *= 2.0;
-        amplitude *= 0.5;
+        amplitude *= u.gain;
     }
     return sum;
 }
@@ -142,6 +145,14 @@ fn sphere_fade(distance: f32) -> f32 {
     return 1.0 - v * v * (3.0 - 2.0 * v);
 }
 
+// `nebula::gas::Contrast::apply`.
+fn contrast(v: f32) -> f32 {
+    if u.contrast > 0.0 {
+        return v * exp(u.contrast * (v - 0.5));
+    }
+    return v;
+}
+
 // `nebula::gas::finish`: normalise, clip, fade and scale each voxel, and store it.
 @compute @workgroup_size(4, 4, 4)
 fn store(@builtin(global_invocation_id) id: vec3<u32>) {
@@ -162,7 +173,7 @@ fn store(@builtin(global_invocation_id) id: vec3<u32>) {
             offset = 0.0;
             inv = select(0.0, 1.0 / hi, hi > 0.0);
         }
-        out[c] = max((v[c] - offset) * inv, 0.0) * f * u.density_scale[c];
+        out[c] = contrast(max((v[c] - offset) * inv, 0.0)) * f * u.density_scale[c];
     }
     textureStore(density, id, out);
 }

@@ -40,6 +40,9 @@ impl Gpu {
                 base_frequency: params.base_frequency,
                 fade_radius: params.fade_radius,
                 density_scale: params.density_scale,
+                gain: params.gain,
+                contrast: params.contrast,
+                _pad: [0.0; 2],
             };
             let keys: [u32; 8] = std::array::from_fn(|i| if i % 2 == 0 { u32::MAX } else { 0 });
 

@@ -13,6 +13,9 @@ pub struct GenerateUniforms {
     pub base_frequency: f32,
     pub fade_radius: f32,
     pub density_scale: [f32; 4],
+    pub gain: f32,
+    pub contrast: f32,
+    pub _pad: [f32; 2],
 }
 
 /// `shaders/bake.wgsl`: `SweepUniforms`.
@@ -126,7 +129,19 @@ mod tests {
         let bake = include_str!("../shaders/bake.wgsl");
         let render = include_str!("../shaders/render.wgsl");
         let tonemap = include_str!("../shaders/tonemap.wgsl");
-        check!(generate, GenerateUniforms { size, octaves, base_frequency, fade_radius, density_scale });
+        check!(
+            generate,
+            GenerateUniforms {
+                size,
+                octaves,
+                base_frequency,
+                fade_radius,
+                density_scale,
+                gain,
+                contrast,
+                _pad
+            }
+        );
         check!(
             bake,
             SweepUniforms { star, size, octant_count, side_counts, sides, hydrogen, oxygen, sulfur, ramps }

@@ -54,14 +54,16 @@ fn to8(image: &nebula::Image) -> Vec<u8> {
 #[test]
 fn generation_matches_the_cpu() {
     let Some(gpu) = gpu() else { return };
-    for (size, seed) in [(32, 7), (24, 123456789)] {
-        let params = GasParams { size, seed, ..GasParams::default() };
+    for (size, seed, gain, contrast) in [(32, 7, 0.5, 0.0), (24, 123456789, 0.5, 0.0), (24, 8, 0.8, 3.0)] {
+        let params = GasParams { size, seed, gain, contrast, ..GasParams::default() };
         let cpu = nebula::generate(&params, &Silent).unwrap();
         let on_gpu = gpu.download(&gpu.generate(&params).unwrap()).unwrap();
         let (worst, mean) = differences(&cpu.0, &on_gpu);
         eprintln!("generation, {size}^3: largest difference {worst:.2e}, mean {mean:.2e}");
-        // Half precision alone rounds [0, 1] to within 2.4e-4; the noise itself agrees to ~1e-6.
-        assert!(worst < 1e-3, "size {size}: largest difference {worst}");
+        // Half precision alone rounds to within 2^-12 of the value (2.4e-4 on [0, 1]); the noise
+        // itself agrees to ~1e-6. With contrast, densities exceed 1 and the bound grows with them.
+        let peak = cpu.0.channel_range().iter().map(|r| r.1).fold(1.0f32, f32::max);
+        assert!(worst < 1e-3 * peak, "size {size}: largest difference {worst} (peak {peak})");
         assert!(mean < 1e-4, "size {size}: mean difference {mean}");
     }
 }

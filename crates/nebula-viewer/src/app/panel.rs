@@ -45,6 +45,12 @@ impl ViewerApp {
             ui.label("frequency");
             ui.add(egui::Slider::new(&mut s.gas.base_frequency, 0.5..=12.0).clamping(SliderClamping::Edits));
             ui.end_row();
+            ui.label("octave gain");
+            ui.add(egui::Slider::new(&mut s.gas.gain, 0.3..=1.0).clamping(SliderClamping::Edits));
+            ui.end_row();
+            ui.label("contrast");
+            ui.add(egui::Slider::new(&mut s.gas.contrast, 0.0..=12.0).clamping(SliderClamping::Edits));
+            ui.end_row();
             for (axis, name) in ["star x", "star y", "star z"].iter().enumerate() {
                 ui.label(*name);
                 ui.add(

@@ -115,7 +115,7 @@ impl GridFbm {
             }
             octaves.push(Octave { amplitude, axes, hash_xy });
             frequency *= 2.0;
-            amplitude *= 0.5;
+            amplitude *= fbm.gain();
         }
         GridFbm { n, gradients: gradient_components(), noise: fbm.noise().clone(), octaves }
     }
@@ -360,8 +360,10 @@ mod tests {
     #[test]
     fn matches_the_per_point_octave_sum() {
         let mut rng = SplitMix64::new(4);
-        for &(n, base, octaves) in &[(16usize, 2.0f32, 3usize), (32, 3.0, 4), (40, 5.0, 3), (24, 1.0, 4)] {
-            let fbm = Fbm::new(rng.next_u64(), octaves);
+        for &(n, base, octaves, gain) in
+            &[(16usize, 2.0f32, 3usize, 0.5f32), (32, 3.0, 4, 0.5), (40, 5.0, 3, 0.8), (24, 1.0, 4, 1.0)]
+        {
+            let fbm = Fbm::new(rng.next_u64(), octaves).with_gain(gain);
             let grid = GridFbm::new(&fbm, n, base);
             let mut scratch = Scratch::default();
             let mut out = vec![0.0; n * n];

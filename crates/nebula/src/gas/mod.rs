@@ -101,7 +101,7 @@ pub fn generate_reference(params: &GasParams, progress: &dyn Progress) -> Result
 
 fn channel_fields(params: &GasParams) -> [Fbm; 4] {
     let octaves = octave_count(params.size, params.base_frequency);
-    std::array::from_fn(|c| Fbm::new(channel_seed(params.seed, c), octaves))
+    std::array::from_fn(|c| Fbm::new(channel_seed(params.seed, c), octaves).with_gain(params.gain))
 }
 
 /// From raw octave sums to densities: normalise, clip, fade, scale.
@@ -117,6 +117,7 @@ fn finish(mut volume: Volume, range: Ranges, params: &GasParams, progress: &dyn 
         }
     });
     let scale = params.density_scale;
+    let contrast = Contrast::new(params.contrast);
     volume.voxels_mut().par_chunks_mut(n * n).enumerate().for_each(|(z, slice)| {
         let pz = voxel_centre(z, n);
         for (y, row) in slice.chunks_exact_mut(n).enumerate() {
@@ -126,7 +127,7 @@ fn finish(mut volume: Volume, range: Ranges, params: &GasParams, progress: &dyn 
                 let f = fade((px * px + py * py + pz * pz).sqrt(), params.fade_radius);
                 for c in 0..4 {
                     let (offset, inv) = normalise[c];
-                    voxel[c] = ((voxel[c] - offset) * inv).max(0.0) * f * scale[c];
+                    voxel[c] = contrast.apply(((voxel[c] - offset) * inv).max(0.0)) * f * scale[c];
                 }
             }
         }
@@ -134,6 +135,26 @@ fn finish(mut volume: Volume, range: Ranges, params: &GasParams, progress: &dyn 
     });
     progress.finish();
     Ok(Density(volume))
+}
+
+/// The density contrast `v exp(c (v - 1/2))` of [`GasParams::contrast`]; the identity for 0.
+/// `shaders/generate.wgsl`'s `contrast` is its twin.
+#[derive(Debug, Clone, Copy)]
+pub struct Contrast {
+    c: f32,
+}
+
+impl Contrast {
+    /// The curve for contrast `c` (>= 0).
+    pub fn new(c: f32) -> Self {
+        Contrast { c }
+    }
+
+    /// The curve at a normalised density `v` >= 0: 0 stays 0 and 1/2 stays 1/2.
+    #[inline]
+    pub fn apply(self, v: f32) -> f32 {
+        if self.c > 0.0 { v * (self.c * (v - 0.5)).exp() } else { v }
+    }
 }
 
 type Ranges = [(f32, f32); 4];
@@ -223,7 +244,14 @@ mod tests {
     #[test]
     fn fast_path_matches_the_reference() {
         for &(size, base_frequency) in &[(24usize, 3.0f32), (33, 2.0), (16, 8.0)] {
-            let params = GasParams { size, seed: 21, base_frequency, ..GasParams::default() };
+            let params = GasParams {
+                size,
+                seed: 21,
+                base_frequency,
+                gain: 0.7,
+                contrast: 2.0,
+                ..GasParams::default()
+            };
             let fast = generate(&params, &Silent).unwrap();
             let reference = generate_reference(&params, &Silent).unwrap();
             let worst = fast
@@ -237,6 +265,56 @@ mod tests {
             // keeps that order.
             assert!(worst < 1e-5, "size {size}: differs by {worst}");
         }
+    }
+
+    #[test]
+    fn the_gain_weighs_the_fine_octaves() {
+        // Octave k's amplitude is gain^k: the sum at a point is the octaves' values so weighted.
+        let fbm = Fbm::new(3, 4).with_gain(0.8);
+        let p = [0.37f32, 1.21, 2.05];
+        let by_hand: f32 = (0..4)
+            .map(|k| {
+                let f = (1u32 << k) as f32;
+                let o = fbm.offsets()[k];
+                0.8f32.powi(k as i32) * fbm.noise().sample(p[0] * f + o[0], p[1] * f + o[1], p[2] * f + o[2])
+            })
+            .sum();
+        assert!((fbm.sample(p) - by_hand).abs() < 1e-6);
+        // A higher gain puts more of the variance in fine detail: neighbouring voxels differ more,
+        // relative to how much the field varies overall.
+        let roughness = |gain: f32| {
+            let params = GasParams { size: 48, seed: 6, base_frequency: 2.0, gain, ..GasParams::default() };
+            let d = generate(&params, &Silent).unwrap();
+            let h: Vec<f64> = d.0.voxels().iter().map(|v| f64::from(v[0])).collect();
+            let mean = h.iter().sum::<f64>() / h.len() as f64;
+            let spread = (h.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / h.len() as f64).sqrt();
+            let step = h.windows(2).map(|w| (w[0] - w[1]).abs()).sum::<f64>() / (h.len() - 1) as f64;
+            step / spread
+        };
+        let (smooth, rough) = (roughness(0.5), roughness(0.9));
+        assert!(rough > 1.3 * smooth, "{rough} vs {smooth}");
+    }
+
+    #[test]
+    fn contrast_keeps_zero_and_the_middle_and_steepens_the_rest() {
+        let c = Contrast::new(4.0);
+        assert_eq!(c.apply(0.0), 0.0);
+        assert_eq!(c.apply(0.5), 0.5);
+        assert!((c.apply(1.0) - 2f32.exp()).abs() < 1e-5);
+        assert!((c.apply(0.25) - 0.25 * (-1f32).exp()).abs() < 1e-6);
+        assert_eq!(Contrast::new(0.0).apply(0.3), 0.3);
+        // In the volume: the densest gas far denser, the thinnest thinner, zero still zero.
+        let flat = generate(&GasParams { size: 24, seed: 2, ..GasParams::default() }, &Silent).unwrap();
+        let steep =
+            generate(&GasParams { size: 24, seed: 2, contrast: 4.0, ..GasParams::default() }, &Silent)
+                .unwrap();
+        for (a, b) in flat.0.voxels().iter().zip(steep.0.voxels()) {
+            for c in 0..4 {
+                assert_eq!(a[c] == 0.0, b[c] == 0.0);
+            }
+        }
+        let peak = |d: &Density| d.0.channel_range()[0].1;
+        assert!(peak(&steep) > 3.0 * peak(&flat), "{} vs {}", peak(&steep), peak(&flat));
     }
 
     #[test]

@@ -142,13 +142,15 @@ pub(crate) fn grad(hash: u8, x: f32, y: f32, z: f32) -> f32 {
     (if h & 1 == 0 { u } else { -u }) + (if h & 2 == 0 { v } else { -v })
 }
 
-/// A sum of noise octaves: octave k has frequency `2^k` times the base and amplitude `2^-k`.
+/// A sum of noise octaves: octave k has frequency `2^k` times the base and amplitude `gain^k`
+/// (the thesis's gain is 1/2).
 /// Each octave is shifted by its own random offset so that the octaves' lattices do not line up
 /// (aligned lattices would make the sum zero on every base lattice point).
 #[derive(Debug, Clone)]
 pub struct Fbm {
     noise: ImprovedNoise,
     offsets: Vec<[f32; 3]>,
+    gain: f32,
 }
 
 impl Fbm {
@@ -157,12 +159,22 @@ impl Fbm {
         let noise = ImprovedNoise::from_seed(seed);
         let mut rng = SplitMix64::new(seed ^ 0x6a09_e667_f3bc_c908);
         let offsets = (0..octaves).map(|_| std::array::from_fn(|_| rng.next_f32() * 256.0)).collect();
-        Fbm { noise, offsets }
+        Fbm { noise, offsets, gain: 0.5 }
     }
 
     /// A field from a noise and one offset per octave.
     pub fn from_parts(noise: ImprovedNoise, offsets: Vec<[f32; 3]>) -> Self {
-        Fbm { noise, offsets }
+        Fbm { noise, offsets, gain: 0.5 }
+    }
+
+    /// The same field with another octave gain.
+    pub fn with_gain(self, gain: f32) -> Self {
+        Fbm { gain, ..self }
+    }
+
+    /// Each octave's amplitude relative to the one before.
+    pub fn gain(&self) -> f32 {
+        self.gain
     }
 
     /// The underlying noise field.
@@ -193,7 +205,7 @@ impl Fbm {
                     p[2] * frequency + offset[2],
                 );
             frequency *= 2.0;
-            amplitude *= 0.5;
+            amplitude *= self.gain;
         }
         sum
     }

@@ -24,11 +24,27 @@ pub struct GasParams {
     pub fade_radius: f32,
     /// Multiplier per channel: hydrogen, oxygen, sulfur, neutral. Default 1 each.
     pub density_scale: [f32; 4],
+    /// Amplitude of each octave relative to the one before, in (0, 1]. The thesis's 0.5 leaves
+    /// the fine octaves nearly empty; more puts structure at small scales. Default 0.5.
+    pub gain: f32,
+    /// Contrast of the densities, in [0, 12]: each normalised value v becomes `v exp(c (v - 1/2))`,
+    /// so that gas of middling density keeps it, denser gas grows exponentially and thinner gas
+    /// thins, as in turbulent gas, whose density is close to log-normal (Vazquez-Semadeni 1994,
+    /// ApJ 423, 681). 0 keeps v. Default 0.
+    pub contrast: f32,
 }
 
 impl Default for GasParams {
     fn default() -> Self {
-        GasParams { size: 256, seed: 5, base_frequency: 3.0, fade_radius: 1.0, density_scale: [1.0; 4] }
+        GasParams {
+            size: 256,
+            seed: 5,
+            base_frequency: 3.0,
+            fade_radius: 1.0,
+            density_scale: [1.0; 4],
+            gain: 0.5,
+            contrast: 0.0,
+        }
     }
 }
 
@@ -69,6 +85,20 @@ impl GasParams {
                 ));
             }
         }
+        if !(self.gain > 0.0 && self.gain <= 1.0) {
+            return Err(Error::invalid("gain", "a number in (0, 1]", self.gain));
+        }
+        if !(self.contrast >= 0.0 && self.contrast <= Self::MAX_CONTRAST) {
+            return Err(Error::invalid(
+                "contrast",
+                format!("a number in [0, {}]", Self::MAX_CONTRAST),
+                self.contrast,
+            ));
+        }
         Ok(())
     }
+
+    /// The largest contrast: the densest gas e^6 = 400 times denser than before is already
+    /// beyond what any picture shows.
+    pub const MAX_CONTRAST: f32 = 12.0;
 }

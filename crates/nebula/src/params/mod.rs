@@ -92,6 +92,11 @@ mod tests {
         assert_eq!(gas(|p| p.base_frequency = 200.0), "frequency");
         assert_eq!(gas(|p| p.fade_radius = 2.0), "fade-radius");
         assert_eq!(gas(|p| p.density_scale[3] = -1.0), "density-scale");
+        assert_eq!(gas(|p| p.gain = 0.0), "gain");
+        assert_eq!(gas(|p| p.gain = 1.5), "gain");
+        assert_eq!(gas(|p| p.gain = f32::NAN), "gain");
+        assert_eq!(gas(|p| p.contrast = -1.0), "contrast");
+        assert_eq!(gas(|p| p.contrast = 13.0), "contrast");
 
         let camera = |f: fn(&mut Camera)| {
             let mut c = Camera::default();

@@ -2,9 +2,14 @@
 
 use glam::Vec3;
 
-use super::{RenderParams, StarPlacement, THESIS_STEP, ToneMap, ToneParams};
+use super::{GasParams, RenderParams, StarPlacement, THESIS_STEP, ToneMap, ToneParams};
 
-/// A named set of render and tone settings.
+/// The default preset's octave gain (see [`GasParams::gain`]).
+const DEFAULT_GAIN: f32 = 0.6;
+/// The default preset's density contrast (see [`GasParams::contrast`]).
+const DEFAULT_CONTRAST: f32 = 0.0;
+
+/// A named set of gas, star, render and tone settings.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize), serde(rename_all = "lowercase"))]
 pub enum Preset {
@@ -38,6 +43,18 @@ impl Preset {
                 RenderParams { width: 1024, height: 768, step: THESIS_STEP / 2.0, jitter: true }
             }
             Preset::Thesis => RenderParams { width: 1024, height: 768, step: THESIS_STEP, jitter: false },
+        }
+    }
+
+    /// The gas: the thesis's is linear with octaves of gain 1/2; the default's has more small-scale
+    /// structure and log-normal-like contrast. Only the shape (gain and contrast) differs; the
+    /// other fields are [`GasParams::default`]'s.
+    pub fn gas(self) -> GasParams {
+        match self {
+            Preset::Default => {
+                GasParams { gain: DEFAULT_GAIN, contrast: DEFAULT_CONTRAST, ..GasParams::default() }
+            }
+            Preset::Thesis => GasParams::default(),
         }
     }
 
