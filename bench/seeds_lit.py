@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
-"""How many seeds give a lit picture: renders seeds 1..N at 128^3 (256x192, every other option
-at its default) and prints, per seed, the fraction of pixels whose brightest channel is above 10 %
-of full scale, then the distribution.
+"""How many seeds give a lit picture: renders seeds 1..N at 128^3 (256x192, without stars, every
+other option at its default) and prints, per seed, the fraction of pixels whose brightest channel
+is above 10 % of full scale, then the distribution.
 
     python3 bench/seeds_lit.py [NEBULA_BINARY] [SEEDS] [extra nebula options...]
 
@@ -22,7 +22,7 @@ with tempfile.TemporaryDirectory() as tmp:
     for seed in range(1, count + 1):
         out = f"{tmp}/s.png"
         subprocess.run([binary, "render", "-q", "--size", "128", "--width", "256", "--height", "192",
-                        "--seed", str(seed), *extra, "-o", out], check=True)
+                        "--seed", str(seed), "--no-stars", *extra, "-o", out], check=True)
         rgb = np.asarray(Image.open(out).convert("RGB"))
         lit = float((rgb.max(axis=2) > 25.5).mean())
         fractions.append(lit)

@@ -99,6 +99,9 @@ pub struct RenderArgs {
     /// Render the frame this many times and report the median frame time with --timings.
     #[arg(long, value_name = "N", default_value_t = 1, value_parser = parse_repeat, help_heading = "Reporting")]
     pub repeat: u32,
+    /// Draw no stars: neither the background field nor the ionizing star (the thesis draws none).
+    #[arg(long, help_heading = "Camera and image")]
+    pub no_stars: bool,
     #[command(flatten)]
     pub report: ReportArgs,
 }
@@ -192,12 +195,13 @@ pub struct BakeArgs {
 #[derive(Debug, Args)]
 #[command(next_help_heading = "Camera and image")]
 pub struct ViewArgs {
-    /// Where the eye is; inside the cube works too.
-    #[arg(long, allow_hyphen_values = true, value_name = "X,Y,Z", default_value_t = Numbers(Camera::default().eye.to_array()))]
-    pub eye: Numbers<3>,
-    /// The point looked at.
-    #[arg(long, allow_hyphen_values = true, value_name = "X,Y,Z", default_value_t = Numbers(Camera::default().target.to_array()))]
-    pub target: Numbers<3>,
+    /// Where the eye is; inside the cube works too. Giving it (or --target) turns the default
+    /// preset's framing off [default: the lit nebula framed from 1.3,0.75,2.2's direction; 1.3,0.75,2.2 under --preset thesis].
+    #[arg(long, allow_hyphen_values = true, value_name = "X,Y,Z")]
+    pub eye: Option<Numbers<3>>,
+    /// The point looked at [default: the centre of the light; 0,0,0 under --preset thesis].
+    #[arg(long, allow_hyphen_values = true, value_name = "X,Y,Z")]
+    pub target: Option<Numbers<3>>,
     /// Which way is up in the image.
     #[arg(long, allow_hyphen_values = true, value_name = "X,Y,Z", default_value_t = Numbers(Camera::default().up.to_array()))]
     pub up: Numbers<3>,

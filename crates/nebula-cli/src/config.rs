@@ -47,11 +47,19 @@ pub fn emission(args: &BakeArgs, preset: Preset) -> nebula::Result<(EmissionPara
     Ok((params, auto))
 }
 
+/// Whether the camera is to frame the lit nebula: the preset says so and neither the eye nor the
+/// target is given.
+pub fn frames_the_light(args: &ViewArgs) -> bool {
+    args.preset.framing() && args.eye.is_none() && args.target.is_none()
+}
+
 /// Camera, ray-caster and tone settings from the flags: the preset's, with any override applied.
+/// The camera is the one framing starts from where [`frames_the_light`].
 pub fn view(args: &ViewArgs) -> nebula::Result<(Camera, RenderParams, ToneParams)> {
+    let default = Camera::default();
     let camera = Camera {
-        eye: vec3(args.eye.0),
-        target: vec3(args.target.0),
+        eye: args.eye.map_or(default.eye, |n| vec3(n.0)),
+        target: args.target.map_or(default.target, |n| vec3(n.0)),
         up: vec3(args.up.0),
         fov_y_degrees: args.fov,
     };

@@ -36,6 +36,14 @@ impl From<Error> for Failure {
     }
 }
 
+/// The camera moved to frame the lit nebula, reported with the timings.
+fn frame(emission: &Emission, camera: &nebula::Camera, aspect: f32, report: &Reporter) -> nebula::Camera {
+    let framed = report.stage("frame", || nebula::render::framing::frame(emission, camera, aspect));
+    let (e, t) = (framed.eye, framed.target);
+    report.note("camera", format!("eye {},{},{} target {},{},{} (framed)", e.x, e.y, e.z, t.x, t.y, t.z));
+    framed
+}
+
 /// How to bake: the parameters, and whether the star is still to be placed from the gas.
 #[derive(Debug, Clone)]
 struct Bake {
@@ -104,12 +112,14 @@ impl Source {
         }
     }
 
-    fn emission(self, report: &Reporter) -> Result<Emission, Failure> {
+    /// The emission volume, and where its star is (unknown for a read emission volume).
+    fn emission(self, report: &Reporter) -> Result<(Emission, Option<nebula::Vec3>), Failure> {
         let (density, bake) = match self {
             Source::Emission { path, .. } => {
-                return report
+                let emission = report
                     .stage("read", || nrrd::load_emission(path, report))
-                    .map_err(|e| input_error("--emission", e));
+                    .map_err(|e| input_error("--emission", e))?;
+                return Ok((emission, None));
             }
             Source::Density { path, bake, .. } => {
                 let density = report.stage("read", || nrrd::load_density(path, report));
@@ -120,7 +130,44 @@ impl Source {
             }
         };
         let bake = bake.place(&density, report);
-        bake_stage(&density, &bake, report)
+        Ok((bake_stage(&density, &bake, report)?, Some(bake.star)))
+    }
+}
+
+/// Stars drawn into a finished image: the field of `seed` and the ionizing star, with the
+/// transmittance of the gas in front of it.
+struct Stars {
+    seed: u64,
+    ionizing: Vec<(nebula::Vec3, f32)>,
+}
+
+impl Stars {
+    fn measure(
+        seed: u64,
+        star: Option<nebula::Vec3>,
+        emission: &Emission,
+        camera: &nebula::Camera,
+        step: f32,
+    ) -> Stars {
+        let ionizing = star
+            .map(|s| (s, nebula::render::stars::transmittance(emission, camera.eye, s, step)))
+            .into_iter()
+            .collect();
+        Stars { seed, ionizing }
+    }
+
+    fn draw(
+        &self,
+        image: &mut nebula::Image,
+        camera: &nebula::Camera,
+        report: &Reporter,
+    ) -> Result<(), Failure> {
+        use nebula::render::stars;
+        report.stage("stars", || {
+            stars::draw_field(image, &stars::star_field(self.seed), camera)?;
+            stars::draw_ionizing(image, &self.ionizing, camera)
+        })?;
+        Ok(())
     }
 }
 
@@ -131,6 +178,8 @@ fn bake_stage(density: &Density, bake: &EmissionParams, report: &Reporter) -> Re
 /// `nebula render`.
 pub fn render(args: RenderArgs) -> Result<(), Failure> {
     let (camera, render, tone) = config::view(&args.view)?;
+    let framing = config::frames_the_light(&args.view).then_some(render.width as f32 / render.height as f32);
+    let star_seed = (args.view.preset.stars() && !args.no_stars).then_some(args.gas.seed);
     let source = Source::new(
         &args.gas,
         &args.bake,
@@ -161,7 +210,7 @@ pub fn render(args: RenderArgs) -> Result<(), Failure> {
     let report = Reporter::new(args.report.quiet, args.report.timings);
     #[cfg(feature = "gpu")]
     if let Some(gpu) = gpu {
-        let image = gpu_frames(&gpu, source, &camera, &render, args.repeat, &report)?;
+        let image = gpu_frames(&gpu, source, &camera, (framing, star_seed), &render, args.repeat, &report)?;
         report.stage("write", || {
             let rgb = nebula::tonemap::to_rgb8(&image, &tone)?;
             png::write_rgb8(output, image.width, image.height, &rgb)
@@ -169,10 +218,18 @@ pub fn render(args: RenderArgs) -> Result<(), Failure> {
         report.print_timings();
         return Ok(());
     }
-    let emission = source.emission(&report)?;
+    let (emission, star) = source.emission(&report)?;
+    let camera = match framing {
+        Some(aspect) => frame(&emission, &camera, aspect, &report),
+        None => camera,
+    };
+    let stars = star_seed.map(|seed| Stars::measure(seed, star, &emission, &camera, render.step));
     let volume = report.stage("prepare", || RenderVolume::new(&emission))?;
     drop(emission);
-    let image = render_frames(&volume, &camera, &render, args.repeat, &report)?;
+    let mut image = render_frames(&volume, &camera, &render, args.repeat, &report)?;
+    if let Some(stars) = &stars {
+        stars.draw(&mut image, &camera, &report)?;
+    }
     report.stage("write", || {
         let rgb = nebula::tonemap::to_rgb8(&image, &tone)?;
         png::write_rgb8(output, image.width, image.height, &rgb)
@@ -183,10 +240,12 @@ pub fn render(args: RenderArgs) -> Result<(), Failure> {
 
 /// The whole pipeline on the GPU: files are read on the CPU and uploaded.
 #[cfg(feature = "gpu")]
+#[allow(clippy::too_many_arguments)]
 fn gpu_frames(
     gpu: &nebula_gpu::Gpu,
     source: Source,
     camera: &nebula::Camera,
+    (framing, star_seed): (Option<f32>, Option<u64>),
     params: &nebula::RenderParams,
     repeat: u32,
     report: &Reporter,
@@ -195,12 +254,12 @@ fn gpu_frames(
     let adapter = gpu.adapter();
     report.note("gpu", format!("{} ({:?}, {:?})", adapter.name, adapter.backend, adapter.device_type));
     let finished = |v| gpu.wait().map(|()| v);
-    let emission = match source {
+    let (emission, star) = match source {
         Source::Emission { path, .. } => {
             let emission = report
                 .stage("read", || nrrd::load_emission(&path, report))
                 .map_err(|e| input_error("--emission", e))?;
-            report.stage("upload", || gpu.upload(&emission.0).and_then(finished)).map_err(failed)?
+            (report.stage("upload", || gpu.upload(&emission.0).and_then(finished)).map_err(failed)?, None)
         }
         Source::Density { path, bake, .. } => {
             let density = report
@@ -209,7 +268,10 @@ fn gpu_frames(
             let bake = bake.place(&density, report);
             let density =
                 report.stage("upload", || gpu.upload(&density.0).and_then(finished)).map_err(failed)?;
-            report.stage("bake", || gpu.bake(&density, &bake).and_then(finished)).map_err(failed)?
+            (
+                report.stage("bake", || gpu.bake(&density, &bake).and_then(finished)).map_err(failed)?,
+                Some(bake.star),
+            )
         }
         Source::Generate { gas, bake } => {
             let density =
@@ -221,15 +283,38 @@ fn gpu_frames(
             } else {
                 bake.params
             };
-            report.stage("bake", || gpu.bake(&density, &bake).and_then(finished)).map_err(failed)?
+            (
+                report.stage("bake", || gpu.bake(&density, &bake).and_then(finished)).map_err(failed)?,
+                Some(bake.star),
+            )
         }
     };
+    // Framing and the stars read the light back (in half precision) and work on the CPU, as the
+    // CPU path does.
+    let light = if framing.is_some() || star_seed.is_some() {
+        Some(Emission(report.stage("download", || gpu.download(&emission)).map_err(failed)?))
+    } else {
+        None
+    };
+    let camera = match (framing, &light) {
+        (Some(aspect), Some(light)) => frame(light, camera, aspect, report),
+        _ => camera.clone(),
+    };
+    let stars = match (star_seed, &light) {
+        (Some(seed), Some(light)) => Some(Stars::measure(seed, star, light, &camera, params.step)),
+        _ => None,
+    };
+    drop(light);
     report.stage("prepare", || ());
     let mut image = None;
     for _ in 0..repeat.max(1) {
-        image = Some(report.frame(|| gpu.render(&emission, camera, params)).map_err(failed)?);
+        image = Some(report.frame(|| gpu.render(&emission, &camera, params)).map_err(failed)?);
     }
-    Ok(image.expect("at least one frame"))
+    let mut image = image.expect("at least one frame");
+    if let Some(stars) = &stars {
+        stars.draw(&mut image, &camera, report)?;
+    }
+    Ok(image)
 }
 
 /// Renders `repeat` times (for measuring frame time) and keeps the last image.
@@ -269,7 +354,7 @@ pub fn export_emission(args: ExportEmissionArgs) -> Result<(), Failure> {
     let output = open_output(&args.output)?;
 
     let report = Reporter::new(args.report.quiet, args.report.timings);
-    let emission = source.emission(&report)?;
+    let (emission, _) = source.emission(&report)?;
     report.stage("write", || nrrd::write_file(output, &emission.0, nrrd::VolumeKind::Emission, &report))?;
     report.print_timings();
     Ok(())
@@ -289,14 +374,23 @@ pub fn view(args: crate::args::ViewerArgs) -> Result<(), Failure> {
                     args.bake.bake.name()
                 )));
             }
-            let (camera, render, tone) = config::view(&args.view)?;
+            let (mut camera, render, tone) = config::view(&args.view)?;
             let gas = config::gas(&args.gas, args.view.preset)?;
             let (mut emission, auto_star) = config::emission(&args.bake, args.view.preset)?;
-            if auto_star {
-                // Placed once, from the gas the window will show; the user drags it from there.
-                check_memory(gas.size, &[Peak::OneVolume], None, || format!("--size {}", gas.size))?;
+            let framing = config::frames_the_light(&args.view);
+            if auto_star || framing {
+                // The star placed and the view framed once, from the gas the window will show; the
+                // user moves them from there.
+                check_memory(gas.size, &[Peak::TwoVolumes], None, || format!("--size {}", gas.size))?;
                 let density = nebula::generate(&gas, &nebula::Silent)?;
-                emission.star = nebula::bake::placement::auto_star(&density);
+                if auto_star {
+                    emission.star = nebula::bake::placement::auto_star(&density);
+                }
+                if framing {
+                    let light = nebula::bake(&density, &emission, &nebula::Silent)?;
+                    let aspect = args.view.width as f32 / args.view.height as f32;
+                    camera = nebula::render::framing::frame(&light, &camera, aspect);
+                }
             }
             Scene { gas, emission, camera, render, tone }
         }

@@ -48,12 +48,16 @@ fn stills_and_volumes_are_unchanged() {
     );
     check(d, "thesis.png", 0xbd16_eae1_0368_1924);
     // The default preset's look moves on (its star is placed from the gas since, its tone is the
-    // asinh stretch and its octave gain 0.6); with those where they were, its pixels must not.
+    // asinh stretch, its octave gain 0.6, its camera frames the light and it draws stars); with
+    // those where they were, its pixels must not.
     run(
         d,
         &[
             "render",
             "-q",
+            "--no-stars",
+            "--eye",
+            "1.3,0.75,2.2",
             "--gain",
             "0.5",
             "--size",
@@ -76,6 +80,7 @@ fn stills_and_volumes_are_unchanged() {
         &[
             "render",
             "-q",
+            "--no-stars",
             "--gain",
             "0.5",
             "--size",
@@ -102,6 +107,9 @@ fn stills_and_volumes_are_unchanged() {
         &[
             "render",
             "-q",
+            "--no-stars",
+            "--eye",
+            "1.3,0.75,2.2",
             "--gain",
             "0.5",
             "--bake",
@@ -148,6 +156,9 @@ fn stills_and_volumes_are_unchanged() {
         &[
             "render",
             "-q",
+            "--no-stars",
+            "--eye",
+            "1.3,0.75,2.2",
             "--emission",
             "emission.nrrd",
             "--tone-map",

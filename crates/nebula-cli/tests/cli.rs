@@ -46,7 +46,7 @@ fn decode(path: &Path) -> (u32, u32, Vec<u8>) {
 #[test]
 fn render_writes_a_nebula_png() {
     let dir = tempfile::tempdir().unwrap();
-    assert_ok(&nebula(dir.path(), &render_args(&["-o", "small.png"])));
+    assert_ok(&nebula(dir.path(), &render_args(&["--no-stars", "-o", "small.png"])));
     let (w, h, rgb) = decode(&dir.path().join("small.png"));
     assert_eq!((w, h), (48, 36));
     let lit = rgb.chunks(3).filter(|p| p.iter().any(|&c| c > 10)).count();
@@ -77,9 +77,11 @@ fn lit_fraction(path: &Path) -> f64 {
 #[test]
 fn auto_placement_lights_a_seed_the_centre_leaves_dark() {
     let dir = tempfile::tempdir().unwrap();
+    // One fixed camera for all, so that only the star differs.
     let run = |extra: &[&str], name: &str| {
         let mut args =
             vec!["render", "--size", "48", "--width", "64", "--height", "48", "--seed", "4", "--timings"];
+        args.extend_from_slice(&["--eye", "1.3,0.75,2.2", "--no-stars"]);
         args.extend_from_slice(extra);
         args.extend_from_slice(&["-o", name]);
         let out = nebula(dir.path(), &args);
@@ -104,6 +106,61 @@ fn auto_placement_lights_a_seed_the_centre_leaves_dark() {
     // The thesis keeps its star at the centre.
     let (thesis, report) = run(&["--preset", "thesis"], "thesis.png");
     assert!(thesis < 0.01 && !report.contains("(auto)"), "{report}");
+}
+
+#[test]
+fn the_default_camera_frames_the_light_unless_placed() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |extra: &[&str], name: &str| {
+        let mut args =
+            vec!["render", "--size", "48", "--width", "64", "--height", "48", "--seed", "4", "--timings"];
+        args.push("--no-stars");
+        args.extend_from_slice(extra);
+        args.extend_from_slice(&["-o", name]);
+        let out = nebula(dir.path(), &args);
+        assert_ok(&out);
+        (lit_fraction(&dir.path().join(name)), stderr(&out))
+    };
+    let (framed, report) = run(&[], "framed.png");
+    assert!(
+        report.lines().any(|l| l.trim_start().starts_with("camera eye") && l.ends_with("(framed)")),
+        "{report}"
+    );
+    // The framed nebula fills more of the picture than the fixed view's.
+    let (fixed, report) = run(&["--eye", "1.3,0.75,2.2"], "fixed.png");
+    assert!(!report.contains("(framed)"), "{report}");
+    assert!(framed > 1.3 * fixed, "framed {:.1} % against fixed {:.1} %", 100.0 * framed, 100.0 * fixed);
+    let (_, report) = run(&["--target", "0,0.1,0"], "target.png");
+    assert!(!report.contains("(framed)"), "{report}");
+    let (_, report) = run(&["--preset", "thesis"], "thesis.png");
+    assert!(!report.contains("(framed)"), "{report}");
+}
+
+#[test]
+fn stars_shine_through_clear_sky_and_not_through_dust() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |extra: &[&str], name: &str| {
+        let mut args = vec!["render", "--size", "32", "--width", "160", "--height", "120", "--seed", "3"];
+        args.extend_from_slice(extra);
+        args.extend_from_slice(&["-o", name]);
+        assert_ok(&nebula(dir.path(), &args));
+        decode(&dir.path().join(name)).2
+    };
+    let with = run(&[], "stars.png");
+    let without = run(&["--no-stars"], "none.png");
+    // Stars add light, and some of it lands on sky that is black without them.
+    let sum = |v: &[u8]| v.iter().map(|&c| u64::from(c)).sum::<u64>();
+    assert!(sum(&with) > sum(&without));
+    let new_points = with
+        .chunks(3)
+        .zip(without.chunks(3))
+        .filter(|(a, b)| b == &[0, 0, 0] && a.iter().any(|&c| c > 40))
+        .count();
+    assert!(new_points > 20, "only {new_points} star pixels on the black sky");
+    // The thesis draws none.
+    let thesis = run(&["--preset", "thesis"], "thesis.png");
+    let thesis_bare = run(&["--preset", "thesis", "--no-stars"], "thesis-bare.png");
+    assert_eq!(thesis, thesis_bare);
 }
 
 #[test]

@@ -189,9 +189,18 @@ fn renders_refuse_wild_cameras_and_steps() {
         // A ray generator holds no pixels: any size is fine for it.
         let _ = RayGenerator::new(&Camera::default(), width, height);
     }
-    // Wild emission values are rendered, not panicked over.
+    // Wild emission values are rendered and framed, not panicked over.
     for &w in &WILD {
         let wild = Emission(uniform([w, 1.0, w, w]));
+        let _ = nebula::render::framing::frame(&wild, &Camera::default(), w);
+        let _ = nebula::render::framing::frame(&emission, &Camera::default(), w);
+        let t = nebula::render::stars::transmittance(&wild, Vec3::splat(w), Vec3::ZERO, w);
+        assert!(t.is_nan() || (0.0..=1.0).contains(&t), "{w}: {t}");
+        let _ = nebula::render::stars::blackbody_rgb(w);
+        let mut image = Image { width: 4, height: 3, pixels: vec![[w; 4]; 12] };
+        let field = nebula::render::stars::star_field(5);
+        let _ = nebula::render::stars::draw_field(&mut image, &field, &Camera::default());
+        let _ = nebula::render::stars::draw_ionizing(&mut image, &[(Vec3::splat(w), w)], &Camera::default());
         let _ = RenderVolume::new(&wild).map(|v| fast::render(&v, &Camera::default(), &base, &Silent));
         let _ = nebula::render(&wild, &Camera::default(), &base, &Silent);
     }

@@ -58,6 +58,16 @@ impl Preset {
         }
     }
 
+    /// Whether stars are drawn: the background field and the ionizing stars.
+    pub fn stars(self) -> bool {
+        matches!(self, Preset::Default)
+    }
+
+    /// Whether the camera frames the lit nebula unless the eye or the target is given.
+    pub fn framing(self) -> bool {
+        matches!(self, Preset::Default)
+    }
+
     /// Where the star goes unless placed: chosen from the gas, or at the centre as in the thesis.
     pub fn star(self) -> StarPlacement {
         match self {

@@ -3,9 +3,11 @@
 
 pub mod camera;
 pub mod fast;
+pub mod framing;
 mod image;
 pub mod reference;
 mod sampling;
+pub mod stars;
 
 pub use image::{Image, image_bytes};
 pub use sampling::{ALPHA_PER_STEP, Blend, COLOUR_PER_STEP, jitter_offset, sample_count};

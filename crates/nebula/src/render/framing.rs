@@ -1,0 +1,178 @@
+//! Framing: a camera that shows the whole lit nebula, filling most of the picture. The view
+//! keeps its direction, up and field of view; the target moves to the centre of the light and the
+//! eye backs off until the bright region fits.
+
+use glam::Vec3;
+use rayon::prelude::*;
+
+use crate::grid::Emission;
+use crate::params::Camera;
+
+/// The smallest radius framed, in cube units: a star that lights only a dot is shown in its
+/// surroundings, not magnified.
+pub const MIN_RADIUS: f32 = 0.35;
+/// The share of the light the frame holds: the faint outskirts beyond may be cut.
+pub const SHARE: f32 = 0.9;
+/// The bright region's angular radius, as a fraction of the half field of view on the image's
+/// narrower side.
+pub const FILL: f32 = 0.9;
+
+/// Where the light is: its luminance-weighted centre and the radius around it that holds
+/// [`SHARE`] of the light; `None` for a volume without light.
+pub fn light_extent(emission: &Emission) -> Option<(Vec3, f32)> {
+    let volume = &emission.0;
+    let n = volume.size();
+    let luminance = |v: [f32; 4]| 0.2126 * v[0] + 0.7152 * v[1] + 0.0722 * v[2];
+    // Per slice, in order: the weighted sum of positions, the weight, and the peak.
+    let slices: Vec<([f64; 4], f32)> = volume
+        .voxels()
+        .par_chunks(n * n)
+        .enumerate()
+        .map(|(z, slice)| {
+            let mut sum = [0.0f64; 4];
+            let mut peak = 0.0f32;
+            for (i, &v) in slice.iter().enumerate() {
+                let l = luminance(v);
+                if l > 0.0 {
+                    let p = volume.centre(i % n, i / n, z);
+                    let w = f64::from(l);
+                    sum = [
+                        sum[0] + w * f64::from(p.x),
+                        sum[1] + w * f64::from(p.y),
+                        sum[2] + w * f64::from(p.z),
+                        sum[3] + w,
+                    ];
+                    peak = peak.max(l);
+                }
+            }
+            (sum, peak)
+        })
+        .collect();
+    let (sum, peak) = slices.iter().fold(([0.0f64; 4], 0.0f32), |(s, p), (t, q)| {
+        ([s[0] + t[0], s[1] + t[1], s[2] + t[2], s[3] + t[3]], p.max(*q))
+    });
+    if !(sum[3] > 0.0 && peak.is_finite()) {
+        return None;
+    }
+    let centre = Vec3::new((sum[0] / sum[3]) as f32, (sum[1] / sum[3]) as f32, (sum[2] / sum[3]) as f32);
+    // The radius within which SHARE of the light lies, from a histogram of distances weighted by
+    // luminance (per slice, combined in order).
+    const BINS: usize = 512;
+    let reach = 2.0 * 3f32.sqrt();
+    let histogram = volume
+        .voxels()
+        .par_chunks(n * n)
+        .enumerate()
+        .map(|(z, slice)| {
+            let mut h = vec![0.0f64; BINS];
+            for (i, &v) in slice.iter().enumerate() {
+                let l = luminance(v);
+                if l > 0.0 {
+                    let d = (volume.centre(i % n, i / n, z) - centre).length();
+                    h[((d / reach * BINS as f32) as usize).min(BINS - 1)] += f64::from(l);
+                }
+            }
+            h
+        })
+        .collect::<Vec<_>>()
+        .into_iter()
+        .fold(vec![0.0f64; BINS], |mut a, h| {
+            a.iter_mut().zip(h).for_each(|(x, y)| *x += y);
+            a
+        });
+    let mut cumulative = 0.0;
+    let bin = histogram
+        .iter()
+        .position(|&w| {
+            cumulative += w;
+            cumulative >= f64::from(SHARE) * sum[3]
+        })
+        .unwrap_or(BINS - 1);
+    let radius = (bin + 1) as f32 / BINS as f32 * reach;
+    Some((centre, radius))
+}
+
+/// `camera` moved to frame the light of `emission` in an image of width/height `aspect`; the
+/// camera itself where there is no light. Deterministic whatever the thread count: the sums are
+/// taken slice by slice and combined in order, and the maximum is exact.
+pub fn frame(emission: &Emission, camera: &Camera, aspect: f32) -> Camera {
+    let Some((centre, radius)) = light_extent(emission) else {
+        return camera.clone();
+    };
+    let back = (camera.eye - camera.target).normalize_or(Vec3::Z);
+    let half_vertical = (camera.fov_y_degrees.to_radians() * 0.5).min(1.5);
+    let half_horizontal = (half_vertical.tan() * aspect.clamp(1e-3, 1e3)).atan();
+    let half = half_vertical.min(half_horizontal) * FILL;
+    let distance = radius.max(MIN_RADIUS) / half.sin().max(1e-3);
+    Camera { eye: centre + back * distance, target: centre, ..camera.clone() }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grid::Volume;
+
+    fn ball(centre: Vec3, radius: f32) -> Emission {
+        let n = 32;
+        let mut v = Volume::try_zeroed(n).unwrap();
+        for i in 0..n * n * n {
+            let p = v.centre(i % n, i / n % n, i / (n * n));
+            if (p - centre).length() < radius {
+                v.voxels_mut()[i] = [0.5, 0.5, 0.5, 0.0];
+            }
+        }
+        Emission(v)
+    }
+
+    #[test]
+    fn a_ball_of_light_is_centred_and_fills_the_frame() {
+        let centre = Vec3::new(0.3, -0.2, 0.1);
+        let emission = ball(centre, 0.4);
+        let (found, radius) = light_extent(&emission).unwrap();
+        assert!((found - centre).length() < 0.03, "{found}");
+        // Nine tenths of a uniform ball's light lies within 0.9^(1/3) of its radius.
+        assert!((radius - 0.4 * 0.9f32.cbrt()).abs() < 0.04, "{radius}");
+        let camera = frame(&emission, &Camera::default(), 4.0 / 3.0);
+        assert_eq!(camera.target, found);
+        // Same direction of view, and the ball's angular radius is FILL of the half field of view.
+        let before = (Camera::default().eye - Camera::default().target).normalize();
+        assert!(((camera.eye - camera.target).normalize() - before).length() < 1e-5);
+        let angular = (radius / (camera.eye - camera.target).length()).asin();
+        let half = (camera.fov_y_degrees.to_radians() * 0.5) * FILL;
+        assert!((angular - half).abs() < 1e-4, "{angular} vs {half}");
+        camera.validate().unwrap();
+    }
+
+    #[test]
+    fn a_speck_of_light_is_not_magnified() {
+        let speck = frame(&ball(Vec3::ZERO, 0.1), &Camera::default(), 1.0);
+        let ball = frame(&ball(Vec3::ZERO, MIN_RADIUS / 0.9f32.cbrt()), &Camera::default(), 1.0);
+        let distance = |c: &Camera| (c.eye - c.target).length();
+        assert!((distance(&speck) - distance(&ball)).abs() < 0.1 * distance(&ball));
+    }
+
+    #[test]
+    fn a_narrow_image_frames_by_its_width_and_darkness_changes_nothing() {
+        let emission = ball(Vec3::ZERO, 0.5);
+        let wide = frame(&emission, &Camera::default(), 2.0);
+        let narrow = frame(&emission, &Camera::default(), 0.5);
+        assert!((narrow.eye - narrow.target).length() > (wide.eye - wide.target).length());
+        let dark = Emission(Volume::try_zeroed(16).unwrap());
+        assert_eq!(frame(&dark, &Camera::default(), 1.0), Camera::default());
+    }
+
+    #[test]
+    fn deterministic_whatever_the_thread_count() {
+        let gas = crate::generate(
+            &crate::GasParams { size: 24, seed: 3, ..crate::GasParams::default() },
+            &crate::Silent,
+        )
+        .unwrap();
+        let emission = crate::bake(&gas, &crate::EmissionParams::default(), &crate::Silent).unwrap();
+        let on = |threads| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            pool.install(|| frame(&emission, &Camera::default(), 1.5))
+        };
+        assert_eq!(on(1), on(3));
+    }
+}
