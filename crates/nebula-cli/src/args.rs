@@ -175,9 +175,12 @@ pub struct BakeArgs {
     /// [default: auto; 0,0,0 under --preset thesis].
     #[arg(long, allow_hyphen_values = true, value_name = "auto|X,Y,Z", value_parser = parse_star)]
     pub star: Option<StarPlacement>,
-    /// Element colours: sho (sulfur red, hydrogen green, oxygen blue) or hydrogen (hydrogen alone, red).
+    /// Element colours: sho (sulfur red, hydrogen green, oxygen blue), hydrogen (hydrogen alone, red) or hoo (hydrogen red, oxygen teal).
     #[arg(long, default_value = EmissionParams::default().palette.name(), value_parser = named(&Palette::ALL, Palette::name))]
     pub palette: Palette,
+    /// Custom colours of hydrogen, oxygen and sulfur as sRGB hex, e.g. ff2010,20c0ff,ff9000 (in place of --palette).
+    #[arg(long, value_name = "H,O,S", value_parser = parse_colours)]
+    pub colors: Option<[[f32; 3]; 3]>,
     /// Oxygen's band of optical depth: it emits where a < x < b, most in the middle.
     #[arg(long, allow_hyphen_values = true, value_name = "A,B", default_value_t = ramp(Ramp::OXYGEN))]
     pub oxygen_ramp: Numbers<2>,
@@ -264,6 +267,27 @@ fn parse_repeat(s: &str) -> Result<u32, String> {
         Ok(v) if (1..=10_000).contains(&v) => Ok(v),
         _ => Err("expected a whole number from 1 to 10000".to_string()),
     }
+}
+
+/// Three sRGB hex colours to linear RGB.
+fn parse_colours(s: &str) -> Result<[[f32; 3]; 3], String> {
+    let expected =
+        || "expected three sRGB hex colours RRGGBB,RRGGBB,RRGGBB (hydrogen, oxygen, sulfur)".to_string();
+    let parts: Vec<&str> = s.split(',').map(|p| p.trim().trim_start_matches('#')).collect();
+    if parts.len() != 3 {
+        return Err(expected());
+    }
+    let mut out = [[0.0f32; 3]; 3];
+    for (colour, part) in out.iter_mut().zip(parts) {
+        if part.len() != 6 || !part.chars().all(|c| c.is_ascii_hexdigit()) {
+            return Err(expected());
+        }
+        for (k, channel) in colour.iter_mut().enumerate() {
+            let byte = u8::from_str_radix(&part[2 * k..2 * k + 2], 16).map_err(|_| expected())?;
+            *channel = nebula::tonemap::srgb_decode(f32::from(byte) / 255.0);
+        }
+    }
+    Ok(out)
 }
 
 fn parse_star(s: &str) -> Result<StarPlacement, String> {

@@ -42,6 +42,7 @@ pub fn emission(args: &BakeArgs, preset: Preset) -> nebula::Result<(EmissionPara
         hydrogen: ramp(args.hydrogen_ramp),
         sulfur: ramp(args.sulfur_ramp),
         method: args.bake,
+        colours: args.colors,
     };
     params.validate()?;
     Ok((params, auto))

@@ -164,6 +164,26 @@ fn stars_shine_through_clear_sky_and_not_through_dust() {
 }
 
 #[test]
+fn hoo_is_red_and_teal_and_custom_colours_replace_the_palette() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |extra: &[&str], name: &str| {
+        let mut args = vec!["render", "--size", "24", "--width", "48", "--height", "36", "--no-stars"];
+        args.extend_from_slice(extra);
+        args.extend_from_slice(&["-o", name]);
+        assert_ok(&nebula(dir.path(), &args));
+        decode(&dir.path().join(name)).2
+    };
+    // Oxygen alone is green and blue in equal measure: so is every pixel.
+    let hoo = run(&["--palette", "hoo"], "hoo.png");
+    assert!(hoo.chunks(3).all(|p| p[1] == p[2]), "a pixel whose green and blue differ");
+    assert!(hoo.chunks(3).any(|p| p[0] > 20) && hoo.chunks(3).any(|p| p[2] > 20));
+    // Pure red hydrogen and black oxygen and sulfur are the hydrogen palette.
+    let custom = run(&["--colors", "ff0000,000000,#000000"], "custom.png");
+    let hydrogen = run(&["--palette", "hydrogen"], "hydrogen.png");
+    assert!(custom.iter().zip(&hydrogen).all(|(a, b)| a.abs_diff(*b) <= 1));
+}
+
+#[test]
 fn the_hydrogen_palette_is_red_only() {
     let dir = tempfile::tempdir().unwrap();
     assert_ok(&nebula(
@@ -402,6 +422,9 @@ fn bad_input_is_refused_with_one_line_and_no_file() {
     assert_refused(&["render", "--star", "1,x,0"], "--star");
     assert_refused(&["render", "--star", "auto,1"], "--star");
     assert_refused(&["render", "--gain", "0"], "--gain");
+    assert_refused(&["render", "--colors", "red,green,blue"], "--colors");
+    assert_refused(&["render", "--colors", "ff0000,00ff00"], "--colors");
+    assert_refused(&["render", "--palette", "rainbow"], "--palette");
     assert_refused(&["export", "density", "--contrast", "50"], "--contrast");
     assert_refused(&["render", "--star", "Auto"], "--star");
     assert_refused(&["export", "emission", "--star", "nan,0,0"], "--star");

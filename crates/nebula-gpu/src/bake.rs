@@ -146,7 +146,7 @@ impl Gpu {
                     sides[axis * 2 + k] = side_vec(*side);
                 }
             }
-            let [hydrogen, oxygen, sulfur] = params.palette.colours().map(|c| [c.x, c.y, c.z, 0.0]);
+            let [hydrogen, oxygen, sulfur] = params.element_colours().map(|c| [c.x, c.y, c.z, 0.0]);
             let uniforms = SweepUniforms {
                 star: [star.x, star.y, star.z, 0.0],
                 size: n as u32,

@@ -95,6 +95,18 @@ fn bake_matches_the_cpu() {
         assert!(worst < 5e-3, "star {star}: largest difference {worst}");
         assert!(mean < 2e-4, "star {star}: mean difference {mean}");
     }
+    // Every palette, and custom colours, colour the elements alike on both.
+    let custom = Some([[0.9, 0.2, 0.1], [0.1, 0.7, 0.9], [0.6, 0.3, 0.0]]);
+    let palettes =
+        nebula::Palette::ALL.map(|palette| EmissionParams { palette, ..EmissionParams::default() });
+    for params in
+        palettes.into_iter().chain([EmissionParams { colours: custom, ..EmissionParams::default() }])
+    {
+        let cpu = nebula::bake(&rounded, &params, &Silent).unwrap();
+        let baked = gpu.download(&gpu.bake(&on_gpu, &params).unwrap()).unwrap();
+        let (worst, _) = differences(&cpu.0, &baked);
+        assert!(worst < 5e-3, "{:?} {:?}: largest difference {worst}", params.palette, params.colours);
+    }
 }
 
 #[test]

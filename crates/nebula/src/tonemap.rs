@@ -15,6 +15,12 @@ pub const ASINH_SOFTENING: f32 = 0.1;
 /// The exposed value the asinh stretch maps to 1.
 pub const ASINH_WHITE: f32 = 4.0;
 
+/// The inverse of [`srgb_encode`]: an sRGB-encoded value in [0, 1] to linear light.
+#[inline]
+pub fn srgb_decode(encoded: f32) -> f32 {
+    if encoded <= 0.040_45 { encoded / 12.92 } else { ((encoded + 0.055) / 1.055).powf(2.4) }
+}
+
 /// The tone curve alone, for an exposed value >= 0.
 #[inline]
 pub fn curve(v: f32, tone_map: ToneMap) -> f32 {
@@ -104,6 +110,15 @@ mod tests {
         let [r, g, b] = tone_pixel([4.0, 2.0, 0.0], &p);
         assert!((r - (1.0 - (-4.0f32).exp())).abs() < 1e-6);
         assert!((g / r - 0.5).abs() < 1e-6 && b == 0.0);
+    }
+
+    #[test]
+    fn srgb_decoding_inverts_encoding() {
+        for k in 0..=255 {
+            let v = k as f32 / 255.0;
+            assert!((srgb_encode(srgb_decode(v)) - v).abs() < 1e-5, "{v}");
+        }
+        assert!((srgb_decode(0.5) - 0.2140).abs() < 1e-4);
     }
 
     #[test]

@@ -35,7 +35,7 @@ pub(crate) fn check_star(star: glam::Vec3) -> Result<()> {
 /// in alpha.
 #[inline]
 pub fn emit(rho: [f32; 4], x: f32, params: &EmissionParams) -> [f32; 4] {
-    let [hydrogen, oxygen, sulfur] = params.palette.colours();
+    let [hydrogen, oxygen, sulfur] = params.element_colours();
     let light = hydrogen * (params.hydrogen.strength(x) * rho[channel::HYDROGEN])
         + oxygen * (params.oxygen.strength(x) * rho[channel::OXYGEN])
         + sulfur * (params.sulfur.strength(x) * rho[channel::SULFUR]);

@@ -73,17 +73,21 @@ pub enum Palette {
     Sho,
     /// Hydrogen alone, in its natural red.
     Hydrogen,
+    /// The two-filter palette of amateur narrowband imaging: hydrogen (Hα) red, oxygen ([O III])
+    /// green and blue, sulfur unseen.
+    Hoo,
 }
 
 impl Palette {
     /// Every palette, in the order the help lists them.
-    pub const ALL: [Palette; 2] = [Palette::Sho, Palette::Hydrogen];
+    pub const ALL: [Palette; 3] = [Palette::Sho, Palette::Hydrogen, Palette::Hoo];
 
     /// Its name on the command line and in files.
     pub fn name(self) -> &'static str {
         match self {
             Palette::Sho => "sho",
             Palette::Hydrogen => "hydrogen",
+            Palette::Hoo => "hoo",
         }
     }
 
@@ -92,6 +96,7 @@ impl Palette {
         match self {
             Palette::Sho => [Vec3::Y, Vec3::Z, Vec3::X],
             Palette::Hydrogen => [Vec3::X, Vec3::ZERO, Vec3::ZERO],
+            Palette::Hoo => [Vec3::X, Vec3::new(0.0, 1.0, 1.0), Vec3::ZERO],
         }
     }
 }
@@ -153,6 +158,10 @@ pub struct EmissionParams {
     /// Default `sweep`.
     #[cfg_attr(feature = "serde", serde(rename = "bake"))]
     pub method: BakeMethod,
+    /// Linear RGB colours of hydrogen, oxygen and sulfur, each channel in [0, 10], in place of
+    /// the palette's. Default none.
+    #[cfg_attr(feature = "serde", serde(skip_serializing_if = "Option::is_none"))]
+    pub colours: Option<[[f32; 3]; 3]>,
 }
 
 impl Default for EmissionParams {
@@ -164,14 +173,29 @@ impl Default for EmissionParams {
             hydrogen: Ramp::HYDROGEN,
             sulfur: Ramp::SULFUR,
             method: BakeMethod::Sweep,
+            colours: None,
         }
     }
 }
 
 impl EmissionParams {
+    /// The colours of hydrogen, oxygen and sulfur: the custom ones, or the palette's.
+    pub fn element_colours(&self) -> [Vec3; 3] {
+        self.colours.map_or(self.palette.colours(), |c| c.map(Vec3::from_array))
+    }
+
     /// Checks every field; the error names the first one at fault.
     pub fn validate(&self) -> Result<()> {
         check_coordinate("star", self.star)?;
+        if let Some(colours) = self.colours
+            && !colours.iter().flatten().all(|c| (0.0..=10.0).contains(c))
+        {
+            return Err(Error::invalid(
+                "colors",
+                "three colours with channels in [0, 10]",
+                format!("{colours:?}"),
+            ));
+        }
         self.oxygen.validate("oxygen-ramp")?;
         self.hydrogen.validate("hydrogen-ramp")?;
         self.sulfur.validate("sulfur-ramp")
