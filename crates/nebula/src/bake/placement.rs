@@ -196,12 +196,7 @@ mod tests {
             &crate::Silent,
         )
         .unwrap();
-        let on = |threads| {
-            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-            pool.install(|| auto_star(&gas))
-        };
-        let star = on(1);
-        assert_eq!(star, on(3));
+        let star = crate::sys::same_on_one_thread_and_three(|| auto_star(&gas));
         assert!(star.length() <= SEARCH_RADIUS);
     }
 }

@@ -528,10 +528,6 @@ mod tests {
         let params = crate::GasParams { size: 16, seed: 9, ..crate::GasParams::default() };
         let density = crate::generate(&params, &crate::Silent).unwrap();
         let star = Vec3::new(0.1, 0.2, -0.3);
-        let on = |threads| {
-            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-            pool.install(|| optical_depths(&density, star).unwrap())
-        };
-        assert_eq!(on(1), on(3));
+        crate::sys::same_on_one_thread_and_three(|| optical_depths(&density, star).unwrap());
     }
 }

@@ -169,10 +169,6 @@ mod tests {
         )
         .unwrap();
         let emission = crate::bake(&gas, &crate::EmissionParams::default(), &crate::Silent).unwrap();
-        let on = |threads| {
-            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-            pool.install(|| frame(&emission, &Camera::default(), 1.5))
-        };
-        assert_eq!(on(1), on(3));
+        crate::sys::same_on_one_thread_and_three(|| frame(&emission, &Camera::default(), 1.5));
     }
 }

@@ -5,3 +5,15 @@ pub mod alloc;
 pub mod compare;
 pub mod progress;
 pub mod simd;
+
+/// Runs `work` on a pool of `threads` threads and checks it gives what one thread gives: for
+/// the tests that every stage is independent of the thread count.
+#[cfg(test)]
+pub(crate) fn same_on_one_thread_and_three<T: Send + PartialEq + std::fmt::Debug>(
+    work: impl Fn() -> T + Send + Sync,
+) -> T {
+    let on = |threads| rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap().install(&work);
+    let one = on(1);
+    assert_eq!(one, on(3), "one thread and three differ");
+    one
+}
