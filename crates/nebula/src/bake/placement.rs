@@ -2,7 +2,8 @@
 //! cavity of the gas near the centre, from which its light reaches far before the gas stops it,
 //! so that the ionized region is large and its fronts fall inside the cloud.
 //!
-//! The gas is averaged into coarse cells of about 2/32 of the cube. From every cell centre within
+//! The gas is averaged into coarse cells of about 2/32 of the cube (from every other voxel per
+//! axis in large volumes). From every cell centre within
 //! [`SEARCH_RADIUS`] of the centre, [`DIRECTIONS`] rays march through the coarse opacity until
 //! their optical depth reaches [`FRONT_DEPTH`], where the bands end (the front). A ray that
 //! reaches the front inside the cube scores its length; one that leaves the cube first lights
@@ -39,10 +40,15 @@ impl Coarse {
         let volume = &density.0;
         let size = volume.size();
         let n = COARSE.min(size);
+        // Every other voxel per axis where cells hold 4^3 voxels or more: an eighth of the reads,
+        // and still 8 samples a cell.
+        let stride = if size >= 4 * n { 2 } else { 1 };
+        let sampled: Vec<usize> = (0..size).step_by(stride).collect();
         // Voxel i belongs to coarse cell i * n / size: blocks of equal size, give or take one.
-        let cell_of: Vec<usize> = (0..size).map(|i| i * n / size).collect();
+        let cell_of = |i: usize| i * n / size;
+        let cells: Vec<usize> = sampled.iter().map(|&i| cell_of(i)).collect();
         let mut count = vec![0u32; n];
-        for &c in &cell_of {
+        for &c in &cells {
             count[c] += 1;
         }
         let slabs: Vec<Vec<f32>> = (0..n)
@@ -50,14 +56,14 @@ impl Coarse {
             .map(|cz| {
                 let mut sums = vec![0.0f64; n * n];
                 let mut row_sums = vec![0.0f32; n];
-                for z in (0..size).filter(|&z| cell_of[z] == cz) {
-                    for y in 0..size {
+                for &z in sampled.iter().filter(|&&z| cell_of(z) == cz) {
+                    for (&y, &cy) in sampled.iter().zip(&cells) {
                         let row = &volume.voxels()[size * (y + size * z)..][..size];
                         row_sums.fill(0.0);
-                        for (&c, &rho) in cell_of.iter().zip(row) {
+                        for (&c, &rho) in cells.iter().zip(row.iter().step_by(stride)) {
                             row_sums[c] += kappa(rho);
                         }
-                        let at = n * cell_of[y];
+                        let at = n * cy;
                         for (sum, &r) in sums[at..at + n].iter_mut().zip(&row_sums) {
                             *sum += f64::from(r);
                         }
