@@ -25,64 +25,38 @@ fn the_thesis_preset_at_its_defaults_is_unchanged() {
     check(dir.path(), "thesis.png", 0xd058_18b4_46f9_0508);
 }
 
+/// The default preset's look has moved on since the checksums were recorded: its star is placed
+/// from the gas, its tone is the asinh stretch, its octave gain is 0.6, its camera frames the
+/// light and it draws stars. With these set back as they were, its pixels must not have moved.
+const OLD_DEFAULT: [&str; 9] =
+    ["--star", "0,0,0", "--tone-map", "exponential", "--gain", "0.5", "--eye", "1.3,0.75,2.2", "--no-stars"];
+
+/// `nebula render -q` with the old default's pins and `args`.
+fn render_old(dir: &Path, args: &[&str]) {
+    let mut all = vec!["render", "-q"];
+    all.extend(OLD_DEFAULT);
+    all.extend(args);
+    run(dir, &all);
+}
+
 #[test]
 fn stills_and_volumes_are_unchanged() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    run(
-        d,
-        &[
-            "render",
-            "-q",
-            "--preset",
-            "thesis",
-            "--size",
-            "48",
-            "--width",
-            "96",
-            "--height",
-            "72",
-            "-o",
-            "thesis.png",
-        ],
-    );
+    let small_thesis = ["--preset", "thesis", "--size", "48", "--width", "96", "--height", "72"];
+    run(d, &[&["render", "-q"][..], &small_thesis, &["-o", "thesis.png"]].concat());
     check(d, "thesis.png", 0xbd16_eae1_0368_1924);
-    // The default preset's look moves on (its star is placed from the gas since, its tone is the
-    // asinh stretch, its octave gain 0.6, its camera frames the light and it draws stars); with
-    // those where they were, its pixels must not.
-    run(
-        d,
-        &[
-            "render",
-            "-q",
-            "--no-stars",
-            "--eye",
-            "1.3,0.75,2.2",
-            "--gain",
-            "0.5",
-            "--size",
-            "48",
-            "--star",
-            "0,0,0",
-            "--tone-map",
-            "exponential",
-            "--width",
-            "96",
-            "--height",
-            "72",
-            "-o",
-            "default.png",
-        ],
-    );
+    render_old(d, &["--size", "48", "--width", "96", "--height", "72", "-o", "default.png"]);
     check(d, "default.png", 0xaf7e_d27d_fb94_0ae7);
+    // Its own star, curve and eye; only the gain and the stars set back.
     run(
         d,
         &[
             "render",
             "-q",
-            "--no-stars",
             "--gain",
             "0.5",
+            "--no-stars",
             "--size",
             "40",
             "--star",
@@ -102,36 +76,23 @@ fn stills_and_volumes_are_unchanged() {
         ],
     );
     check(d, "inside.png", 0x6a3b_cc59_8bd9_ab4e);
-    run(
-        d,
-        &[
-            "render",
-            "-q",
-            "--no-stars",
-            "--eye",
-            "1.3,0.75,2.2",
-            "--gain",
-            "0.5",
-            "--bake",
-            "exact",
-            "--star",
-            "0,0,0",
-            "--tone-map",
-            "exponential",
-            "--size",
-            "24",
-            "--width",
-            "48",
-            "--height",
-            "36",
-            "-o",
-            "exact.png",
-        ],
-    );
+    render_old(d, &["--bake", "exact", "--size", "24", "--width", "48", "--height", "36", "-o", "exact.png"]);
     check(d, "exact.png", 0x81f2_9216_70d4_b9de);
     run(
         d,
-        &["export", "density", "-q", "--gain", "0.5", "--size", "24", "--seed", "11", "-o", "density.nrrd"],
+        &[
+            "export",
+            "density",
+            "-q",
+            "--preset",
+            "thesis",
+            "--size",
+            "24",
+            "--seed",
+            "11",
+            "-o",
+            "density.nrrd",
+        ],
     );
     check(d, "density.nrrd", 0x4723_457f_8c34_fac1);
     run(
@@ -151,25 +112,18 @@ fn stills_and_volumes_are_unchanged() {
         ],
     );
     check(d, "emission.nrrd", 0x5599_5667_1f79_5559);
-    run(
-        d,
-        &[
-            "render",
-            "-q",
-            "--no-stars",
-            "--eye",
-            "1.3,0.75,2.2",
-            "--emission",
-            "emission.nrrd",
-            "--tone-map",
-            "exponential",
-            "--width",
-            "40",
-            "--height",
-            "30",
-            "-o",
-            "from.png",
-        ],
-    );
+    // A baked volume has its gas and star already: only the camera, the curve and the stars.
+    let view = [
+        "--tone-map",
+        "exponential",
+        "--eye",
+        "1.3,0.75,2.2",
+        "--no-stars",
+        "--width",
+        "40",
+        "--height",
+        "30",
+    ];
+    run(d, &[&["render", "-q", "--emission", "emission.nrrd"][..], &view, &["-o", "from.png"]].concat());
     check(d, "from.png", 0xa26f_6c99_6eae_4f18);
 }
