@@ -291,7 +291,8 @@ fn gpu_frames(
     };
     // Framing and the stars read the light back (in half precision) and work on the CPU, as the
     // CPU path does.
-    let light = if framing.is_some() || star_seed.is_some() {
+    // (The background field alone needs nothing read back; the ionizing star needs the gas.)
+    let light = if framing.is_some() || (star_seed.is_some() && star.is_some()) {
         Some(Emission(report.stage("download", || gpu.download(&emission)).map_err(failed)?))
     } else {
         None
@@ -300,10 +301,10 @@ fn gpu_frames(
         (Some(aspect), Some(light)) => frame(light, camera, aspect, report),
         _ => camera.clone(),
     };
-    let stars = match (star_seed, &light) {
-        (Some(seed), Some(light)) => Some(Stars::measure(seed, star, light, &camera, params.step)),
-        _ => None,
-    };
+    let stars = star_seed.map(|seed| match &light {
+        Some(light) => Stars::measure(seed, star, light, &camera, params.step),
+        None => Stars { seed, ionizing: Vec::new() },
+    });
     drop(light);
     report.stage("prepare", || ());
     let mut image = None;
