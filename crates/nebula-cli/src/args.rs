@@ -9,8 +9,8 @@ use std::str::FromStr;
 use clap::builder::{PossibleValuesParser, TypedValueParser};
 use clap::{Args, Parser, Subcommand};
 use nebula::{
-    BakeMethod, Camera, EmissionParams, GasParams, Palette, Preset, Ramp, RenderParams, StarPlacement,
-    ToneMap, Vec3,
+    BakeMethod, Camera, EmissionParams, GasParams, Palette, Preset, RenderParams, StarPlacement, ToneMap,
+    Vec3,
 };
 
 #[derive(Debug, Parser)]
@@ -52,7 +52,7 @@ pub struct ViewerArgs {
     #[arg(long, value_name = "FILE.toml", help_heading = "Input",
           conflicts_with_all = ["size", "seed", "frequency", "fade_radius", "density_scale",
                                "star", "palette", "oxygen_ramp", "hydrogen_ramp", "sulfur_ramp",
-                               "eye", "target", "up", "fov", "preset", "step", "exposure", "tone_map", "jitter", "encoding"])]
+                               "eye", "target", "up", "fov", "preset", "step", "exposure", "tone_map", "jitter", "detail", "encoding"])]
     pub scene: Option<PathBuf>,
     /// Ray cast on the CPU even where there is a GPU.
     #[arg(long)]
@@ -162,9 +162,13 @@ pub struct GasArgs {
     /// Each octave's amplitude relative to the one before, in (0, 1]: more puts structure at small scales [default: from the preset].
     #[arg(long, allow_hyphen_values = true, value_name = "G", value_parser = parse_finite)]
     pub gain: Option<f32>,
-    /// Density contrast in [0, 20]: dense clumps in thin gas, as in turbulence (0: the thesis's linear gas) [default: from the preset].
+    /// Density contrast in [0, 12]: dense clumps in thin gas, as in turbulence (0: the thesis's linear gas) [default: from the preset].
     #[arg(long, allow_hyphen_values = true, value_name = "C", value_parser = parse_finite)]
     pub contrast: Option<f32>,
+    /// How much the elements and the neutral gas share one gas, in [0, 1]: 1 puts every element in
+    /// the same clumps, the densest of them neutral (0: the thesis's four independent fields) [default: from the preset].
+    #[arg(long, allow_hyphen_values = true, value_name = "M", value_parser = parse_finite)]
+    pub coupling: Option<f32>,
 }
 
 #[derive(Debug, Args)]
@@ -181,15 +185,15 @@ pub struct BakeArgs {
     /// Custom colours of hydrogen, oxygen and sulfur as sRGB hex, e.g. ff2010,20c0ff,ff9000 (in place of --palette).
     #[arg(long, value_name = "H,O,S", value_parser = parse_colours)]
     pub colors: Option<[[f32; 3]; 3]>,
-    /// Oxygen's band of optical depth: it emits where a < x < b, most in the middle.
-    #[arg(long, allow_hyphen_values = true, value_name = "A,B", default_value_t = ramp(Ramp::OXYGEN))]
-    pub oxygen_ramp: Numbers<2>,
-    /// Hydrogen's band of optical depth.
-    #[arg(long, allow_hyphen_values = true, value_name = "A,B", default_value_t = ramp(Ramp::HYDROGEN))]
-    pub hydrogen_ramp: Numbers<2>,
-    /// Sulfur's band of optical depth.
-    #[arg(long, allow_hyphen_values = true, value_name = "A,B", default_value_t = ramp(Ramp::SULFUR))]
-    pub sulfur_ramp: Numbers<2>,
+    /// Oxygen's band of optical depth: it emits where a < x < b, most in the middle [default: from the preset: -0.2,0.25, or -0.2,0.4 under thesis].
+    #[arg(long, allow_hyphen_values = true, value_name = "A,B")]
+    pub oxygen_ramp: Option<Numbers<2>>,
+    /// Hydrogen's band of optical depth [default: from the preset: -0.1,0.45, or 0.15,0.4 under thesis].
+    #[arg(long, allow_hyphen_values = true, value_name = "A,B")]
+    pub hydrogen_ramp: Option<Numbers<2>>,
+    /// Sulfur's band of optical depth [default: from the preset: 0.25,0.45, or 0.16,0.4 under thesis].
+    #[arg(long, allow_hyphen_values = true, value_name = "A,B")]
+    pub sulfur_ramp: Option<Numbers<2>>,
     /// How the optical depth toward the star is computed: exact integrates every voxel's segment.
     #[arg(long, value_name = "METHOD", default_value = BakeMethod::default().name(), value_parser = named(&BakeMethod::ALL, BakeMethod::name))]
     pub bake: BakeMethod,
@@ -233,6 +237,10 @@ pub struct ViewArgs {
     /// Start each ray at a per-pixel fraction of a step (on) or at half a step (off) [default: from the preset].
     #[arg(long, value_name = "ON|OFF", value_parser = PossibleValuesParser::new(["on", "off"]).map(|s| s == "on"))]
     pub jitter: Option<bool>,
+    /// Detail finer than the volume, added at every sample: ridged sheets that modulate the light
+    /// and (twice as strongly) the dust, in [0, 3]; 0 turns it off [default: from the preset: 0.8, or 0 under thesis].
+    #[arg(long, allow_hyphen_values = true, value_name = "AMOUNT", value_parser = parse_finite)]
+    pub detail: Option<f32>,
     /// Pixel encoding: srgb (what displays expect) or linear (the thesis) [default: from the preset].
     #[arg(long, value_name = "ENCODING", value_parser = PossibleValuesParser::new(["srgb", "linear"]).map(|s| s == "srgb"))]
     pub encoding: Option<bool>,
@@ -304,10 +312,6 @@ fn parse_finite(s: &str) -> Result<f32, String> {
         Ok(v) if v.is_finite() => Ok(v),
         _ => Err("expected a finite number".to_string()),
     }
-}
-
-fn ramp(r: Ramp) -> Numbers<2> {
-    Numbers([r.a, r.b])
 }
 
 /// `K` finite numbers written `a,b,c`.

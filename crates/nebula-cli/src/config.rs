@@ -22,6 +22,7 @@ pub fn gas(args: &GasArgs, preset: Preset) -> nebula::Result<GasParams> {
         density_scale: args.density_scale.0,
         gain: args.gain.unwrap_or(shape.gain),
         contrast: args.contrast.unwrap_or(shape.contrast),
+        coupling: args.coupling.unwrap_or(shape.coupling),
     };
     params.validate()?;
     Ok(params)
@@ -30,7 +31,8 @@ pub fn gas(args: &GasArgs, preset: Preset) -> nebula::Result<GasParams> {
 /// Emission parameters from the flags, validated, and whether the star is still to be placed
 /// from the gas (then `star` is the centre until it is).
 pub fn emission(args: &BakeArgs, preset: Preset) -> nebula::Result<(EmissionParams, bool)> {
-    let ramp = |n: Numbers<2>| Ramp { a: n.0[0], b: n.0[1] };
+    let bands = preset.ramps();
+    let ramp = |n: Option<Numbers<2>>, preset: Ramp| n.map_or(preset, |n| Ramp { a: n.0[0], b: n.0[1] });
     let (star, auto) = match args.star.unwrap_or(preset.star()) {
         StarPlacement::Auto => (Vec3::ZERO, true),
         StarPlacement::At(star) => (star, false),
@@ -38,9 +40,9 @@ pub fn emission(args: &BakeArgs, preset: Preset) -> nebula::Result<(EmissionPara
     let params = EmissionParams {
         star,
         palette: args.palette,
-        oxygen: ramp(args.oxygen_ramp),
-        hydrogen: ramp(args.hydrogen_ramp),
-        sulfur: ramp(args.sulfur_ramp),
+        oxygen: ramp(args.oxygen_ramp, bands.oxygen),
+        hydrogen: ramp(args.hydrogen_ramp, bands.hydrogen),
+        sulfur: ramp(args.sulfur_ramp, bands.sulfur),
         method: args.bake,
         colours: args.colors,
     };
@@ -71,6 +73,7 @@ pub fn view(args: &ViewArgs) -> nebula::Result<(Camera, RenderParams, ToneParams
         height: args.height,
         step: args.step.unwrap_or(preset_render.step),
         jitter: args.jitter.unwrap_or(preset_render.jitter),
+        detail: args.detail.unwrap_or(preset_render.detail),
     };
     render.validate()?;
     let preset_tone = args.preset.tone_params();

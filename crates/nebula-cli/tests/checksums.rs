@@ -25,16 +25,34 @@ fn the_thesis_preset_at_its_defaults_is_unchanged() {
     check(dir.path(), "thesis.png", 0xd058_18b4_46f9_0508);
 }
 
-/// The default preset's look has moved on since the checksums were recorded: its star is placed
-/// from the gas, its tone is the asinh stretch, its octave gain is 0.6, its camera frames the
-/// light and it draws stars. With these set back as they were, its pixels must not have moved.
-const OLD_DEFAULT: [&str; 9] =
-    ["--star", "0,0,0", "--tone-map", "exponential", "--gain", "0.5", "--eye", "1.3,0.75,2.2", "--no-stars"];
+/// The default preset's look has moved on since the checksums were recorded: its gas (octave
+/// gain 0.6, contrast, coupled channels), its bands, its render-time detail and its stars. With
+/// these set back as they were, its pixels must not have moved.
+const OLD_GAS_AND_LIGHT: [&str; 14] = [
+    "--gain",
+    "0.5",
+    "--contrast",
+    "0",
+    "--coupling",
+    "0",
+    "--oxygen-ramp=-0.2,0.4",
+    "--hydrogen-ramp=0.15,0.4",
+    "--sulfur-ramp=0.16,0.4",
+    "--detail",
+    "0",
+    "--no-stars",
+    "--tone-map",
+    "exponential",
+];
+
+/// Also its star, placed from the gas, and its camera, which frames the light.
+const OLD_PLACEMENT: [&str; 4] = ["--star", "0,0,0", "--eye", "1.3,0.75,2.2"];
 
 /// `nebula render -q` with the old default's pins and `args`.
 fn render_old(dir: &Path, args: &[&str]) {
     let mut all = vec!["render", "-q"];
-    all.extend(OLD_DEFAULT);
+    all.extend(OLD_GAS_AND_LIGHT);
+    all.extend(OLD_PLACEMENT);
     all.extend(args);
     run(dir, &all);
 }
@@ -48,32 +66,32 @@ fn stills_and_volumes_are_unchanged() {
     check(d, "thesis.png", 0xbd16_eae1_0368_1924);
     render_old(d, &["--size", "48", "--width", "96", "--height", "72", "-o", "default.png"]);
     check(d, "default.png", 0xaf7e_d27d_fb94_0ae7);
-    // Its own star, curve and eye; only the gain and the stars set back.
+    // Its own star, curve and eye; the gas, light and stars set back.
     run(
         d,
         &[
-            "render",
-            "-q",
-            "--gain",
-            "0.5",
-            "--no-stars",
-            "--size",
-            "40",
-            "--star",
-            "0.3,-0.2,0.1",
-            "--palette",
-            "hydrogen",
-            "--tone-map",
-            "reinhard",
-            "--eye",
-            "0.2,0.1,0.3",
-            "--width",
-            "64",
-            "--height",
-            "48",
-            "-o",
-            "inside.png",
-        ],
+            &["render", "-q"][..],
+            &OLD_GAS_AND_LIGHT[..12],
+            &[
+                "--size",
+                "40",
+                "--star",
+                "0.3,-0.2,0.1",
+                "--palette",
+                "hydrogen",
+                "--tone-map",
+                "reinhard",
+                "--eye",
+                "0.2,0.1,0.3",
+                "--width",
+                "64",
+                "--height",
+                "48",
+                "-o",
+                "inside.png",
+            ],
+        ]
+        .concat(),
     );
     check(d, "inside.png", 0x6a3b_cc59_8bd9_ab4e);
     render_old(d, &["--bake", "exact", "--size", "24", "--width", "48", "--height", "36", "-o", "exact.png"]);
@@ -98,22 +116,19 @@ fn stills_and_volumes_are_unchanged() {
     run(
         d,
         &[
-            "export",
-            "emission",
-            "-q",
-            "--gain",
-            "0.5",
-            "--size",
-            "24",
-            "--star",
-            "2,0.5,0",
-            "-o",
-            "emission.nrrd",
-        ],
+            &["export", "emission", "-q"][..],
+            // The gas and the bands; detail, stars and tone are the renderer's.
+            &OLD_GAS_AND_LIGHT[..9],
+            &["--size", "24", "--star", "2,0.5,0", "-o", "emission.nrrd"],
+        ]
+        .concat(),
     );
     check(d, "emission.nrrd", 0x5599_5667_1f79_5559);
-    // A baked volume has its gas and star already: only the camera, the curve and the stars.
+    // A baked volume has its gas and star already: only the camera, the detail, the curve and the
+    // stars.
     let view = [
+        "--detail",
+        "0",
         "--tone-map",
         "exponential",
         "--eye",

@@ -80,7 +80,7 @@ fn auto_placement_lights_a_seed_the_centre_leaves_dark() {
     // One fixed camera for all, so that only the star differs.
     let run = |extra: &[&str], name: &str| {
         let mut args =
-            vec!["render", "--size", "48", "--width", "64", "--height", "48", "--seed", "4", "--timings"];
+            vec!["render", "--size", "48", "--width", "64", "--height", "48", "--seed", "2", "--timings"];
         args.extend_from_slice(&["--eye", "1.3,0.75,2.2", "--no-stars"]);
         args.extend_from_slice(extra);
         args.extend_from_slice(&["-o", name]);
@@ -88,7 +88,7 @@ fn auto_placement_lights_a_seed_the_centre_leaves_dark() {
         assert_ok(&out);
         (lit_fraction(&dir.path().join(name)), stderr(&out))
     };
-    // Seed 4's centre is buried in dense gas: the star there lights nothing visible.
+    // Seed 2's centre is buried in dense gas: the star there lights nothing visible.
     let (centre, report) = run(&["--star", "0,0,0"], "centre.png");
     assert!(centre < 0.01, "the centre star lit {:.1} %", 100.0 * centre);
     assert!(!report.contains("(auto)"), "{report}");
@@ -104,8 +104,13 @@ fn auto_placement_lights_a_seed_the_centre_leaves_dark() {
     );
     assert_eq!(same, auto);
     // The thesis keeps its star at the centre.
-    let (thesis, report) = run(&["--preset", "thesis"], "thesis.png");
-    assert!(thesis < 0.01 && !report.contains("(auto)"), "{report}");
+    let (_, report) = run(&["--preset", "thesis"], "thesis.png");
+    assert!(!report.contains("(auto)"), "{report}");
+    run(&["--preset", "thesis", "--star", "0,0,0"], "thesis-centre.png");
+    assert_eq!(
+        fs::read(dir.path().join("thesis.png")).unwrap(),
+        fs::read(dir.path().join("thesis-centre.png")).unwrap()
+    );
 }
 
 #[test]
@@ -114,7 +119,8 @@ fn the_default_camera_frames_the_light_unless_placed() {
     let run = |extra: &[&str], name: &str| {
         let mut args =
             vec!["render", "--size", "48", "--width", "64", "--height", "48", "--seed", "4", "--timings"];
-        args.push("--no-stars");
+        // A small nebula, which the fixed view shows small.
+        args.extend_from_slice(&["--no-stars", "--fade-radius", "0.5"]);
         args.extend_from_slice(extra);
         args.extend_from_slice(&["-o", name]);
         let out = nebula(dir.path(), &args);
@@ -237,7 +243,7 @@ fn exported_volumes_render_like_the_direct_path() {
     from_density.extend(["-o", "via-density.png"]);
     assert_ok(&nebula(d, &from_density));
 
-    let mut emission = vec!["export", "emission", "--density", "gas.nrrd"];
+    let mut emission = vec!["export", "emission", "--density", "gas.nrrd", "--preset", "thesis"];
     emission.extend(bake);
     emission.extend(["-o", "light.nrrd"]);
     assert_ok(&nebula(d, &emission));
@@ -572,7 +578,7 @@ fn view_under_xvfb(dir: &Path, extra: &[&str]) -> Option<Output> {
 }
 
 /// The window's image shows the nebula: the view (right of the 270-point panel) is neither black
-/// nor uniform, and the sho palette's oxygen blue is there.
+/// nor uniform, and the sho palette's oxygen blue (or teal) is there.
 fn assert_shows_the_nebula(path: &Path) {
     let (w, h, rgb) = decode(path);
     assert!(w >= 500 && h >= 200, "window image {w}x{h}");
@@ -585,7 +591,8 @@ fn assert_shows_the_nebula(path: &Path) {
         .collect();
     let lit = view.iter().filter(|p| p.iter().any(|&c| c > 24)).count();
     assert!(lit > view.len() / 20, "the view is nearly black: {lit} of {} pixels lit", view.len());
-    let blue = view.iter().filter(|p| p[2] > 60 && p[2] > p[0] + 20 && p[2] > p[1] + 20).count();
+    // Oxygen is blue, or teal where hydrogen's green mixes in: either way blue well above red.
+    let blue = view.iter().filter(|p| p[2] > 60 && p[2] > p[0] + 20).count();
     assert!(blue > 50, "no oxygen blue in the view ({blue} pixels)");
     let distinct: std::collections::HashSet<[u8; 3]> = view.iter().copied().collect();
     assert!(distinct.len() > 200, "a nearly uniform view: {} colours", distinct.len());

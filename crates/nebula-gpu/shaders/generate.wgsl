@@ -14,7 +14,8 @@ struct GenerateUniforms {
     density_scale: vec4<f32>,
     gain: f32,
     contrast: f32,
-    _pad: vec2<f32>,
+    coupling: f32,
+    _pad: f32,
 }
 
 @group(0) @binding(0) var<uniform> u: GenerateUniforms;
@@ -92,10 +93,18 @@ fn fbm(channel: u32, at: vec3<f32>) -> f32 {
     return sum;
 }
 
+// `nebula::gas::Coupling::apply`: each channel moved toward hydrogen's (channel 0) octave sum.
+fn couple(v: vec4<f32>) -> vec4<f32> {
+    if u.coupling == 0.0 {
+        return v;
+    }
+    return v * (1.0 - u.coupling) + vec4<f32>(v.x) * u.coupling;
+}
+
 fn octave_sums(voxel: vec3<u32>) -> vec4<f32> {
     let n = f32(u.size);
     let at = (vec3<f32>(voxel) + 0.5) / n * u.base_frequency;
-    return vec4<f32>(fbm(0u, at), fbm(1u, at), fbm(2u, at), fbm(3u, at));
+    return couple(vec4<f32>(fbm(0u, at), fbm(1u, at), fbm(2u, at), fbm(3u, at)));
 }
 
 // Floats mapped to unsigned integers in the same order, so that atomics can take min and max.

@@ -17,12 +17,42 @@ struct RenderUniforms {
     jitter: u32,
     termination: f32,
     _pad: vec2<u32>,
+    detail: vec4<f32>,      // amount (0: off), light norm, opacity norm, texels per cube unit
 }
 
 @group(0) @binding(0) var<uniform> u: RenderUniforms;
 @group(0) @binding(1) var emission: texture_3d<f32>;
 @group(0) @binding(2) var linear_clamp: sampler;
 @group(0) @binding(3) var<storage, read_write> pixels: array<vec4<f32>>;
+@group(0) @binding(4) var<storage, read> detail_texels: array<f32>;
+
+const DETAIL_TEXELS: u32 = 64u;
+
+fn detail_texel(c: vec3<u32>) -> f32 {
+    return detail_texels[c.x + DETAIL_TEXELS * (c.y + DETAIL_TEXELS * c.z)];
+}
+
+// `nebula::render::detail::DetailField::sample`: trilinear and wrapping, z, then y, then x.
+fn detail_sample(q: vec3<f32>) -> f32 {
+    let g = max(q - 0.5 + 4.0 * f32(DETAIL_TEXELS), vec3<f32>(0.0));
+    let fl = floor(g);
+    let f = g - fl;
+    let mask = vec3<u32>(DETAIL_TEXELS - 1u);
+    let c0 = vec3<u32>(fl) & mask;
+    let c1 = (c0 + 1u) & mask;
+    let r00 = mix(detail_texel(c0), detail_texel(vec3<u32>(c0.x, c0.y, c1.z)), f.z);
+    let r10 = mix(detail_texel(vec3<u32>(c1.x, c0.y, c0.z)), detail_texel(vec3<u32>(c1.x, c0.y, c1.z)), f.z);
+    let r01 = mix(detail_texel(vec3<u32>(c0.x, c1.y, c0.z)), detail_texel(vec3<u32>(c0.x, c1.y, c1.z)), f.z);
+    let r11 = mix(detail_texel(vec3<u32>(c1.x, c1.y, c0.z)), detail_texel(c1), f.z);
+    return mix(mix(r00, r01, f.y), mix(r10, r11, f.y), f.x);
+}
+
+// `nebula::render::detail::Modulation::factors_at`: (light, opacity) factors at a point.
+fn detail_at(p: vec3<f32>) -> vec2<f32> {
+    let q = (clamp(p, vec3<f32>(-1.0), vec3<f32>(1.0)) + 1.0) * u.detail.w;
+    let e = exp(u.detail.x * detail_sample(q));
+    return vec2<f32>(e * u.detail.y, e * e * u.detail.z);
+}
 
 // `nebula::render::jitter_offset`.
 fn jitter_offset(i: u32, j: u32) -> f32 {
@@ -87,7 +117,11 @@ fn cast_ray(i: u32, j: u32) -> vec4<f32> {
     var transmittance = 1.0;
     for (var k = 0u; k < samples; k++) {
         let p = entry + dir * ((f32(k) + offset) * u.step);
-        let v = textureSampleLevel(emission, linear_clamp, (p + 1.0) * 0.5, 0.0);
+        var v = textureSampleLevel(emission, linear_clamp, (p + 1.0) * 0.5, 0.0);
+        if u.detail.x > 0.0 {
+            let m = detail_at(p);
+            v *= vec4<f32>(m.x, m.x, m.x, m.y);
+        }
         colour += transmittance * (u.colour.xyz * v.xyz);
         // Capped at 1 so that very dense gas saturates instead of overshooting.
         transmittance -= transmittance * min(u.alpha * v.w, 1.0);

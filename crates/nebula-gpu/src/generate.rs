@@ -42,7 +42,8 @@ impl Gpu {
                 density_scale: params.density_scale,
                 gain: params.gain,
                 contrast: params.contrast,
-                _pad: [0.0; 2],
+                coupling: params.coupling,
+                _pad: 0.0,
             };
             let keys: [u32; 8] = std::array::from_fn(|i| if i % 2 == 0 { u32::MAX } else { 0 });
 

@@ -15,7 +15,8 @@ pub struct GenerateUniforms {
     pub density_scale: [f32; 4],
     pub gain: f32,
     pub contrast: f32,
-    pub _pad: [f32; 2],
+    pub coupling: f32,
+    pub _pad: f32,
 }
 
 /// `shaders/bake.wgsl`: `SweepUniforms`.
@@ -76,6 +77,8 @@ pub struct RenderUniforms {
     pub jitter: u32,
     pub termination: f32,
     pub _pad: [u32; 2],
+    /// Render-time detail: amount (0 is off), light norm, opacity norm, texels per cube unit.
+    pub detail: [f32; 4],
 }
 
 /// `shaders/tonemap.wgsl`: `ToneUniforms`.
@@ -139,6 +142,7 @@ mod tests {
                 density_scale,
                 gain,
                 contrast,
+                coupling,
                 _pad
             }
         );
@@ -162,7 +166,8 @@ mod tests {
                 alpha,
                 jitter,
                 termination,
-                _pad
+                _pad,
+                detail
             }
         );
         check!(tonemap, ToneUniforms { width, height, curve, srgb, exposure, _pad0, _pad1, _pad2 });

@@ -3,6 +3,7 @@
 
 use nebula::render::Blend;
 use nebula::render::camera::RayGenerator;
+use nebula::render::detail::{DetailField, Modulation};
 use nebula::render::fast::TERMINATION;
 use nebula::{Camera, Image, RenderParams, ToneMap, ToneParams};
 
@@ -14,6 +15,8 @@ pub(crate) struct Pipelines {
     cast: wgpu::ComputePipeline,
     tone: wgpu::ComputePipeline,
     sampler: wgpu::Sampler,
+    /// `nebula::render::detail::DetailField`'s texels, uploaded once.
+    detail: wgpu::Buffer,
 }
 
 impl Pipelines {
@@ -29,7 +32,18 @@ impl Pipelines {
             min_filter: wgpu::FilterMode::Linear,
             ..Default::default()
         });
-        Pipelines { cast: pipeline(device, &cast, "main"), tone: pipeline(device, &tone, "main"), sampler }
+        let detail = buffer_with(
+            device,
+            "detail texels",
+            bytemuck::cast_slice(DetailField::shared().texels()),
+            wgpu::BufferUsages::STORAGE,
+        );
+        Pipelines {
+            cast: pipeline(device, &cast, "main"),
+            tone: pipeline(device, &tone, "main"),
+            sampler,
+            detail,
+        }
     }
 }
 
@@ -81,6 +95,8 @@ impl Gpu {
             jitter: u32::from(params.jitter),
             termination: TERMINATION,
             _pad: [0; 2],
+            detail: Modulation::new(params.detail)?
+                .map_or([0.0; 4], |m| [m.amount, m.light_norm, m.opacity_norm, m.texels_per_unit]),
         })
     }
 
@@ -124,6 +140,7 @@ impl Gpu {
                     resource: wgpu::BindingResource::Sampler(&self.render.sampler),
                 },
                 wgpu::BindGroupEntry { binding: 3, resource: pixels.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 4, resource: self.render.detail.as_entire_binding() },
             ],
         });
         let mut pass = encoder

@@ -54,8 +54,13 @@ fn to8(image: &nebula::Image) -> Vec<u8> {
 #[test]
 fn generation_matches_the_cpu() {
     let Some(gpu) = gpu() else { return };
-    for (size, seed, gain, contrast) in [(32, 7, 0.5, 0.0), (24, 123456789, 0.5, 0.0), (24, 8, 0.8, 3.0)] {
-        let params = GasParams { size, seed, gain, contrast, ..GasParams::default() };
+    for (size, seed, gain, contrast, coupling) in [
+        (32, 7, 0.5, 0.0, 0.0),
+        (24, 123456789, 0.5, 0.0, 0.0),
+        (24, 8, 0.8, 3.0, 0.0),
+        (24, 9, 0.6, 6.0, 0.8),
+    ] {
+        let params = GasParams { size, seed, gain, contrast, coupling, ..GasParams::default() };
         let cpu = nebula::generate(&params, &Silent).unwrap();
         let on_gpu = gpu.download(&gpu.generate(&params).unwrap()).unwrap();
         let (worst, mean) = differences(&cpu.0, &on_gpu);
@@ -192,12 +197,13 @@ fn largest_pixel_difference(a: &nebula::Image, b: &nebula::Image) -> f32 {
 
 #[test]
 fn jittered_fine_steps_match_the_cpu() {
-    // The default preset: half the thesis's step (blend factors scaled) and jittered starts.
+    // The default preset: half the thesis's step (blend factors scaled), jittered starts and
+    // render-time detail.
     let Some(gpu) = gpu() else { return };
     let gas = nebula::generate(&GasParams { size: 48, seed: 2, ..GasParams::default() }, &Silent).unwrap();
     let emission = nebula::bake(&gas, &EmissionParams::default(), &Silent).unwrap();
     let params = RenderParams { width: 160, height: 120, ..Preset::default().render_params() };
-    assert!(params.jitter && params.step < Preset::Thesis.render_params().step);
+    assert!(params.jitter && params.step < Preset::Thesis.render_params().step && params.detail > 0.0);
     let camera = Camera::default();
     let cpu = nebula::render::fast::render(&RenderVolume::new(&emission).unwrap(), &camera, &params, &Silent)
         .unwrap();

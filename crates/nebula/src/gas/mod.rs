@@ -49,6 +49,7 @@ pub fn generate_at(params: &GasParams, level: Level, progress: &dyn Progress) ->
     let mut volume = Volume::try_zeroed(n)?;
     let fields = channel_fields(params);
     let grids: Vec<GridFbm> = fields.iter().map(|f| GridFbm::new(f, n, params.base_frequency)).collect();
+    let coupling = Coupling::new(params.coupling);
     progress.start(Stage::Generate, 2 * n as u64);
     // The channel ranges are taken while each slice is still in cache.
     let range = volume
@@ -58,13 +59,18 @@ pub fn generate_at(params: &GasParams, level: Level, progress: &dyn Progress) ->
         .map_init(
             || (Scratch::default(), vec![0.0f32; n * n]),
             |(scratch, plane), (z, slice)| {
-                let mut range = EMPTY_RANGE;
                 for (c, grid) in grids.iter().enumerate() {
                     grid.slice(z, plane, scratch, level);
                     for (voxel, &v) in slice.iter_mut().zip(plane.iter()) {
                         voxel[c] = v;
                     }
-                    range[c] = plane.iter().fold(range[c], |(lo, hi), &v| (lo.min(v), hi.max(v)));
+                }
+                let mut range = EMPTY_RANGE;
+                for voxel in slice.iter_mut() {
+                    *voxel = coupling.apply(*voxel);
+                    for c in 0..4 {
+                        range[c] = (range[c].0.min(voxel[c]), range[c].1.max(voxel[c]));
+                    }
                 }
                 progress.advance(1);
                 range
@@ -81,6 +87,7 @@ pub fn generate_reference(params: &GasParams, progress: &dyn Progress) -> Result
     let n = params.size;
     let fields = channel_fields(params);
     let mut volume = Volume::try_zeroed(n)?;
+    let coupling = Coupling::new(params.coupling);
     progress.start(Stage::Generate, 2 * n as u64);
     // Noise coordinates are in units of the base wavelength: the cube spans `base_frequency` of them.
     let to_noise = |i: usize| (i as f32 + 0.5) / n as f32 * params.base_frequency;
@@ -90,7 +97,7 @@ pub fn generate_reference(params: &GasParams, progress: &dyn Progress) -> Result
             let ny = to_noise(y);
             for (x, voxel) in row.iter_mut().enumerate() {
                 let p = [to_noise(x), ny, nz];
-                *voxel = std::array::from_fn(|c| fields[c].sample(p));
+                *voxel = coupling.apply(std::array::from_fn(|c| fields[c].sample(p)));
             }
         }
         progress.advance(1);
@@ -154,6 +161,32 @@ impl Contrast {
     #[inline]
     pub fn apply(self, v: f32) -> f32 {
         if self.c > 0.0 { v * (self.c * (v - 0.5)).exp() } else { v }
+    }
+}
+
+/// The coupling of [`GasParams::coupling`]: each raw octave sum moved a fraction m of the way
+/// toward hydrogen's, `v (1 - m) + v_H m`; the identity for 0. `shaders/generate.wgsl`'s `couple`
+/// is its twin.
+#[derive(Debug, Clone, Copy)]
+pub struct Coupling {
+    m: f32,
+}
+
+impl Coupling {
+    /// The coupling of strength `m` in [0, 1].
+    pub fn new(m: f32) -> Self {
+        Coupling { m }
+    }
+
+    /// One voxel's four raw octave sums, coupled.
+    #[inline]
+    pub fn apply(self, v: [f32; 4]) -> [f32; 4] {
+        if self.m == 0.0 {
+            return v;
+        }
+        let shared = v[channel::HYDROGEN];
+        // This form is exact at both ends: m = 1 gives the shared value itself.
+        std::array::from_fn(|c| v[c] * (1.0 - self.m) + shared * self.m)
     }
 }
 
@@ -242,6 +275,35 @@ mod tests {
     }
 
     #[test]
+    fn full_coupling_puts_every_element_in_hydrogens_gas() {
+        let params = GasParams { size: 24, seed: 4, coupling: 1.0, ..GasParams::default() };
+        let d = generate(&params, &Silent).unwrap();
+        let (mut neutral_where_dense, mut dense) = (0usize, 0usize);
+        for v in d.0.voxels() {
+            // The same octave sum, normalised the same way: the same bits.
+            assert_eq!(
+                (v[channel::OXYGEN], v[channel::SULFUR]),
+                (v[channel::HYDROGEN], v[channel::HYDROGEN])
+            );
+            // The neutral gas is hydrogen's field clipped at zero: only its denser part.
+            if v[channel::NEUTRAL] > 0.0 {
+                neutral_where_dense += 1;
+                assert!(v[channel::HYDROGEN] > 0.0);
+            }
+            dense += usize::from(v[channel::HYDROGEN] > 0.6);
+        }
+        assert!(neutral_where_dense > 0 && dense > 0);
+        // Half-way coupling correlates the channels without making them equal.
+        let half = generate(&GasParams { coupling: 0.5, ..params.clone() }, &Silent).unwrap();
+        let differ = half.0.voxels().iter().filter(|v| v[channel::OXYGEN] != v[channel::HYDROGEN]).count();
+        assert!(differ > half.0.voxels().len() / 2);
+        // Zero coupling is the thesis's gas, bit for bit.
+        let zero = generate(&GasParams { coupling: 0.0, ..params.clone() }, &Silent).unwrap();
+        let plain = generate(&GasParams { size: 24, seed: 4, ..GasParams::default() }, &Silent).unwrap();
+        assert_eq!(zero.0.voxels(), plain.0.voxels());
+    }
+
+    #[test]
     fn fast_path_matches_the_reference() {
         for &(size, base_frequency) in &[(24usize, 3.0f32), (33, 2.0), (16, 8.0)] {
             let params = GasParams {
@@ -250,6 +312,7 @@ mod tests {
                 base_frequency,
                 gain: 0.7,
                 contrast: 2.0,
+                coupling: 0.5,
                 ..GasParams::default()
             };
             let fast = generate(&params, &Silent).unwrap();

@@ -116,6 +116,39 @@ impl ImprovedNoise {
     }
 }
 
+impl ImprovedNoise {
+    /// Noise that repeats every `period` lattice cells along each axis (a power of two up to
+    /// 256): the lattice corners are wrapped before hashing, so the field tiles seamlessly.
+    pub fn sample_periodic(&self, x: f32, y: f32, z: f32, period: usize) -> f32 {
+        debug_assert!(period.is_power_of_two() && period <= 256);
+        let mask = period as i64 - 1;
+        let (xf, yf, zf) = (x.floor(), y.floor(), z.floor());
+        let corner = |f: f32| ((f as i64 & mask) as usize, ((f as i64 + 1) & mask) as usize);
+        let ((x0, x1), (y0, y1), (z0, z1)) = (corner(xf), corner(yf), corner(zf));
+        let (x, y, z) = (x - xf, y - yf, z - zf);
+        let (u, v, w) = (fade(x), fade(y), fade(z));
+        let p = &self.perm;
+        let hash = |i: usize, j: usize, k: usize| p[p[p[i] as usize + j] as usize + k];
+        lerp(
+            w,
+            lerp(
+                v,
+                lerp(u, grad(hash(x0, y0, z0), x, y, z), grad(hash(x1, y0, z0), x - 1.0, y, z)),
+                lerp(u, grad(hash(x0, y1, z0), x, y - 1.0, z), grad(hash(x1, y1, z0), x - 1.0, y - 1.0, z)),
+            ),
+            lerp(
+                v,
+                lerp(u, grad(hash(x0, y0, z1), x, y, z - 1.0), grad(hash(x1, y0, z1), x - 1.0, y, z - 1.0)),
+                lerp(
+                    u,
+                    grad(hash(x0, y1, z1), x, y - 1.0, z - 1.0),
+                    grad(hash(x1, y1, z1), x - 1.0, y - 1.0, z - 1.0),
+                ),
+            ),
+        )
+    }
+}
+
 /// The quintic 6t^5 - 15t^4 + 10t^3 of the 2002 paper: zero first and second derivative at 0 and 1.
 #[inline]
 fn fade(t: f32) -> f32 {
@@ -248,6 +281,22 @@ mod tests {
         // or collapses it.
         assert!(lo >= -1.05 && hi <= 1.05, "range [{lo}, {hi}]");
         assert!(lo < -0.6 && hi > 0.6, "range [{lo}, {hi}] is too narrow");
+    }
+
+    #[test]
+    fn periodic_noise_tiles_and_is_the_plain_noise_at_period_256() {
+        let noise = ImprovedNoise::from_seed(11);
+        for [x, y, z] in points(2000, 3, 40.0) {
+            // Offsets of whole periods along each axis leave the value as it was.
+            let v = noise.sample_periodic(x, y, z, 8);
+            for (dx, dy, dz) in [(8.0, 0.0, 0.0), (0.0, -16.0, 0.0), (0.0, 0.0, 24.0)] {
+                let w = noise.sample_periodic(x + dx, y + dy, z + dz, 8);
+                assert!((v - w).abs() < 1e-4, "({x}, {y}, {z}): {v} vs {w}");
+            }
+            assert_eq!(noise.sample_periodic(x, y, z, 256), noise.sample(x, y, z));
+        }
+        // A shorter period is a different field, not a copy.
+        assert_ne!(noise.sample_periodic(3.3, 1.7, 2.2, 4), noise.sample(3.3, 1.7, 2.2));
     }
 
     #[test]

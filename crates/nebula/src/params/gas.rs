@@ -32,6 +32,12 @@ pub struct GasParams {
     /// thins, as in turbulent gas, whose density is close to log-normal (Vazquez-Semadeni 1994,
     /// ApJ 423, 681). 0 keeps v. Default 0.
     pub contrast: f32,
+    /// How much the channels share one gas, in [0, 1]: each channel's octave sum moves this far
+    /// toward hydrogen's before normalising. 0 keeps the thesis's four independent fields; 1 makes
+    /// oxygen, sulfur and the neutral gas follow hydrogen's clumps, so that the elements glow
+    /// where the gas is and differ only by the light reaching them, as in a real H II region,
+    /// and the densest gas is the neutral, shadowing gas. Default 0.
+    pub coupling: f32,
 }
 
 impl Default for GasParams {
@@ -44,6 +50,7 @@ impl Default for GasParams {
             density_scale: [1.0; 4],
             gain: 0.5,
             contrast: 0.0,
+            coupling: 0.0,
         }
     }
 }
@@ -94,6 +101,9 @@ impl GasParams {
                 format!("a number in [0, {}]", Self::MAX_CONTRAST),
                 self.contrast,
             ));
+        }
+        if !(0.0..=1.0).contains(&self.coupling) {
+            return Err(Error::invalid("coupling", "a number in [0, 1]", self.coupling));
         }
         Ok(())
     }

@@ -11,7 +11,7 @@ use glam::Vec3;
 
 pub use emission::{BakeMethod, EmissionParams, Palette, Ramp, StarPlacement};
 pub use gas::GasParams;
-pub use preset::Preset;
+pub use preset::{Preset, Ramps};
 pub use scene::Scene;
 pub use view::{Camera, RenderParams, ToneMap, ToneParams};
 

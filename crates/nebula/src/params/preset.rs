@@ -2,12 +2,28 @@
 
 use glam::Vec3;
 
-use super::{GasParams, RenderParams, StarPlacement, THESIS_STEP, ToneMap, ToneParams};
+use super::{GasParams, Ramp, RenderParams, StarPlacement, THESIS_STEP, ToneMap, ToneParams};
 
 /// The default preset's octave gain (see [`GasParams::gain`]).
 const DEFAULT_GAIN: f32 = 0.6;
 /// The default preset's density contrast (see [`GasParams::contrast`]).
-const DEFAULT_CONTRAST: f32 = 0.0;
+const DEFAULT_CONTRAST: f32 = 6.0;
+/// The default preset's channel coupling (see [`GasParams::coupling`]).
+const DEFAULT_COUPLING: f32 = 0.8;
+
+/// The three elements' bands of optical depth.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Ramps {
+    /// Oxygen's.
+    pub oxygen: Ramp,
+    /// Hydrogen's.
+    pub hydrogen: Ramp,
+    /// Sulfur's.
+    pub sulfur: Ramp,
+}
+
+/// The default preset's render-time detail amount (see [`RenderParams::detail`]).
+const DEFAULT_DETAIL: f32 = 1.2;
 
 /// A named set of gas, star, render and tone settings.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -39,22 +55,48 @@ impl Preset {
     /// Ray-caster settings at the default image size.
     pub fn render_params(self) -> RenderParams {
         match self {
-            Preset::Default => {
-                RenderParams { width: 1024, height: 768, step: THESIS_STEP / 2.0, jitter: true }
+            Preset::Default => RenderParams {
+                width: 1024,
+                height: 768,
+                step: THESIS_STEP / 2.0,
+                jitter: true,
+                detail: DEFAULT_DETAIL,
+            },
+            Preset::Thesis => {
+                RenderParams { width: 1024, height: 768, step: THESIS_STEP, jitter: false, detail: 0.0 }
             }
-            Preset::Thesis => RenderParams { width: 1024, height: 768, step: THESIS_STEP, jitter: false },
         }
     }
 
-    /// The gas: the thesis's is linear with octaves of gain 1/2; the default's has more small-scale
-    /// structure and log-normal-like contrast. Only the shape (gain and contrast) differs; the
-    /// other fields are [`GasParams::default`]'s.
+    /// The gas: the thesis's is four independent linear fields with octaves of gain 1/2; the
+    /// default's has more small-scale structure, log-normal-like contrast, and one gas shared by
+    /// the elements and the neutral gas, so that rims and shadows follow the same clumps. Only the
+    /// shape (gain, contrast, coupling) differs; the other fields are [`GasParams::default`]'s.
     pub fn gas(self) -> GasParams {
         match self {
-            Preset::Default => {
-                GasParams { gain: DEFAULT_GAIN, contrast: DEFAULT_CONTRAST, ..GasParams::default() }
-            }
+            Preset::Default => GasParams {
+                gain: DEFAULT_GAIN,
+                contrast: DEFAULT_CONTRAST,
+                coupling: DEFAULT_COUPLING,
+                ..GasParams::default()
+            },
             Preset::Thesis => GasParams::default(),
+        }
+    }
+
+    /// The elements' bands. The thesis's give all three the same outer edge (0.4), so oxygen
+    /// covers the whole lit region. The default's follow the ionization structure of a real
+    /// H II region (Osterbrock & Ferland 2006, ch. 2 and 5): hydrogen glows wherever the gas is
+    /// ionized, [O III] only in the inner, highly ionized zone, [S II] only in the partly ionized
+    /// layer at the front. In the Hubble palette the inside comes out teal and the rims gold.
+    pub fn ramps(self) -> Ramps {
+        match self {
+            Preset::Default => Ramps {
+                oxygen: Ramp { a: -0.2, b: 0.25 },
+                hydrogen: Ramp { a: -0.1, b: 0.45 },
+                sulfur: Ramp { a: 0.25, b: 0.45 },
+            },
+            Preset::Thesis => Ramps { oxygen: Ramp::OXYGEN, hydrogen: Ramp::HYDROGEN, sulfur: Ramp::SULFUR },
         }
     }
 

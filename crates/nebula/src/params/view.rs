@@ -76,6 +76,9 @@ pub struct RenderParams {
     /// Start each ray at a per-pixel pseudo-random fraction of a step instead of half a step,
     /// which trades the wood-grain pattern of regular sampling for fine, fixed noise.
     pub jitter: bool,
+    /// Detail added at render time, finer than the volume holds (`render::detail`): its amount,
+    /// in [0, 3]; 0 is off, as in the thesis.
+    pub detail: f32,
 }
 
 impl Default for RenderParams {
@@ -102,7 +105,24 @@ impl RenderParams {
                 self.step,
             ));
         }
-        Ok(())
+        Self::check_detail(self.detail)
+    }
+
+    /// The largest detail amount: beyond it the brightest sheets are e^(2 a) = 400 times the mean
+    /// and the picture is all speckle.
+    pub const MAX_DETAIL: f32 = 3.0;
+
+    /// Checks a detail amount: a number in [0, MAX_DETAIL].
+    pub fn check_detail(amount: f32) -> Result<()> {
+        if (0.0..=Self::MAX_DETAIL).contains(&amount) {
+            Ok(())
+        } else {
+            Err(Error::invalid(
+                "detail",
+                format!("a number in [0, {}] (0 turns it off)", Self::MAX_DETAIL),
+                amount,
+            ))
+        }
     }
 }
 

@@ -11,8 +11,9 @@ use crate::params::Camera;
 /// The smallest radius framed, in cube units: a star that lights only a dot is shown in its
 /// surroundings, not magnified.
 pub const MIN_RADIUS: f32 = 0.35;
-/// The share of the light the frame holds: the faint outskirts beyond may be cut.
-pub const SHARE: f32 = 0.9;
+/// The share of the light the frame holds: the faint outskirts beyond may be cut. High, because
+/// the asinh stretch shows gas far fainter than the peak.
+pub const SHARE: f32 = 0.98;
 /// The bright region's angular radius, as a fraction of the half field of view on the image's
 /// narrower side.
 pub const FILL: f32 = 0.9;

@@ -2,6 +2,7 @@
 //! the straightforward reference caster, and the fast caster the front ends use.
 
 pub mod camera;
+pub mod detail;
 pub mod fast;
 pub mod framing;
 mod image;

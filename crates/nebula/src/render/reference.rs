@@ -9,6 +9,7 @@ use glam::{Vec3, Vec4};
 use rayon::prelude::*;
 
 use super::camera::RayGenerator;
+use super::detail::Modulation;
 use super::{Blend, Image, image_bytes, jitter_offset, sample_count};
 use crate::error::{Error, Result};
 use crate::grid::{Emission, Volume, intersect_cube};
@@ -17,7 +18,14 @@ use crate::sys::progress::{Progress, Stage};
 
 /// Casts one ray and returns (C, A): linear light and opacity. `offset` in [0, 1) places the
 /// samples within their steps; 0.5 is the thesis's midpoint.
-pub(crate) fn cast(volume: &Volume, origin: Vec3, dir: Vec3, step: f32, offset: f32) -> Vec4 {
+pub(crate) fn cast(
+    volume: &Volume,
+    origin: Vec3,
+    dir: Vec3,
+    step: f32,
+    offset: f32,
+    detail: Option<&Modulation>,
+) -> Vec4 {
     let Some((t_near, t_far)) = intersect_cube(origin, dir) else {
         return Vec4::ZERO;
     };
@@ -32,7 +40,12 @@ pub(crate) fn cast(volume: &Volume, origin: Vec3, dir: Vec3, step: f32, offset: 
     let mut colour = Vec3::ZERO;
     let mut alpha = 0.0f32;
     for k in 0..samples {
-        let sample = volume.sample(entry + dir * ((k as f32 + offset) * step));
+        let p = entry + dir * ((k as f32 + offset) * step);
+        let mut sample = volume.sample(p);
+        if let Some(m) = detail {
+            let (light, opacity) = m.factors_at(p.clamp(Vec3::splat(-1.0), Vec3::ONE).to_array());
+            sample *= Vec4::new(light, light, light, opacity);
+        }
         let transmittance = 1.0 - alpha;
         colour += transmittance * blend.colour * sample.truncate();
         // Capped at 1 so that very dense gas saturates instead of overshooting.
@@ -51,6 +64,7 @@ pub fn render(
     params.validate()?;
     let rays = RayGenerator::new(camera, params.width, params.height)?;
     let volume = &emission.0;
+    let detail = Modulation::new(params.detail)?;
     let (width, height) = (params.width, params.height);
     let count = width as usize * height as usize;
     let mut pixels = Vec::new();
@@ -65,7 +79,8 @@ pub fn render(
         for (i, pixel) in row.iter_mut().enumerate() {
             let i = i as u32;
             let offset = if params.jitter { jitter_offset(i, j) } else { 0.5 };
-            *pixel = cast(volume, rays.eye(), rays.direction(i, j), params.step, offset).to_array();
+            *pixel = cast(volume, rays.eye(), rays.direction(i, j), params.step, offset, detail.as_ref())
+                .to_array();
         }
         progress.advance(1);
     });
@@ -88,7 +103,7 @@ mod tests {
     }
 
     fn thesis(width: u32, height: u32) -> RenderParams {
-        RenderParams { width, height, step: THESIS_STEP, jitter: false }
+        RenderParams { width, height, step: THESIS_STEP, jitter: false, detail: 0.0 }
     }
 
     #[test]

@@ -6,6 +6,7 @@ use glam::Vec3;
 
 use super::storage::{BLOCK_SHIFT, RenderVolume};
 use crate::grid::intersect_cube;
+use crate::render::detail::Modulation;
 use crate::render::sample_count;
 use crate::sys::simd::Level;
 
@@ -18,6 +19,17 @@ pub(super) struct March<'a> {
     /// Per channel: the blending factor times the quantisation step.
     pub(super) colour: [f32; 4],
     pub(super) alpha: f32,
+    /// Render-time detail, and the texels per voxel of this volume.
+    pub(super) detail: Option<(Modulation, f32)>,
+}
+
+impl March<'_> {
+    /// A sample's quantised value `v` at grid position `g`, modulated by the detail if any.
+    /// Both loops (scalar and vector) call this, so the factors are the same bits.
+    #[inline(always)]
+    pub(super) fn detail_factors(&self, g: [f32; 3]) -> Option<(f32, f32)> {
+        self.detail.map(|(m, texels_per_voxel)| m.factors(g.map(|c| (c + 0.5) * texels_per_voxel)))
+    }
 }
 
 impl March<'_> {
@@ -105,7 +117,10 @@ pub(super) fn march_body(
         }
         let corner =
             Corner { base: ix + sy * iy + sz * iz, f: [px - ix as f32, py - iy as f32, pz - iz as f32] };
-        let v = fetch(volume, corner);
+        let mut v = fetch(volume, corner);
+        if let Some((light, opacity)) = march.detail_factors([px, py, pz]) {
+            v = [v[0] * light, v[1] * light, v[2] * light, v[3] * opacity];
+        }
         r += transmittance * (cr * v[0]);
         g += transmittance * (cg * v[1]);
         b += transmittance * (cb * v[2]);
@@ -201,6 +216,7 @@ mod tests {
             step,
             colour: volume.scale.map(|s| s * blend.colour),
             alpha: volume.scale[3] * blend.alpha,
+            detail: None,
         };
         let ray = march.setup(Vec3::new(0.0, 0.0, 3.0), Vec3::NEG_Z, 0.5).unwrap();
         let read = Cell::new(0u32);

@@ -25,6 +25,7 @@ use rayon::prelude::*;
 use crate::error::Result;
 use crate::params::{Camera, RenderParams};
 use crate::render::camera::RayGenerator;
+use crate::render::detail::Modulation;
 use crate::render::{Blend, Image, jitter_offset};
 use crate::sys::progress::{Progress, Stage};
 use crate::sys::simd::{self, Level};
@@ -60,6 +61,7 @@ pub fn render_at(
         step: params.step,
         colour: volume.scale.map(|s| s * blend.colour),
         alpha: volume.scale[3] * blend.alpha,
+        detail: Modulation::new(params.detail)?.map(|m| (m, m.texels_per_voxel(volume.size))),
     };
     const BAND: usize = 8;
     progress.start(Stage::Render, height.div_ceil(BAND) as u64);
@@ -137,6 +139,32 @@ mod tests {
             let image = render_at(&volume, &Camera::default(), &params, level, &Silent).unwrap();
             assert_eq!(image, scalar, "{level:?}");
         }
+    }
+
+    #[test]
+    fn detail_adds_structure_keeps_the_light_and_is_deterministic() {
+        let volume = RenderVolume::new(&scene(32)).unwrap();
+        let params = RenderParams { width: 96, height: 72, ..Preset::Default.render_params() };
+        assert!(params.detail > 0.0);
+        let plain =
+            render(&volume, &Camera::default(), &RenderParams { detail: 0.0, ..params.clone() }, &Silent)
+                .unwrap();
+        let detailed = crate::sys::same_on_one_thread_and_three(|| {
+            render(&volume, &Camera::default(), &params, &Silent).unwrap()
+        });
+        assert_ne!(plain, detailed);
+        // The factors average to 1, so the total light moves by little, against a change of
+        // several times that from pixel to pixel.
+        let total = |image: &Image| image.pixels.iter().map(|p| f64::from(p[0] + p[1] + p[2])).sum::<f64>();
+        let (a, b) = (total(&plain), total(&detailed));
+        assert!((b / a - 1.0).abs() < 0.25, "total light {a} without detail, {b} with");
+        let changed = plain
+            .pixels
+            .iter()
+            .zip(&detailed.pixels)
+            .filter(|(p, q)| (p[1] - q[1]).abs() > 0.05 * p[1].max(1e-6))
+            .count();
+        assert!(changed > plain.pixels.len() / 4, "{changed} pixels changed by 5 %");
     }
 
     #[test]

@@ -78,7 +78,14 @@ fn march(march: &March, ray: RaySetup, fetch: impl Fn(&RenderVolume, usize, __m1
             }
             k += 1;
             let f = _mm_sub_ps(p, _mm_cvtepi32_ps(cell));
-            let v = fetch(volume, ix + sy * iy + sz * iz, f);
+            let mut v = fetch(volume, ix + sy * iy + sz * iz, f);
+            if march.detail.is_some() {
+                let mut g = [0.0f32; 4];
+                _mm_storeu_ps(g.as_mut_ptr(), p);
+                if let Some((light, opacity)) = march.detail_factors([g[0], g[1], g[2]]) {
+                    v = _mm_mul_ps(v, _mm_setr_ps(light, light, light, opacity));
+                }
+            }
             colour = _mm_add_ps(colour, _mm_mul_ps(_mm_set1_ps(transmittance), _mm_mul_ps(colour_factor, v)));
             let a = (march.alpha * _mm_cvtss_f32(_mm_permute_ps::<0b11_11_11_11>(v))).min(1.0);
             transmittance -= transmittance * a;

@@ -1,0 +1,245 @@
+//! Detail at render time: structure finer than the stored volume can hold, evaluated per sample.
+//!
+//! The thesis proposes computing values each frame instead of storing them; Schneider's Nubis
+//! clouds (SIGGRAPH 2015, "The real-time volumetric cloudscapes of Horizon Zero Dawn") do it with a
+//! small tiling noise texture that modulates the stored density at every sample. Here a periodic
+//! 64^3 texture of ridged gradient noise tiles [`TILES`] times across the cube: its texels are
+//! 1/384 of the cube's side (a 256^3 volume's voxels are 1/256), and the structure it adds is not
+//! stored anywhere: memory stays that of the volume.
+//!
+//! A sample's detail value d (zero mean, unit variance over the texture) multiplies its light by
+//! `exp(a d) / E[exp(a d)]` and its opacity by `exp(2 a d) / E[exp(2 a d)]`: log-normal
+//! modulation, as turbulent density is close to log-normal (Vazquez-Semadeni 1994, ApJ 423, 681),
+//! that keeps the mean light and opacity of each region. The ridged noise is a foam of sheets
+//! (filaments in projection) cut by narrow creases and voids, its long tail of low values;
+//! opacity takes twice the contrast, so dense sheets shadow crisply what lies behind them.
+//!
+//! Every caster uses this one texture and these factors: the reference and fast casters sample
+//! it with [`DetailField::sample`]; `nebula-gpu`'s `render.wgsl` (`detail_at`) is its GPU twin.
+
+use std::sync::OnceLock;
+
+use crate::error::Result;
+use crate::gas::noise::ImprovedNoise;
+use crate::params::RenderParams;
+
+/// Texels per side of the detail texture (a power of two: wrapping is a mask).
+pub const TEXELS: usize = 64;
+/// How many times the texture tiles across the cube's side.
+pub const TILES: f32 = 6.0;
+/// The texture's noise octaves: lattice periods 4, 8, 16 and 32 over the 64 texels.
+const OCTAVES: [usize; 4] = [4, 8, 16, 32];
+/// Amplitude of each octave relative to the one before: 0.85, a 3D power spectrum near k^-3.5
+/// (power per octave 0.85^2 = 2^-0.47 against 2^-3 for the volume element), so that the finest
+/// octave still carries weight after the line of sight averages it.
+const OCTAVE_GAIN: f32 = 0.85;
+/// Four tiles, in texels: [`DetailField::sample`] floors by truncation above minus this.
+const WRAP_FLOOR: f32 = 4.0 * TEXELS as f32;
+/// The seed of the texture's noise; fixed, so the texture is the same in every run and caster.
+const SEED: u64 = 0x6e65_6275_6c61_0001;
+
+/// The periodic detail texture: [`TEXELS`]^3 values, x fastest, zero mean and unit variance.
+#[derive(Debug)]
+pub struct DetailField {
+    texels: Vec<f32>,
+}
+
+impl DetailField {
+    /// The texture, built once per process.
+    pub fn shared() -> &'static DetailField {
+        static FIELD: OnceLock<DetailField> = OnceLock::new();
+        FIELD.get_or_init(DetailField::build)
+    }
+
+    fn build() -> Self {
+        let noise = ImprovedNoise::from_seed(SEED);
+        let n = TEXELS;
+        let mut raw: Vec<f32> = (0..n * n * n)
+            .map(|i| {
+                let (x, y, z) = (i % n, (i / n) % n, i / (n * n));
+                let mut sum = 0.0f32;
+                let mut amplitude = 1.0f32;
+                for (o, &period) in OCTAVES.iter().enumerate() {
+                    // Texel centres, in lattice cells of this octave; each octave shifted by a
+                    // different fraction so the lattices do not line up.
+                    let scale = period as f32 / n as f32;
+                    let shift = 0.37 * (o + 1) as f32;
+                    let at = |c: usize| (c as f32 + 0.5) * scale + shift;
+                    sum += amplitude * noise.sample_periodic(at(x), at(y), at(z), period);
+                    amplitude *= OCTAVE_GAIN;
+                }
+                sum
+            })
+            .collect();
+        // Ridges: 1 - |v| / v_max is 1 on the field's zero set, a foam of sheets; squaring deepens
+        // the creases between them, where |v| peaks.
+        let peak = raw.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+        for v in &mut raw {
+            let r = 1.0 - v.abs() / peak;
+            *v = r * r;
+        }
+        let (mean, deviation) = moments(&raw);
+        for v in &mut raw {
+            *v = (*v - mean) / deviation;
+        }
+        DetailField { texels: raw }
+    }
+
+    /// The texels, x fastest (uploaded as they are by the GPU renderer).
+    pub fn texels(&self) -> &[f32] {
+        &self.texels
+    }
+
+    /// The detail value at `q`, in texels (texel centres at i + 1/2), trilinear and wrapping:
+    /// blended along z, then y, then x.
+    #[inline]
+    pub fn sample(&self, q: [f32; 3]) -> f32 {
+        let mask = TEXELS - 1;
+        let mut corner = [0usize; 3];
+        let mut fraction = [0.0f32; 3];
+        for a in 0..3 {
+            // Shifted by whole tiles so that truncation is the floor for every q >= -WRAP_FLOOR
+            // (casters only ask for q >= 0); below that the value is wrong but in range.
+            let g = (q[a] - 0.5 + WRAP_FLOOR).max(0.0);
+            let floor = g as usize;
+            fraction[a] = g - floor as f32;
+            corner[a] = floor & mask;
+        }
+        let [x0, y0, z0] = corner;
+        let (x1, y1, z1) = ((x0 + 1) & mask, (y0 + 1) & mask, (z0 + 1) & mask);
+        let t = &self.texels;
+        let at = |x: usize, y: usize, z: usize| t[x + TEXELS * (y + TEXELS * z)];
+        let [fx, fy, fz] = fraction;
+        let lerp = |a: f32, b: f32, f: f32| a + f * (b - a);
+        let r00 = lerp(at(x0, y0, z0), at(x0, y0, z1), fz);
+        let r10 = lerp(at(x1, y0, z0), at(x1, y0, z1), fz);
+        let r01 = lerp(at(x0, y1, z0), at(x0, y1, z1), fz);
+        let r11 = lerp(at(x1, y1, z0), at(x1, y1, z1), fz);
+        lerp(lerp(r00, r01, fy), lerp(r10, r11, fy), fx)
+    }
+}
+
+fn moments(values: &[f32]) -> (f32, f32) {
+    let count = values.len() as f64;
+    let mean = values.iter().map(|&v| f64::from(v)).sum::<f64>() / count;
+    let variance = values.iter().map(|&v| (f64::from(v) - mean).powi(2)).sum::<f64>() / count;
+    (mean as f32, variance.sqrt() as f32)
+}
+
+/// The per-sample modulation for one detail amount: what a caster needs, set up once per render.
+#[derive(Debug, Clone, Copy)]
+pub struct Modulation {
+    /// The detail amount a.
+    pub amount: f32,
+    /// 1 / E[exp(a d)] over the texture: keeps the mean light.
+    pub light_norm: f32,
+    /// 1 / E[exp(2 a d)]: keeps the mean opacity.
+    pub opacity_norm: f32,
+    /// Texels per unit of cube coordinates.
+    pub texels_per_unit: f32,
+}
+
+impl Modulation {
+    /// The modulation of amount `amount`; `None` for 0 (off).
+    pub fn new(amount: f32) -> Result<Option<Self>> {
+        RenderParams::check_detail(amount)?;
+        if amount == 0.0 {
+            return Ok(None);
+        }
+        let texels = DetailField::shared().texels();
+        let mean_of = |a: f32| {
+            (texels.iter().map(|&d| f64::from((a * d).exp())).sum::<f64>() / texels.len() as f64) as f32
+        };
+        Ok(Some(Modulation {
+            amount,
+            light_norm: 1.0 / mean_of(amount),
+            opacity_norm: 1.0 / mean_of(2.0 * amount),
+            texels_per_unit: TILES * TEXELS as f32 / 2.0,
+        }))
+    }
+
+    /// The light and opacity factors at a point in cube coordinates ([-1, 1]^3).
+    #[inline]
+    pub fn factors_at(&self, p: [f32; 3]) -> (f32, f32) {
+        self.factors(p.map(|c| (c + 1.0) * self.texels_per_unit))
+    }
+
+    /// The light and opacity factors at `q`, in texels.
+    #[inline]
+    pub fn factors(&self, q: [f32; 3]) -> (f32, f32) {
+        let u = (self.amount * DetailField::shared().sample(q)).exp();
+        (u * self.light_norm, u * u * self.opacity_norm)
+    }
+
+    /// Texels per voxel of a volume of side `size`, whose voxel centres sit at grid coordinates
+    /// 0..size: q = (g + 1/2) times this.
+    pub fn texels_per_voxel(&self, size: usize) -> f32 {
+        self.texels_per_unit * 2.0 / size as f32
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_texture_has_zero_mean_unit_variance_and_ridges() {
+        let texels = DetailField::shared().texels();
+        assert_eq!(texels.len(), TEXELS.pow(3));
+        let (mean, deviation) = moments(texels);
+        assert!(mean.abs() < 1e-4 && (deviation - 1.0).abs() < 1e-4, "{mean} {deviation}");
+        // Ridged: most texels lie on the sheets, a little above the mean; the creases are a long
+        // tail of low values. Plain gradient noise would be symmetric.
+        let (lo, hi) = texels.iter().fold((f32::MAX, f32::MIN), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+        assert!(-lo > 1.5 * hi, "range [{lo}, {hi}]");
+        let above = texels.iter().filter(|&&v| v > 0.0).count();
+        assert!(above > texels.len() / 2, "{above} of {} above the mean", texels.len());
+    }
+
+    #[test]
+    fn sampling_hits_texel_centres_wraps_and_interpolates() {
+        let field = DetailField::shared();
+        let t = field.texels();
+        let n = TEXELS as f32;
+        for (x, y, z) in [(0usize, 0usize, 0usize), (5, 63, 17), (63, 63, 63)] {
+            let centre = [x as f32 + 0.5, y as f32 + 0.5, z as f32 + 0.5];
+            let want = t[x + TEXELS * (y + TEXELS * z)];
+            assert_eq!(field.sample(centre), want);
+            // One tile over, in any direction, is the same place.
+            assert!((field.sample([centre[0] + n, centre[1] - n, centre[2] + 2.0 * n]) - want).abs() < 1e-5);
+        }
+        // Halfway between two texels along x: their mean.
+        let mid = field.sample([1.0, 0.5, 0.5]);
+        assert!((mid - 0.5 * (t[0] + t[1])).abs() < 1e-6);
+        // Across the seam: between the last texel and the first.
+        let seam = field.sample([64.0, 0.5, 0.5]);
+        assert!((seam - 0.5 * (t[63] + t[0])).abs() < 1e-6);
+    }
+
+    #[test]
+    fn modulation_keeps_the_mean_and_doubles_the_opacity_contrast() {
+        assert!(Modulation::new(0.0).unwrap().is_none());
+        let m = Modulation::new(0.7).unwrap().unwrap();
+        // Over one whole tile of texel centres the factors average to 1.
+        let unit = 1.0 / m.texels_per_unit;
+        let (mut light, mut opacity) = (0.0f64, 0.0f64);
+        let n = TEXELS;
+        for i in 0..n * n * n {
+            let c = [i % n, (i / n) % n, i / (n * n)].map(|k| (k as f32 + 0.5) * unit - 1.0);
+            let (l, o) = m.factors_at(c);
+            assert!((o - l * l * m.opacity_norm / (m.light_norm * m.light_norm)).abs() < 1e-3 * o);
+            light += f64::from(l);
+            opacity += f64::from(o);
+        }
+        let count = (n * n * n) as f64;
+        assert!((light / count - 1.0).abs() < 1e-3, "{}", light / count);
+        assert!((opacity / count - 1.0).abs() < 1e-3, "{}", opacity / count);
+    }
+
+    #[test]
+    fn amounts_out_of_range_are_refused() {
+        for bad in [-0.1, RenderParams::MAX_DETAIL + 0.01, f32::NAN, f32::INFINITY] {
+            assert!(Modulation::new(bad).is_err(), "{bad}");
+        }
+    }
+}
