@@ -9,8 +9,7 @@ use std::str::FromStr;
 use clap::builder::{PossibleValuesParser, TypedValueParser};
 use clap::{Args, Parser, Subcommand};
 use nebula::{
-    BakeMethod, Camera, EmissionParams, GasParams, Palette, Preset, RenderParams, StarPlacement, ToneMap,
-    Vec3,
+    BakeMethod, Camera, EmissionParams, GasParams, Palette, Preset, RenderParams, Star, ToneMap, Vec3,
 };
 
 #[derive(Debug, Parser)]
@@ -174,11 +173,12 @@ pub struct GasArgs {
 #[derive(Debug, Args)]
 #[command(next_help_heading = "Emission")]
 pub struct BakeArgs {
-    /// The ionizing star: `auto` places it from the gas (in a cavity near the centre, where it lights
-    /// a large region), or X,Y,Z in cube coordinates (the cube is [-1, 1]^3; the star may be outside)
-    /// [default: auto; 0,0,0 under --preset thesis].
-    #[arg(long, allow_hyphen_values = true, value_name = "auto|X,Y,Z", value_parser = parse_star)]
-    pub star: Option<StarPlacement>,
+    /// An ionizing star; repeat for several (at most 8). `auto` places one from the gas (in a cavity
+    /// near the centre, where it lights a large region); X,Y,Z[,L] puts one there in cube
+    /// coordinates (the cube is [-1, 1]^3; a star may be outside), L scaling how far its light
+    /// reaches (default 1). Each voxel glows by the star that reaches it best [default: auto; 0,0,0 under --preset thesis]
+    #[arg(long, allow_hyphen_values = true, value_name = "auto|X,Y,Z[,L]", value_parser = parse_star)]
+    pub star: Vec<StarArg>,
     /// Element colours: sho (sulfur red, hydrogen green, oxygen blue), hydrogen (hydrogen alone, red) or hoo (hydrogen red, oxygen teal).
     #[arg(long, default_value = EmissionParams::default().palette.name(), value_parser = named(&Palette::ALL, Palette::name))]
     pub palette: Palette,
@@ -298,13 +298,30 @@ fn parse_colours(s: &str) -> Result<[[f32; 3]; 3], String> {
     Ok(out)
 }
 
-fn parse_star(s: &str) -> Result<StarPlacement, String> {
+/// One `--star`: placed from the gas, or given.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum StarArg {
+    Auto,
+    At(Star),
+}
+
+fn parse_star(s: &str) -> Result<StarArg, String> {
+    const EXPECTED: &str = "expected auto, X,Y,Z or X,Y,Z,L with finite numbers and L > 0";
     if s == "auto" {
-        return Ok(StarPlacement::Auto);
+        return Ok(StarArg::Auto);
     }
-    let Numbers([x, y, z]) =
-        s.parse::<Numbers<3>>().map_err(|_| "expected auto or three finite numbers X,Y,Z".to_string())?;
-    Ok(StarPlacement::At(Vec3::new(x, y, z)))
+    let star = match s.split(',').count() {
+        3 => s.parse::<Numbers<3>>().map(|Numbers([x, y, z])| Star::at(Vec3::new(x, y, z))),
+        4 => s
+            .parse::<Numbers<4>>()
+            .map(|Numbers([x, y, z, reach])| Star { position: Vec3::new(x, y, z), reach }),
+        _ => return Err(EXPECTED.to_string()),
+    }
+    .map_err(|_| EXPECTED.to_string())?;
+    if !(star.reach > 0.0 && star.reach <= Star::MAX_REACH) {
+        return Err(format!("{EXPECTED} (and at most {})", Star::MAX_REACH));
+    }
+    Ok(StarArg::At(star))
 }
 
 fn parse_finite(s: &str) -> Result<f32, String> {

@@ -2,10 +2,10 @@
 //! `validate` methods; this module only translates.
 
 use nebula::{
-    Camera, EmissionParams, GasParams, Preset, Ramp, RenderParams, StarPlacement, ToneParams, Vec3,
+    Camera, EmissionParams, GasParams, Preset, Ramp, RenderParams, Star, StarPlacement, ToneParams, Vec3,
 };
 
-use crate::args::{BakeArgs, GasArgs, Numbers, ViewArgs};
+use crate::args::{BakeArgs, GasArgs, Numbers, StarArg, ViewArgs};
 
 fn vec3(n: [f32; 3]) -> Vec3 {
     Vec3::from_array(n)
@@ -28,17 +28,27 @@ pub fn gas(args: &GasArgs, preset: Preset) -> nebula::Result<GasParams> {
     Ok(params)
 }
 
-/// Emission parameters from the flags, validated, and whether the star is still to be placed
-/// from the gas (then `star` is the centre until it is).
+/// Emission parameters from the flags, validated, and whether a star is still to be placed from
+/// the gas (then it is left out of `stars` until it is; `stars` may then be empty).
 pub fn emission(args: &BakeArgs, preset: Preset) -> nebula::Result<(EmissionParams, bool)> {
     let bands = preset.ramps();
     let ramp = |n: Option<Numbers<2>>, preset: Ramp| n.map_or(preset, |n| Ramp { a: n.0[0], b: n.0[1] });
-    let (star, auto) = match args.star.unwrap_or(preset.star()) {
-        StarPlacement::Auto => (Vec3::ZERO, true),
-        StarPlacement::At(star) => (star, false),
+    let given = if args.star.is_empty() {
+        vec![match preset.star() {
+            StarPlacement::Auto => StarArg::Auto,
+            StarPlacement::At(position) => StarArg::At(Star::at(position)),
+        }]
+    } else {
+        args.star.clone()
     };
+    let autos = given.iter().filter(|s| **s == StarArg::Auto).count();
+    if autos > 1 {
+        return Err(nebula::Error::invalid("star", "auto at most once", format!("auto {autos} times")));
+    }
+    let stars: Vec<Star> =
+        given.iter().filter_map(|s| if let StarArg::At(s) = s { Some(*s) } else { None }).collect();
     let params = EmissionParams {
-        star,
+        stars,
         palette: args.palette,
         oxygen: ramp(args.oxygen_ramp, bands.oxygen),
         hydrogen: ramp(args.hydrogen_ramp, bands.hydrogen),
@@ -46,7 +56,13 @@ pub fn emission(args: &BakeArgs, preset: Preset) -> nebula::Result<(EmissionPara
         method: args.bake,
         colours: args.colors,
     };
-    params.validate()?;
+    // Checked with the star still to be placed standing in at the centre: the count is final.
+    let auto = autos == 1;
+    let mut checked = params.clone();
+    if auto {
+        checked.stars.insert(0, Star::at(Vec3::ZERO));
+    }
+    checked.validate()?;
     Ok((params, auto))
 }
 

@@ -52,12 +52,12 @@ struct Bake {
 }
 
 impl Bake {
-    /// The parameters with the star placed, where it is left to the program.
+    /// The parameters with the star placed, where one is left to the program: it goes first.
     fn place(mut self, density: &Density, report: &Reporter) -> EmissionParams {
         if self.auto_star {
             let star = report.stage("place", || nebula::bake::placement::auto_star(density));
             report.note("star", format!("{},{},{} (auto)", star.x, star.y, star.z));
-            self.params.star = star;
+            self.params.stars.insert(0, nebula::Star::at(star));
         }
         self.params
     }
@@ -112,14 +112,14 @@ impl Source {
         }
     }
 
-    /// The emission volume, and where its star is (unknown for a read emission volume).
-    fn emission(self, report: &Reporter) -> Result<(Emission, Option<nebula::Vec3>), Failure> {
+    /// The emission volume, and where its stars are (none known for a read emission volume).
+    fn emission(self, report: &Reporter) -> Result<(Emission, Vec<nebula::Vec3>), Failure> {
         let (density, bake) = match self {
             Source::Emission { path, .. } => {
                 let emission = report
                     .stage("read", || nrrd::load_emission(path, report))
                     .map_err(|e| input_error("--emission", e))?;
-                return Ok((emission, None));
+                return Ok((emission, Vec::new()));
             }
             Source::Density { path, bake, .. } => {
                 let density = report.stage("read", || nrrd::load_density(path, report));
@@ -130,11 +130,15 @@ impl Source {
             }
         };
         let bake = bake.place(&density, report);
-        Ok((bake_stage(&density, &bake, report)?, Some(bake.star)))
+        Ok((bake_stage(&density, &bake, report)?, positions(&bake)))
     }
 }
 
-/// Stars drawn into a finished image: the field of `seed` and the ionizing star, with the
+fn positions(params: &EmissionParams) -> Vec<nebula::Vec3> {
+    params.stars.iter().map(|s| s.position).collect()
+}
+
+/// Stars drawn into a finished image: the field of `seed` and the ionizing stars, each with the
 /// transmittance of the gas in front of it.
 struct Stars {
     seed: u64,
@@ -144,14 +148,14 @@ struct Stars {
 impl Stars {
     fn measure(
         seed: u64,
-        star: Option<nebula::Vec3>,
+        stars: &[nebula::Vec3],
         emission: &Emission,
         camera: &nebula::Camera,
         step: f32,
     ) -> Stars {
-        let ionizing = star
-            .map(|s| (s, nebula::render::stars::transmittance(emission, camera.eye, s, step)))
-            .into_iter()
+        let ionizing = stars
+            .iter()
+            .map(|&s| (s, nebula::render::stars::transmittance(emission, camera.eye, s, step)))
             .collect();
         Stars { seed, ionizing }
     }
@@ -218,12 +222,12 @@ pub fn render(args: RenderArgs) -> Result<(), Failure> {
         report.print_timings();
         return Ok(());
     }
-    let (emission, star) = source.emission(&report)?;
+    let (emission, positions) = source.emission(&report)?;
     let camera = match framing {
         Some(aspect) => frame(&emission, &camera, aspect, &report),
         None => camera,
     };
-    let stars = star_seed.map(|seed| Stars::measure(seed, star, &emission, &camera, render.step));
+    let stars = star_seed.map(|seed| Stars::measure(seed, &positions, &emission, &camera, render.step));
     let volume = report.stage("prepare", || RenderVolume::new(&emission))?;
     drop(emission);
     let mut image = render_frames(&volume, &camera, &render, args.repeat, &report)?;
@@ -254,12 +258,15 @@ fn gpu_frames(
     let adapter = gpu.adapter();
     report.note("gpu", format!("{} ({:?}, {:?})", adapter.name, adapter.backend, adapter.device_type));
     let finished = |v| gpu.wait().map(|()| v);
-    let (emission, star) = match source {
+    let (emission, stars) = match source {
         Source::Emission { path, .. } => {
             let emission = report
                 .stage("read", || nrrd::load_emission(&path, report))
                 .map_err(|e| input_error("--emission", e))?;
-            (report.stage("upload", || gpu.upload(&emission.0).and_then(finished)).map_err(failed)?, None)
+            (
+                report.stage("upload", || gpu.upload(&emission.0).and_then(finished)).map_err(failed)?,
+                Vec::new(),
+            )
         }
         Source::Density { path, bake, .. } => {
             let density = report
@@ -270,7 +277,7 @@ fn gpu_frames(
                 report.stage("upload", || gpu.upload(&density.0).and_then(finished)).map_err(failed)?;
             (
                 report.stage("bake", || gpu.bake(&density, &bake).and_then(finished)).map_err(failed)?,
-                Some(bake.star),
+                positions(&bake),
             )
         }
         Source::Generate { gas, bake } => {
@@ -285,14 +292,14 @@ fn gpu_frames(
             };
             (
                 report.stage("bake", || gpu.bake(&density, &bake).and_then(finished)).map_err(failed)?,
-                Some(bake.star),
+                positions(&bake),
             )
         }
     };
     // Framing and the stars read the light back (in half precision) and work on the CPU, as the
     // CPU path does.
     // (The background field alone needs nothing read back; the ionizing star needs the gas.)
-    let light = if framing.is_some() || (star_seed.is_some() && star.is_some()) {
+    let light = if framing.is_some() || (star_seed.is_some() && !stars.is_empty()) {
         Some(Emission(report.stage("download", || gpu.download(&emission)).map_err(failed)?))
     } else {
         None
@@ -302,7 +309,7 @@ fn gpu_frames(
         _ => camera.clone(),
     };
     let stars = star_seed.map(|seed| match &light {
-        Some(light) => Stars::measure(seed, star, light, &camera, params.step),
+        Some(light) => Stars::measure(seed, &stars, light, &camera, params.step),
         None => Stars { seed, ionizing: Vec::new() },
     });
     drop(light);
@@ -385,7 +392,7 @@ pub fn view(args: crate::args::ViewerArgs) -> Result<(), Failure> {
                 check_memory(gas.size, &[Peak::TwoVolumes], None, || format!("--size {}", gas.size))?;
                 let density = nebula::generate(&gas, &nebula::Silent)?;
                 if auto_star {
-                    emission.star = nebula::bake::placement::auto_star(&density);
+                    emission.stars.insert(0, nebula::Star::at(nebula::bake::placement::auto_star(&density)));
                 }
                 if framing {
                     let light = nebula::bake(&density, &emission, &nebula::Silent)?;

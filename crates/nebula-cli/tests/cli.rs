@@ -114,6 +114,42 @@ fn auto_placement_lights_a_seed_the_centre_leaves_dark() {
 }
 
 #[test]
+fn two_stars_light_more_than_either_and_the_gpu_agrees() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |stars: &[&str], name: &str, gpu: bool| -> Option<f64> {
+        let mut args = vec!["render", "-q", "--size", "48", "--width", "64", "--height", "48", "--seed", "2"];
+        args.extend_from_slice(&["--eye", "1.3,0.75,2.2", "--no-stars"]);
+        for s in stars {
+            args.extend_from_slice(&["--star", s]);
+        }
+        if gpu {
+            args.push("--gpu");
+        }
+        args.extend_from_slice(&["-o", name]);
+        let out = nebula(dir.path(), &args);
+        if gpu && !out.status.success() {
+            let text = stderr(&out);
+            assert!(text.contains("--gpu: no GPU adapter"), "{text}");
+            nebula_testkit::skip("two_stars_…_the_gpu_agrees", text.trim(), nebula_testkit::REQUIRE_GPU);
+            return None;
+        }
+        assert_ok(&out);
+        Some(lit_fraction(&dir.path().join(name)))
+    };
+    let (a, b) = ("-0.3,-0.3,0.3", "0,0.4,0,0.8");
+    let left = run(&[a], "a.png", false).unwrap();
+    let right = run(&[b], "b.png", false).unwrap();
+    let both = run(&[a, b], "both.png", false).unwrap();
+    assert!(both > left.max(right) + 0.02, "lit: {left:.3} and {right:.3} alone, {both:.3} together");
+    if run(&[a, b], "both-gpu.png", true).is_some() {
+        let (_, _, cpu) = decode(&dir.path().join("both.png"));
+        let (_, _, gpu) = decode(&dir.path().join("both-gpu.png"));
+        let psnr = nebula::sys::compare::psnr_u8(&cpu, &gpu);
+        assert!(psnr > 40.0, "two stars on the GPU: {psnr:.1} dB");
+    }
+}
+
+#[test]
 fn the_default_camera_frames_the_light_unless_placed() {
     let dir = tempfile::tempdir().unwrap();
     let run = |extra: &[&str], name: &str| {
@@ -427,6 +463,17 @@ fn bad_input_is_refused_with_one_line_and_no_file() {
     assert_refused(&["render", "--up", "0,0,-1", "--eye", "0,0,3"], "--up");
     assert_refused(&["render", "--star", "1,x,0"], "--star");
     assert_refused(&["render", "--star", "auto,1"], "--star");
+    assert_refused(&["render", "--star", "1,2"], "--star");
+    assert_refused(&["render", "--star", "0,0,0,0"], "--star");
+    assert_refused(&["render", "--star", "0,0,0,-1"], "--star");
+    assert_refused(&["render", "--star", "0,0,0,inf"], "--star");
+    assert_refused(&["render", "--star", "0,0,0,1,2"], "--star");
+    assert_refused(&["render", "--star", "auto", "--star", "auto"], "--star");
+    let nine: Vec<&str> = (0..9).flat_map(|_| ["--star", "0.1,0,0"]).collect();
+    assert_refused(&[&["render"][..], &nine].concat(), "--star");
+    assert_refused(&["render", "--detail", "5"], "--detail");
+    assert_refused(&["render", "--detail", "-1"], "--detail");
+    assert_refused(&["export", "density", "--coupling", "2"], "--coupling");
     assert_refused(&["render", "--gain", "0"], "--gain");
     assert_refused(&["render", "--colors", "red,green,blue"], "--colors");
     assert_refused(&["render", "--colors", "ff0000,00ff00"], "--colors");

@@ -8,7 +8,7 @@
 
 // Keep in sync with `SweepUniforms` in src/params.rs.
 struct SweepUniforms {
-    star: vec4<f32>,        // grid coordinates of the star in xyz (w unused)
+    star: vec4<f32>,        // grid coordinates of the star in xyz, its reach in w
     size: u32,
     octant_count: u32,
     side_counts: vec2<u32>, // sides of the star along x and y (z follows from octant_count)
@@ -19,6 +19,10 @@ struct SweepUniforms {
     oxygen: vec4<f32>,
     sulfur: vec4<f32>,
     ramps: array<vec4<f32>, 2>, // (aH, bH, aO, bO), (aS, bS, 0, 0)
+    first: u32,             // 1 for the first star: its depths replace the buffer's
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
 }
 
 // Keep in sync with `Octant` in src/params.rs.
@@ -47,6 +51,7 @@ struct LayerUniforms {
 @group(0) @binding(3) var density: texture_3d<f32>;
 @group(0) @binding(4) var<uniform> layer: LayerUniforms;
 @group(0) @binding(5) var emission: texture_storage_3d<rgba16float, write>;
+@group(0) @binding(6) var<storage, read_write> depths: array<f32>;
 
 const H: f32 = 2.0 / 400.0;
 
@@ -243,9 +248,14 @@ fn side_of(axis: u32, g: i32) -> vec2<i32> {
     return vec2<i32>(0, 0);
 }
 
-// `nebula::bake::sweep::MeanOpacity::depth_row` and `nebula::bake::emit`.
+fn voxel_index(g: vec3<i32>) -> u32 {
+    return u32(g.x) + u.size * (u32(g.y) + u.size * u32(g.z));
+}
+
+// `nebula::bake::sweep::MeanOpacity::depth_row` and `nebula::bake::combine`: this star's optical
+// depth over its reach, folded into the smallest so far.
 @compute @workgroup_size(4, 4, 4)
-fn emit(@builtin(global_invocation_id) id: vec3<u32>) {
+fn combine(@builtin(global_invocation_id) id: vec3<u32>) {
     if any(id >= vec3<u32>(u.size)) {
         return;
     }
@@ -259,6 +269,22 @@ fn emit(@builtin(global_invocation_id) id: vec3<u32>) {
     let dy = f32(g.y) - u.star.y;
     let dz = f32(g.z) - u.star.z;
     let x = mu * (sqrt(dx * dx + (dy * dy + dz * dz)) * (2.0 / f32(u.size)));
+    let i = voxel_index(g);
+    if u.first != 0u {
+        depths[i] = x / u.star.w;
+    } else {
+        depths[i] = min(depths[i], x / u.star.w);
+    }
+}
+
+// `nebula::bake::emit`, at the smallest scaled depth over the stars.
+@compute @workgroup_size(4, 4, 4)
+fn emit(@builtin(global_invocation_id) id: vec3<u32>) {
+    if any(id >= vec3<u32>(u.size)) {
+        return;
+    }
+    let g = vec3<i32>(id);
+    let x = depths[voxel_index(g)];
     let rho = textureLoad(density, g, 0);
     let light = u.hydrogen.xyz * (strength(u.ramps[0].x, u.ramps[0].y, x) * rho.x)
         + u.oxygen.xyz * (strength(u.ramps[0].z, u.ramps[0].w, x) * rho.y)

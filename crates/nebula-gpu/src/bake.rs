@@ -3,7 +3,7 @@
 
 use nebula::bake::schedule::{self, LayerOctant};
 use nebula::bake::sweep::Side;
-use nebula::{BakeMethod, EmissionParams};
+use nebula::{BakeMethod, EmissionParams, Star};
 
 use crate::params::{LayerUniforms, Octant, SweepUniforms};
 use crate::{Gpu, GpuError, GpuVolume, Result, buffer_with};
@@ -15,6 +15,8 @@ const LAYER_STRIDE: u64 = 256;
 pub(crate) struct Pipelines {
     sweep: wgpu::ComputePipeline,
     sweep_layout: wgpu::BindGroupLayout,
+    combine: wgpu::ComputePipeline,
+    combine_layout: wgpu::BindGroupLayout,
     emit: wgpu::ComputePipeline,
     emit_layout: wgpu::BindGroupLayout,
 }
@@ -81,17 +83,20 @@ impl Pipelines {
             format: wgpu::TextureFormat::Rgba16Float,
             view_dimension: wgpu::TextureViewDimension::D3,
         };
-        let (emit, emit_layout) = make(
-            "emit",
+        let (combine, combine_layout) = make(
+            "combine",
             &[
                 entry(0, uniform(false)),
                 entry(1, storage(true)),
                 entry(2, storage(false)),
-                entry(3, DENSITY),
-                entry(5, write),
+                entry(6, storage(false)),
             ],
         );
-        Pipelines { sweep, sweep_layout, emit, emit_layout }
+        let (emit, emit_layout) = make(
+            "emit",
+            &[entry(0, uniform(false)), entry(3, DENSITY), entry(5, write), entry(6, storage(false))],
+        );
+        Pipelines { sweep, sweep_layout, combine, combine_layout, emit, emit_layout }
     }
 }
 
@@ -116,9 +121,63 @@ fn side_vec(side: Side) -> [i32; 4] {
     [side.start as i32, side.len as i32, side.step as i32, 0]
 }
 
+/// One star's sweep, laid out: its uniforms, octants and dispatches.
+struct StarSweep {
+    uniforms: SweepUniforms,
+    octants: Vec<Octant>,
+    dispatches: Vec<(u32, u32, u32)>,
+    mean_bytes: u64,
+}
+
+impl StarSweep {
+    fn new(n: usize, star: Star, first: bool, params: &EmissionParams) -> Result<Self> {
+        let (grid_star, axes, layer_octants) = schedule::octants(n, star.position)?;
+        let octants: Vec<Octant> = layer_octants.iter().map(octant_uniforms).collect();
+        let mean_bytes = layer_octants.iter().map(LayerOctant::box_len).sum::<u64>() * 4;
+        let mut sides = [[0i32; 4]; 6];
+        for (axis, list) in axes.iter().enumerate() {
+            for (k, side) in list.iter().enumerate() {
+                sides[axis * 2 + k] = side_vec(*side);
+            }
+        }
+        let [hydrogen, oxygen, sulfur] = params.element_colours().map(|c| [c.x, c.y, c.z, 0.0]);
+        let uniforms = SweepUniforms {
+            star: [grid_star.x, grid_star.y, grid_star.z, star.reach],
+            size: n as u32,
+            octant_count: octants.len() as u32,
+            side_counts: [axes[0].len() as u32, axes[1].len() as u32],
+            sides,
+            hydrogen,
+            oxygen,
+            sulfur,
+            ramps: [
+                [params.hydrogen.a, params.hydrogen.b, params.oxygen.a, params.oxygen.b],
+                [params.sulfur.a, params.sulfur.b, 0.0, 0.0],
+            ],
+            first: u32::from(first),
+            _pad0: 0,
+            _pad1: 0,
+            _pad2: 0,
+        };
+        Ok(StarSweep { uniforms, octants, dispatches: schedule::dispatches(&layer_octants), mean_bytes })
+    }
+
+    /// One dynamic-offset block of layer uniforms per dispatch.
+    fn layer_data(&self) -> Vec<u8> {
+        let mut data = vec![0u8; self.dispatches.len().max(1) * LAYER_STRIDE as usize];
+        for (k, &(layer, phase, _)) in self.dispatches.iter().enumerate() {
+            let at = k * LAYER_STRIDE as usize;
+            let block = LayerUniforms { layer, phase, _pad: [0; 2] };
+            data[at..at + std::mem::size_of::<LayerUniforms>()].copy_from_slice(bytemuck::bytes_of(&block));
+        }
+        data
+    }
+}
+
 impl Gpu {
     /// Bakes the emission volume from a density volume on the GPU, like `nebula::bake` with the
-    /// `sweep` method.
+    /// `sweep` method: one sweep per star, each folded into the smallest scaled depth, then the
+    /// bands.
     pub fn bake(&self, density: &GpuVolume, params: &EmissionParams) -> Result<GpuVolume> {
         self.checked(|| {
             params.validate()?;
@@ -129,106 +188,110 @@ impl Gpu {
                 )));
             }
             let n = density.size as usize;
-            let (star, axes, layer_octants) = schedule::octants(n, params.star)?;
-            let octants: Vec<Octant> = layer_octants.iter().map(octant_uniforms).collect();
-            let offset = layer_octants.iter().map(LayerOctant::box_len).sum::<u64>();
-            let mean_bytes = offset * 4;
+            let sweeps = params
+                .stars
+                .iter()
+                .enumerate()
+                .map(|(k, &star)| StarSweep::new(n, star, k == 0, params))
+                .collect::<Result<Vec<_>>>()?;
+            let mean_bytes = sweeps.iter().map(|s| s.mean_bytes).max().unwrap_or(0);
+            let depth_bytes = (n as u64).pow(3) * 4;
             let limits = self.device.limits();
-            if mean_bytes > limits.max_storage_buffer_binding_size || mean_bytes > limits.max_buffer_size {
-                return Err(GpuError::TooLarge(format!(
-                    "the sweep needs a {mean_bytes}-byte buffer; this device binds at most {}",
-                    limits.max_storage_buffer_binding_size
-                )));
-            }
-            let mut sides = [[0i32; 4]; 6];
-            for (axis, list) in axes.iter().enumerate() {
-                for (k, side) in list.iter().enumerate() {
-                    sides[axis * 2 + k] = side_vec(*side);
+            for (what, bytes) in [("the sweep", mean_bytes), ("the optical depths", depth_bytes)] {
+                if bytes > limits.max_storage_buffer_binding_size || bytes > limits.max_buffer_size {
+                    return Err(GpuError::TooLarge(format!(
+                        "{what} needs a {bytes}-byte buffer; this device binds at most {}",
+                        limits.max_storage_buffer_binding_size
+                    )));
                 }
-            }
-            let [hydrogen, oxygen, sulfur] = params.element_colours().map(|c| [c.x, c.y, c.z, 0.0]);
-            let uniforms = SweepUniforms {
-                star: [star.x, star.y, star.z, 0.0],
-                size: n as u32,
-                octant_count: octants.len() as u32,
-                side_counts: [axes[0].len() as u32, axes[1].len() as u32],
-                sides,
-                hydrogen,
-                oxygen,
-                sulfur,
-                ramps: [
-                    [params.hydrogen.a, params.hydrogen.b, params.oxygen.a, params.oxygen.b],
-                    [params.sulfur.a, params.sulfur.b, 0.0, 0.0],
-                ],
-            };
-            let dispatches = schedule::dispatches(&layer_octants);
-            let mut layer_data = vec![0u8; dispatches.len().max(1) * LAYER_STRIDE as usize];
-            for (k, &(layer, phase, _)) in dispatches.iter().enumerate() {
-                let at = k * LAYER_STRIDE as usize;
-                let block = LayerUniforms { layer, phase, _pad: [0; 2] };
-                layer_data[at..at + std::mem::size_of::<LayerUniforms>()]
-                    .copy_from_slice(bytemuck::bytes_of(&block));
             }
 
             let d = &self.device;
             use wgpu::BufferUsages as U;
-            let uniform = buffer_with(d, "sweep uniforms", bytemuck::bytes_of(&uniforms), U::UNIFORM);
-            let octant_buffer = buffer_with(d, "octants", bytemuck::cast_slice(&octants), U::STORAGE);
-            let mean = d.create_buffer(&wgpu::BufferDescriptor {
-                label: Some("mean opacity"),
-                size: mean_bytes.max(4),
-                usage: U::STORAGE,
-                mapped_at_creation: false,
-            });
-            let layer_buffer = buffer_with(d, "layers", &layer_data, U::UNIFORM);
-            let emission = self.volume(n as u32, "emission")?;
-            let common = |extra: wgpu::BindGroupEntry<'_>, layout: &wgpu::BindGroupLayout| {
-                d.create_bind_group(&wgpu::BindGroupDescriptor {
-                    label: None,
-                    layout,
-                    entries: &[
-                        wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() },
-                        wgpu::BindGroupEntry { binding: 1, resource: octant_buffer.as_entire_binding() },
-                        wgpu::BindGroupEntry { binding: 2, resource: mean.as_entire_binding() },
-                        wgpu::BindGroupEntry {
-                            binding: 3,
-                            resource: wgpu::BindingResource::TextureView(&density.view),
-                        },
-                        extra,
-                    ],
+            let storage_buffer = |label, size: u64| {
+                d.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some(label),
+                    size: size.max(4),
+                    // Cleared (a copy into it) between stars.
+                    usage: U::STORAGE | U::COPY_DST,
+                    mapped_at_creation: false,
                 })
             };
-            let sweep_group = common(
-                wgpu::BindGroupEntry {
-                    binding: 4,
-                    resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
-                        buffer: &layer_buffer,
-                        offset: 0,
-                        size: wgpu::BufferSize::new(std::mem::size_of::<LayerUniforms>() as u64),
-                    }),
-                },
-                &self.bake.sweep_layout,
-            );
-            let emit_group = common(
-                wgpu::BindGroupEntry {
-                    binding: 5,
-                    resource: wgpu::BindingResource::TextureView(&emission.view),
-                },
-                &self.bake.emit_layout,
-            );
+            // Shared by the stars in turn: the passes run in order, each on a cleared buffer.
+            let mean = storage_buffer("mean opacity", mean_bytes);
+            let depths = storage_buffer("optical depths", depth_bytes);
+            let emission = self.volume(n as u32, "emission")?;
+            let group = |layout: &wgpu::BindGroupLayout, entries: &[wgpu::BindGroupEntry<'_>]| {
+                d.create_bind_group(&wgpu::BindGroupDescriptor { label: None, layout, entries })
+            };
+            let density_view = wgpu::BindingResource::TextureView(&density.view);
 
             let mut encoder =
                 d.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("bake") });
-            {
+            let groups = (n as u32).div_ceil(4);
+            let mut last_uniform = None;
+            for sweep in &sweeps {
+                let uniform =
+                    buffer_with(d, "sweep uniforms", bytemuck::bytes_of(&sweep.uniforms), U::UNIFORM);
+                let octants = buffer_with(d, "octants", bytemuck::cast_slice(&sweep.octants), U::STORAGE);
+                let layers = buffer_with(d, "layers", &sweep.layer_data(), U::UNIFORM);
+                let sweep_group = group(
+                    &self.bake.sweep_layout,
+                    &[
+                        wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 1, resource: octants.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 2, resource: mean.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 3, resource: density_view.clone() },
+                        wgpu::BindGroupEntry {
+                            binding: 4,
+                            resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                                buffer: &layers,
+                                offset: 0,
+                                size: wgpu::BufferSize::new(std::mem::size_of::<LayerUniforms>() as u64),
+                            }),
+                        },
+                    ],
+                );
+                let combine_group = group(
+                    &self.bake.combine_layout,
+                    &[
+                        wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 1, resource: octants.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 2, resource: mean.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 6, resource: depths.as_entire_binding() },
+                    ],
+                );
+                // The boxes' ghost layers are read as zero where no voxel writes them.
+                encoder.clear_buffer(&mean, 0, None);
                 let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor::default());
                 pass.set_pipeline(&self.bake.sweep);
-                for (k, &(_, _, threads)) in dispatches.iter().enumerate() {
+                for (k, &(_, _, threads)) in sweep.dispatches.iter().enumerate() {
                     pass.set_bind_group(0, &sweep_group, &[(k as u64 * LAYER_STRIDE) as u32]);
-                    pass.dispatch_workgroups(threads.div_ceil(64), octants.len() as u32, 1);
+                    pass.dispatch_workgroups(threads.div_ceil(64), sweep.octants.len() as u32, 1);
                 }
+                pass.set_pipeline(&self.bake.combine);
+                pass.set_bind_group(0, &combine_group, &[]);
+                pass.dispatch_workgroups(groups, groups, groups);
+                drop(pass);
+                last_uniform = Some(uniform);
+            }
+            let uniform = last_uniform.expect("validated: at least one star");
+            let emit_group = group(
+                &self.bake.emit_layout,
+                &[
+                    wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 3, resource: density_view.clone() },
+                    wgpu::BindGroupEntry {
+                        binding: 5,
+                        resource: wgpu::BindingResource::TextureView(&emission.view),
+                    },
+                    wgpu::BindGroupEntry { binding: 6, resource: depths.as_entire_binding() },
+                ],
+            );
+            {
+                let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor::default());
                 pass.set_pipeline(&self.bake.emit);
                 pass.set_bind_group(0, &emit_group, &[]);
-                let groups = (n as u32).div_ceil(4);
                 pass.dispatch_workgroups(groups, groups, groups);
             }
             self.queue.submit([encoder.finish()]);

@@ -23,7 +23,7 @@ pub struct GenerateUniforms {
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Pod, Zeroable)]
 pub struct SweepUniforms {
-    /// The star in grid coordinates (xyz; w unused: the shader samples kappa at the star itself).
+    /// The star in grid coordinates (xyz) and its reach (w).
     pub star: [f32; 4],
     pub size: u32,
     pub octant_count: u32,
@@ -35,6 +35,11 @@ pub struct SweepUniforms {
     pub sulfur: [f32; 4],
     /// (aH, bH, aO, bO), (aS, bS, 0, 0).
     pub ramps: [[f32; 4]; 2],
+    /// 1 for the first star, whose depths replace the buffer's.
+    pub first: u32,
+    pub _pad0: u32,
+    pub _pad1: u32,
+    pub _pad2: u32,
 }
 
 /// `shaders/bake.wgsl`: `Octant`.
@@ -148,7 +153,21 @@ mod tests {
         );
         check!(
             bake,
-            SweepUniforms { star, size, octant_count, side_counts, sides, hydrogen, oxygen, sulfur, ramps }
+            SweepUniforms {
+                star,
+                size,
+                octant_count,
+                side_counts,
+                sides,
+                hydrogen,
+                oxygen,
+                sulfur,
+                ramps,
+                first,
+                _pad0,
+                _pad1,
+                _pad2
+            }
         );
         check!(bake, Octant { start, step, lens, across, shift, offset, _pad0, _pad1, _pad2 });
         check!(bake, LayerUniforms { layer, phase, _pad });

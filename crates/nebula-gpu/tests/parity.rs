@@ -5,8 +5,8 @@
 use nebula::render::fast::RenderVolume;
 use nebula::sys::compare::psnr_u8;
 use nebula::{
-    BakeMethod, Camera, EmissionParams, GasParams, Preset, Ramp, RenderParams, Silent, ToneMap, ToneParams,
-    Vec3,
+    BakeMethod, Camera, EmissionParams, GasParams, Preset, Ramp, RenderParams, Silent, Star, ToneMap,
+    ToneParams, Vec3,
 };
 use nebula_gpu::Gpu;
 
@@ -91,14 +91,21 @@ fn bake_matches_the_cpu() {
         // In the cube's outer half voxel (grid x = -0.25 of 40).
         Vec3::new(-1.0 + 0.25 / 20.0, 0.1, 0.2),
     ];
-    for star in stars {
-        let params = EmissionParams { star, ..EmissionParams::default() };
+    let single = stars.map(|star| vec![Star::at(star)]);
+    // Several stars, of several reaches, combined alike.
+    let several = vec![
+        Star { position: stars[1], reach: 0.7 },
+        Star { position: stars[3], reach: 2.5 },
+        Star::at(Vec3::new(-0.4, 0.3, 0.2)),
+    ];
+    for stars in single.into_iter().chain([several]) {
+        let params = EmissionParams { stars: stars.clone(), ..EmissionParams::default() };
         let cpu = nebula::bake(&rounded, &params, &Silent).unwrap();
         let baked = gpu.download(&gpu.bake(&on_gpu, &params).unwrap()).unwrap();
         let (worst, mean) = differences(&cpu.0, &baked);
-        eprintln!("bake, star {star}: largest difference {worst:.2e}, mean {mean:.2e}");
-        assert!(worst < 5e-3, "star {star}: largest difference {worst}");
-        assert!(mean < 2e-4, "star {star}: mean difference {mean}");
+        eprintln!("bake, stars {stars:?}: largest difference {worst:.2e}, mean {mean:.2e}");
+        assert!(worst < 5e-3, "stars {stars:?}: largest difference {worst}");
+        assert!(mean < 2e-4, "stars {stars:?}: mean difference {mean}");
     }
     // Every palette, and custom colours, colour the elements alike on both.
     let custom = Some([[0.9, 0.2, 0.1], [0.1, 0.7, 0.9], [0.6, 0.3, 0.0]]);
@@ -132,7 +139,7 @@ fn baked_optical_depths_match_the_cpu() {
         assert!(deepest > 1.0, "a test gas this thin proves little: deepest {deepest}");
         let ramp = |a: f32, b: f32| Ramp { a: a * deepest, b: b * deepest };
         let params = EmissionParams {
-            star,
+            stars: vec![Star::at(star)],
             oxygen: ramp(-1.0, 1.0),
             hydrogen: ramp(0.0, 1.0),
             sulfur: ramp(0.25, 1.0),

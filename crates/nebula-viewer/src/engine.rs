@@ -253,12 +253,12 @@ mod tests {
     #[test]
     fn a_rebake_does_not_displace_new_gas() {
         let gas = GasParams { seed: 9, ..GasParams::default() };
-        let moved = EmissionParams { star: nebula::Vec3::new(0.5, 0.0, 0.0), ..EmissionParams::default() };
+        let moved = EmissionParams::default().with_star(nebula::Vec3::new(0.5, 0.0, 0.0));
         let waiting =
             SceneJob::Generate { gas: gas.clone(), emission: EmissionParams::default(), bake: true };
         match merge_scene_jobs(waiting, SceneJob::Rebake { emission: moved.clone() }) {
             SceneJob::Generate { gas: g, emission, bake } => {
-                assert_eq!((g.seed, emission.star, bake), (9, moved.star, true));
+                assert_eq!((g.seed, &emission.stars, bake), (9, &moved.stars, true));
             }
             SceneJob::Rebake { .. } => panic!("the new gas was lost"),
         }
@@ -272,6 +272,6 @@ mod tests {
             SceneJob::Rebake { emission: EmissionParams::default() },
             SceneJob::Rebake { emission: moved.clone() },
         );
-        assert!(matches!(merged, SceneJob::Rebake { emission } if emission.star == moved.star));
+        assert!(matches!(merged, SceneJob::Rebake { emission } if emission.stars == moved.stars));
     }
 }

@@ -84,6 +84,20 @@ pub fn project(view: &Camera, point: Vec3, size: (f32, f32)) -> Option<(f32, f32
     Some(((sx + 1.0) * 0.5 * size.0, (1.0 - sy) * 0.5 * size.1))
 }
 
+/// The point whose projection lies nearest `at` (in image pixels) and within `radius` of it.
+pub fn pick(view: &Camera, points: &[Vec3], size: (f32, f32), at: (f32, f32), radius: f32) -> Option<usize> {
+    points
+        .iter()
+        .enumerate()
+        .filter_map(|(k, &p)| {
+            let (x, y) = project(view, p, size)?;
+            let d = ((x - at.0).powi(2) + (y - at.1).powi(2)).sqrt();
+            (d < radius).then_some((k, d))
+        })
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(k, _)| k)
+}
+
 /// Moves a world point by a screen drag of (dx, dy) pixels, keeping its depth.
 pub fn drag_point(view: &Camera, point: Vec3, drag: (f32, f32), size: (f32, f32)) -> Vec3 {
     let (eye, target, up) = parts(view);
@@ -106,6 +120,19 @@ mod tests {
 
     fn distance(v: &Camera) -> f32 {
         (v.eye - v.target).length()
+    }
+
+    #[test]
+    fn picking_takes_the_nearest_marker_in_reach() {
+        let view = Camera::default();
+        let size = (400.0, 300.0);
+        let points = [Vec3::ZERO, Vec3::new(0.2, 0.0, 0.0), Vec3::new(0.0, 0.5, 0.0)];
+        let screen: Vec<(f32, f32)> = points.iter().map(|&p| project(&view, p, size).unwrap()).collect();
+        for (k, &(x, y)) in screen.iter().enumerate() {
+            assert_eq!(pick(&view, &points, size, (x + 2.0, y - 1.0), 12.0), Some(k));
+        }
+        // Far from all of them: nothing.
+        assert_eq!(pick(&view, &points, size, (0.0, 0.0), 12.0), None);
     }
 
     #[test]

@@ -18,7 +18,7 @@ fn main() {
                 exact_x.iter().zip(&sweep_x).filter(|(e, _)| **e < 0.5).map(|(e, s)| (*e, *s)).collect();
             let mae_band = mean_abs_diff(band.iter().map(|p| p.0), band.iter().map(|p| p.1));
             let render = |method| {
-                let params = EmissionParams { star, method, ..EmissionParams::default() };
+                let params = EmissionParams { method, ..EmissionParams::default().with_star(star) };
                 let emission = nebula::bake(&gas, &params, &Silent).unwrap();
                 let rp = nebula::RenderParams { ..Preset::Thesis.render_params() };
                 let image = nebula::render(&emission, &Camera::default(), &rp, &Silent).unwrap();

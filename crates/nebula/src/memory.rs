@@ -9,7 +9,8 @@ use crate::render::image_bytes;
 pub enum Peak {
     /// One `f32` volume (generating or reading a density, or reading an emission volume to export).
     OneVolume,
-    /// A density and an emission volume at once, and the sweep's boxes (baking).
+    /// A density and an emission volume at once, the sweep's boxes and the stars' combined
+    /// optical depths (baking).
     TwoVolumes,
     /// An emission volume and its compact copy for the fast ray caster.
     VolumeAndRenderCopy,
@@ -32,12 +33,13 @@ pub fn job_bytes(size: usize, peak: Peak, image: Option<(u32, u32)>) -> Option<u
     volumes.checked_add(image)
 }
 
-/// The sweep's buffers at their peak: every octant's mean-opacity box (one `f32` a voxel, with a
-/// ghost layer) is kept until the emission is written, and running octants hold a box of opacities
-/// (one `f32` a voxel) beside it.
+/// The sweep's buffers at their peak: one star's mean-opacity boxes (one `f32` a voxel, with a
+/// ghost layer), the opacities running octants hold beside them (one `f32` a voxel), and the
+/// smallest scaled depth over the stars so far (one `f32` a voxel).
 fn sweep_bytes(size: usize) -> Option<u64> {
-    let padded = u64::try_from(size).ok()?.checked_add(1)?;
-    padded.checked_pow(3)?.checked_mul(8)
+    let n = u64::try_from(size).ok()?;
+    let padded = n.checked_add(1)?;
+    padded.checked_pow(3)?.checked_mul(8)?.checked_add(n.checked_pow(3)?.checked_mul(4)?)
 }
 
 #[cfg(test)]
@@ -46,9 +48,9 @@ mod tests {
 
     #[test]
     fn counts_every_buffer() {
-        // Two 256^3 volumes of 16-byte voxels: 512 MiB, and the sweep's 8 bytes a voxel over 257^3;
-        // a 1024x768 image: 12 + 2.25 MiB.
-        let bake = (512 << 20) + 8 * 257u64.pow(3);
+        // Two 256^3 volumes of 16-byte voxels: 512 MiB, the sweep's 8 bytes a voxel over 257^3
+        // and the depths' 4 over 256^3; a 1024x768 image: 12 + 2.25 MiB.
+        let bake = (512 << 20) + 8 * 257u64.pow(3) + (64 << 20);
         assert_eq!(job_bytes(256, Peak::TwoVolumes, None), Some(bake));
         assert_eq!(job_bytes(256, Peak::TwoVolumes, Some((1024, 768))), Some(bake + 1024 * 768 * 19));
         // The render copy is 8 bytes a voxel plus a cache line of padding per row and slice.

@@ -13,8 +13,11 @@ fn the_sweep_keeps_the_thesis_image_within_35_db_of_exact() {
     let tone = Preset::Thesis.tone_params();
     for star in [Vec3::ZERO, Vec3::new(0.3, -0.2, 0.1)] {
         let image = |method| {
-            let emission =
-                nebula::bake(&gas, &EmissionParams { star, method, ..EmissionParams::default() }, &Silent);
+            let emission = nebula::bake(
+                &gas,
+                &EmissionParams { method, ..EmissionParams::default().with_star(star) },
+                &Silent,
+            );
             let volume = RenderVolume::new(&emission.unwrap()).unwrap();
             let image = nebula::render::fast::render(&volume, &Camera::default(), &params, &Silent).unwrap();
             nebula::tonemap::to_rgb8(&image, &tone).unwrap()

@@ -107,7 +107,7 @@ fn volumes_and_the_cube_take_any_point() {
 fn bakes_refuse_wild_stars_and_ramps() {
     let gas = small_gas();
     for star in wild_points() {
-        let params = EmissionParams { star, ..EmissionParams::default() };
+        let params = EmissionParams::default().with_star(star);
         let valid = params.validate().is_ok();
         for method in nebula::BakeMethod::ALL {
             assert_eq!(
@@ -118,6 +118,18 @@ fn bakes_refuse_wild_stars_and_ramps() {
         assert_eq!(sweep::optical_depths(&gas, star).is_ok(), valid, "{star}");
         assert_eq!(exact::optical_depths_exact(&gas, star).is_ok(), valid, "{star}");
         assert_eq!(schedule::octants(12, star).is_ok(), valid, "{star}");
+    }
+    for &reach in &WILD {
+        let stars = vec![nebula::Star { position: nebula::Vec3::ZERO, reach }; 2];
+        let params = EmissionParams { stars, ..EmissionParams::default() };
+        let valid = params.validate().is_ok();
+        assert_eq!(valid, reach > 0.0 && reach <= nebula::Star::MAX_REACH, "{reach}");
+        for method in nebula::BakeMethod::ALL {
+            assert_eq!(
+                nebula::bake(&gas, &EmissionParams { method, ..params.clone() }, &Silent).is_ok(),
+                valid
+            );
+        }
     }
     for &w in &WILD {
         let ramp = Ramp { a: w, b: 0.4 };

@@ -1,6 +1,6 @@
 //! Mouse and keyboard on the view: orbit, look, zoom, fly, drag the star, reset, screenshot.
 
-use egui::{Key, Rect, Vec2};
+use egui::{Key, Rect};
 use nebula::Vec3;
 
 use super::ViewerApp;
@@ -13,9 +13,9 @@ impl ViewerApp {
         if response.drag_started_by(egui::PointerButton::Primary)
             && let Some(at) = response.interact_pointer_pos()
         {
-            let star = self.scene.emission.star;
-            self.dragging_star = rig::project(&self.scene.camera, star, size)
-                .is_some_and(|(x, y)| (rect.min + Vec2::new(x, y)).distance(at) < 12.0);
+            let stars: Vec<Vec3> = self.scene.emission.stars.iter().map(|s| s.position).collect();
+            let at = at - rect.min;
+            self.dragging_star = rig::pick(&self.scene.camera, &stars, size, (at.x, at.y), 12.0);
         }
         if response.dragged_by(egui::PointerButton::Secondary) {
             let delta = response.drag_delta();
@@ -23,19 +23,18 @@ impl ViewerApp {
             changed = true;
         } else if response.dragged() {
             let delta = response.drag_delta();
-            if self.dragging_star {
-                let star = self.scene.emission.star;
-                let moved = rig::drag_point(&self.scene.camera, star, (delta.x, delta.y), size);
+            if let Some(star) = self.dragging_star.and_then(|k| self.scene.emission.stars.get_mut(k)) {
+                let moved = rig::drag_point(&self.scene.camera, star.position, (delta.x, delta.y), size);
                 // Within the sliders' range, or wherever the star was put beyond it.
-                let reach = star.abs().max(Vec3::splat(1.5));
-                self.scene.emission.star = moved.clamp(-reach, reach);
+                let bound = star.position.abs().max(Vec3::splat(1.5));
+                star.position = moved.clamp(-bound, bound);
             } else {
                 rig::orbit(&mut self.scene.camera, -delta.x * 0.008, delta.y * 0.008);
             }
             changed = true;
         }
         if response.drag_stopped() {
-            self.dragging_star = false;
+            self.dragging_star = None;
         }
         let (scroll, dt, keys) = ui.input(|i| {
             let keys = [Key::W, Key::S, Key::A, Key::D, Key::Q, Key::E].map(|k| i.key_down(k));

@@ -64,7 +64,8 @@ pub struct ViewerApp {
     last_render: Duration,
     last_ui: Instant,
     ui_dt: Duration,
-    dragging_star: bool,
+    /// The star being dragged, by index.
+    dragging_star: Option<usize>,
     ready: bool,
     frames: Option<u32>,
     screenshot: Option<PathBuf>,
@@ -111,7 +112,7 @@ impl ViewerApp {
             last_render: Duration::ZERO,
             last_ui: Instant::now(),
             ui_dt: Duration::ZERO,
-            dragging_star: false,
+            dragging_star: None,
             ready: false,
             frames: options.frames,
             screenshot: options.screenshot,
@@ -232,7 +233,7 @@ impl ViewerApp {
     }
 
     fn settled(&self) -> bool {
-        self.last_move.elapsed() >= SETTLE && !self.dragging_star
+        self.last_move.elapsed() >= SETTLE && self.dragging_star.is_none()
     }
 
     /// Renders the nebula into the rectangle `rect` of the central panel.
@@ -277,13 +278,20 @@ impl ViewerApp {
         if let Some(id) = outcome.texture {
             painter.image(id, rect, Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0)), Color32::WHITE);
         }
-        // The star's marker.
-        if let Some((x, y)) =
-            rig::project(&self.scene.camera, self.scene.emission.star, (rect.width(), rect.height()))
-        {
-            let at = rect.min + Vec2::new(x, y);
-            if rect.contains(at) {
-                painter.circle_stroke(at, 6.0, (1.5, Color32::from_rgba_unmultiplied(255, 230, 120, 200)));
+        // A marker per star, the one being dragged brighter.
+        for (k, star) in self.scene.emission.stars.iter().enumerate() {
+            if let Some((x, y)) =
+                rig::project(&self.scene.camera, star.position, (rect.width(), rect.height()))
+            {
+                let at = rect.min + Vec2::new(x, y);
+                let alpha = if self.dragging_star == Some(k) { 255 } else { 200 };
+                if rect.contains(at) {
+                    painter.circle_stroke(
+                        at,
+                        6.0,
+                        (1.5, Color32::from_rgba_unmultiplied(255, 230, 120, alpha)),
+                    );
+                }
             }
         }
     }
@@ -350,7 +358,7 @@ mod tests {
         new.camera.eye.x += 0.1;
         assert_eq!(Dirty::between(&old, &new), Dirty { frame: true, ..Dirty::default() });
         let mut new = old.clone();
-        new.emission.star.y = 0.3;
+        new.emission.stars[0].position.y = 0.3;
         assert_eq!(Dirty::between(&old, &new), Dirty { bake: true, ..Dirty::default() });
         let mut new = old.clone();
         new.gas.seed += 1;

@@ -51,13 +51,43 @@ impl ViewerApp {
             ui.label("contrast");
             ui.add(egui::Slider::new(&mut s.gas.contrast, 0.0..=12.0).clamping(SliderClamping::Edits));
             ui.end_row();
-            for (axis, name) in ["star x", "star y", "star z"].iter().enumerate() {
-                ui.label(*name);
-                ui.add(
-                    egui::Slider::new(&mut s.emission.star[axis], -1.5..=1.5).clamping(SliderClamping::Edits),
-                );
+            ui.label("coupling");
+            ui.add(egui::Slider::new(&mut s.gas.coupling, 0.0..=1.0));
+            ui.end_row();
+            let count = s.emission.stars.len();
+            let mut remove = None;
+            for (k, star) in s.emission.stars.iter_mut().enumerate() {
+                for (axis, name) in ["x", "y", "z"].iter().enumerate() {
+                    ui.label(format!("star {} {name}", k + 1));
+                    ui.add(
+                        egui::Slider::new(&mut star.position[axis], -1.5..=1.5)
+                            .clamping(SliderClamping::Edits),
+                    );
+                    ui.end_row();
+                }
+                ui.label(format!("star {} reach", k + 1));
+                ui.horizontal(|ui| {
+                    ui.add(
+                        egui::Slider::new(&mut star.reach, 0.1..=4.0)
+                            .logarithmic(true)
+                            .clamping(SliderClamping::Edits),
+                    );
+                    if count > 1 && ui.small_button("remove").clicked() {
+                        remove = Some(k);
+                    }
+                });
                 ui.end_row();
             }
+            if let Some(k) = remove {
+                s.emission.stars.remove(k);
+            }
+            ui.label("");
+            if ui.add_enabled(count < nebula::Star::MAX_COUNT, egui::Button::new("add a star")).clicked() {
+                // Beside the last one, so that its marker is seen and can be dragged away.
+                let last = s.emission.stars.last().map_or(nebula::Vec3::ZERO, |s| s.position);
+                s.emission.stars.push(nebula::Star::at(last + nebula::Vec3::new(0.3, 0.0, 0.0)));
+            }
+            ui.end_row();
             ui.label("palette");
             egui::ComboBox::from_id_salt("palette").selected_text(s.emission.palette.name()).show_ui(
                 ui,
@@ -100,6 +130,9 @@ impl ViewerApp {
             ui.end_row();
             ui.label("jitter");
             ui.checkbox(&mut s.render.jitter, "");
+            ui.end_row();
+            ui.label("detail");
+            ui.add(egui::Slider::new(&mut s.render.detail, 0.0..=nebula::RenderParams::MAX_DETAIL));
             ui.end_row();
             ui.label("field of view");
             ui.add(

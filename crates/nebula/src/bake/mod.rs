@@ -43,46 +43,80 @@ pub fn emit(rho: [f32; 4], x: f32, params: &EmissionParams) -> [f32; 4] {
 }
 
 /// Bakes the emission volume. Deterministic whatever the number of threads.
+///
+/// With several stars each voxel takes its bands at the smallest of x_k / L_k: the light of the
+/// star that reaches it best, as an ionization front is set by its nearest, brightest source.
+/// The sweep costs one pass per star.
 pub fn bake(density: &Density, params: &EmissionParams, progress: &dyn Progress) -> Result<Emission> {
     params.validate()?;
     let volume = &density.0;
     let n = volume.size();
     let mut out = Volume::try_zeroed(n)?;
-    progress.start(Stage::Bake, n as u64);
+    progress.start(Stage::Bake, (n * params.stars.len()) as u64);
     match params.method {
         BakeMethod::Exact => {
             out.voxels_mut().par_chunks_mut(n * n).enumerate().for_each(|(z, slice)| {
                 for (i, voxel) in slice.iter_mut().enumerate() {
                     let (x, y) = (i % n, i / n);
-                    let columns = columns_exact(volume, volume.centre(x, y, z), params.star);
-                    *voxel = emit(volume.voxel(x, y, z), optical_depth(columns), params);
+                    let centre = volume.centre(x, y, z);
+                    let depth = params
+                        .stars
+                        .iter()
+                        .map(|s| optical_depth(columns_exact(volume, centre, s.position)) / s.reach)
+                        .fold(f32::INFINITY, f32::min);
+                    *voxel = emit(volume.voxel(x, y, z), depth, params);
                 }
-                progress.advance(1);
+                progress.advance(params.stars.len() as u64);
             });
         }
         BakeMethod::Sweep => {
-            let field = sweep::MeanOpacity::sweep(density, params.star)?;
+            let depths = scaled_depths(density, params, progress)?;
             out.voxels_mut()
                 .par_chunks_mut(n * n)
                 .zip(volume.voxels().par_chunks(n * n))
-                .enumerate()
-                .for_each_init(
-                    || vec![0.0f32; n],
-                    |depths, (z, (slice, rho))| {
-                        for (y, (row, rho)) in slice.chunks_exact_mut(n).zip(rho.chunks_exact(n)).enumerate()
-                        {
-                            field.depth_row(y, z, depths);
-                            for ((voxel, &rho), &x) in row.iter_mut().zip(rho).zip(depths.iter()) {
-                                *voxel = emit(rho, x, params);
-                            }
-                        }
-                        progress.advance(1);
-                    },
-                );
+                .zip(depths.par_chunks(n * n))
+                .for_each(|((slice, rho), depth)| {
+                    for ((voxel, &rho), &x) in slice.iter_mut().zip(rho).zip(depth) {
+                        *voxel = emit(rho, x, params);
+                    }
+                });
         }
     }
     progress.finish();
     Ok(Emission(out))
+}
+
+/// Every voxel's smallest x_k / L_k over the stars, by one sweep per star, in storage order.
+/// `shaders/bake.wgsl`'s `combine` is the GPU twin of the per-star step.
+pub fn scaled_depths(
+    density: &Density,
+    params: &EmissionParams,
+    progress: &dyn Progress,
+) -> Result<Vec<f32>> {
+    let n = density.0.size();
+    let mut depths = crate::sys::alloc::filled(n * n * n, f32::INFINITY, "the optical depths")?;
+    for star in &params.stars {
+        let field = sweep::MeanOpacity::sweep(density, star.position)?;
+        depths.par_chunks_mut(n * n).enumerate().for_each_init(
+            || vec![0.0f32; n],
+            |row_depths, (z, slice)| {
+                for (y, row) in slice.chunks_exact_mut(n).enumerate() {
+                    field.depth_row(y, z, row_depths);
+                    for (d, &x) in row.iter_mut().zip(row_depths.iter()) {
+                        *d = combine(*d, x, star.reach);
+                    }
+                }
+                progress.advance(1);
+            },
+        );
+    }
+    Ok(depths)
+}
+
+/// One star's optical depth `x` of reach `reach` folded into the smallest so far.
+#[inline]
+pub fn combine(smallest: f32, x: f32, reach: f32) -> f32 {
+    smallest.min(x / reach)
 }
 
 #[cfg(test)]
@@ -122,6 +156,66 @@ mod tests {
                 assert_eq!((voxel[1], voxel[2]), (0.0, 0.0), "{method:?}");
             }
         }
+    }
+
+    /// Uniform gas with enough neutral gas that one star lights only its own neighbourhood.
+    fn two_star_gas() -> Density {
+        uniform(24, [0.5, 0.5, 0.5, 0.05])
+    }
+
+    /// Oxygen's glow at the voxel nearest `p`.
+    fn oxygen_at(emission: &Emission, p: glam::Vec3) -> f32 {
+        let n = emission.0.size();
+        let g = ((p + 1.0) * 0.5 * n as f32).floor().as_uvec3().min(glam::UVec3::splat(n as u32 - 1));
+        emission.0.voxel(g.x as usize, g.y as usize, g.z as usize)[2]
+    }
+
+    #[test]
+    fn two_stars_light_both_neighbourhoods() {
+        use crate::params::Star;
+        let density = two_star_gas();
+        let (a, b) = (glam::Vec3::new(-0.6, 0.0, 0.0), glam::Vec3::new(0.6, 0.0, 0.0));
+        for method in BakeMethod::ALL {
+            let one = EmissionParams { method, ..EmissionParams::default().with_star(a) };
+            let lone = bake(&density, &one, &Silent).unwrap();
+            assert!(oxygen_at(&lone, a) > 0.3, "{method:?}: the star lights its own neighbourhood");
+            assert_eq!(oxygen_at(&lone, b), 0.0, "{method:?}: and not the other's");
+            let both = EmissionParams { stars: vec![Star::at(a), Star::at(b)], ..one.clone() };
+            let pair = crate::sys::same_on_one_thread_and_three(|| bake(&density, &both, &Silent).unwrap().0);
+            let pair = Emission(pair);
+            assert!(oxygen_at(&pair, a) > 0.3 && oxygen_at(&pair, b) > 0.3, "{method:?}");
+            // Each voxel glows by the nearer star: the pair's light is the brighter of the two
+            // lone stars' wherever the bands fall off with depth (oxygen does, past its peak).
+            let other =
+                bake(&density, &EmissionParams { stars: vec![Star::at(b)], ..one.clone() }, &Silent).unwrap();
+            for ((p, s), t) in pair.0.voxels().iter().zip(lone.0.voxels()).zip(other.0.voxels()) {
+                assert!(
+                    (p[2] - s[2].max(t[2])).abs() < 1e-5,
+                    "{method:?}: {} vs {} and {}",
+                    p[2],
+                    s[2],
+                    t[2]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn a_longer_reach_lights_further() {
+        use crate::params::Star;
+        let density = two_star_gas();
+        let lit = |reach: f32| {
+            let params = EmissionParams {
+                stars: vec![Star { position: glam::Vec3::ZERO, reach }],
+                ..Default::default()
+            };
+            bake(&density, &params, &Silent).unwrap().0.voxels().iter().filter(|v| v[2] > 0.0).count()
+        };
+        let (short, unit, long) = (lit(0.5), lit(1.0), lit(2.0));
+        assert!(short < unit && unit < long, "{short} {unit} {long} voxels lit");
+        // In uniform gas the depth grows linearly with distance, so the lit radius scales with
+        // the reach: 8 times the volume for twice the reach, until the cube's walls.
+        assert!(long as f64 > 4.0 * unit as f64, "{unit} -> {long}");
     }
 
     #[test]

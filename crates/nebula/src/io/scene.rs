@@ -58,7 +58,7 @@ fn describe(text: &str, error: &toml::de::Error) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::{Palette, ToneMap, Vec3};
+    use crate::{Palette, Star, ToneMap, Vec3};
 
     #[test]
     fn the_empty_file_is_the_default_scene() {
@@ -67,11 +67,13 @@ mod tests {
 
     #[test]
     fn keys_are_the_command_lines_names() {
-        let text = "[gas]\nfrequency = 4.5\n[emission]\nstar = [0.25, -0.5, 0.0]\npalette = \"hydrogen\"\n\
+        let text = "[gas]\nfrequency = 4.5\n[emission]\nstar = [[0.25, -0.5, 0.0], [1, 2, 3, 0.5]]\npalette = \"hydrogen\"\n\
                     oxygen_ramp = [-0.1, 0.3]\n[camera]\nfov = 60.0\n[tone]\ntone_map = \"reinhard\"\n";
         let scene = from_toml(text).unwrap();
         assert_eq!(scene.gas.base_frequency, 4.5);
-        assert_eq!(scene.emission.star, Vec3::new(0.25, -0.5, 0.0));
+        let stars =
+            [Star::at(Vec3::new(0.25, -0.5, 0.0)), Star { position: Vec3::new(1.0, 2.0, 3.0), reach: 0.5 }];
+        assert_eq!(scene.emission.stars, stars);
         assert_eq!(scene.emission.palette, Palette::Hydrogen);
         assert_eq!((scene.emission.oxygen.a, scene.emission.oxygen.b), (-0.1, 0.3));
         assert_eq!(scene.camera.fov_y_degrees, 60.0);
@@ -82,7 +84,8 @@ mod tests {
     fn scenes_round_trip_through_text_and_files() {
         let mut scene = Scene::default();
         scene.gas.seed = 77;
-        scene.emission.star = Vec3::new(0.25, -0.5, 0.0);
+        scene.emission.stars =
+            vec![Star::at(Vec3::new(0.25, -0.5, 0.0)), Star { position: Vec3::ONE, reach: 2.0 }];
         scene.camera.eye = Vec3::new(0.1, 0.2, 0.3);
         scene.tone.tone_map = ToneMap::Reinhard;
         assert_eq!(from_toml(&to_toml(&scene)).unwrap(), scene);
@@ -115,9 +118,11 @@ mod tests {
         assert!(wrong_type.starts_with("gas.seed: "), "{wrong_type}");
         let palette = error("[emission]\npalette = \"rainbow\"\n");
         assert!(palette.starts_with("emission.palette: ") && palette.contains("rainbow"), "{palette}");
+        let star = error("[emission]\nstar = [[0, 0]]\n");
+        assert!(star.starts_with("emission.star: ") && star.contains("[x, y, z]"), "{star}");
         let table = error("[lights]\nstar = [0, 0, 0]\n");
         assert!(table.contains("lights"), "{table}");
-        for e in [unknown, wrong_type, palette, table] {
+        for e in [unknown, wrong_type, palette, star, table] {
             assert!(!e.contains('\n'), "one line: {e}");
         }
         let missing = read(Path::new("/nonexistent/scene.toml")).unwrap_err();

@@ -101,6 +101,64 @@ impl Palette {
     }
 }
 
+/// One ionizing star: where it is and how far its light reaches.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(try_from = "Vec<f32>", into = "[f32; 4]")
+)]
+pub struct Star {
+    /// In cube coordinates; it may lie outside the cube.
+    pub position: Vec3,
+    /// Scales the optical depth the star's light reaches: a star of reach L lights gas as a star
+    /// of reach 1 lights gas of 1/L its density. In (0, MAX_REACH]; 1 for a lone star.
+    pub reach: f32,
+}
+
+impl Star {
+    /// The most stars a bake takes: each costs one sweep (about a bake's time).
+    pub const MAX_COUNT: usize = 8;
+    /// The largest reach: beyond it one star outshines every other by far.
+    pub const MAX_REACH: f32 = 100.0;
+
+    /// A star of reach 1 at `position`.
+    pub fn at(position: Vec3) -> Self {
+        Star { position, reach: 1.0 }
+    }
+
+    fn validate(self) -> Result<()> {
+        check_coordinate("star", self.position)?;
+        if !(self.reach > 0.0 && self.reach <= Self::MAX_REACH) {
+            return Err(Error::invalid(
+                "star",
+                format!("a reach L in (0, {}] after x,y,z", Self::MAX_REACH),
+                self.reach,
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// A star as `[x, y, z]` (reach 1) or `[x, y, z, reach]`, as scene files write it.
+impl TryFrom<Vec<f32>> for Star {
+    type Error = String;
+
+    fn try_from(v: Vec<f32>) -> std::result::Result<Self, String> {
+        match v[..] {
+            [x, y, z] => Ok(Star::at(Vec3::new(x, y, z))),
+            [x, y, z, reach] => Ok(Star { position: Vec3::new(x, y, z), reach }),
+            _ => Err(format!("expected [x, y, z] or [x, y, z, reach], got {} numbers", v.len())),
+        }
+    }
+}
+
+impl From<Star> for [f32; 4] {
+    fn from(s: Star) -> Self {
+        [s.position.x, s.position.y, s.position.z, s.reach]
+    }
+}
+
 /// Where the ionizing star goes.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum StarPlacement {
@@ -142,8 +200,12 @@ impl BakeMethod {
     serde(default, deny_unknown_fields)
 )]
 pub struct EmissionParams {
-    /// The ionizing star in cube coordinates; it may lie outside the cube. Default (0, 0, 0).
-    pub star: Vec3,
+    /// The ionizing stars, 1 to [`Star::MAX_COUNT`] of them. Each voxel glows by the star that
+    /// reaches it best: its bands are read at the smallest of x_k / L_k, the optical depth toward
+    /// star k over that star's reach. Default one star at (0, 0, 0). In files, `star` as on the
+    /// command line: a list of `[x, y, z]` or `[x, y, z, reach]`.
+    #[cfg_attr(feature = "serde", serde(rename = "star"))]
+    pub stars: Vec<Star>,
     /// Element colours. Default `sho`.
     pub palette: Palette,
     /// Oxygen's band. Default (-0.2, 0.4).
@@ -167,7 +229,7 @@ pub struct EmissionParams {
 impl Default for EmissionParams {
     fn default() -> Self {
         EmissionParams {
-            star: Vec3::ZERO,
+            stars: vec![Star::at(Vec3::ZERO)],
             palette: Palette::Sho,
             oxygen: Ramp::OXYGEN,
             hydrogen: Ramp::HYDROGEN,
@@ -179,6 +241,11 @@ impl Default for EmissionParams {
 }
 
 impl EmissionParams {
+    /// The parameters with one star of reach 1 at `position`.
+    pub fn with_star(self, position: Vec3) -> Self {
+        EmissionParams { stars: vec![Star::at(position)], ..self }
+    }
+
     /// The colours of hydrogen, oxygen and sulfur: the custom ones, or the palette's.
     pub fn element_colours(&self) -> [Vec3; 3] {
         self.colours.map_or(self.palette.colours(), |c| c.map(Vec3::from_array))
@@ -186,7 +253,16 @@ impl EmissionParams {
 
     /// Checks every field; the error names the first one at fault.
     pub fn validate(&self) -> Result<()> {
-        check_coordinate("star", self.star)?;
+        if self.stars.is_empty() || self.stars.len() > Star::MAX_COUNT {
+            return Err(Error::invalid(
+                "star",
+                format!("1 to {} stars", Star::MAX_COUNT),
+                format!("{} stars", self.stars.len()),
+            ));
+        }
+        for star in &self.stars {
+            star.validate()?;
+        }
         if let Some(colours) = self.colours
             && !colours.iter().flatten().all(|c| (0.0..=10.0).contains(c))
         {

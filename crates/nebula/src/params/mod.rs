@@ -9,7 +9,7 @@ mod view;
 
 use glam::Vec3;
 
-pub use emission::{BakeMethod, EmissionParams, Palette, Ramp, StarPlacement};
+pub use emission::{BakeMethod, EmissionParams, Palette, Ramp, Star, StarPlacement};
 pub use gas::GasParams;
 pub use preset::{Preset, Ramps};
 pub use scene::Scene;
@@ -111,7 +111,17 @@ mod tests {
         assert_eq!(camera(|c| c.eye.y = f32::NAN), "eye");
         assert_eq!(camera(|c| c.target.z = f32::NAN), "target");
         for star in [Vec3::new(f32::NAN, 0.0, 0.0), Vec3::new(0.0, 0.0, f32::NEG_INFINITY)] {
-            let e = EmissionParams { star, ..EmissionParams::default() };
+            let e = EmissionParams::default().with_star(star);
+            assert_eq!(name(e.validate().unwrap_err()), "star");
+        }
+        let many =
+            EmissionParams { stars: vec![Star::at(Vec3::ZERO); Star::MAX_COUNT + 1], ..Default::default() };
+        assert_eq!(name(many.validate().unwrap_err()), "star");
+        let none = EmissionParams { stars: Vec::new(), ..Default::default() };
+        assert_eq!(name(none.validate().unwrap_err()), "star");
+        for reach in [0.0, -1.0, f32::NAN, f32::INFINITY, Star::MAX_REACH * 2.0] {
+            let e =
+                EmissionParams { stars: vec![Star { position: Vec3::ZERO, reach }], ..Default::default() };
             assert_eq!(name(e.validate().unwrap_err()), "star");
         }
 
