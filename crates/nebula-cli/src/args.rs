@@ -179,7 +179,7 @@ pub struct BakeArgs {
     /// reaches (default 1). Each voxel glows by the star that reaches it best [default: auto; 0,0,0 under --preset thesis]
     #[arg(long, allow_hyphen_values = true, value_name = "auto|X,Y,Z[,L]", value_parser = parse_star)]
     pub star: Vec<StarArg>,
-    /// Element colours: sho (sulfur red, hydrogen green, oxygen blue), hydrogen (hydrogen alone, red) or hoo (hydrogen red, oxygen teal).
+    /// Element colours: sho (sulfur red, hydrogen green, oxygen blue), hydrogen (hydrogen alone, red), hoo (hydrogen red, oxygen teal) or natural (true colour: the lines through the CIE 1931 observer).
     #[arg(long, default_value = EmissionParams::default().palette.name(), value_parser = named(&Palette::ALL, Palette::name))]
     pub palette: Palette,
     /// Custom colours of hydrogen, oxygen and sulfur as sRGB hex, e.g. ff2010,20c0ff,ff9000 (in place of --palette).

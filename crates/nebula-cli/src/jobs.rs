@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 
 use nebula::io::{AtomicFile, nrrd, png};
 use nebula::memory::{self, Peak};
+use nebula::params::colour::LineColours;
 use nebula::render::fast::{self, RenderVolume};
 use nebula::{BakeMethod, Density, Emission, EmissionParams, Error, GasParams, Preset, human_bytes};
 
@@ -112,6 +113,15 @@ impl Source {
         }
     }
 
+    /// How rendered channels become colour, where the palette does it per pixel (unknown, and so
+    /// none, for a read emission volume).
+    fn line_colours(&self) -> Option<LineColours> {
+        match self {
+            Source::Generate { bake, .. } | Source::Density { bake, .. } => bake.params.line_colours(),
+            Source::Emission { .. } => None,
+        }
+    }
+
     /// The emission volume, and where its stars are (none known for a read emission volume).
     fn emission(self, report: &Reporter) -> Result<(Emission, Vec<nebula::Vec3>), Failure> {
         let (density, bake) = match self {
@@ -175,6 +185,23 @@ impl Stars {
     }
 }
 
+/// A rendered image made final: into true colour where the palette asks, then the stars drawn.
+fn finish_image(
+    image: &mut nebula::Image,
+    colours: Option<&LineColours>,
+    stars: Option<&Stars>,
+    camera: &nebula::Camera,
+    report: &Reporter,
+) -> Result<(), Failure> {
+    if let Some(colours) = colours {
+        report.stage("colour", || nebula::tonemap::true_colour(image, colours));
+    }
+    if let Some(stars) = stars {
+        stars.draw(image, camera, report)?;
+    }
+    Ok(())
+}
+
 fn bake_stage(density: &Density, bake: &EmissionParams, report: &Reporter) -> Result<Emission, Failure> {
     Ok(report.stage("bake", || nebula::bake(density, bake, report))?)
 }
@@ -222,6 +249,7 @@ pub fn render(args: RenderArgs) -> Result<(), Failure> {
         report.print_timings();
         return Ok(());
     }
+    let colours = source.line_colours();
     let (emission, positions) = source.emission(&report)?;
     let camera = match framing {
         Some(aspect) => frame(&emission, &camera, aspect, &report),
@@ -231,9 +259,7 @@ pub fn render(args: RenderArgs) -> Result<(), Failure> {
     let volume = report.stage("prepare", || RenderVolume::new(&emission))?;
     drop(emission);
     let mut image = render_frames(&volume, &camera, &render, args.repeat, &report)?;
-    if let Some(stars) = &stars {
-        stars.draw(&mut image, &camera, &report)?;
-    }
+    finish_image(&mut image, colours.as_ref(), stars.as_ref(), &camera, &report)?;
     report.stage("write", || {
         let rgb = nebula::tonemap::to_rgb8(&image, &tone)?;
         png::write_rgb8(output, image.width, image.height, &rgb)
@@ -258,6 +284,7 @@ fn gpu_frames(
     let adapter = gpu.adapter();
     report.note("gpu", format!("{} ({:?}, {:?})", adapter.name, adapter.backend, adapter.device_type));
     let finished = |v| gpu.wait().map(|()| v);
+    let colours = source.line_colours();
     let (emission, stars) = match source {
         Source::Emission { path, .. } => {
             let emission = report
@@ -319,9 +346,7 @@ fn gpu_frames(
         image = Some(report.frame(|| gpu.render(&emission, &camera, params)).map_err(failed)?);
     }
     let mut image = image.expect("at least one frame");
-    if let Some(stars) = &stars {
-        stars.draw(&mut image, &camera, report)?;
-    }
+    finish_image(&mut image, colours.as_ref(), stars.as_ref(), &camera, report)?;
     Ok(image)
 }
 

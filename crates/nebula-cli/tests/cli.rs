@@ -206,7 +206,7 @@ fn stars_shine_through_clear_sky_and_not_through_dust() {
 }
 
 #[test]
-fn hoo_is_red_and_teal_and_custom_colours_replace_the_palette() {
+fn hoo_natural_and_custom_colours_colour_the_elements() {
     let dir = tempfile::tempdir().unwrap();
     let run = |extra: &[&str], name: &str| {
         let mut args = vec!["render", "--size", "24", "--width", "48", "--height", "36", "--no-stars"];
@@ -223,6 +223,16 @@ fn hoo_is_red_and_teal_and_custom_colours_replace_the_palette() {
     let custom = run(&["--colors", "ff0000,000000,#000000"], "custom.png");
     let hydrogen = run(&["--palette", "hydrogen"], "hydrogen.png");
     assert!(custom.iter().zip(&hydrogen).all(|(a, b)| a.abs_diff(*b) <= 1));
+    // True colour: [O III]'s teal (green above red) and the Balmer lines' pink (red above green,
+    // blue above green from Hβ), where the Hubble palette shows blue and green.
+    let natural = run(&["--palette", "natural"], "natural.png");
+    let teal = natural.chunks(3).filter(|p| p[1] > 40 && p[1] > p[0] + 20).count();
+    let pink = natural.chunks(3).filter(|p| p[0] > 40 && p[0] > p[1] + 20 && p[2] > p[1]).count();
+    assert!(teal > 20 && pink > 20, "{teal} teal and {pink} pink pixels");
+    // Baked as the Hubble palette, coloured per pixel: the same pixels lit.
+    let sho = run(&[], "sho.png");
+    let lit = |rgb: &[u8]| rgb.chunks(3).filter(|p| p.iter().any(|&c| c > 10)).count() as f64;
+    assert!((lit(&natural) / lit(&sho) - 1.0).abs() < 0.15, "{} vs {} lit", lit(&natural), lit(&sho));
 }
 
 #[test]

@@ -1,4 +1,5 @@
-// From linear light to display pixels for the viewer. Mirrors `nebula::tonemap::tone_pixel`.
+// From linear light to display pixels for the viewer. Mirrors `nebula::tonemap::true_colour` (where
+// the palette colours per pixel) and `nebula::tonemap::tone_pixel`.
 
 // Keep in sync with `ToneUniforms` in src/params.rs.
 struct ToneUniforms {
@@ -7,9 +8,10 @@ struct ToneUniforms {
     curve: u32,     // 0 clamp, 1 exponential, 2 reinhard, 3 asinh
     srgb: u32,
     exposure: f32,
-    _pad0: f32,
+    true_colour: u32, // 1: the channels go through `colours` and into gamut first
     _pad1: f32,
     _pad2: f32,
+    colours: array<vec4<f32>, 3>, // the colours of the r, g and b channels (sulfur, hydrogen, oxygen)
 }
 
 @group(0) @binding(0) var<uniform> u: ToneUniforms;
@@ -34,13 +36,32 @@ fn curve(v: f32) -> f32 {
     return v / (1.0 + v);
 }
 
+// `nebula::params::colour::gamut_map`: white of the colour's own luminance mixed in until no
+// channel is negative.
+fn gamut_map(rgb: vec3<f32>) -> vec3<f32> {
+    let low = min(rgb.x, min(rgb.y, rgb.z));
+    if low >= 0.0 {
+        return rgb;
+    }
+    let y = dot(rgb, vec3<f32>(0.2126, 0.7152, 0.0722));
+    if y <= 0.0 {
+        return vec3<f32>(0.0);
+    }
+    let t = y / (y - low);
+    return max(vec3<f32>(y) + (rgb - vec3<f32>(y)) * t, vec3<f32>(0.0));
+}
+
 // `nebula::tonemap::tone_pixel` for each pixel, into the display texture.
 @compute @workgroup_size(8, 8)
 fn main(@builtin(global_invocation_id) id: vec3<u32>) {
     if id.x >= u.width || id.y >= u.height {
         return;
     }
-    let exposed = max(pixels[id.y * u.width + id.x].xyz * u.exposure, vec3<f32>(0.0));
+    var light = pixels[id.y * u.width + id.x].xyz;
+    if u.true_colour != 0u {
+        light = gamut_map(u.colours[0].xyz * light.x + u.colours[1].xyz * light.y + u.colours[2].xyz * light.z);
+    }
+    let exposed = max(light * u.exposure, vec3<f32>(0.0));
     var mapped = min(exposed, vec3<f32>(1.0));
     if u.curve != 0u {
         let peak = max(exposed.x, max(exposed.y, exposed.z));

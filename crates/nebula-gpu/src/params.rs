@@ -95,9 +95,11 @@ pub struct ToneUniforms {
     pub curve: u32,
     pub srgb: u32,
     pub exposure: f32,
-    pub _pad0: f32,
+    pub true_colour: u32,
     pub _pad1: f32,
     pub _pad2: f32,
+    /// The colours of the r, g and b channels, where `true_colour` is 1.
+    pub colours: [[f32; 4]; 3],
 }
 
 #[cfg(test)]
@@ -189,6 +191,9 @@ mod tests {
                 detail
             }
         );
-        check!(tonemap, ToneUniforms { width, height, curve, srgb, exposure, _pad0, _pad1, _pad2 });
+        check!(
+            tonemap,
+            ToneUniforms { width, height, curve, srgb, exposure, true_colour, _pad1, _pad2, colours }
+        );
     }
 }

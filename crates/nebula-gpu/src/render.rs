@@ -1,6 +1,7 @@
 //! Ray casting: `shaders/render.wgsl`, mirroring `nebula::render::fast::render`; and
 //! `shaders/tonemap.wgsl`, mirroring `nebula::tonemap::tone_pixel`, for the viewer's display.
 
+use nebula::params::colour::LineColours;
 use nebula::render::Blend;
 use nebula::render::camera::RayGenerator;
 use nebula::render::detail::{DetailField, Modulation};
@@ -205,13 +206,15 @@ impl Gpu {
         })
     }
 
-    /// Renders into a display target and tone maps it there, without reading anything back.
+    /// Renders into a display target and tone maps it there, without reading anything back;
+    /// through `colours` first where the palette colours per pixel.
     pub fn render_to(
         &self,
         emission: &GpuVolume,
         camera: &Camera,
         params: &RenderParams,
         tone: &ToneParams,
+        colours: Option<&LineColours>,
         target: &DisplayTarget,
     ) -> Result<()> {
         self.checked(|| {
@@ -229,9 +232,12 @@ impl Gpu {
                 },
                 srgb: u32::from(tone.srgb),
                 exposure: tone.exposure,
-                _pad0: 0.0,
+                true_colour: u32::from(colours.is_some()),
                 _pad1: 0.0,
                 _pad2: 0.0,
+                colours: colours.map_or([[0.0; 4]; 3], |c| {
+                    [c.matrix.x_axis, c.matrix.y_axis, c.matrix.z_axis].map(|v| v.extend(0.0).to_array())
+                }),
             };
             let d = &self.device;
             let mut encoder = d

@@ -240,27 +240,31 @@ fn tone_mapping_on_the_gpu_matches_the_cpu() {
     // exercised over most of its levels.
     let brightest = linear.pixels.iter().flat_map(|p| p[..3].to_vec()).fold(0.0f32, f32::max);
     assert!(brightest > 0.0, "an empty test image");
-    for tone_map in ToneMap::ALL {
-        for srgb in [false, true] {
-            let tone = ToneParams { exposure: 1.2 / brightest, tone_map, srgb };
-            gpu.render_to(&emission, &camera, &params, &tone, &target).unwrap();
-            let shown = read_display(&gpu, &target);
-            let expected = nebula::tonemap::to_rgb8(&linear, &tone).unwrap();
-            let worst = shown
-                .chunks_exact(4)
-                .zip(expected.chunks_exact(3))
-                .flat_map(|(s, e)| (0..3).map(move |c| s[c].abs_diff(e[c])))
-                .max()
-                .unwrap();
-            // Rounding of the last level is the only difference allowed.
-            assert!(worst <= 1, "{tone_map:?}, srgb {srgb}: {worst} levels apart");
-            let lit = expected.iter().filter(|&&v| v > 8).count();
-            let brightest = expected.iter().max().copied().unwrap_or(0);
-            assert!(
-                lit > expected.len() / 50,
-                "{tone_map:?}, srgb {srgb}: a nearly black test image ({lit} lit, brightest {brightest})"
-            );
-        }
+    // And the natural palette's true colour, per pixel, before the curve.
+    let natural = nebula::params::colour::LineColours::natural();
+    let mut coloured = linear.clone();
+    nebula::tonemap::true_colour(&mut coloured, &natural);
+    let cases = ToneMap::ALL.into_iter().flat_map(|t| [(t, false, None), (t, true, None)]);
+    for (tone_map, srgb, colours) in cases.chain([(ToneMap::Asinh, false, Some(&natural))]) {
+        let tone = ToneParams { exposure: 1.2 / brightest, tone_map, srgb };
+        gpu.render_to(&emission, &camera, &params, &tone, colours, &target).unwrap();
+        let shown = read_display(&gpu, &target);
+        let source = if colours.is_some() { &coloured } else { &linear };
+        let expected = nebula::tonemap::to_rgb8(source, &tone).unwrap();
+        let worst = shown
+            .chunks_exact(4)
+            .zip(expected.chunks_exact(3))
+            .flat_map(|(s, e)| (0..3).map(move |c| s[c].abs_diff(e[c])))
+            .max()
+            .unwrap();
+        // Rounding of the last level is the only difference allowed.
+        assert!(worst <= 1, "{tone_map:?}, srgb {srgb}: {worst} levels apart");
+        let lit = expected.iter().filter(|&&v| v > 8).count();
+        let brightest = expected.iter().max().copied().unwrap_or(0);
+        assert!(
+            lit > expected.len() / 50,
+            "{tone_map:?}, srgb {srgb}: a nearly black test image ({lit} lit, brightest {brightest})"
+        );
     }
 }
 

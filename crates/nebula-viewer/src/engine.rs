@@ -9,6 +9,7 @@ use std::sync::{Arc, Condvar, Mutex};
 use std::thread;
 use std::time::{Duration, Instant};
 
+use nebula::params::colour::LineColours;
 use nebula::render::fast::RenderVolume;
 use nebula::{Camera, Density, EmissionParams, GasParams, Progress, RenderParams, Stage, ToneParams};
 
@@ -187,6 +188,8 @@ pub struct FrameJob {
     pub camera: Camera,
     pub params: RenderParams,
     pub tone: ToneParams,
+    /// Where the palette colours per pixel: how.
+    pub colours: Option<LineColours>,
 }
 
 /// A finished CPU frame: 8-bit RGBA rows, and how long the ray casting took.
@@ -215,8 +218,11 @@ impl FrameWorker {
                     let start = Instant::now();
                     let frame =
                         nebula::render::fast::render(&job.volume, &job.camera, &job.params, &nebula::Silent)
-                            .and_then(|image| {
+                            .and_then(|mut image| {
                                 let took = start.elapsed();
+                                if let Some(colours) = &job.colours {
+                                    nebula::tonemap::true_colour(&mut image, colours);
+                                }
                                 let rgb = nebula::tonemap::to_rgb8(&image, &job.tone)?;
                                 let rgba =
                                     rgb.chunks_exact(3).flat_map(|p| [p[0], p[1], p[2], 255]).collect();

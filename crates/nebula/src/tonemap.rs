@@ -1,6 +1,8 @@
-//! From linear light to 8-bit display values: exposure, a tone curve, and the sRGB encoding.
+//! From linear light to 8-bit display values: true colour where the palette asks, exposure, a
+//! tone curve, and the sRGB encoding.
 
 use crate::error::{Error, Result};
+use crate::params::colour::LineColours;
 use crate::params::{ToneMap, ToneParams};
 use crate::render::Image;
 
@@ -53,6 +55,15 @@ pub fn tone_pixel(rgb: [f32; 3], params: &ToneParams) -> [f32; 3] {
         }
     };
     if params.srgb { mapped.map(srgb_encode) } else { mapped }
+}
+
+/// Rendered channels to true colour, in place: every pixel through `colours` (the natural
+/// palette's line colours) and into the sRGB gamut. Opacity is kept.
+pub fn true_colour(image: &mut Image, colours: &LineColours) {
+    for p in &mut image.pixels {
+        let [r, g, b] = colours.apply([p[0], p[1], p[2]]);
+        *p = [r, g, b, p[3]];
+    }
 }
 
 /// A display value in [0, 1] to 8 bits: round(255 v).

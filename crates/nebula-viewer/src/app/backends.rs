@@ -6,6 +6,7 @@ use std::time::{Duration, Instant};
 
 use eframe::egui_wgpu;
 use eframe::wgpu;
+use nebula::params::colour::LineColours;
 use nebula::render::fast::RenderVolume;
 use nebula::{Camera, RenderParams, ToneParams};
 use nebula_gpu::{DisplayTarget, Gpu, GpuVolume};
@@ -41,6 +42,8 @@ pub(super) struct FrameRequest {
     pub(super) camera: Camera,
     pub(super) params: RenderParams,
     pub(super) tone: ToneParams,
+    /// Where the palette colours per pixel: how.
+    pub(super) colours: Option<LineColours>,
     /// Whether a new frame is wanted now (otherwise the last one is shown).
     pub(super) wanted: bool,
 }
@@ -143,7 +146,14 @@ impl GpuEngine {
                 let start = Instant::now();
                 let result = self
                     .gpu
-                    .render_to(emission, &request.camera, &request.params, &request.tone, target)
+                    .render_to(
+                        emission,
+                        &request.camera,
+                        &request.params,
+                        &request.tone,
+                        request.colours.as_ref(),
+                        target,
+                    )
                     .and_then(|()| self.gpu.wait());
                 match result {
                     Ok(()) => {
@@ -187,8 +197,8 @@ impl CpuEngine {
             && !self.pending
             && let Some(volume) = &self.volume
         {
-            let FrameRequest { camera, params, tone, .. } = request;
-            self.frames.request(FrameJob { volume: Arc::clone(volume), camera, params, tone });
+            let FrameRequest { camera, params, tone, colours, .. } = request;
+            self.frames.request(FrameJob { volume: Arc::clone(volume), camera, params, tone, colours });
             self.pending = true;
             out.served = true;
         }

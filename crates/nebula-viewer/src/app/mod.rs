@@ -253,8 +253,14 @@ impl ViewerApp {
         if params.validate().is_err() {
             return;
         }
-        let request =
-            FrameRequest { camera: self.scene.camera.clone(), params, tone: self.scene.tone.clone(), wanted };
+        let request = FrameRequest {
+            camera: self.scene.camera.clone(),
+            params,
+            tone: self.scene.tone.clone(),
+            // The baked volume's palette: the one last applied.
+            colours: self.applied.emission.line_colours(),
+            wanted,
+        };
         let outcome = self.engine.frame(ui.ctx(), request);
         if let Some(e) = outcome.error {
             self.error = Some(e);

@@ -76,11 +76,14 @@ pub enum Palette {
     /// The two-filter palette of amateur narrowband imaging: hydrogen (Hα) red, oxygen ([O III])
     /// green and blue, sulfur unseen.
     Hoo,
+    /// True colour: each element's lines through the CIE 1931 observer (`params::colour`).
+    /// Baked as the Hubble palette's channels, turned into colour per pixel, then into gamut.
+    Natural,
 }
 
 impl Palette {
     /// Every palette, in the order the help lists them.
-    pub const ALL: [Palette; 3] = [Palette::Sho, Palette::Hydrogen, Palette::Hoo];
+    pub const ALL: [Palette; 4] = [Palette::Sho, Palette::Hydrogen, Palette::Hoo, Palette::Natural];
 
     /// Its name on the command line and in files.
     pub fn name(self) -> &'static str {
@@ -88,13 +91,16 @@ impl Palette {
             Palette::Sho => "sho",
             Palette::Hydrogen => "hydrogen",
             Palette::Hoo => "hoo",
+            Palette::Natural => "natural",
         }
     }
 
-    /// Linear RGB colour of hydrogen, oxygen and sulfur, in that order.
+    /// Linear RGB colour of hydrogen, oxygen and sulfur, in that order, as baked. The natural
+    /// palette bakes the Hubble palette's channels (sulfur, hydrogen, oxygen in r, g, b), which
+    /// [`EmissionParams::line_colours`] turns into true colour per pixel.
     pub fn colours(self) -> [Vec3; 3] {
         match self {
-            Palette::Sho => [Vec3::Y, Vec3::Z, Vec3::X],
+            Palette::Sho | Palette::Natural => [Vec3::Y, Vec3::Z, Vec3::X],
             Palette::Hydrogen => [Vec3::X, Vec3::ZERO, Vec3::ZERO],
             Palette::Hoo => [Vec3::X, Vec3::new(0.0, 1.0, 1.0), Vec3::ZERO],
         }
@@ -244,6 +250,12 @@ impl EmissionParams {
     /// The parameters with one star of reach 1 at `position`.
     pub fn with_star(self, position: Vec3) -> Self {
         EmissionParams { stars: vec![Star::at(position)], ..self }
+    }
+
+    /// How the rendered channels become colour where that happens per pixel (the natural
+    /// palette): `None` where the bake has coloured them already.
+    pub fn line_colours(&self) -> Option<super::colour::LineColours> {
+        (self.palette == Palette::Natural && self.colours.is_none()).then(super::colour::LineColours::natural)
     }
 
     /// The colours of hydrogen, oxygen and sulfur: the custom ones, or the palette's.

@@ -9,6 +9,7 @@ mod view;
 
 use glam::Vec3;
 
+pub mod colour;
 pub use emission::{BakeMethod, EmissionParams, Palette, Ramp, Star, StarPlacement};
 pub use gas::GasParams;
 pub use preset::{Preset, Ramps};
