@@ -56,6 +56,9 @@ pub struct ViewerArgs {
     /// Ray cast on the CPU even where there is a GPU.
     #[arg(long)]
     pub cpu: bool,
+    /// Draw no stars: neither the background field nor the ionizing stars.
+    #[arg(long, help_heading = "Camera and image")]
+    pub no_stars: bool,
     /// Render this many frames once the scene is ready, print their times, and exit.
     #[arg(long, value_name = "N", value_parser = parse_repeat, help_heading = "Reporting")]
     pub frames: Option<u32>,

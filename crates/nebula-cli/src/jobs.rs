@@ -455,6 +455,7 @@ pub fn view(args: crate::args::ViewerArgs) -> Result<(), Failure> {
         window: (width + 270, height),
         frames: args.frames,
         screenshot: args.screenshot,
+        stars: args.view.preset.stars() && !args.no_stars,
     };
     nebula_viewer::run(options).map_err(Failure)
 }

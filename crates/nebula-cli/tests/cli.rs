@@ -226,8 +226,9 @@ fn hoo_natural_and_custom_colours_colour_the_elements() {
     // True colour: [O III]'s teal (green above red) and the Balmer lines' pink (red above green,
     // blue above green from Hβ), where the Hubble palette shows blue and green.
     let natural = run(&["--palette", "natural"], "natural.png");
-    let teal = natural.chunks(3).filter(|p| p[1] > 40 && p[1] > p[0] + 20).count();
-    let pink = natural.chunks(3).filter(|p| p[0] > 40 && p[0] > p[1] + 20 && p[2] > p[1]).count();
+    let teal = natural.chunks(3).filter(|p| p[1] > 40 && p[1] > p[0].saturating_add(20)).count();
+    let pink =
+        natural.chunks(3).filter(|p| p[0] > 40 && p[0] > p[1].saturating_add(20) && p[2] > p[1]).count();
     assert!(teal > 20 && pink > 20, "{teal} teal and {pink} pink pixels");
     // Baked as the Hubble palette, coloured per pixel: the same pixels lit.
     let sho = run(&[], "sho.png");
@@ -649,7 +650,7 @@ fn assert_shows_the_nebula(path: &Path) {
     let lit = view.iter().filter(|p| p.iter().any(|&c| c > 24)).count();
     assert!(lit > view.len() / 20, "the view is nearly black: {lit} of {} pixels lit", view.len());
     // Oxygen is blue, or teal where hydrogen's green mixes in: either way blue well above red.
-    let blue = view.iter().filter(|p| p[2] > 60 && p[2] > p[0] + 20).count();
+    let blue = view.iter().filter(|p| p[2] > 60 && p[2] > p[0].saturating_add(20)).count();
     assert!(blue > 50, "no oxygen blue in the view ({blue} pixels)");
     let distinct: std::collections::HashSet<[u8; 3]> = view.iter().copied().collect();
     assert!(distinct.len() > 200, "a nearly uniform view: {} colours", distinct.len());

@@ -14,7 +14,7 @@ mod render;
 
 use std::fmt;
 
-pub use render::DisplayTarget;
+pub use render::{DisplayTarget, StarsToDraw};
 
 /// What can go wrong on the GPU path.
 #[derive(Debug)]

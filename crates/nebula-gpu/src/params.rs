@@ -102,6 +102,31 @@ pub struct ToneUniforms {
     pub colours: [[f32; 4]; 3],
 }
 
+/// `shaders/stars.wgsl`: `StarUniforms`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub struct StarUniforms {
+    pub width: u32,
+    pub height: u32,
+    pub tiles_x: u32,
+    pub reach: i32,
+    pub sigma: f32,
+    pub _pad0: f32,
+    pub _pad1: f32,
+    pub _pad2: f32,
+}
+
+/// `shaders/stars.wgsl`: `TransmittanceUniforms`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub struct TransmittanceUniforms {
+    pub eye: [f32; 4],
+    pub count: u32,
+    pub step: f32,
+    pub alpha: f32,
+    pub _pad: f32,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -139,6 +164,9 @@ mod tests {
         let bake = include_str!("../shaders/bake.wgsl");
         let render = include_str!("../shaders/render.wgsl");
         let tonemap = include_str!("../shaders/tonemap.wgsl");
+        let stars = include_str!("../shaders/stars.wgsl");
+        check!(stars, StarUniforms { width, height, tiles_x, reach, sigma, _pad0, _pad1, _pad2 });
+        check!(stars, TransmittanceUniforms { eye, count, step, alpha, _pad });
         check!(
             generate,
             GenerateUniforms {

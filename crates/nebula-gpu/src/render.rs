@@ -6,14 +6,17 @@ use nebula::render::Blend;
 use nebula::render::camera::RayGenerator;
 use nebula::render::detail::{DetailField, Modulation};
 use nebula::render::fast::TERMINATION;
+use nebula::render::stars::{self, Splat};
 use nebula::{Camera, Image, RenderParams, ToneMap, ToneParams};
 
-use crate::params::{RenderUniforms, ToneUniforms};
+use crate::params::{RenderUniforms, StarUniforms, ToneUniforms, TransmittanceUniforms};
 use crate::{Gpu, GpuError, GpuVolume, Result, buffer_with, pipeline};
 
 #[derive(Debug)]
 pub(crate) struct Pipelines {
     cast: wgpu::ComputePipeline,
+    stars: wgpu::ComputePipeline,
+    transmittance: wgpu::ComputePipeline,
     tone: wgpu::ComputePipeline,
     sampler: wgpu::Sampler,
     /// `nebula::render::detail::DetailField`'s texels, uploaded once.
@@ -24,6 +27,7 @@ impl Pipelines {
     pub(crate) fn new(device: &wgpu::Device) -> Self {
         let cast = device.create_shader_module(wgpu::include_wgsl!("../shaders/render.wgsl"));
         let tone = device.create_shader_module(wgpu::include_wgsl!("../shaders/tonemap.wgsl"));
+        let stars = device.create_shader_module(wgpu::include_wgsl!("../shaders/stars.wgsl"));
         let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
             label: Some("emission"),
             address_mode_u: wgpu::AddressMode::ClampToEdge,
@@ -41,6 +45,8 @@ impl Pipelines {
         );
         Pipelines {
             cast: pipeline(device, &cast, "main"),
+            stars: pipeline(device, &stars, "main"),
+            transmittance: pipeline(device, &stars, "transmittance"),
             tone: pipeline(device, &tone, "main"),
             sampler,
             detail,
@@ -76,7 +82,155 @@ impl DisplayTarget {
     }
 }
 
+/// The stars drawn over a display frame: the background field, and the ionizing stars, whose
+/// transmittance the GPU computes.
+#[derive(Debug, Clone, Copy)]
+pub struct StarsToDraw<'a> {
+    pub field: &'a [stars::Star],
+    pub ionizing: &'a [nebula::Vec3],
+}
+
+/// Pixels per side of the tiles stars are binned by (`shaders/stars.wgsl`'s `TILE`).
+const STAR_TILE: u32 = 16;
+
+/// The splats binned by tile, each tile's list in the splats' order: (offsets, one per tile and
+/// one past the end; the splats' indices). A splat goes to every tile its reach touches.
+fn bin_splats(splats: &[Splat], width: u32, height: u32) -> (Vec<u32>, Vec<u32>) {
+    let (tiles_x, tiles_y) = (width.div_ceil(STAR_TILE) as i64, height.div_ceil(STAR_TILE) as i64);
+    let mut lists = vec![Vec::new(); (tiles_x * tiles_y) as usize];
+    let reach = stars::SPLAT_REACH;
+    let tile = STAR_TILE as i64;
+    for (k, s) in splats.iter().enumerate() {
+        let (cx, cy) = (s.at.0.floor() as i64, s.at.1.floor() as i64);
+        let (x0, x1) = (((cx - reach).max(0)) / tile, ((cx + reach).min(i64::from(width) - 1)) / tile);
+        let (y0, y1) = (((cy - reach).max(0)) / tile, ((cy + reach).min(i64::from(height) - 1)) / tile);
+        for ty in y0..=y1 {
+            for tx in x0..=x1 {
+                lists[(tx + tiles_x * ty) as usize].push(k as u32);
+            }
+        }
+    }
+    let mut start = Vec::with_capacity(lists.len() + 1);
+    let mut flat = Vec::new();
+    for list in lists {
+        start.push(flat.len() as u32);
+        flat.extend(list);
+    }
+    start.push(flat.len() as u32);
+    (start, flat)
+}
+
 impl Gpu {
+    /// Adds the stars to `pixels` (a `width` x `height` image), as
+    /// `nebula::render::stars::draw_splats` with the ionizing stars' transmittances computed here
+    /// from `emission`.
+    fn encode_stars(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        pixels: &wgpu::Buffer,
+        emission: &GpuVolume,
+        (camera, step): (&Camera, f32),
+        (width, height): (u32, u32),
+        drawn: &StarsToDraw<'_>,
+    ) -> Result<()> {
+        let mut splats = stars::splats(drawn.field, &[], camera, width, height)?;
+        // Each ionizing star's splat at full light, tagged with its index for the transmittance.
+        let mut index = vec![-1.0f32; splats.len()];
+        for (k, &p) in drawn.ionizing.iter().enumerate() {
+            for s in stars::splats(&[], &[(p, 1.0)], camera, width, height)? {
+                splats.push(s);
+                index.push(k as f32);
+            }
+        }
+        if splats.is_empty() {
+            return Ok(());
+        }
+        let d = &self.device;
+        let (start, flat) = bin_splats(&splats, width, height);
+        let data: Vec<[f32; 8]> = splats
+            .iter()
+            .zip(&index)
+            .map(|(s, &k)| {
+                let [r, g, b] = s.light;
+                [s.at.0, s.at.1, if s.behind { 1.0 } else { 0.0 }, k, r, g, b, 0.0]
+            })
+            .collect();
+        let uniforms = StarUniforms {
+            width,
+            height,
+            tiles_x: width.div_ceil(STAR_TILE),
+            reach: stars::SPLAT_REACH as i32,
+            sigma: stars::PSF_SIGMA,
+            _pad0: 0.0,
+            _pad1: 0.0,
+            _pad2: 0.0,
+        };
+        let positions: Vec<[f32; 4]> = drawn.ionizing.iter().map(|p| p.extend(0.0).to_array()).collect();
+        let step = step.max(RenderParams::MIN_STEP);
+        let transmittance_uniforms = TransmittanceUniforms {
+            eye: camera.eye.extend(0.0).to_array(),
+            count: positions.len() as u32,
+            step,
+            alpha: Blend::for_step(step).alpha,
+            _pad: 0.0,
+        };
+        use wgpu::BufferUsages as U;
+        let list = |label, data: &[u8]| buffer_with(d, label, data, U::STORAGE);
+        // Bindings need at least one element.
+        let positions = if positions.is_empty() { vec![[0.0; 4]] } else { positions };
+        let flat = if flat.is_empty() { vec![0] } else { flat };
+        let uniform = buffer_with(d, "star uniforms", bytemuck::bytes_of(&uniforms), U::UNIFORM);
+        let t_uniform =
+            buffer_with(d, "transmittance uniforms", bytemuck::bytes_of(&transmittance_uniforms), U::UNIFORM);
+        let splat_buffer = list("splats", bytemuck::cast_slice(&data));
+        let start_buffer = list("tile starts", bytemuck::cast_slice(&start));
+        let list_buffer = list("tile splats", bytemuck::cast_slice(&flat));
+        let ionizing_buffer = list("ionizing stars", bytemuck::cast_slice(&positions));
+        let transmittances = list("transmittances", bytemuck::cast_slice(&vec![1.0f32; positions.len()]));
+        let t_group = d.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: None,
+            layout: &self.render.transmittance.get_bind_group_layout(0),
+            entries: &[
+                wgpu::BindGroupEntry { binding: 5, resource: transmittances.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 6, resource: t_uniform.as_entire_binding() },
+                wgpu::BindGroupEntry {
+                    binding: 7,
+                    resource: wgpu::BindingResource::TextureView(&emission.view),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 8,
+                    resource: wgpu::BindingResource::Sampler(&self.render.sampler),
+                },
+                wgpu::BindGroupEntry { binding: 9, resource: ionizing_buffer.as_entire_binding() },
+            ],
+        });
+        let group = d.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: None,
+            layout: &self.render.stars.get_bind_group_layout(0),
+            entries: &[
+                wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 1, resource: pixels.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 2, resource: splat_buffer.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 3, resource: start_buffer.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 4, resource: list_buffer.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 5, resource: transmittances.as_entire_binding() },
+            ],
+        });
+        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some("stars"),
+            timestamp_writes: None,
+        });
+        if !drawn.ionizing.is_empty() {
+            pass.set_pipeline(&self.render.transmittance);
+            pass.set_bind_group(0, &t_group, &[]);
+            pass.dispatch_workgroups((drawn.ionizing.len() as u32).div_ceil(8), 1, 1);
+        }
+        pass.set_pipeline(&self.render.stars);
+        pass.set_bind_group(0, &group, &[]);
+        pass.dispatch_workgroups(width.div_ceil(8), height.div_ceil(8), 1);
+        Ok(())
+    }
+
     fn uniforms(&self, camera: &Camera, params: &RenderParams) -> Result<RenderUniforms> {
         params.validate()?;
         let rays = RayGenerator::new(camera, params.width, params.height)?;
@@ -206,8 +360,9 @@ impl Gpu {
         })
     }
 
-    /// Renders into a display target and tone maps it there, without reading anything back;
-    /// through `colours` first where the palette colours per pixel.
+    /// Renders into a display target and tone maps it there, without reading anything back; the
+    /// stars' splats added, and through `colours` first where the palette colours per pixel.
+    #[allow(clippy::too_many_arguments)]
     pub fn render_to(
         &self,
         emission: &GpuVolume,
@@ -215,6 +370,7 @@ impl Gpu {
         params: &RenderParams,
         tone: &ToneParams,
         colours: Option<&LineColours>,
+        stars: Option<&StarsToDraw<'_>>,
         target: &DisplayTarget,
     ) -> Result<()> {
         self.checked(|| {
@@ -243,6 +399,17 @@ impl Gpu {
             let mut encoder = d
                 .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("render to display") });
             self.encode_cast(&mut encoder, emission, &uniforms, &target.pixels);
+            if let Some(drawn) = stars {
+                let view = (camera, params.step);
+                self.encode_stars(
+                    &mut encoder,
+                    &target.pixels,
+                    emission,
+                    view,
+                    (target.width, target.height),
+                    drawn,
+                )?;
+            }
             let uniform = buffer_with(
                 d,
                 "tone uniforms",

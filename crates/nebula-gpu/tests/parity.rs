@@ -247,7 +247,7 @@ fn tone_mapping_on_the_gpu_matches_the_cpu() {
     let cases = ToneMap::ALL.into_iter().flat_map(|t| [(t, false, None), (t, true, None)]);
     for (tone_map, srgb, colours) in cases.chain([(ToneMap::Asinh, false, Some(&natural))]) {
         let tone = ToneParams { exposure: 1.2 / brightest, tone_map, srgb };
-        gpu.render_to(&emission, &camera, &params, &tone, colours, &target).unwrap();
+        gpu.render_to(&emission, &camera, &params, &tone, colours, None, &target).unwrap();
         let shown = read_display(&gpu, &target);
         let source = if colours.is_some() { &coloured } else { &linear };
         let expected = nebula::tonemap::to_rgb8(source, &tone).unwrap();
@@ -266,6 +266,46 @@ fn tone_mapping_on_the_gpu_matches_the_cpu() {
             "{tone_map:?}, srgb {srgb}: a nearly black test image ({lit} lit, brightest {brightest})"
         );
     }
+}
+
+#[test]
+fn stars_on_the_gpu_match_the_cpu() {
+    use nebula::render::stars;
+    let Some(gpu) = gpu() else { return };
+    let gas = nebula::generate(&GasParams { size: 32, seed: 6, ..GasParams::default() }, &Silent).unwrap();
+    let emission = gpu.upload(&nebula::bake(&gas, &EmissionParams::default(), &Silent).unwrap().0).unwrap();
+    let (width, height) = (200, 150);
+    let params = RenderParams { width, height, ..Preset::default().render_params() };
+    let camera = Camera::default();
+    let linear = gpu.render(&emission, &camera, &params).unwrap();
+    // The background field of seed 3 and two ionizing stars, dimmed by the gas in front of them:
+    // on the CPU through the light read back, on the GPU through its own volume.
+    let field = stars::star_field(3);
+    let positions = [Vec3::ZERO, Vec3::new(0.3, -0.2, 0.1)];
+    let light = nebula::Emission(gpu.download(&emission).unwrap());
+    let ionizing: Vec<(Vec3, f32)> =
+        positions.iter().map(|&p| (p, stars::transmittance(&light, camera.eye, p, params.step))).collect();
+    assert!(ionizing[0].1 < 0.9, "the centre star should be behind some gas: {}", ionizing[0].1);
+    let splats = stars::splats(&field, &ionizing, &camera, width, height).unwrap();
+    assert!(splats.len() > 100, "{} splats in view", splats.len());
+    let mut cpu = linear.clone();
+    stars::draw_splats(&mut cpu, &splats);
+    let tone = Preset::default().tone_params();
+    let target = gpu.display_target(width, height).unwrap();
+    let drawn = nebula_gpu::StarsToDraw { field: &field, ionizing: &positions };
+    gpu.render_to(&emission, &camera, &params, &tone, None, Some(&drawn), &target).unwrap();
+    let shown = read_display(&gpu, &target);
+    let expected = nebula::tonemap::to_rgb8(&cpu, &tone).unwrap();
+    let plain = nebula::tonemap::to_rgb8(&linear, &tone).unwrap();
+    let worst = shown
+        .chunks_exact(4)
+        .zip(expected.chunks_exact(3))
+        .flat_map(|(s, e)| (0..3).map(move |c| s[c].abs_diff(e[c])))
+        .max()
+        .unwrap();
+    assert!(worst <= 1, "{worst} levels apart");
+    let starred = expected.iter().zip(&plain).filter(|(a, b)| a > b).count();
+    assert!(starred > 200, "the stars changed only {starred} values");
 }
 
 /// The display target's RGBA8 pixels, read back through a buffer.

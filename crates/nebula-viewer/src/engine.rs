@@ -190,6 +190,34 @@ pub struct FrameJob {
     pub tone: ToneParams,
     /// Where the palette colours per pixel: how.
     pub colours: Option<LineColours>,
+    /// The stars to draw over the frame.
+    pub stars: Option<StarRequest>,
+}
+
+/// Stars to draw: the background field and where the ionizing stars are.
+#[derive(Debug, Clone)]
+pub struct StarRequest {
+    pub field: Arc<Vec<nebula::render::stars::Star>>,
+    pub ionizing: Vec<nebula::Vec3>,
+}
+
+/// Draws `stars` into a CPU frame, the ionizing ones dimmed by `volume`'s gas.
+fn draw_stars(
+    image: &mut nebula::Image,
+    stars: &StarRequest,
+    volume: &RenderVolume,
+    job: &FrameJob,
+) -> nebula::Result<()> {
+    use nebula::render::stars;
+    let step = job.params.step;
+    let ionizing: Vec<(nebula::Vec3, f32)> = stars
+        .ionizing
+        .iter()
+        .map(|&p| (p, stars::transmittance_through(|q| volume.opacity_at(q), job.camera.eye, p, step)))
+        .collect();
+    let splats = stars::splats(&stars.field, &ionizing, &job.camera, image.width, image.height)?;
+    stars::draw_splats(image, &splats);
+    Ok(())
 }
 
 /// A finished CPU frame: 8-bit RGBA rows, and how long the ray casting took.
@@ -222,6 +250,9 @@ impl FrameWorker {
                                 let took = start.elapsed();
                                 if let Some(colours) = &job.colours {
                                     nebula::tonemap::true_colour(&mut image, colours);
+                                }
+                                if let Some(stars) = &job.stars {
+                                    draw_stars(&mut image, stars, &job.volume, &job)?;
                                 }
                                 let rgb = nebula::tonemap::to_rgb8(&image, &job.tone)?;
                                 let rgba =

@@ -40,6 +40,8 @@ pub struct ViewerOptions {
     pub frames: Option<u32>,
     /// With `frames`: save the window's image here before exiting.
     pub screenshot: Option<PathBuf>,
+    /// Draw the background star field and the ionizing stars.
+    pub stars: bool,
 }
 
 /// Whether wgpu can find any adapter at all (decides between wgpu and OpenGL painting).

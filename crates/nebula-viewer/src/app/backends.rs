@@ -11,7 +11,7 @@ use nebula::render::fast::RenderVolume;
 use nebula::{Camera, RenderParams, ToneParams};
 use nebula_gpu::{DisplayTarget, Gpu, GpuVolume};
 
-use crate::engine::{FrameJob, FrameWorker};
+use crate::engine::{FrameJob, FrameWorker, StarRequest};
 
 /// What draws the nebula.
 pub(super) enum Engine {
@@ -44,6 +44,8 @@ pub(super) struct FrameRequest {
     pub(super) tone: ToneParams,
     /// Where the palette colours per pixel: how.
     pub(super) colours: Option<LineColours>,
+    /// The stars to draw over it.
+    pub(super) stars: Option<StarRequest>,
     /// Whether a new frame is wanted now (otherwise the last one is shown).
     pub(super) wanted: bool,
 }
@@ -152,6 +154,11 @@ impl GpuEngine {
                         &request.params,
                         &request.tone,
                         request.colours.as_ref(),
+                        request
+                            .stars
+                            .as_ref()
+                            .map(|s| nebula_gpu::StarsToDraw { field: &s.field, ionizing: &s.ionizing })
+                            .as_ref(),
                         target,
                     )
                     .and_then(|()| self.gpu.wait());
@@ -197,8 +204,15 @@ impl CpuEngine {
             && !self.pending
             && let Some(volume) = &self.volume
         {
-            let FrameRequest { camera, params, tone, colours, .. } = request;
-            self.frames.request(FrameJob { volume: Arc::clone(volume), camera, params, tone, colours });
+            let FrameRequest { camera, params, tone, colours, stars, .. } = request;
+            self.frames.request(FrameJob {
+                volume: Arc::clone(volume),
+                camera,
+                params,
+                tone,
+                colours,
+                stars,
+            });
             self.pending = true;
             out.served = true;
         }

@@ -17,7 +17,7 @@ use std::time::{Duration, Instant};
 use egui::{Color32, Pos2, Rect, Sense, Vec2};
 use nebula::{Camera, Scene};
 
-use crate::engine::{SceneDone, SceneJob, SceneWorker};
+use crate::engine::{SceneDone, SceneJob, SceneWorker, StarRequest};
 use crate::rig;
 use crate::{Backend, ViewerOptions};
 use backends::{Engine, FrameRequest};
@@ -66,6 +66,9 @@ pub struct ViewerApp {
     ui_dt: Duration,
     /// The star being dragged, by index.
     dragging_star: Option<usize>,
+    /// Whether stars are drawn, and the background field of the seed it was made for.
+    draw_stars: bool,
+    star_field: Option<(u64, Arc<Vec<nebula::render::stars::Star>>)>,
     ready: bool,
     frames: Option<u32>,
     screenshot: Option<PathBuf>,
@@ -113,6 +116,8 @@ impl ViewerApp {
             last_ui: Instant::now(),
             ui_dt: Duration::ZERO,
             dragging_star: None,
+            draw_stars: options.stars,
+            star_field: None,
             ready: false,
             frames: options.frames,
             screenshot: options.screenshot,
@@ -222,6 +227,22 @@ impl ViewerApp {
         }
     }
 
+    /// The stars over the next frame, the field made once per seed.
+    fn stars_to_draw(&mut self) -> Option<StarRequest> {
+        if !self.draw_stars {
+            return None;
+        }
+        let seed = self.scene.gas.seed;
+        if self.star_field.as_ref().is_none_or(|(s, _)| *s != seed) {
+            self.star_field = Some((seed, Arc::new(nebula::render::stars::star_field(seed))));
+        }
+        let field = Arc::clone(&self.star_field.as_ref().expect("just made").1);
+        Some(StarRequest {
+            field,
+            ionizing: self.applied.emission.stars.iter().map(|s| s.position).collect(),
+        })
+    }
+
     fn status_line(&mut self, text: String) {
         let backend = self.status.split(" | ").next().unwrap_or("").to_string();
         self.status = format!("{backend} | {text}");
@@ -259,6 +280,7 @@ impl ViewerApp {
             tone: self.scene.tone.clone(),
             // The baked volume's palette: the one last applied.
             colours: self.applied.emission.line_colours(),
+            stars: self.stars_to_draw(),
             wanted,
         };
         let outcome = self.engine.frame(ui.ctx(), request);

@@ -131,6 +131,11 @@ impl ViewerApp {
             ui.label("jitter");
             ui.checkbox(&mut s.render.jitter, "");
             ui.end_row();
+            ui.label("stars");
+            if ui.checkbox(&mut self.draw_stars, "").changed() {
+                self.dirty.frame = true;
+            }
+            ui.end_row();
             ui.label("detail");
             ui.add(egui::Slider::new(&mut s.render.detail, 0.0..=nebula::RenderParams::MAX_DETAIL));
             ui.end_row();

@@ -101,23 +101,74 @@ fn project(rays: &RayGenerator, direction: Vec3, width: u32, height: u32) -> Opt
     Some(((sx + 1.0) * 0.5 * width as f32, (1.0 - sy) * 0.5 * height as f32))
 }
 
-/// Adds a point of `light` at pixel position `at`, spread by the point-spread function, each
-/// pixel weighted by `weight(pixel)`.
-fn splat(image: &mut Image, at: (f32, f32), light: [f32; 3], weight: impl Fn(&[f32; 4]) -> f32) {
-    let reach = (3.0 * PSF_SIGMA).ceil() as i64;
-    let (cx, cy) = (at.0.floor() as i64, at.1.floor() as i64);
+/// One star as the image receives it: where it lands, its light, and whether it lies behind
+/// the nebula (dimmed by each pixel's opacity) or has its dimming in `light` already.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Splat {
+    /// Pixel position (x right, y down, pixel centres at + 0.5).
+    pub at: (f32, f32),
+    /// Linear light summed over the point-spread function.
+    pub light: [f32; 3],
+    /// Behind the gas: each pixel adds `(1 - A)` of it.
+    pub behind: bool,
+}
+
+/// How far from its pixel a splat reaches, in pixels: ceil(3 PSF_SIGMA), three standard
+/// deviations of the point-spread function.
+pub const SPLAT_REACH: i64 = 3;
+const _: () = assert!(SPLAT_REACH as f32 >= 3.0 * PSF_SIGMA && (SPLAT_REACH as f32) < 3.0 * PSF_SIGMA + 1.0);
+
+/// The point-spread function's weight at pixel (i, j) for a star at `at`.
+#[inline]
+pub fn psf(at: (f32, f32), i: i64, j: i64) -> f32 {
     let norm = 1.0 / (std::f32::consts::TAU * PSF_SIGMA * PSF_SIGMA);
-    for j in cy - reach..=cy + reach {
-        for i in cx - reach..=cx + reach {
-            if i < 0 || j < 0 || i >= i64::from(image.width) || j >= i64::from(image.height) {
-                continue;
-            }
-            let (dx, dy) = (i as f32 + 0.5 - at.0, j as f32 + 0.5 - at.1);
-            let psf = norm * (-(dx * dx + dy * dy) / (2.0 * PSF_SIGMA * PSF_SIGMA)).exp();
-            let pixel = &mut image.pixels[(j as usize) * image.width as usize + i as usize];
-            let w = psf * weight(pixel);
-            for c in 0..3 {
-                pixel[c] += w * light[c];
+    let (dx, dy) = (i as f32 + 0.5 - at.0, j as f32 + 0.5 - at.1);
+    norm * (-(dx * dx + dy * dy) / (2.0 * PSF_SIGMA * PSF_SIGMA)).exp()
+}
+
+/// Every star of the field and every ionizing star (with its transmittance) as the image of
+/// `camera` receives them, field first, each list in order.
+pub fn splats(
+    field: &[Star],
+    ionizing: &[(Vec3, f32)],
+    camera: &Camera,
+    width: u32,
+    height: u32,
+) -> Result<Vec<Splat>> {
+    let rays = RayGenerator::new(camera, width.max(1), height.max(1))?;
+    let mut out = Vec::new();
+    for star in field {
+        if let Some(at) = project(&rays, star.direction, width, height) {
+            out.push(Splat { at, light: star.colour.map(|c| c * star.flux), behind: true });
+        }
+    }
+    let colour = blackbody_rgb(IONIZING_KELVIN);
+    for &(star, t) in ionizing {
+        if let Some(at) = project(&rays, (star - camera.eye).normalize_or_zero(), width, height) {
+            out.push(Splat {
+                at,
+                light: colour.map(|c| c * IONIZING_FLUX * t.clamp(0.0, 1.0)),
+                behind: false,
+            });
+        }
+    }
+    Ok(out)
+}
+
+/// Adds the splats to the image in order, each spread by the point-spread function.
+/// `nebula-gpu`'s `stars.wgsl` is its GPU twin.
+pub fn draw_splats(image: &mut Image, splats: &[Splat]) {
+    let (width, height) = (i64::from(image.width), i64::from(image.height));
+    for s in splats {
+        let (cx, cy) = (s.at.0.floor() as i64, s.at.1.floor() as i64);
+        for j in (cy - SPLAT_REACH).max(0)..=(cy + SPLAT_REACH).min(height - 1) {
+            for i in (cx - SPLAT_REACH).max(0)..=(cx + SPLAT_REACH).min(width - 1) {
+                let pixel = &mut image.pixels[(j * width + i) as usize];
+                let dim = if s.behind { 1.0 - pixel[3].clamp(0.0, 1.0) } else { 1.0 };
+                let w = psf(s.at, i, j) * dim;
+                for (channel, light) in pixel.iter_mut().zip(s.light) {
+                    *channel += w * light;
+                }
             }
         }
     }
@@ -125,20 +176,20 @@ fn splat(image: &mut Image, at: (f32, f32), light: [f32; 3], weight: impl Fn(&[f
 
 /// Draws the background field behind the nebula: each star dimmed by the opacity of its pixel.
 pub fn draw_field(image: &mut Image, field: &[Star], camera: &Camera) -> Result<()> {
-    let (width, height) = (image.width, image.height);
-    let rays = RayGenerator::new(camera, width.max(1), height.max(1))?;
-    for star in field {
-        if let Some(at) = project(&rays, star.direction, width, height) {
-            let light = star.colour.map(|c| c * star.flux);
-            splat(image, at, light, |pixel| 1.0 - pixel[3].clamp(0.0, 1.0));
-        }
-    }
+    let splats = splats(field, &[], camera, image.width, image.height)?;
+    draw_splats(image, &splats);
     Ok(())
 }
 
 /// The transmittance of the gas between `eye` and `star`: the ray cast's blending, sample by
 /// sample at `step`, up to the star.
 pub fn transmittance(emission: &Emission, eye: Vec3, star: Vec3, step: f32) -> f32 {
+    transmittance_through(|p| emission.0.sample(p).w, eye, star, step)
+}
+
+/// [`transmittance`] through any field of neutral density `alpha_at` (a point to the value a
+/// sample there reads).
+pub fn transmittance_through(alpha_at: impl Fn(Vec3) -> f32, eye: Vec3, star: Vec3, step: f32) -> f32 {
     // No finer than the ray caster's finest: a ray is at most 2√3 / MIN_STEP samples.
     let step = step.max(crate::params::RenderParams::MIN_STEP);
     let to_star = star - eye;
@@ -158,7 +209,7 @@ pub fn transmittance(emission: &Emission, eye: Vec3, star: Vec3, step: f32) -> f
     let samples = super::sample_count(end - start, step, 0.5);
     let mut t = 1.0f32;
     for k in 0..samples {
-        let a = emission.0.sample(eye + dir * (start + (k as f32 + 0.5) * step)).w;
+        let a = alpha_at(eye + dir * (start + (k as f32 + 0.5) * step));
         t -= t * (blend.alpha * a).min(1.0);
     }
     t
@@ -167,15 +218,8 @@ pub fn transmittance(emission: &Emission, eye: Vec3, star: Vec3, step: f32) -> f
 /// Draws the ionizing stars where they stand, each with the transmittance of the gas between it
 /// and the eye (from [`transmittance`]).
 pub fn draw_ionizing(image: &mut Image, stars: &[(Vec3, f32)], camera: &Camera) -> Result<()> {
-    let (width, height) = (image.width, image.height);
-    let rays = RayGenerator::new(camera, width.max(1), height.max(1))?;
-    let colour = blackbody_rgb(IONIZING_KELVIN);
-    for &(star, t) in stars {
-        let Some(at) = project(&rays, (star - camera.eye).normalize_or_zero(), width, height) else {
-            continue;
-        };
-        splat(image, at, colour.map(|c| c * IONIZING_FLUX * t.clamp(0.0, 1.0)), |_| 1.0);
-    }
+    let splats = splats(&[], stars, camera, image.width, image.height)?;
+    draw_splats(image, &splats);
     Ok(())
 }
 

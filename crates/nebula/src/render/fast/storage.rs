@@ -79,6 +79,30 @@ impl RenderVolume {
         self.size
     }
 
+    /// The neutral density (opacity channel) at a point in cube coordinates, trilinear as the
+    /// caster samples it; 0 outside the cube. For dimming stars seen through the gas.
+    pub fn opacity_at(&self, p: glam::Vec3) -> f32 {
+        if !(p.x.abs() <= 1.0 && p.y.abs() <= 1.0 && p.z.abs() <= 1.0) {
+            return 0.0;
+        }
+        let n = self.size;
+        let half = n as f32 * 0.5;
+        let g = (p * half + glam::Vec3::splat(half - 0.5))
+            .clamp(glam::Vec3::ZERO, glam::Vec3::splat((n - 1) as f32));
+        let cell = g.as_uvec3().min(glam::UVec3::splat(n as u32 - 2));
+        let f = g - cell.as_vec3();
+        let base = cell.x as usize + self.stride_y * cell.y as usize + self.stride_z * cell.z as usize;
+        let at = |dx: usize, dy: usize, dz: usize| {
+            f32::from(self.voxels[base + dx + self.stride_y * dy + self.stride_z * dz][3])
+        };
+        let lerp = |a: f32, b: f32, t: f32| a + t * (b - a);
+        let x00 = lerp(at(0, 0, 0), at(1, 0, 0), f.x);
+        let x10 = lerp(at(0, 1, 0), at(1, 1, 0), f.x);
+        let x01 = lerp(at(0, 0, 1), at(1, 0, 1), f.x);
+        let x11 = lerp(at(0, 1, 1), at(1, 1, 1), f.x);
+        lerp(lerp(x00, x10, f.y), lerp(x01, x11, f.y), f.z) * self.scale[3]
+    }
+
     /// The fraction of blocks that are skipped as empty.
     pub fn empty_fraction(&self) -> f64 {
         self.empty.iter().filter(|&&e| e).count() as f64 / self.empty.len() as f64
@@ -154,6 +178,23 @@ mod tests {
                 })
             });
             assert_eq!(v.empty[block], all_zero, "block {at:?}");
+        }
+    }
+
+    #[test]
+    fn opacity_matches_the_volume_it_was_made_from() {
+        let gas =
+            crate::generate(&crate::GasParams { size: 24, ..crate::GasParams::default() }, &crate::Silent)
+                .unwrap();
+        let emission = crate::bake(&gas, &crate::EmissionParams::default(), &crate::Silent).unwrap();
+        let v = RenderVolume::new(&emission).unwrap();
+        let peak = emission.0.channel_range()[3].1;
+        let mut rng = crate::gas::noise::SplitMix64::new(5);
+        for _ in 0..500 {
+            let p = glam::Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 2.2 - 1.1;
+            let (a, b) = (v.opacity_at(p), emission.0.sample(p).w);
+            // 16-bit quantisation: within a few steps of the channel's maximum.
+            assert!((a - b).abs() <= 4.0 * peak / 65535.0, "{p}: {a} vs {b}");
         }
     }
 }

@@ -1,0 +1,132 @@
+// Stars added to the linear image before the tone pass. Mirrors `nebula::render::stars::draw_splats`:
+// each pixel adds, in the splats' order, every splat whose reach covers it, spread by the
+// point-spread function and, for stars behind the gas, dimmed by the pixel's opacity. The CPU
+// bins the splats by 16x16-pixel tile (keeping their order), so a pixel reads only its tile's.
+
+// Keep in sync with `StarUniforms` in src/params.rs.
+struct StarUniforms {
+    width: u32,
+    height: u32,
+    tiles_x: u32,
+    reach: i32,      // `nebula::render::stars::SPLAT_REACH`
+    sigma: f32,      // `nebula::render::stars::PSF_SIGMA`
+    _pad0: f32,
+    _pad1: f32,
+    _pad2: f32,
+}
+
+struct Splat {
+    at: vec4<f32>,    // x, y, 1 if behind the gas, the ionizing star's index (or -1)
+    light: vec4<f32>, // linear rgb, 0
+}
+
+// Keep in sync with `TransmittanceUniforms` in src/params.rs.
+struct TransmittanceUniforms {
+    eye: vec4<f32>,
+    count: u32,
+    step: f32,
+    alpha: f32,     // the blending factor at this step (`nebula::render::Blend`)
+    _pad: f32,
+}
+
+const TILE: u32 = 16u;
+
+@group(0) @binding(0) var<uniform> u: StarUniforms;
+@group(0) @binding(1) var<storage, read_write> pixels: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read> splats: array<Splat>;
+@group(0) @binding(3) var<storage, read> tile_start: array<u32>;
+@group(0) @binding(4) var<storage, read> tile_splats: array<u32>;
+// Per ionizing star, the transmittance of the gas between it and the eye.
+@group(0) @binding(5) var<storage, read_write> transmittances: array<f32>;
+@group(0) @binding(6) var<uniform> t: TransmittanceUniforms;
+@group(0) @binding(7) var emission: texture_3d<f32>;
+@group(0) @binding(8) var linear_clamp: sampler;
+@group(0) @binding(9) var<storage, read> ionizing: array<vec4<f32>>;
+
+// `nebula::grid::intersect_cube` (as in render.wgsl).
+fn intersect_cube(origin: vec3<f32>, dir: vec3<f32>) -> vec2<f32> {
+    var t_near = -3.4e38;
+    var t_far = 3.4e38;
+    for (var axis = 0; axis < 3; axis++) {
+        let o = origin[axis];
+        let d = dir[axis];
+        if d == 0.0 {
+            if abs(o) > 1.0 {
+                return vec2<f32>(1.0, -1.0);
+            }
+            continue;
+        }
+        let a = (-1.0 - o) / d;
+        let b = (1.0 - o) / d;
+        t_near = max(t_near, min(a, b));
+        t_far = min(t_far, max(a, b));
+    }
+    return vec2<f32>(t_near, t_far);
+}
+
+// `nebula::render::stars::transmittance_through`, one ionizing star per invocation, through the
+// emission volume's opacity.
+@compute @workgroup_size(8)
+fn transmittance(@builtin(global_invocation_id) id: vec3<u32>) {
+    if id.x >= t.count {
+        return;
+    }
+    let star = ionizing[id.x].xyz;
+    let to_star = star - t.eye.xyz;
+    let length = sqrt(dot(to_star, to_star));
+    var result = 1.0;
+    if length > 0.0 {
+        let dir = to_star / length;
+        let hit = intersect_cube(t.eye.xyz, dir);
+        let start = max(hit.x, 0.0);
+        let end = min(hit.y, length);
+        if end > start {
+            // `nebula::render::sample_count` with offset 1/2.
+            var k = u32(max(ceil((end - start) / t.step - 0.5), 0.0));
+            while k > 0u && (f32(k - 1u) + 0.5) * t.step >= end - start {
+                k -= 1u;
+            }
+            while (f32(k) + 0.5) * t.step < end - start {
+                k += 1u;
+            }
+            for (var s = 0u; s < k; s++) {
+                let p = t.eye.xyz + dir * (start + (f32(s) + 0.5) * t.step);
+                let a = textureSampleLevel(emission, linear_clamp, (p + 1.0) * 0.5, 0.0).w;
+                result -= result * min(t.alpha * a, 1.0);
+            }
+        }
+    }
+    transmittances[id.x] = result;
+}
+
+// `nebula::render::stars::psf`.
+fn psf(at: vec2<f32>, i: u32, j: u32) -> f32 {
+    let norm = 1.0 / (6.2831855 * u.sigma * u.sigma);
+    let d = vec2<f32>(f32(i) + 0.5, f32(j) + 0.5) - at;
+    return norm * exp(-dot(d, d) / (2.0 * u.sigma * u.sigma));
+}
+
+// `nebula::render::stars::draw_splats`, one pixel at a time.
+@compute @workgroup_size(8, 8)
+fn main(@builtin(global_invocation_id) id: vec3<u32>) {
+    if id.x >= u.width || id.y >= u.height {
+        return;
+    }
+    let index = id.y * u.width + id.x;
+    var p = pixels[index];
+    let tile = id.x / TILE + u.tiles_x * (id.y / TILE);
+    let dim = 1.0 - clamp(p.w, 0.0, 1.0);
+    for (var k = tile_start[tile]; k < tile_start[tile + 1u]; k++) {
+        let s = splats[tile_splats[k]];
+        let centre = vec2<i32>(floor(s.at.xy));
+        let off = vec2<i32>(id.xy) - centre;
+        if abs(off.x) <= u.reach && abs(off.y) <= u.reach {
+            var w = psf(s.at.xy, id.x, id.y) * select(1.0, dim, s.at.z != 0.0);
+            if s.at.w >= 0.0 {
+                w *= transmittances[u32(s.at.w)];
+            }
+            p = vec4<f32>(p.xyz + w * s.light.xyz, p.w);
+        }
+    }
+    pixels[index] = p;
+}
