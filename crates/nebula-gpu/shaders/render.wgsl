@@ -2,6 +2,7 @@
 // t0 + (k + offset) s from the cube's entry, front-to-back blending with step-scaled factors,
 // transmittance cut-off) with the emission volume in a 3D texture sampled with hardware
 // trilinear filtering; texel centres sit at (i + 0.5) / N, the convention of `nebula::grid`.
+// geometry.wgsl is prepended.
 
 // Keep in sync with `RenderUniforms` in src/params.rs.
 struct RenderUniforms {
@@ -68,39 +69,6 @@ fn jitter_offset(i: u32, j: u32) -> f32 {
     return f32(h >> 8u) * (1.0 / 16777216.0);
 }
 
-// `nebula::grid::intersect_cube`: (t_near, t_far), or t_near > t_far when the ray misses.
-fn intersect_cube(origin: vec3<f32>, dir: vec3<f32>) -> vec2<f32> {
-    var t_near = -3.4e38;
-    var t_far = 3.4e38;
-    for (var axis = 0; axis < 3; axis++) {
-        let o = origin[axis];
-        let d = dir[axis];
-        if d == 0.0 {
-            if abs(o) > 1.0 {
-                return vec2<f32>(1.0, -1.0);
-            }
-            continue;
-        }
-        let a = (-1.0 - o) / d;
-        let b = (1.0 - o) / d;
-        t_near = max(t_near, min(a, b));
-        t_far = min(t_far, max(a, b));
-    }
-    return vec2<f32>(t_near, t_far);
-}
-
-// `nebula::render::sample_count`: how many k >= 0 have (k + offset) step < length.
-fn sample_count(length: f32, offset: f32) -> u32 {
-    var k = u32(max(ceil(length / u.step - offset), 0.0));
-    while k > 0u && (f32(k - 1u) + offset) * u.step >= length {
-        k -= 1u;
-    }
-    while (f32(k) + offset) * u.step < length {
-        k += 1u;
-    }
-    return k;
-}
-
 fn cast_ray(i: u32, j: u32) -> vec4<f32> {
     let sx = (f32(i) + 0.5) / f32(u.width) * 2.0 - 1.0;
     let sy = 1.0 - (f32(j) + 0.5) / f32(u.height) * 2.0;
@@ -111,7 +79,7 @@ fn cast_ray(i: u32, j: u32) -> vec4<f32> {
         return vec4<f32>(0.0);
     }
     let offset = select(0.5, jitter_offset(i, j), u.jitter != 0u);
-    let samples = sample_count(hit.y - t0, offset);
+    let samples = sample_count(hit.y - t0, u.step, offset);
     let entry = u.eye.xyz + dir * t0;
     var colour = vec3<f32>(0.0);
     var transmittance = 1.0;

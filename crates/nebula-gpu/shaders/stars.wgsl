@@ -2,6 +2,7 @@
 // each pixel adds, in the splats' order, every splat whose reach covers it, spread by the
 // point-spread function and, for stars behind the gas, dimmed by the pixel's opacity. The CPU
 // bins the splats by 16x16-pixel tile (keeping their order), so a pixel reads only its tile's.
+// geometry.wgsl is prepended.
 
 // Keep in sync with `StarUniforms` in src/params.rs.
 struct StarUniforms {
@@ -43,27 +44,6 @@ const TILE: u32 = 16u;
 @group(0) @binding(8) var linear_clamp: sampler;
 @group(0) @binding(9) var<storage, read> ionizing: array<vec4<f32>>;
 
-// `nebula::grid::intersect_cube` (as in render.wgsl).
-fn intersect_cube(origin: vec3<f32>, dir: vec3<f32>) -> vec2<f32> {
-    var t_near = -3.4e38;
-    var t_far = 3.4e38;
-    for (var axis = 0; axis < 3; axis++) {
-        let o = origin[axis];
-        let d = dir[axis];
-        if d == 0.0 {
-            if abs(o) > 1.0 {
-                return vec2<f32>(1.0, -1.0);
-            }
-            continue;
-        }
-        let a = (-1.0 - o) / d;
-        let b = (1.0 - o) / d;
-        t_near = max(t_near, min(a, b));
-        t_far = min(t_far, max(a, b));
-    }
-    return vec2<f32>(t_near, t_far);
-}
-
 // `nebula::render::stars::transmittance_through`, one ionizing star per invocation, through the
 // emission volume's opacity.
 @compute @workgroup_size(8)
@@ -81,14 +61,7 @@ fn transmittance(@builtin(global_invocation_id) id: vec3<u32>) {
         let start = max(hit.x, 0.0);
         let end = min(hit.y, length);
         if end > start {
-            // `nebula::render::sample_count` with offset 1/2.
-            var k = u32(max(ceil((end - start) / t.step - 0.5), 0.0));
-            while k > 0u && (f32(k - 1u) + 0.5) * t.step >= end - start {
-                k -= 1u;
-            }
-            while (f32(k) + 0.5) * t.step < end - start {
-                k += 1u;
-            }
+            let k = sample_count(end - start, t.step, 0.5);
             for (var s = 0u; s < k; s++) {
                 let p = t.eye.xyz + dir * (start + (f32(s) + 0.5) * t.step);
                 let a = textureSampleLevel(emission, linear_clamp, (p + 1.0) * 0.5, 0.0).w;

@@ -162,9 +162,9 @@ mod tests {
     fn layouts_match_the_wgsl() {
         let generate = include_str!("../shaders/generate.wgsl");
         let bake = include_str!("../shaders/bake.wgsl");
-        let render = include_str!("../shaders/render.wgsl");
+        let render = crate::render::RENDER_WGSL;
         let tonemap = include_str!("../shaders/tonemap.wgsl");
-        let stars = include_str!("../shaders/stars.wgsl");
+        let stars = crate::render::STARS_WGSL;
         check!(stars, StarUniforms { width, height, tiles_x, reach, sigma, _pad0, _pad1, _pad2 });
         check!(stars, TransmittanceUniforms { eye, count, step, alpha, _pad });
         check!(

@@ -12,6 +12,13 @@ use nebula::{Camera, Image, RenderParams, ToneMap, ToneParams};
 use crate::params::{RenderUniforms, StarUniforms, ToneUniforms, TransmittanceUniforms};
 use crate::{Gpu, GpuError, GpuVolume, Result, buffer_with, pipeline};
 
+/// The ray caster's shader, after the geometry it shares.
+pub(crate) const RENDER_WGSL: &str =
+    concat!(include_str!("../shaders/geometry.wgsl"), include_str!("../shaders/render.wgsl"));
+/// The stars' shader, after the same geometry.
+pub(crate) const STARS_WGSL: &str =
+    concat!(include_str!("../shaders/geometry.wgsl"), include_str!("../shaders/stars.wgsl"));
+
 #[derive(Debug)]
 pub(crate) struct Pipelines {
     cast: wgpu::ComputePipeline,
@@ -25,9 +32,15 @@ pub(crate) struct Pipelines {
 
 impl Pipelines {
     pub(crate) fn new(device: &wgpu::Device) -> Self {
-        let cast = device.create_shader_module(wgpu::include_wgsl!("../shaders/render.wgsl"));
+        let cast = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("render.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(RENDER_WGSL.into()),
+        });
         let tone = device.create_shader_module(wgpu::include_wgsl!("../shaders/tonemap.wgsl"));
-        let stars = device.create_shader_module(wgpu::include_wgsl!("../shaders/stars.wgsl"));
+        let stars = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("stars.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(STARS_WGSL.into()),
+        });
         let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
             label: Some("emission"),
             address_mode_u: wgpu::AddressMode::ClampToEdge,

@@ -251,12 +251,7 @@ fn tone_mapping_on_the_gpu_matches_the_cpu() {
         let shown = read_display(&gpu, &target);
         let source = if colours.is_some() { &coloured } else { &linear };
         let expected = nebula::tonemap::to_rgb8(source, &tone).unwrap();
-        let worst = shown
-            .chunks_exact(4)
-            .zip(expected.chunks_exact(3))
-            .flat_map(|(s, e)| (0..3).map(move |c| s[c].abs_diff(e[c])))
-            .max()
-            .unwrap();
+        let worst = levels_apart(&shown, &expected);
         // Rounding of the last level is the only difference allowed.
         assert!(worst <= 1, "{tone_map:?}, srgb {srgb}: {worst} levels apart");
         let lit = expected.iter().filter(|&&v| v > 8).count();
@@ -297,15 +292,20 @@ fn stars_on_the_gpu_match_the_cpu() {
     let shown = read_display(&gpu, &target);
     let expected = nebula::tonemap::to_rgb8(&cpu, &tone).unwrap();
     let plain = nebula::tonemap::to_rgb8(&linear, &tone).unwrap();
-    let worst = shown
+    let worst = levels_apart(&shown, &expected);
+    assert!(worst <= 1, "{worst} levels apart");
+    let starred = expected.iter().zip(&plain).filter(|(a, b)| a > b).count();
+    assert!(starred > 200, "the stars changed only {starred} values");
+}
+
+/// The most 8-bit levels any channel of the RGBA display differs from the expected RGB by.
+fn levels_apart(shown: &[u8], expected: &[u8]) -> u8 {
+    shown
         .chunks_exact(4)
         .zip(expected.chunks_exact(3))
         .flat_map(|(s, e)| (0..3).map(move |c| s[c].abs_diff(e[c])))
         .max()
-        .unwrap();
-    assert!(worst <= 1, "{worst} levels apart");
-    let starred = expected.iter().zip(&plain).filter(|(a, b)| a > b).count();
-    assert!(starred > 200, "the stars changed only {starred} values");
+        .unwrap_or(0)
 }
 
 /// The display target's RGBA8 pixels, read back through a buffer.
