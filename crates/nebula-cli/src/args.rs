@@ -171,6 +171,9 @@ pub struct GasArgs {
     /// the same clumps, the densest of them neutral (0: the thesis's four independent fields) [default: from the preset].
     #[arg(long, allow_hyphen_values = true, value_name = "M", value_parser = parse_finite)]
     pub coupling: Option<f32>,
+    /// How ridged each octave is, in [0, 1]: 1 turns the gas into thin sheets and filaments (0: the thesis's smooth octaves) [default: from the preset].
+    #[arg(long, allow_hyphen_values = true, value_name = "R", value_parser = parse_finite)]
+    pub ridges: Option<f32>,
 }
 
 #[derive(Debug, Args)]

@@ -23,6 +23,7 @@ pub fn gas(args: &GasArgs, preset: Preset) -> nebula::Result<GasParams> {
         gain: args.gain.unwrap_or(shape.gain),
         contrast: args.contrast.unwrap_or(shape.contrast),
         coupling: args.coupling.unwrap_or(shape.coupling),
+        ridges: args.ridges.unwrap_or(shape.ridges),
     };
     params.validate()?;
     Ok(params)

@@ -26,14 +26,16 @@ fn the_thesis_preset_at_its_defaults_is_unchanged() {
 }
 
 /// The default preset's look has moved on since the checksums were recorded: its gas (octave
-/// gain 0.6, contrast, coupled channels), its bands, its render-time detail and its stars. With
+/// gain 0.6, contrast, coupled channels, ridges), its bands, its render-time detail and its stars. With
 /// these set back as they were, its pixels must not have moved.
-const OLD_GAS_AND_LIGHT: [&str; 14] = [
+const OLD_GAS_AND_LIGHT: [&str; 16] = [
     "--gain",
     "0.5",
     "--contrast",
     "0",
     "--coupling",
+    "0",
+    "--ridges",
     "0",
     "--oxygen-ramp=-0.2,0.4",
     "--hydrogen-ramp=0.15,0.4",
@@ -71,7 +73,7 @@ fn stills_and_volumes_are_unchanged() {
         d,
         &[
             &["render", "-q"][..],
-            &OLD_GAS_AND_LIGHT[..12],
+            &OLD_GAS_AND_LIGHT[..14],
             &[
                 "--size",
                 "40",
@@ -118,7 +120,7 @@ fn stills_and_volumes_are_unchanged() {
         &[
             &["export", "emission", "-q"][..],
             // The gas and the bands; detail, stars and tone are the renderer's.
-            &OLD_GAS_AND_LIGHT[..9],
+            &OLD_GAS_AND_LIGHT[..11],
             &["--size", "24", "--star", "2,0.5,0", "-o", "emission.nrrd"],
         ]
         .concat(),

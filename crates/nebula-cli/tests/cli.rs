@@ -136,7 +136,7 @@ fn two_stars_light_more_than_either_and_the_gpu_agrees() {
         assert_ok(&out);
         Some(lit_fraction(&dir.path().join(name)))
     };
-    let (a, b) = ("-0.3,-0.3,0.3", "0,0.4,0,0.8");
+    let (a, b) = ("-0.3,-0.3,0.3", "0.3,0.3,-0.3,0.8");
     let left = run(&[a], "a.png", false).unwrap();
     let right = run(&[b], "b.png", false).unwrap();
     let both = run(&[a, b], "both.png", false).unwrap();

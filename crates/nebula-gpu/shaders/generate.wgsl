@@ -15,7 +15,7 @@ struct GenerateUniforms {
     gain: f32,
     contrast: f32,
     coupling: f32,
-    _pad: f32,
+    ridges: f32,
 }
 
 @group(0) @binding(0) var<uniform> u: GenerateUniforms;
@@ -80,13 +80,21 @@ fn noise(channel: u32, at: vec3<f32>) -> f32 {
 }
 
 // `nebula::gas::noise::Fbm::sample` at noise coordinates `at` (units of the base wavelength).
+// `nebula::gas::noise::Ridges::apply`: v (1 - r) + (1 - 2|v|) r, in this order.
+fn ridged(v: f32) -> f32 {
+    if u.ridges == 0.0 {
+        return v;
+    }
+    return v * (1.0 - u.ridges) + (1.0 - abs(v) * 2.0) * u.ridges;
+}
+
 fn fbm(channel: u32, at: vec3<f32>) -> f32 {
     var sum = 0.0;
     var frequency = 1.0;
     var amplitude = 1.0;
     for (var o = 0u; o < u.octaves; o++) {
         let offset = offsets[channel * u.octaves + o].xyz;
-        sum += amplitude * noise(channel, at * frequency + offset);
+        sum += amplitude * ridged(noise(channel, at * frequency + offset));
         frequency *= 2.0;
         amplitude *= u.gain;
     }

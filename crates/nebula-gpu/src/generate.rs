@@ -43,7 +43,7 @@ impl Gpu {
                 gain: params.gain,
                 contrast: params.contrast,
                 coupling: params.coupling,
-                _pad: 0.0,
+                ridges: params.ridges,
             };
             let keys: [u32; 8] = std::array::from_fn(|i| if i % 2 == 0 { u32::MAX } else { 0 });
 

@@ -16,7 +16,7 @@ pub struct GenerateUniforms {
     pub gain: f32,
     pub contrast: f32,
     pub coupling: f32,
-    pub _pad: f32,
+    pub ridges: f32,
 }
 
 /// `shaders/bake.wgsl`: `SweepUniforms`.
@@ -178,7 +178,7 @@ mod tests {
                 gain,
                 contrast,
                 coupling,
-                _pad
+                ridges
             }
         );
         check!(

@@ -54,13 +54,14 @@ fn to8(image: &nebula::Image) -> Vec<u8> {
 #[test]
 fn generation_matches_the_cpu() {
     let Some(gpu) = gpu() else { return };
-    for (size, seed, gain, contrast, coupling) in [
-        (32, 7, 0.5, 0.0, 0.0),
-        (24, 123456789, 0.5, 0.0, 0.0),
-        (24, 8, 0.8, 3.0, 0.0),
-        (24, 9, 0.6, 6.0, 0.8),
+    for (size, seed, gain, contrast, coupling, ridges) in [
+        (32, 7, 0.5, 0.0, 0.0, 0.0),
+        (24, 123456789, 0.5, 0.0, 0.0, 0.0),
+        (24, 8, 0.8, 3.0, 0.0, 0.0),
+        (24, 9, 0.6, 6.0, 0.8, 0.1),
+        (24, 10, 0.6, 0.0, 0.0, 1.0),
     ] {
-        let params = GasParams { size, seed, gain, contrast, coupling, ..GasParams::default() };
+        let params = GasParams { size, seed, gain, contrast, coupling, ridges, ..GasParams::default() };
         let cpu = nebula::generate(&params, &Silent).unwrap();
         let on_gpu = gpu.download(&gpu.generate(&params).unwrap()).unwrap();
         let (worst, mean) = differences(&cpu.0, &on_gpu);

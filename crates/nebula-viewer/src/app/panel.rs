@@ -54,6 +54,9 @@ impl ViewerApp {
             ui.label("coupling");
             ui.add(egui::Slider::new(&mut s.gas.coupling, 0.0..=1.0));
             ui.end_row();
+            ui.label("ridges");
+            ui.add(egui::Slider::new(&mut s.gas.ridges, 0.0..=1.0));
+            ui.end_row();
             let count = s.emission.stars.len();
             let mut remove = None;
             for (k, star) in s.emission.stars.iter_mut().enumerate() {

@@ -14,7 +14,7 @@
 //! branch-free and compiled per SIMD level (gathers for `a[X]`, `b[X]`). The result equals the
 //! reference up to float rounding (the order of the blends differs); tests bound the difference.
 
-use crate::gas::noise::{Fbm, ImprovedNoise};
+use crate::gas::noise::{Fbm, ImprovedNoise, Ridges};
 use crate::sys::simd::{Level, kernel};
 
 /// Gradient components of the 16 hash cases of improved noise, read off the reference `grad`:
@@ -95,6 +95,7 @@ pub struct GridFbm {
     gradients: [[f32; 16]; 3],
     noise: ImprovedNoise,
     octaves: Vec<Octave>,
+    ridges: Ridges,
 }
 
 impl GridFbm {
@@ -117,7 +118,13 @@ impl GridFbm {
             frequency *= 2.0;
             amplitude *= fbm.gain();
         }
-        GridFbm { n, gradients: gradient_components(), noise: fbm.noise().clone(), octaves }
+        GridFbm {
+            n,
+            gradients: gradient_components(),
+            noise: fbm.noise().clone(),
+            octaves,
+            ridges: fbm.ridges(),
+        }
     }
 
     /// Writes the octave sum over z-slice `z` into `out` (n * n values, x fastest), at `level`.
@@ -160,7 +167,7 @@ impl GridFbm {
                     cz: [plane(&scratch.cz, yc, lx), plane(&scratch.cz, yc + 1, lx)],
                 };
                 blend_rows(level, rows, ay.frac[y], ay.fade[y], &mut scratch.a[..lx], &mut scratch.b[..lx]);
-                accumulate_row(level, &scratch.a, &scratch.b, ax, octave.amplitude, row);
+                accumulate_row(level, &scratch.a, &scratch.b, ax, (octave.amplitude, self.ridges), row);
             }
         }
     }
@@ -202,7 +209,14 @@ const PAD: usize = 16;
 /// The vector versions fetch `a[c]` with a permute instead of a gather: a voxel moves at most half
 /// a cell along x (octaves stop at two voxels per wavelength), so the cells of 16 consecutive
 /// voxels fit in one 16-wide window starting at the first voxel's cell.
-fn accumulate_row(level: Level, a: &[f32], b: &[f32], axis: &Axis, amplitude: f32, out: &mut [f32]) {
+fn accumulate_row(
+    level: Level,
+    a: &[f32],
+    b: &[f32],
+    axis: &Axis,
+    (amplitude, ridges): (f32, Ridges),
+    out: &mut [f32],
+) {
     let n = out.len();
     let (cell, frac, fade) = (&axis.cell[..], &axis.frac[..], &axis.fade[..]);
     assert!(cell.len() >= n && frac.len() >= n && fade.len() >= n, "per-voxel tables cover the row");
@@ -211,26 +225,25 @@ fn accumulate_row(level: Level, a: &[f32], b: &[f32], axis: &Axis, amplitude: f3
         // SAFETY: the level is supported by this CPU (checked), and the kernel checks every index
         // it reads against the slices' lengths.
         Level::Avx512 if level.is_supported() => unsafe {
-            x86::accumulate_avx512(a, b, cell, frac, fade, amplitude, out)
+            x86::accumulate_avx512(a, b, cell, frac, fade, (amplitude, ridges), out)
         },
         #[cfg(target_arch = "x86_64")]
         // SAFETY: as above.
         Level::Avx2 if level.is_supported() => unsafe {
-            x86::accumulate_avx2(a, b, cell, frac, fade, amplitude, out)
+            x86::accumulate_avx2(a, b, cell, frac, fade, (amplitude, ridges), out)
         },
         _ => 0,
     };
-    accumulate_scalar(a, b, &cell[done..n], &frac[done..n], &fade[done..n], amplitude, &mut out[done..]);
+    let tables = (&cell[done..n], &frac[done..n], &fade[done..n]);
+    accumulate_scalar(a, b, tables, (amplitude, ridges), &mut out[done..]);
 }
 
 /// The reference form of [`accumulate_row`]; the vector kernels compute exactly these operations.
 fn accumulate_scalar(
     a: &[f32],
     b: &[f32],
-    cell: &[u32],
-    frac: &[f32],
-    fade: &[f32],
-    amplitude: f32,
+    (cell, frac, fade): (&[u32], &[f32], &[f32]),
+    (amplitude, ridges): (f32, Ridges),
     out: &mut [f32],
 ) {
     for (i, o) in out.iter_mut().enumerate() {
@@ -238,13 +251,15 @@ fn accumulate_scalar(
         let xf = frac[i];
         let n0 = a[c] * xf + b[c];
         let n1 = a[c + 1] * (xf - 1.0) + b[c + 1];
-        *o += amplitude * (n0 + fade[i] * (n1 - n0));
+        *o += amplitude * ridges.apply(n0 + fade[i] * (n1 - n0));
     }
 }
 
 #[cfg(target_arch = "x86_64")]
 mod x86 {
     use std::arch::x86_64::*;
+
+    use super::Ridges;
 
     /// Processes whole 16-voxel chunks from the start of the row and returns how many voxels it
     /// did; stops early at a chunk whose window would not fit (the caller finishes in scalar).
@@ -255,12 +270,15 @@ mod x86 {
         cell: &[u32],
         frac: &[f32],
         fade: &[f32],
-        amplitude: f32,
+        (amplitude, ridges): (f32, Ridges),
         out: &mut [f32],
     ) -> usize {
         const W: usize = 16;
         let len = a.len().min(b.len());
         let (amp, one, one_i) = (_mm512_set1_ps(amplitude), _mm512_set1_ps(1.0), _mm512_set1_epi32(1));
+        let ridged = ridges.weight() != 0.0;
+        let (keep, weight, two) =
+            (_mm512_set1_ps(1.0 - ridges.weight()), _mm512_set1_ps(ridges.weight()), _mm512_set1_ps(2.0));
         let mut i = 0;
         while i + W <= out.len() {
             let base = cell[i] as usize;
@@ -284,7 +302,12 @@ mod x86 {
                 let u = _mm512_loadu_ps(fade.as_ptr().add(i));
                 let n0 = _mm512_add_ps(_mm512_mul_ps(a0, xf), b0);
                 let n1 = _mm512_add_ps(_mm512_mul_ps(a1, _mm512_sub_ps(xf, one)), b1);
-                let noise = _mm512_add_ps(n0, _mm512_mul_ps(u, _mm512_sub_ps(n1, n0)));
+                let mut noise = _mm512_add_ps(n0, _mm512_mul_ps(u, _mm512_sub_ps(n1, n0)));
+                if ridged {
+                    // As `Ridges::apply`: v keep + (1 - |v| 2) r.
+                    let ridge = _mm512_sub_ps(one, _mm512_mul_ps(_mm512_abs_ps(noise), two));
+                    noise = _mm512_add_ps(_mm512_mul_ps(noise, keep), _mm512_mul_ps(ridge, weight));
+                }
                 let o = out.as_mut_ptr().add(i);
                 _mm512_storeu_ps(o, _mm512_add_ps(_mm512_loadu_ps(o), _mm512_mul_ps(amp, noise)));
             }
@@ -301,12 +324,16 @@ mod x86 {
         cell: &[u32],
         frac: &[f32],
         fade: &[f32],
-        amplitude: f32,
+        (amplitude, ridges): (f32, Ridges),
         out: &mut [f32],
     ) -> usize {
         const W: usize = 8;
         let len = a.len().min(b.len());
         let (amp, one, one_i) = (_mm256_set1_ps(amplitude), _mm256_set1_ps(1.0), _mm256_set1_epi32(1));
+        let ridged = ridges.weight() != 0.0;
+        let (keep, weight, two) =
+            (_mm256_set1_ps(1.0 - ridges.weight()), _mm256_set1_ps(ridges.weight()), _mm256_set1_ps(2.0));
+        let sign = _mm256_set1_ps(-0.0);
         let mut i = 0;
         while i + W <= out.len() {
             let base = cell[i] as usize;
@@ -327,7 +354,13 @@ mod x86 {
                 let u = _mm256_loadu_ps(fade.as_ptr().add(i));
                 let n0 = _mm256_add_ps(_mm256_mul_ps(a0, xf), b0);
                 let n1 = _mm256_add_ps(_mm256_mul_ps(a1, _mm256_sub_ps(xf, one)), b1);
-                let noise = _mm256_add_ps(n0, _mm256_mul_ps(u, _mm256_sub_ps(n1, n0)));
+                let mut noise = _mm256_add_ps(n0, _mm256_mul_ps(u, _mm256_sub_ps(n1, n0)));
+                if ridged {
+                    // As `Ridges::apply`: v keep + (1 - |v| 2) r.
+                    let abs = _mm256_andnot_ps(sign, noise);
+                    let ridge = _mm256_sub_ps(one, _mm256_mul_ps(abs, two));
+                    noise = _mm256_add_ps(_mm256_mul_ps(noise, keep), _mm256_mul_ps(ridge, weight));
+                }
                 let o = out.as_mut_ptr().add(i);
                 _mm256_storeu_ps(o, _mm256_add_ps(_mm256_loadu_ps(o), _mm256_mul_ps(amp, noise)));
             }
@@ -378,16 +411,19 @@ mod tests {
 
     #[test]
     fn every_simd_level_gives_identical_bits() {
-        let fbm = Fbm::new(99, 5);
-        let n = 48;
-        let grid = GridFbm::new(&fbm, n, 3.0);
-        let mut scratch = Scratch::default();
-        let mut scalar = vec![0.0; n * n];
-        grid.slice(17, &mut scalar, &mut scratch, Level::Scalar);
-        for level in crate::sys::simd::levels_under_test("every_simd_level_gives_identical_bits") {
-            let mut out = vec![0.0; n * n];
-            grid.slice(17, &mut out, &mut scratch, level);
-            assert!(out.iter().zip(&scalar).all(|(a, b)| a.to_bits() == b.to_bits()), "{level:?} differs");
+        for ridges in [0.0, 0.3, 1.0] {
+            let fbm = Fbm::new(99, 5).with_ridges(crate::gas::noise::Ridges::new(ridges));
+            let n = 48;
+            let grid = GridFbm::new(&fbm, n, 3.0);
+            let mut scratch = Scratch::default();
+            let mut scalar = vec![0.0; n * n];
+            grid.slice(17, &mut scalar, &mut scratch, Level::Scalar);
+            for level in crate::sys::simd::levels_under_test("every_simd_level_gives_identical_bits") {
+                let mut out = vec![0.0; n * n];
+                grid.slice(17, &mut out, &mut scratch, level);
+                let same = out.iter().zip(&scalar).all(|(a, b)| a.to_bits() == b.to_bits());
+                assert!(same, "{level:?} differs with ridges {ridges}");
+            }
         }
     }
 

@@ -16,7 +16,7 @@ use crate::params::GasParams;
 use crate::sys::progress::{Progress, Stage};
 use crate::sys::simd::{self, Level};
 use grid_fbm::{GridFbm, Scratch};
-use noise::{Fbm, SplitMix64, octave_count};
+use noise::{Fbm, Ridges, SplitMix64, octave_count};
 
 /// The seed of one channel's noise field, derived from the nebula's seed.
 pub fn channel_seed(seed: u64, channel: usize) -> u64 {
@@ -108,7 +108,11 @@ pub fn generate_reference(params: &GasParams, progress: &dyn Progress) -> Result
 
 fn channel_fields(params: &GasParams) -> [Fbm; 4] {
     let octaves = octave_count(params.size, params.base_frequency);
-    std::array::from_fn(|c| Fbm::new(channel_seed(params.seed, c), octaves).with_gain(params.gain))
+    std::array::from_fn(|c| {
+        Fbm::new(channel_seed(params.seed, c), octaves)
+            .with_gain(params.gain)
+            .with_ridges(Ridges::new(params.ridges))
+    })
 }
 
 /// From raw octave sums to densities: normalise, clip, fade, scale.
@@ -313,6 +317,7 @@ mod tests {
                 gain: 0.7,
                 contrast: 2.0,
                 coupling: 0.5,
+                ridges: 0.7,
                 ..GasParams::default()
             };
             let fast = generate(&params, &Silent).unwrap();

@@ -184,6 +184,37 @@ pub struct Fbm {
     noise: ImprovedNoise,
     offsets: Vec<[f32; 3]>,
     gain: f32,
+    ridges: Ridges,
+}
+
+/// The shape each octave's noise value v takes before it is added: `v (1 - r) + r (1 - 2|v|)`.
+/// At r = 1 the octave is ridged: 1 on the noise's zero set, a network of thin sheets (filaments
+/// where they meet), falling to -1 away from it (Musgrave's ridged multifractal, in Ebert et al.,
+/// *Texturing and Modeling*, 3rd ed., 2003, ch. 16, without the weighting between octaves).
+/// At 0 it is v itself. The grid kernels and `shaders/generate.wgsl`'s `ridged` compute it in
+/// this order.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Ridges {
+    keep: f32,
+    r: f32,
+}
+
+impl Ridges {
+    /// The shape for a ridge weight `r` in [0, 1].
+    pub fn new(r: f32) -> Self {
+        Ridges { keep: 1.0 - r, r }
+    }
+
+    /// The weight r.
+    pub fn weight(self) -> f32 {
+        self.r
+    }
+
+    /// `v`, shaped.
+    #[inline]
+    pub fn apply(self, v: f32) -> f32 {
+        if self.r == 0.0 { v } else { v * self.keep + (1.0 - v.abs() * 2.0) * self.r }
+    }
 }
 
 impl Fbm {
@@ -192,17 +223,27 @@ impl Fbm {
         let noise = ImprovedNoise::from_seed(seed);
         let mut rng = SplitMix64::new(seed ^ 0x6a09_e667_f3bc_c908);
         let offsets = (0..octaves).map(|_| std::array::from_fn(|_| rng.next_f32() * 256.0)).collect();
-        Fbm { noise, offsets, gain: 0.5 }
+        Fbm { noise, offsets, gain: 0.5, ridges: Ridges::new(0.0) }
     }
 
     /// A field from a noise and one offset per octave.
     pub fn from_parts(noise: ImprovedNoise, offsets: Vec<[f32; 3]>) -> Self {
-        Fbm { noise, offsets, gain: 0.5 }
+        Fbm { noise, offsets, gain: 0.5, ridges: Ridges::new(0.0) }
     }
 
     /// The same field with another octave gain.
     pub fn with_gain(self, gain: f32) -> Self {
         Fbm { gain, ..self }
+    }
+
+    /// The same field with its octaves shaped by `ridges`.
+    pub fn with_ridges(self, ridges: Ridges) -> Self {
+        Fbm { ridges, ..self }
+    }
+
+    /// How each octave is shaped.
+    pub fn ridges(&self) -> Ridges {
+        self.ridges
     }
 
     /// Each octave's amplitude relative to the one before.
@@ -232,11 +273,11 @@ impl Fbm {
         let mut amplitude = 1.0;
         for offset in &self.offsets {
             sum += amplitude
-                * self.noise.sample(
+                * self.ridges.apply(self.noise.sample(
                     p[0] * frequency + offset[0],
                     p[1] * frequency + offset[1],
                     p[2] * frequency + offset[2],
-                );
+                ));
             frequency *= 2.0;
             amplitude *= self.gain;
         }
@@ -297,6 +338,20 @@ mod tests {
         }
         // A shorter period is a different field, not a copy.
         assert_ne!(noise.sample_periodic(3.3, 1.7, 2.2, 4), noise.sample(3.3, 1.7, 2.2));
+    }
+
+    #[test]
+    fn ridges_fold_the_noise_about_zero() {
+        let (plain, full, half) = (Ridges::new(0.0), Ridges::new(1.0), Ridges::new(0.5));
+        for v in [-0.9f32, -0.3, 0.0, 0.2, 0.75] {
+            assert_eq!(plain.apply(v), v);
+            assert_eq!(full.apply(v), 1.0 - 2.0 * v.abs());
+            assert!((half.apply(v) - (0.5 * v + 0.5 * (1.0 - 2.0 * v.abs()))).abs() < 1e-6);
+        }
+        // One fully ridged octave peaks (at 1) exactly where the noise is zero: on its lattice.
+        let fbm = Fbm::from_parts(ImprovedNoise::from_seed(3), vec![[0.0; 3]]).with_ridges(full);
+        assert_eq!(fbm.sample([2.0, 5.0, 7.0]), 1.0);
+        assert!(fbm.sample([2.3, 5.6, 7.2]) < 1.0);
     }
 
     #[test]

@@ -38,6 +38,10 @@ pub struct GasParams {
     /// where the gas is and differ only by the light reaching them, as in a real H II region,
     /// and the densest gas is the neutral, shadowing gas. Default 0.
     pub coupling: f32,
+    /// How ridged each octave is, in [0, 1]: an octave's noise v becomes `v (1 - r) + r (1 - 2|v|)`,
+    /// which at 1 turns the gas into thin sheets and filaments along the noise's zero sets
+    /// (`gas::noise::Ridges`). 0 keeps the thesis's smooth octaves. Default 0.
+    pub ridges: f32,
 }
 
 impl Default for GasParams {
@@ -51,6 +55,7 @@ impl Default for GasParams {
             gain: 0.5,
             contrast: 0.0,
             coupling: 0.0,
+            ridges: 0.0,
         }
     }
 }
@@ -104,6 +109,9 @@ impl GasParams {
         }
         if !(0.0..=1.0).contains(&self.coupling) {
             return Err(Error::invalid("coupling", "a number in [0, 1]", self.coupling));
+        }
+        if !(0.0..=1.0).contains(&self.ridges) {
+            return Err(Error::invalid("ridges", "a number in [0, 1]", self.ridges));
         }
         Ok(())
     }

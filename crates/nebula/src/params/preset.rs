@@ -10,6 +10,9 @@ const DEFAULT_GAIN: f32 = 0.6;
 const DEFAULT_CONTRAST: f32 = 6.0;
 /// The default preset's channel coupling (see [`GasParams::coupling`]).
 const DEFAULT_COUPLING: f32 = 0.8;
+/// The default preset's ridged share of each octave (see [`GasParams::ridges`]): a little bounds
+/// the lit region by sheets of dense gas, so that it is no longer round.
+const DEFAULT_RIDGES: f32 = 0.1;
 
 /// The three elements' bands of optical depth.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -23,7 +26,7 @@ pub struct Ramps {
 }
 
 /// The default preset's render-time detail amount (see [`RenderParams::detail`]).
-const DEFAULT_DETAIL: f32 = 1.2;
+const DEFAULT_DETAIL: f32 = 1.6;
 
 /// A named set of gas, star, render and tone settings.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -69,15 +72,17 @@ impl Preset {
     }
 
     /// The gas: the thesis's is four independent linear fields with octaves of gain 1/2; the
-    /// default's has more small-scale structure, log-normal-like contrast, and one gas shared by
-    /// the elements and the neutral gas, so that rims and shadows follow the same clumps. Only the
-    /// shape (gain, contrast, coupling) differs; the other fields are [`GasParams::default`]'s.
+    /// default's has more small-scale structure, log-normal-like contrast, one gas shared by the
+    /// elements and the neutral gas, so that rims and shadows follow the same clumps, and a touch
+    /// of ridged octaves. Only the shape (gain, contrast, coupling, ridges) differs; the other
+    /// fields are [`GasParams::default`]'s.
     pub fn gas(self) -> GasParams {
         match self {
             Preset::Default => GasParams {
                 gain: DEFAULT_GAIN,
                 contrast: DEFAULT_CONTRAST,
                 coupling: DEFAULT_COUPLING,
+                ridges: DEFAULT_RIDGES,
                 ..GasParams::default()
             },
             Preset::Thesis => GasParams::default(),
