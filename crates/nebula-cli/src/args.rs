@@ -200,6 +200,9 @@ pub struct BakeArgs {
     /// Sulfur's band of optical depth [default: from the preset: 0.25,0.45, or 0.16,0.4 under thesis].
     #[arg(long, allow_hyphen_values = true, value_name = "A,B")]
     pub sulfur_ramp: Option<Numbers<2>>,
+    /// The bands' shape in [2, 32]: strength 1 - |u|^K across a band, 2 the thesis's parabola; more is flat inside and steep at the edges, for crisp fronts [default: from the preset].
+    #[arg(long, allow_hyphen_values = true, value_name = "K", value_parser = parse_finite)]
+    pub sharpness: Option<f32>,
     /// How the optical depth toward the star is computed: exact integrates every voxel's segment.
     #[arg(long, value_name = "METHOD", default_value = BakeMethod::default().name(), value_parser = named(&BakeMethod::ALL, BakeMethod::name))]
     pub bake: BakeMethod,

@@ -54,6 +54,7 @@ pub fn emission(args: &BakeArgs, preset: Preset) -> nebula::Result<(EmissionPara
         oxygen: ramp(args.oxygen_ramp, bands.oxygen),
         hydrogen: ramp(args.hydrogen_ramp, bands.hydrogen),
         sulfur: ramp(args.sulfur_ramp, bands.sulfur),
+        sharpness: args.sharpness.unwrap_or(preset.sharpness()),
         method: args.bake,
         colours: args.colors,
     };

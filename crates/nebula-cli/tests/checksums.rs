@@ -28,7 +28,7 @@ fn the_thesis_preset_at_its_defaults_is_unchanged() {
 /// The default preset's look has moved on since the checksums were recorded: its gas (octave
 /// gain 0.6, contrast, coupled channels, ridges), its bands, its render-time detail and its stars. With
 /// these set back as they were, its pixels must not have moved.
-const OLD_GAS_AND_LIGHT: [&str; 16] = [
+const OLD_GAS_AND_LIGHT: [&str; 18] = [
     "--gain",
     "0.5",
     "--contrast",
@@ -40,6 +40,8 @@ const OLD_GAS_AND_LIGHT: [&str; 16] = [
     "--oxygen-ramp=-0.2,0.4",
     "--hydrogen-ramp=0.15,0.4",
     "--sulfur-ramp=0.16,0.4",
+    "--sharpness",
+    "2",
     "--detail",
     "0",
     "--no-stars",
@@ -73,7 +75,7 @@ fn stills_and_volumes_are_unchanged() {
         d,
         &[
             &["render", "-q"][..],
-            &OLD_GAS_AND_LIGHT[..14],
+            &OLD_GAS_AND_LIGHT[..16],
             &[
                 "--size",
                 "40",
@@ -120,7 +122,7 @@ fn stills_and_volumes_are_unchanged() {
         &[
             &["export", "emission", "-q"][..],
             // The gas and the bands; detail, stars and tone are the renderer's.
-            &OLD_GAS_AND_LIGHT[..11],
+            &OLD_GAS_AND_LIGHT[..13],
             &["--size", "24", "--star", "2,0.5,0", "-o", "emission.nrrd"],
         ]
         .concat(),

@@ -18,7 +18,7 @@ struct SweepUniforms {
     hydrogen: vec4<f32>,
     oxygen: vec4<f32>,
     sulfur: vec4<f32>,
-    ramps: array<vec4<f32>, 2>, // (aH, bH, aO, bO), (aS, bS, 0, 0)
+    ramps: array<vec4<f32>, 2>, // (aH, bH, aO, bO), (aS, bS, sharpness, 0)
     first: u32,             // 1 for the first star: its depths replace the buffer's
     _pad0: u32,
     _pad1: u32,
@@ -219,11 +219,15 @@ fn sweep(@builtin(global_invocation_id) id: vec3<u32>) {
     sweep_voxel(oct, o);
 }
 
-// `nebula::params::Ramp::strength`.
+// `nebula::params::Ramp::strength_with`, at the sharpness in `u.ramps[1].z`.
 fn strength(a: f32, b: f32, x: f32) -> f32 {
     if x > a && x < b {
         let v = (x - (a + (b - a) * 0.5)) * 2.0 / (b - a);
-        return 1.0 - v * v;
+        let k = u.ramps[1].z;
+        if k == 2.0 {
+            return 1.0 - v * v;
+        }
+        return 1.0 - pow(abs(v), k);
     }
     return 0.0;
 }

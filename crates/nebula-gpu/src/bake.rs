@@ -152,7 +152,7 @@ impl StarSweep {
             sulfur,
             ramps: [
                 [params.hydrogen.a, params.hydrogen.b, params.oxygen.a, params.oxygen.b],
-                [params.sulfur.a, params.sulfur.b, 0.0, 0.0],
+                [params.sulfur.a, params.sulfur.b, params.sharpness, 0.0],
             ],
             first: u32::from(first),
             _pad0: 0,

@@ -33,7 +33,7 @@ pub struct SweepUniforms {
     pub hydrogen: [f32; 4],
     pub oxygen: [f32; 4],
     pub sulfur: [f32; 4],
-    /// (aH, bH, aO, bO), (aS, bS, 0, 0).
+    /// (aH, bH, aO, bO), (aS, bS, sharpness, 0).
     pub ramps: [[f32; 4]; 2],
     /// 1 for the first star, whose depths replace the buffer's.
     pub first: u32,

@@ -112,9 +112,12 @@ fn bake_matches_the_cpu() {
     let custom = Some([[0.9, 0.2, 0.1], [0.1, 0.7, 0.9], [0.6, 0.3, 0.0]]);
     let palettes =
         nebula::Palette::ALL.map(|palette| EmissionParams { palette, ..EmissionParams::default() });
-    for params in
-        palettes.into_iter().chain([EmissionParams { colours: custom, ..EmissionParams::default() }])
-    {
+    // And sharper bands.
+    let others = [
+        EmissionParams { colours: custom, ..EmissionParams::default() },
+        EmissionParams { sharpness: 8.0, ..EmissionParams::default() },
+    ];
+    for params in palettes.into_iter().chain(others) {
         let cpu = nebula::bake(&rounded, &params, &Silent).unwrap();
         let baked = gpu.download(&gpu.bake(&on_gpu, &params).unwrap()).unwrap();
         let (worst, _) = differences(&cpu.0, &baked);

@@ -36,9 +36,10 @@ pub(crate) fn check_star(star: glam::Vec3) -> Result<()> {
 #[inline]
 pub fn emit(rho: [f32; 4], x: f32, params: &EmissionParams) -> [f32; 4] {
     let [hydrogen, oxygen, sulfur] = params.element_colours();
-    let light = hydrogen * (params.hydrogen.strength(x) * rho[channel::HYDROGEN])
-        + oxygen * (params.oxygen.strength(x) * rho[channel::OXYGEN])
-        + sulfur * (params.sulfur.strength(x) * rho[channel::SULFUR]);
+    let k = params.sharpness;
+    let light = hydrogen * (params.hydrogen.strength_with(x, k) * rho[channel::HYDROGEN])
+        + oxygen * (params.oxygen.strength_with(x, k) * rho[channel::OXYGEN])
+        + sulfur * (params.sulfur.strength_with(x, k) * rho[channel::SULFUR]);
     [light.x, light.y, light.z, rho[channel::NEUTRAL]]
 }
 

@@ -31,9 +31,22 @@ impl Ramp {
     /// for a < x < b, else 0.
     #[inline]
     pub fn strength(self, x: f32) -> f32 {
+        self.strength_with(x, Self::THESIS_SHARPNESS)
+    }
+
+    /// The thesis's band shape: the parabola `1 - u^2`.
+    pub const THESIS_SHARPNESS: f32 = 2.0;
+
+    /// Emission strength at optical depth `x` for a band of sharpness `k`: `1 - |u|^k` with `u`
+    /// as in [`Ramp::strength`], which it equals at k = 2. A larger k keeps the band near 1 over
+    /// most of its width and drops it to 0 within its last stretch, so that where the depth
+    /// climbs fast, in dense gas, the edge is a crisp front. `shaders/bake.wgsl`'s `strength` is
+    /// its twin.
+    #[inline]
+    pub fn strength_with(self, x: f32, k: f32) -> f32 {
         if x > self.a && x < self.b {
             let u = (x - (self.a + (self.b - self.a) * 0.5)) * 2.0 / (self.b - self.a);
-            1.0 - u * u
+            1.0 - if k == Self::THESIS_SHARPNESS { u * u } else { u.abs().powf(k) }
         } else {
             0.0
         }
@@ -226,6 +239,9 @@ pub struct EmissionParams {
     /// Default `sweep`.
     #[cfg_attr(feature = "serde", serde(rename = "bake"))]
     pub method: BakeMethod,
+    /// The bands' shape, in [2, 32] (`Ramp::strength_with`): 2 is the thesis's parabola, more
+    /// is flatter inside and steeper at the edges. Default 2.
+    pub sharpness: f32,
     /// Linear RGB colours of hydrogen, oxygen and sulfur, each channel in [0, 10], in place of
     /// the palette's. Default none.
     #[cfg_attr(feature = "serde", serde(skip_serializing_if = "Option::is_none"))]
@@ -241,12 +257,16 @@ impl Default for EmissionParams {
             hydrogen: Ramp::HYDROGEN,
             sulfur: Ramp::SULFUR,
             method: BakeMethod::Sweep,
+            sharpness: Ramp::THESIS_SHARPNESS,
             colours: None,
         }
     }
 }
 
 impl EmissionParams {
+    /// The sharpest bands: at 32 a band is within 2 % of 1 over 88 % of its width.
+    pub const MAX_SHARPNESS: f32 = 32.0;
+
     /// The parameters with one star of reach 1 at `position`.
     pub fn with_star(self, position: Vec3) -> Self {
         EmissionParams { stars: vec![Star::at(position)], ..self }
@@ -282,6 +302,13 @@ impl EmissionParams {
                 "colors",
                 "three colours with channels in [0, 10]",
                 format!("{colours:?}"),
+            ));
+        }
+        if !(Ramp::THESIS_SHARPNESS..=Self::MAX_SHARPNESS).contains(&self.sharpness) {
+            return Err(Error::invalid(
+                "sharpness",
+                format!("a number in [2, {}] (2: the thesis's parabola)", Self::MAX_SHARPNESS),
+                self.sharpness,
             ));
         }
         self.oxygen.validate("oxygen-ramp")?;

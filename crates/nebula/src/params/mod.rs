@@ -78,6 +78,29 @@ mod tests {
     }
 
     #[test]
+    fn sharper_bands_are_flat_inside_and_steep_at_the_edges() {
+        let ramp = Ramp::SULFUR;
+        let mid = (ramp.a + ramp.b) / 2.0;
+        let at = |u: f32| mid + u * (ramp.b - mid);
+        for u in [-0.9f32, -0.5, 0.0, 0.3, 0.75, 0.99] {
+            // Sharpness 2 is the thesis's band, bit for bit.
+            assert_eq!(ramp.strength_with(at(u), 2.0), ramp.strength(at(u)));
+            // Otherwise the closed form 1 - |u|^k.
+            let k = 8.0;
+            assert!((ramp.strength_with(at(u), k) - (1.0 - u.abs().powf(k))).abs() < 1e-4, "{u}");
+        }
+        // Half-way out the sharp band is still nearly full; the parabola is at three quarters.
+        assert!(ramp.strength_with(at(0.5), 8.0) > 0.99 && (ramp.strength(at(0.5)) - 0.75).abs() < 1e-4);
+        // Both are zero outside the band.
+        assert_eq!(ramp.strength_with(ramp.b + 0.01, 8.0), 0.0);
+        let e = |k: f32| EmissionParams { sharpness: k, ..EmissionParams::default() }.validate();
+        assert!(e(2.0).is_ok() && e(32.0).is_ok());
+        for bad in [1.9, 33.0, f32::NAN] {
+            assert!(e(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
     fn invalid_values_name_their_parameter() {
         let name = |e: Error| match e {
             Error::InvalidParameter { name, .. } => name,

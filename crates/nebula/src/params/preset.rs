@@ -27,6 +27,8 @@ pub struct Ramps {
 
 /// The default preset's render-time detail amount (see [`RenderParams::detail`]).
 const DEFAULT_DETAIL: f32 = 1.6;
+/// The default preset's band sharpness (see [`Preset::sharpness`]).
+const DEFAULT_SHARPNESS: f32 = 8.0;
 
 /// A named set of gas, star, render and tone settings.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -120,6 +122,15 @@ impl Preset {
         match self {
             Preset::Default => StarPlacement::Auto,
             Preset::Thesis => StarPlacement::At(Vec3::ZERO),
+        }
+    }
+
+    /// The bands' sharpness (`Ramp::strength_with`): the thesis's parabola, or a flatter band
+    /// with steep edges, so that fronts in dense gas are crisp.
+    pub fn sharpness(self) -> f32 {
+        match self {
+            Preset::Default => DEFAULT_SHARPNESS,
+            Preset::Thesis => Ramp::THESIS_SHARPNESS,
         }
     }
 
