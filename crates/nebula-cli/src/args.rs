@@ -49,9 +49,10 @@ pub struct ViewerArgs {
     pub view: ViewArgs,
     /// Start from this scene file (TOML, as the viewer's Save writes) instead of the flags.
     #[arg(long, value_name = "FILE.toml", help_heading = "Input",
-          conflicts_with_all = ["size", "seed", "frequency", "fade_radius", "density_scale",
-                               "star", "palette", "oxygen_ramp", "hydrogen_ramp", "sulfur_ramp",
-                               "eye", "target", "up", "fov", "preset", "step", "exposure", "tone_map", "jitter", "detail", "encoding"])]
+          conflicts_with_all = ["size", "seed", "frequency", "fade_radius", "density_scale", "gain", "contrast",
+                               "coupling", "ridges", "star", "palette", "colors", "oxygen_ramp", "hydrogen_ramp",
+                               "sulfur_ramp", "sharpness", "bake", "eye", "target", "up", "fov", "preset", "step",
+                               "exposure", "tone_map", "jitter", "detail", "encoding"])]
     pub scene: Option<PathBuf>,
     /// Ray cast on the CPU even where there is a GPU.
     #[arg(long)]
@@ -86,11 +87,13 @@ pub struct RenderArgs {
     /// Render this exported emission volume instead of generating one.
     #[arg(long, value_name = "FILE.nrrd", help_heading = "Input",
           conflicts_with_all = ["density", "size", "seed", "frequency", "fade_radius", "density_scale",
-                               "star", "palette", "oxygen_ramp", "hydrogen_ramp", "sulfur_ramp", "bake"])]
+                               "gain", "contrast", "coupling", "ridges", "star", "palette", "colors",
+                               "oxygen_ramp", "hydrogen_ramp", "sulfur_ramp", "sharpness", "bake"])]
     pub emission: Option<PathBuf>,
     /// Bake and render this exported density volume instead of generating one.
     #[arg(long, value_name = "FILE.nrrd", help_heading = "Input",
-          conflicts_with_all = ["size", "seed", "frequency", "fade_radius", "density_scale"])]
+          conflicts_with_all = ["size", "seed", "frequency", "fade_radius", "density_scale", "gain", "contrast",
+                               "coupling", "ridges"])]
     pub density: Option<PathBuf>,
     /// The PNG to write.
     #[arg(short, long, value_name = "FILE.png", default_value = "nebula.png")]
@@ -112,7 +115,7 @@ pub struct RenderArgs {
 pub struct ExportDensityArgs {
     #[command(flatten)]
     pub gas: GasArgs,
-    /// The preset whose gas this is: default (octave gain 0.6) or thesis (gain 0.5).
+    /// The preset whose gas this is: default (octave gain 0.6, contrast 6, coupling 0.8, ridges 0.1) or thesis (gain 0.5, four independent smooth fields).
     #[arg(long, default_value = Preset::default().name(), value_parser = named(&Preset::ALL, Preset::name))]
     pub preset: Preset,
     /// The NRRD file to write.
@@ -128,13 +131,14 @@ pub struct ExportEmissionArgs {
     pub gas: GasArgs,
     #[command(flatten)]
     pub bake: BakeArgs,
-    /// The preset whose gas and star these are: default (octave gain 0.6, the star placed from
-    /// the gas) or thesis (gain 0.5, the star at the centre).
+    /// The preset whose gas, bands and star these are: default (its own gas, bands of sharpness 8,
+    /// the star placed from the gas) or thesis (the thesis's gas and bands, the star at the centre).
     #[arg(long, default_value = Preset::default().name(), value_parser = named(&Preset::ALL, Preset::name))]
     pub preset: Preset,
     /// Bake this exported density volume instead of generating one.
     #[arg(long, value_name = "FILE.nrrd", help_heading = "Input",
-          conflicts_with_all = ["size", "seed", "frequency", "fade_radius", "density_scale"])]
+          conflicts_with_all = ["size", "seed", "frequency", "fade_radius", "density_scale", "gain", "contrast",
+                               "coupling", "ridges"])]
     pub density: Option<PathBuf>,
     /// The NRRD file to write.
     #[arg(short, long, value_name = "FILE.nrrd", default_value = "emission.nrrd")]
@@ -247,7 +251,7 @@ pub struct ViewArgs {
     #[arg(long, value_name = "ON|OFF", value_parser = PossibleValuesParser::new(["on", "off"]).map(|s| s == "on"))]
     pub jitter: Option<bool>,
     /// Detail finer than the volume, added at every sample: ridged sheets that modulate the light
-    /// and (twice as strongly) the dust, in [0, 3]; 0 turns it off [default: from the preset: 0.8, or 0 under thesis].
+    /// and (twice as strongly) the dust, in [0, 3]; 0 turns it off [default: from the preset: 1.6, or 0 under thesis].
     #[arg(long, allow_hyphen_values = true, value_name = "AMOUNT", value_parser = parse_finite)]
     pub detail: Option<f32>,
     /// Pixel encoding: srgb (what displays expect) or linear (the thesis) [default: from the preset].
@@ -315,7 +319,7 @@ pub enum StarArg {
 }
 
 fn parse_star(s: &str) -> Result<StarArg, String> {
-    const EXPECTED: &str = "expected auto, X,Y,Z or X,Y,Z,L with finite numbers and L > 0";
+    const EXPECTED: &str = "expected auto, X,Y,Z or X,Y,Z,L with finite numbers and L in [0.001, 100]";
     if s == "auto" {
         return Ok(StarArg::Auto);
     }
@@ -327,8 +331,8 @@ fn parse_star(s: &str) -> Result<StarArg, String> {
         _ => return Err(EXPECTED.to_string()),
     }
     .map_err(|_| EXPECTED.to_string())?;
-    if !(star.reach > 0.0 && star.reach <= Star::MAX_REACH) {
-        return Err(format!("{EXPECTED} (and at most {})", Star::MAX_REACH));
+    if !(star.reach >= Star::MIN_REACH && star.reach <= Star::MAX_REACH) {
+        return Err(EXPECTED.to_string());
     }
     Ok(StarArg::At(star))
 }

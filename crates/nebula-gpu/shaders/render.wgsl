@@ -48,9 +48,11 @@ fn detail_sample(q: vec3<f32>) -> f32 {
     return mix(mix(r00, r01, f.y), mix(r10, r11, f.y), f.x);
 }
 
-// `nebula::render::detail::Modulation::factors_at`: (light, opacity) factors at a point.
+// `nebula::render::detail::Modulation::factors_at`: (light, opacity) factors at a point, clamped
+// to the outermost voxel centres as the fast caster's positions are.
 fn detail_at(p: vec3<f32>) -> vec2<f32> {
-    let q = (clamp(p, vec3<f32>(-1.0), vec3<f32>(1.0)) + 1.0) * u.detail.w;
+    let inner = 1.0 - 1.0 / f32(textureDimensions(emission).x);
+    let q = (clamp(p, vec3<f32>(-inner), vec3<f32>(inner)) + 1.0) * u.detail.w;
     let e = exp(u.detail.x * detail_sample(q));
     return vec2<f32>(e * u.detail.y, e * e * u.detail.z);
 }

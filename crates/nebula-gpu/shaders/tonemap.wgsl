@@ -1,5 +1,6 @@
 // From linear light to display pixels for the viewer. Mirrors `nebula::tonemap::true_colour` (where
-// the palette colours per pixel) and `nebula::tonemap::tone_pixel`.
+// the palette colours per pixel, a pass of its own before the stars are added) and
+// `nebula::tonemap::tone_pixel`.
 
 // Keep in sync with `ToneUniforms` in src/params.rs.
 struct ToneUniforms {
@@ -8,7 +9,7 @@ struct ToneUniforms {
     curve: u32,     // 0 clamp, 1 exponential, 2 reinhard, 3 asinh
     srgb: u32,
     exposure: f32,
-    true_colour: u32, // 1: the channels go through `colours` and into gamut first
+    _pad0: u32,
     _pad1: f32,
     _pad2: f32,
     colours: array<vec4<f32>, 3>, // the colours of the r, g and b channels (sulfur, hydrogen, oxygen)
@@ -17,6 +18,7 @@ struct ToneUniforms {
 @group(0) @binding(0) var<uniform> u: ToneUniforms;
 @group(0) @binding(1) var<storage, read> pixels: array<vec4<f32>>;
 @group(0) @binding(2) var display: texture_storage_2d<rgba8unorm, write>;
+@group(0) @binding(3) var<storage, read_write> light: array<vec4<f32>>;
 
 fn srgb_encode(linear: f32) -> f32 {
     if linear <= 0.0031308 {
@@ -57,11 +59,7 @@ fn main(@builtin(global_invocation_id) id: vec3<u32>) {
     if id.x >= u.width || id.y >= u.height {
         return;
     }
-    var light = pixels[id.y * u.width + id.x].xyz;
-    if u.true_colour != 0u {
-        light = gamut_map(u.colours[0].xyz * light.x + u.colours[1].xyz * light.y + u.colours[2].xyz * light.z);
-    }
-    let exposed = max(light * u.exposure, vec3<f32>(0.0));
+    let exposed = max(pixels[id.y * u.width + id.x].xyz * u.exposure, vec3<f32>(0.0));
     var mapped = min(exposed, vec3<f32>(1.0));
     if u.curve != 0u {
         let peak = max(exposed.x, max(exposed.y, exposed.z));
@@ -71,4 +69,15 @@ fn main(@builtin(global_invocation_id) id: vec3<u32>) {
         mapped = vec3<f32>(srgb_encode(mapped.x), srgb_encode(mapped.y), srgb_encode(mapped.z));
     }
     textureStore(display, vec2<u32>(id.xy), vec4<f32>(clamp(mapped, vec3<f32>(0.0), vec3<f32>(1.0)), 1.0));
+}
+
+// `nebula::tonemap::true_colour`: each pixel's channels through `colours`, into gamut, in place.
+@compute @workgroup_size(8, 8)
+fn true_colour(@builtin(global_invocation_id) id: vec3<u32>) {
+    if id.x >= u.width || id.y >= u.height {
+        return;
+    }
+    let i = id.y * u.width + id.x;
+    let c = light[i];
+    light[i] = vec4<f32>(gamut_map(u.colours[0].xyz * c.x + u.colours[1].xyz * c.y + u.colours[2].xyz * c.z), c.w);
 }

@@ -95,10 +95,10 @@ pub struct ToneUniforms {
     pub curve: u32,
     pub srgb: u32,
     pub exposure: f32,
-    pub true_colour: u32,
+    pub _pad0: u32,
     pub _pad1: f32,
     pub _pad2: f32,
-    /// The colours of the r, g and b channels, where `true_colour` is 1.
+    /// The colours of the r, g and b channels, for the `true_colour` pass.
     pub colours: [[f32; 4]; 3],
 }
 
@@ -219,9 +219,6 @@ mod tests {
                 detail
             }
         );
-        check!(
-            tonemap,
-            ToneUniforms { width, height, curve, srgb, exposure, true_colour, _pad1, _pad2, colours }
-        );
+        check!(tonemap, ToneUniforms { width, height, curve, srgb, exposure, _pad0, _pad1, _pad2, colours });
     }
 }

@@ -25,6 +25,7 @@ pub(crate) struct Pipelines {
     stars: wgpu::ComputePipeline,
     transmittance: wgpu::ComputePipeline,
     tone: wgpu::ComputePipeline,
+    true_colour: wgpu::ComputePipeline,
     sampler: wgpu::Sampler,
     /// `nebula::render::detail::DetailField`'s texels, uploaded once.
     detail: wgpu::Buffer,
@@ -61,6 +62,7 @@ impl Pipelines {
             stars: pipeline(device, &stars, "main"),
             transmittance: pipeline(device, &stars, "transmittance"),
             tone: pipeline(device, &tone, "main"),
+            true_colour: pipeline(device, &tone, "true_colour"),
             sampler,
             detail,
         }
@@ -401,7 +403,7 @@ impl Gpu {
                 },
                 srgb: u32::from(tone.srgb),
                 exposure: tone.exposure,
-                true_colour: u32::from(colours.is_some()),
+                _pad0: 0,
                 _pad1: 0.0,
                 _pad2: 0.0,
                 colours: colours.map_or([[0.0; 4]; 3], |c| {
@@ -412,6 +414,30 @@ impl Gpu {
             let mut encoder = d
                 .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("render to display") });
             self.encode_cast(&mut encoder, emission, &uniforms, &target.pixels);
+            let uniform = buffer_with(
+                d,
+                "tone uniforms",
+                bytemuck::bytes_of(&tone_uniforms),
+                wgpu::BufferUsages::UNIFORM,
+            );
+            // True colour before the stars, which are white light already, as on the CPU.
+            if colours.is_some() {
+                let group = d.create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: None,
+                    layout: &self.render.true_colour.get_bind_group_layout(0),
+                    entries: &[
+                        wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 3, resource: target.pixels.as_entire_binding() },
+                    ],
+                });
+                let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                    label: Some("true colour"),
+                    timestamp_writes: None,
+                });
+                pass.set_pipeline(&self.render.true_colour);
+                pass.set_bind_group(0, &group, &[]);
+                pass.dispatch_workgroups(target.width.div_ceil(8), target.height.div_ceil(8), 1);
+            }
             if let Some(drawn) = stars {
                 let view = (camera, params.step);
                 self.encode_stars(
@@ -423,12 +449,6 @@ impl Gpu {
                     drawn,
                 )?;
             }
-            let uniform = buffer_with(
-                d,
-                "tone uniforms",
-                bytemuck::bytes_of(&tone_uniforms),
-                wgpu::BufferUsages::UNIFORM,
-            );
             let group = d.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: None,
                 layout: &self.render.tone.get_bind_group_layout(0),

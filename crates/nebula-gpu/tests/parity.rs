@@ -300,6 +300,14 @@ fn stars_on_the_gpu_match_the_cpu() {
     assert!(worst <= 1, "{worst} levels apart");
     let starred = expected.iter().zip(&plain).filter(|(a, b)| a > b).count();
     assert!(starred > 200, "the stars changed only {starred} values");
+    // In true colour the gas is coloured before the stars are added, which stay their own colour.
+    let natural = nebula::params::colour::LineColours::natural();
+    let mut cpu = linear.clone();
+    nebula::tonemap::true_colour(&mut cpu, &natural);
+    stars::draw_splats(&mut cpu, &splats);
+    gpu.render_to(&emission, &camera, &params, &tone, Some(&natural), Some(&drawn), &target).unwrap();
+    let worst = levels_apart(&read_display(&gpu, &target), &nebula::tonemap::to_rgb8(&cpu, &tone).unwrap());
+    assert!(worst <= 1, "natural palette: {worst} levels apart");
 }
 
 /// The most 8-bit levels any channel of the RGBA display differs from the expected RGB by.

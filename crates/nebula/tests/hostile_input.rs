@@ -123,7 +123,7 @@ fn bakes_refuse_wild_stars_and_ramps() {
         let stars = vec![nebula::Star { position: nebula::Vec3::ZERO, reach }; 2];
         let params = EmissionParams { stars, ..EmissionParams::default() };
         let valid = params.validate().is_ok();
-        assert_eq!(valid, reach > 0.0 && reach <= nebula::Star::MAX_REACH, "{reach}");
+        assert_eq!(valid, (nebula::Star::MIN_REACH..=nebula::Star::MAX_REACH).contains(&reach), "{reach}");
         for method in nebula::BakeMethod::ALL {
             assert_eq!(
                 nebula::bake(&gas, &EmissionParams { method, ..params.clone() }, &Silent).is_ok(),

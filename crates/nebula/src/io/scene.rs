@@ -61,6 +61,14 @@ mod tests {
     use crate::{Palette, Star, ToneMap, Vec3};
 
     #[test]
+    fn a_lone_star_as_older_files_write_it_still_loads() {
+        let scene = from_toml("[emission]\nstar = [0.25, -0.5, 0.0]\n").unwrap();
+        assert_eq!(scene.emission.stars, vec![Star::at(Vec3::new(0.25, -0.5, 0.0))]);
+        let scene = from_toml("[emission]\nstar = [0.25, -0.5, 0.0, 2.0]\n").unwrap();
+        assert_eq!(scene.emission.stars, vec![Star { position: Vec3::new(0.25, -0.5, 0.0), reach: 2.0 }]);
+    }
+
+    #[test]
     fn the_empty_file_is_the_default_scene() {
         assert_eq!(from_toml("").unwrap(), Scene::default());
     }
@@ -119,6 +127,8 @@ mod tests {
         let palette = error("[emission]\npalette = \"rainbow\"\n");
         assert!(palette.starts_with("emission.palette: ") && palette.contains("rainbow"), "{palette}");
         let star = error("[emission]\nstar = [[0, 0]]\n");
+        assert!(star.starts_with("emission.star: ") && star.contains("[x, y, z]"), "{star}");
+        let star = error("[emission]\nstar = \"centre\"\n");
         assert!(star.starts_with("emission.star: ") && star.contains("[x, y, z]"), "{star}");
         let table = error("[lights]\nstar = [0, 0, 0]\n");
         assert!(table.contains("lights"), "{table}");

@@ -131,7 +131,7 @@ pub struct Star {
     /// In cube coordinates; it may lie outside the cube.
     pub position: Vec3,
     /// Scales the optical depth the star's light reaches: a star of reach L lights gas as a star
-    /// of reach 1 lights gas of 1/L its density. In (0, MAX_REACH]; 1 for a lone star.
+    /// of reach 1 lights gas of 1/L its density. In [MIN_REACH, MAX_REACH]; 1 for a lone star.
     pub reach: f32,
 }
 
@@ -140,6 +140,9 @@ impl Star {
     pub const MAX_COUNT: usize = 8;
     /// The largest reach: beyond it one star outshines every other by far.
     pub const MAX_REACH: f32 = 100.0;
+    /// The smallest reach: below it a star lights nothing a picture shows (and depths over it
+    /// stay far from overflow).
+    pub const MIN_REACH: f32 = 1e-3;
 
     /// A star of reach 1 at `position`.
     pub fn at(position: Vec3) -> Self {
@@ -148,10 +151,10 @@ impl Star {
 
     fn validate(self) -> Result<()> {
         check_coordinate("star", self.position)?;
-        if !(self.reach > 0.0 && self.reach <= Self::MAX_REACH) {
+        if !(self.reach >= Self::MIN_REACH && self.reach <= Self::MAX_REACH) {
             return Err(Error::invalid(
                 "star",
-                format!("a reach L in (0, {}] after x,y,z", Self::MAX_REACH),
+                format!("a reach L in [{}, {}] after x,y,z", Self::MIN_REACH, Self::MAX_REACH),
                 self.reach,
             ));
         }
@@ -176,6 +179,25 @@ impl From<Star> for [f32; 4] {
     fn from(s: Star) -> Self {
         [s.position.x, s.position.y, s.position.z, s.reach]
     }
+}
+
+/// `star = [x, y, z]` (one star) or `star = [[x, y, z], [x, y, z, reach], ...]`.
+#[cfg(feature = "serde")]
+fn one_or_more_stars<'de, D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Vec<Star>, D::Error> {
+    use serde::Deserialize;
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum Written {
+        One(Vec<f32>),
+        More(Vec<Vec<f32>>),
+    }
+    let lists = match Written::deserialize(d)
+        .map_err(|_| serde::de::Error::custom("expected [x, y, z], [x, y, z, reach] or a list of them"))?
+    {
+        Written::One(star) => vec![star],
+        Written::More(stars) => stars,
+    };
+    lists.into_iter().map(|v| Star::try_from(v).map_err(serde::de::Error::custom)).collect()
 }
 
 /// Where the ionizing star goes.
@@ -222,8 +244,9 @@ pub struct EmissionParams {
     /// The ionizing stars, 1 to [`Star::MAX_COUNT`] of them. Each voxel glows by the star that
     /// reaches it best: its bands are read at the smallest of x_k / L_k, the optical depth toward
     /// star k over that star's reach. Default one star at (0, 0, 0). In files, `star` as on the
-    /// command line: a list of `[x, y, z]` or `[x, y, z, reach]`.
-    #[cfg_attr(feature = "serde", serde(rename = "star"))]
+    /// command line: a list of `[x, y, z]` or `[x, y, z, reach]`, or one of them alone (as files
+    /// written before there were several stars have it).
+    #[cfg_attr(feature = "serde", serde(rename = "star", deserialize_with = "one_or_more_stars"))]
     pub stars: Vec<Star>,
     /// Element colours. Default `sho`.
     pub palette: Palette,

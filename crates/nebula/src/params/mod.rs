@@ -143,7 +143,7 @@ mod tests {
         assert_eq!(name(many.validate().unwrap_err()), "star");
         let none = EmissionParams { stars: Vec::new(), ..Default::default() };
         assert_eq!(name(none.validate().unwrap_err()), "star");
-        for reach in [0.0, -1.0, f32::NAN, f32::INFINITY, Star::MAX_REACH * 2.0] {
+        for reach in [0.0, -1.0, 1e-30, f32::NAN, f32::INFINITY, Star::MAX_REACH * 2.0] {
             let e =
                 EmissionParams { stars: vec![Star { position: Vec3::ZERO, reach }], ..Default::default() };
             assert_eq!(name(e.validate().unwrap_err()), "star");

@@ -77,7 +77,7 @@ pub struct RenderParams {
     /// which trades the wood-grain pattern of regular sampling for fine, fixed noise.
     pub jitter: bool,
     /// Detail added at render time, finer than the volume holds (`render::detail`): its amount,
-    /// in [0, 3]; 0 is off, as in the thesis.
+    /// in [0, 3]; 0 is off, as in the thesis. Default the default preset's, 1.6.
     pub detail: f32,
 }
 

@@ -43,7 +43,9 @@ pub(crate) fn cast(
         let p = entry + dir * ((k as f32 + offset) * step);
         let mut sample = volume.sample(p);
         if let Some(m) = detail {
-            let (light, opacity) = m.factors_at(p.clamp(Vec3::splat(-1.0), Vec3::ONE).to_array());
+            // At the position the fast caster uses: clamped to the outermost voxel centres.
+            let inner = 1.0 - 1.0 / volume.size() as f32;
+            let (light, opacity) = m.factors_at(p.clamp(Vec3::splat(-inner), Vec3::splat(inner)).to_array());
             sample *= Vec4::new(light, light, light, opacity);
         }
         let transmittance = 1.0 - alpha;
