@@ -178,6 +178,9 @@ pub struct GasArgs {
     /// How ridged each octave is, in [0, 1]: 1 turns the gas into thin sheets and filaments (0: the thesis's smooth octaves) [default: from the preset].
     #[arg(long, allow_hyphen_values = true, value_name = "R", value_parser = parse_finite)]
     pub ridges: Option<f32>,
+    /// Domain warping in [0, 0.5] cube units: the gas is read at positions moved by a smooth random displacement this large, which bends it into swirls and folds (0: the thesis's gas) [default: from the preset].
+    #[arg(long, allow_hyphen_values = true, value_name = "W", value_parser = parse_finite)]
+    pub warp: Option<f32>,
 }
 
 #[derive(Debug, Args)]

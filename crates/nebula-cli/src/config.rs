@@ -24,6 +24,7 @@ pub fn gas(args: &GasArgs, preset: Preset) -> nebula::Result<GasParams> {
         contrast: args.contrast.unwrap_or(shape.contrast),
         coupling: args.coupling.unwrap_or(shape.coupling),
         ridges: args.ridges.unwrap_or(shape.ridges),
+        warp: args.warp.unwrap_or(shape.warp),
     };
     params.validate()?;
     Ok(params)

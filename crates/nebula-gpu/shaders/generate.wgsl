@@ -3,7 +3,9 @@
 //
 // Two passes over the grid: `ranges` evaluates every voxel's four octave sums and reduces their
 // minimum and maximum; `store` evaluates them again, normalises with those ranges and writes the
-// density texture. Evaluating twice costs less than a 256^3 rgba32float scratch texture.
+// density texture. Evaluating twice costs less than a 256^3 rgba32float scratch texture. Under a
+// warp each voxel's sums are the trilinear blend of the eight voxels' around its warped position,
+// evaluated there (eight times the noise, and still no scratch texture).
 
 // Keep in sync with `GenerateUniforms` in src/params.rs.
 struct GenerateUniforms {
@@ -16,7 +18,14 @@ struct GenerateUniforms {
     contrast: f32,
     coupling: f32,
     ridges: f32,
+    warp: f32,
+    offset_stride: u32,     // offsets per channel: max(octaves, WARP_OCTAVES)
+    _pad0: u32,
+    _pad1: u32,
 }
+
+// `nebula::gas::WARP_OCTAVES`.
+const WARP_OCTAVES: u32 = 2u;
 
 @group(0) @binding(0) var<uniform> u: GenerateUniforms;
 // Four permutations of 0..=255, each repeated twice (512 entries a channel).
@@ -88,17 +97,23 @@ fn ridged(v: f32) -> f32 {
     return v * (1.0 - u.ridges) + (1.0 - abs(v) * 2.0) * u.ridges;
 }
 
-fn fbm(channel: u32, at: vec3<f32>) -> f32 {
+// `nebula::gas::noise::Fbm::sample` of one field: `octaves` octaves of gain `gain`, ridged or not.
+fn octave_sum(channel: u32, at: vec3<f32>, octaves: u32, gain: f32, shaped: bool) -> f32 {
     var sum = 0.0;
     var frequency = 1.0;
     var amplitude = 1.0;
-    for (var o = 0u; o < u.octaves; o++) {
-        let offset = offsets[channel * u.octaves + o].xyz;
-        sum += amplitude * ridged(noise(channel, at * frequency + offset));
+    for (var o = 0u; o < octaves; o++) {
+        let offset = offsets[channel * u.offset_stride + o].xyz;
+        let v = noise(channel, at * frequency + offset);
+        sum += amplitude * select(v, ridged(v), shaped);
         frequency *= 2.0;
-        amplitude *= u.gain;
+        amplitude *= gain;
     }
     return sum;
+}
+
+fn fbm(channel: u32, at: vec3<f32>) -> f32 {
+    return octave_sum(channel, at, u.octaves, u.gain, true);
 }
 
 // `nebula::gas::Coupling::apply`: each channel moved toward hydrogen's (channel 0) octave sum.
@@ -109,10 +124,40 @@ fn couple(v: vec4<f32>) -> vec4<f32> {
     return v * (1.0 - u.coupling) + vec4<f32>(v.x) * u.coupling;
 }
 
-fn octave_sums(voxel: vec3<u32>) -> vec4<f32> {
+fn voxel_sums(voxel: vec3<u32>) -> vec4<f32> {
     let n = f32(u.size);
     let at = (vec3<f32>(voxel) + 0.5) / n * u.base_frequency;
     return couple(vec4<f32>(fbm(0u, at), fbm(1u, at), fbm(2u, at), fbm(3u, at)));
+}
+
+// `nebula::gas::warp` for one voxel: its coupled octave sums read at `nebula::gas::warp_target`,
+// blended between the eight voxels around it as `nebula::Volume::sample` does (x, then y, then z).
+fn warped(voxel: vec3<u32>) -> vec4<f32> {
+    let n = f32(u.size);
+    let at = (vec3<f32>(voxel) + 0.5) / n * u.base_frequency;
+    let d = vec3<f32>(
+        octave_sum(4u, at, WARP_OCTAVES, 0.5, false),
+        octave_sum(5u, at, WARP_OCTAVES, 0.5, false),
+        octave_sum(6u, at, WARP_OCTAVES, 0.5, false),
+    );
+    let p = vec3<f32>(voxel_centre(voxel.x), voxel_centre(voxel.y), voxel_centre(voxel.z));
+    let q = clamp(p + d * u.warp, vec3<f32>(-1.0), vec3<f32>(1.0));
+    let half = n * 0.5;
+    let g = clamp((q + 1.0) * half - 0.5, vec3<f32>(0.0), vec3<f32>(n - 1.0));
+    let i = min(vec3<u32>(g), vec3<u32>(u.size - 2u));
+    let f = g - vec3<f32>(i);
+    let x00 = mix(voxel_sums(i), voxel_sums(i + vec3<u32>(1u, 0u, 0u)), f.x);
+    let x10 = mix(voxel_sums(i + vec3<u32>(0u, 1u, 0u)), voxel_sums(i + vec3<u32>(1u, 1u, 0u)), f.x);
+    let x01 = mix(voxel_sums(i + vec3<u32>(0u, 0u, 1u)), voxel_sums(i + vec3<u32>(1u, 0u, 1u)), f.x);
+    let x11 = mix(voxel_sums(i + vec3<u32>(0u, 1u, 1u)), voxel_sums(i + vec3<u32>(1u, 1u, 1u)), f.x);
+    return mix(mix(x00, x10, f.y), mix(x01, x11, f.y), f.z);
+}
+
+fn octave_sums(voxel: vec3<u32>) -> vec4<f32> {
+    if u.warp > 0.0 {
+        return warped(voxel);
+    }
+    return voxel_sums(voxel);
 }
 
 // Floats mapped to unsigned integers in the same order, so that atomics can take min and max.

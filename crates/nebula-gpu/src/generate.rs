@@ -1,8 +1,9 @@
-//! Gas generation: `shaders/generate.wgsl`, mirroring `nebula::gas::generate_reference`.
+//! Gas generation: `shaders/generate.wgsl`, mirroring `nebula::gas::generate_reference` (and its
+//! warp).
 
 use nebula::GasParams;
-use nebula::gas::channel_seed;
 use nebula::gas::noise::{Fbm, octave_count};
+use nebula::gas::{WARP_OCTAVES, channel_seed, warp_fields};
 
 use crate::params::GenerateUniforms;
 use crate::{Gpu, GpuVolume, Result, buffer_with, pipeline};
@@ -27,13 +28,25 @@ impl Gpu {
             params.validate()?;
             let n = params.size as u32;
             let octaves = octave_count(params.size, params.base_frequency);
-            let fields: Vec<Fbm> = (0..4).map(|c| Fbm::new(channel_seed(params.seed, c), octaves)).collect();
+            // The four channels, then the warp's three displacement fields.
+            let mut fields: Vec<Fbm> =
+                (0..4).map(|c| Fbm::new(channel_seed(params.seed, c), octaves)).collect();
+            fields.extend(warp_fields(params));
             let perm: Vec<u32> = fields
                 .iter()
                 .flat_map(|f| f.noise().permutation_doubled().iter().map(|&p| u32::from(p)))
                 .collect();
-            let offsets: Vec<[f32; 4]> =
-                fields.iter().flat_map(|f| f.offsets().iter().map(|o| [o[0], o[1], o[2], 0.0])).collect();
+            // Each field's offsets, padded to one stride.
+            let stride = octaves.max(WARP_OCTAVES);
+            let offsets: Vec<[f32; 4]> = fields
+                .iter()
+                .flat_map(|f| {
+                    let mut own: Vec<[f32; 4]> =
+                        f.offsets().iter().map(|o| [o[0], o[1], o[2], 0.0]).collect();
+                    own.resize(stride, [0.0; 4]);
+                    own
+                })
+                .collect();
             let uniforms = GenerateUniforms {
                 size: n,
                 octaves: octaves as u32,
@@ -44,6 +57,10 @@ impl Gpu {
                 contrast: params.contrast,
                 coupling: params.coupling,
                 ridges: params.ridges,
+                warp: params.warp,
+                offset_stride: stride as u32,
+                _pad0: 0,
+                _pad1: 0,
             };
             let keys: [u32; 8] = std::array::from_fn(|i| if i % 2 == 0 { u32::MAX } else { 0 });
 

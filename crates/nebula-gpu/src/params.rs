@@ -17,6 +17,10 @@ pub struct GenerateUniforms {
     pub contrast: f32,
     pub coupling: f32,
     pub ridges: f32,
+    pub warp: f32,
+    pub offset_stride: u32,
+    pub _pad0: u32,
+    pub _pad1: u32,
 }
 
 /// `shaders/bake.wgsl`: `SweepUniforms`.
@@ -178,7 +182,11 @@ mod tests {
                 gain,
                 contrast,
                 coupling,
-                ridges
+                ridges,
+                warp,
+                offset_stride,
+                _pad0,
+                _pad1
             }
         );
         check!(

@@ -54,14 +54,15 @@ fn to8(image: &nebula::Image) -> Vec<u8> {
 #[test]
 fn generation_matches_the_cpu() {
     let Some(gpu) = gpu() else { return };
-    for (size, seed, gain, contrast, coupling, ridges) in [
-        (32, 7, 0.5, 0.0, 0.0, 0.0),
-        (24, 123456789, 0.5, 0.0, 0.0, 0.0),
-        (24, 8, 0.8, 3.0, 0.0, 0.0),
-        (24, 9, 0.6, 6.0, 0.8, 0.1),
-        (24, 10, 0.6, 0.0, 0.0, 1.0),
+    for (size, seed, gain, contrast, coupling, ridges, warp) in [
+        (32, 7, 0.5, 0.0, 0.0, 0.0, 0.0),
+        (24, 123456789, 0.5, 0.0, 0.0, 0.0, 0.0),
+        (24, 8, 0.8, 3.0, 0.0, 0.0, 0.0),
+        (24, 9, 0.6, 6.0, 0.8, 0.1, 0.0),
+        (24, 10, 0.6, 0.0, 0.0, 1.0, 0.0),
+        (24, 11, 0.6, 2.0, 0.8, 0.1, 0.3),
     ] {
-        let params = GasParams { size, seed, gain, contrast, coupling, ridges, ..GasParams::default() };
+        let params = GasParams { size, seed, gain, contrast, coupling, ridges, warp, ..GasParams::default() };
         let cpu = nebula::generate(&params, &Silent).unwrap();
         let on_gpu = gpu.download(&gpu.generate(&params).unwrap()).unwrap();
         let (worst, mean) = differences(&cpu.0, &on_gpu);

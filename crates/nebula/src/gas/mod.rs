@@ -50,7 +50,7 @@ pub fn generate_at(params: &GasParams, level: Level, progress: &dyn Progress) ->
     let fields = channel_fields(params);
     let grids: Vec<GridFbm> = fields.iter().map(|f| GridFbm::new(f, n, params.base_frequency)).collect();
     let coupling = Coupling::new(params.coupling);
-    progress.start(Stage::Generate, 2 * n as u64);
+    progress.start(Stage::Generate, passes(params) * n as u64);
     // The channel ranges are taken while each slice is still in cache.
     let range = volume
         .voxels_mut()
@@ -77,7 +77,75 @@ pub fn generate_at(params: &GasParams, level: Level, progress: &dyn Progress) ->
             },
         )
         .reduce(|| EMPTY_RANGE, merge_ranges);
+    if params.warp > 0.0 {
+        let displacement = warp_fields(params).map(|f| GridFbm::new(&f, n, params.base_frequency));
+        let (warped, range) = warp(&volume, params.warp, progress, |z, planes, scratch| {
+            for (plane, grid) in planes.iter_mut().zip(&displacement) {
+                grid.slice(z, plane, scratch, level);
+            }
+        })?;
+        return finish(warped, range, params, progress);
+    }
     finish(volume, range, params, progress)
+}
+
+/// How many passes over the slices generation makes: the octave sums, the warp if any, and the
+/// finish.
+fn passes(params: &GasParams) -> u64 {
+    if params.warp > 0.0 { 3 } else { 2 }
+}
+
+/// The octaves of the displacement fields: smooth, so that the warp bends the gas rather than
+/// tearing it.
+pub const WARP_OCTAVES: usize = 2;
+
+/// The three displacement fields of the warp (x, y and z), seeded apart from the four channels.
+pub fn warp_fields(params: &GasParams) -> [Fbm; 3] {
+    std::array::from_fn(|a| Fbm::new(channel_seed(params.seed, 4 + a), WARP_OCTAVES))
+}
+
+/// Where a voxel at `p` (cube coordinates) reads its octave sums under a warp of `amount`, for a
+/// displacement field value `d`: `p + amount d`, kept inside the cube. `shaders/generate.wgsl`'s
+/// `warped` is its twin.
+#[inline]
+pub fn warp_target(p: glam::Vec3, d: glam::Vec3, amount: f32) -> glam::Vec3 {
+    (p + d * amount).clamp(glam::Vec3::splat(-1.0), glam::Vec3::ONE)
+}
+
+/// The octave sums `raw` read at every voxel's warped position, trilinearly
+/// ([`Volume::sample`]); `displacement(z, planes, scratch)` fills the three displacement planes of
+/// slice z. Also returns the channel ranges of the result.
+fn warp(
+    raw: &Volume,
+    amount: f32,
+    progress: &dyn Progress,
+    displacement: impl Fn(usize, &mut [Vec<f32>; 3], &mut Scratch) + Sync,
+) -> Result<(Volume, Ranges)> {
+    let n = raw.size();
+    let mut warped = Volume::try_zeroed(n)?;
+    let range = warped
+        .voxels_mut()
+        .par_chunks_mut(n * n)
+        .enumerate()
+        .map_init(
+            || (Scratch::default(), std::array::from_fn(|_| vec![0.0f32; n * n])),
+            |(scratch, planes), (z, slice)| {
+                displacement(z, planes, scratch);
+                let mut range = EMPTY_RANGE;
+                for (i, voxel) in slice.iter_mut().enumerate() {
+                    let p = raw.centre(i % n, i / n, z);
+                    let d = glam::Vec3::new(planes[0][i], planes[1][i], planes[2][i]);
+                    *voxel = raw.sample(warp_target(p, d, amount)).to_array();
+                    for c in 0..4 {
+                        range[c] = (range[c].0.min(voxel[c]), range[c].1.max(voxel[c]));
+                    }
+                }
+                progress.advance(1);
+                range
+            },
+        )
+        .reduce(|| EMPTY_RANGE, merge_ranges);
+    Ok((warped, range))
 }
 
 /// The reference: every voxel's octave sum evaluated point by point with [`Fbm::sample`].
@@ -88,7 +156,7 @@ pub fn generate_reference(params: &GasParams, progress: &dyn Progress) -> Result
     let fields = channel_fields(params);
     let mut volume = Volume::try_zeroed(n)?;
     let coupling = Coupling::new(params.coupling);
-    progress.start(Stage::Generate, 2 * n as u64);
+    progress.start(Stage::Generate, passes(params) * n as u64);
     // Noise coordinates are in units of the base wavelength: the cube spans `base_frequency` of them.
     let to_noise = |i: usize| (i as f32 + 0.5) / n as f32 * params.base_frequency;
     volume.voxels_mut().par_chunks_mut(n * n).enumerate().for_each(|(z, slice)| {
@@ -102,6 +170,18 @@ pub fn generate_reference(params: &GasParams, progress: &dyn Progress) -> Result
         }
         progress.advance(1);
     });
+    if params.warp > 0.0 {
+        let displacement = warp_fields(params);
+        let (warped, range) = warp(&volume, params.warp, progress, |z, planes, _| {
+            for i in 0..n * n {
+                let p = [to_noise(i % n), to_noise(i / n), to_noise(z)];
+                for (plane, field) in planes.iter_mut().zip(&displacement) {
+                    plane[i] = field.sample(p);
+                }
+            }
+        })?;
+        return finish(warped, range, params, progress);
+    }
     let range = volume.channel_range();
     finish(volume, range, params, progress)
 }
@@ -318,6 +398,7 @@ mod tests {
                 contrast: 2.0,
                 coupling: 0.5,
                 ridges: 0.7,
+                warp: 0.15,
                 ..GasParams::default()
             };
             let fast = generate(&params, &Silent).unwrap();
@@ -387,11 +468,45 @@ mod tests {
 
     #[test]
     fn simd_levels_give_identical_volumes() {
-        let params = GasParams { size: 40, seed: 8, ..GasParams::default() };
-        let scalar = generate_at(&params, Level::Scalar, &Silent).unwrap();
-        for level in crate::sys::simd::levels_under_test("simd_levels_give_identical_volumes") {
-            assert_eq!(generate_at(&params, level, &Silent).unwrap(), scalar, "{level:?}");
+        let plain = GasParams { size: 40, seed: 8, ..GasParams::default() };
+        let shaped = GasParams { ridges: 0.4, coupling: 0.8, warp: 0.2, ..plain.clone() };
+        for params in [plain, shaped] {
+            let scalar = generate_at(&params, Level::Scalar, &Silent).unwrap();
+            for level in crate::sys::simd::levels_under_test("simd_levels_give_identical_volumes") {
+                assert_eq!(generate_at(&params, level, &Silent).unwrap(), scalar, "{level:?}");
+            }
         }
+    }
+
+    #[test]
+    fn the_warp_moves_the_gas_and_keeps_its_spread() {
+        let params = GasParams { size: 32, seed: 12, base_frequency: 4.0, ..GasParams::default() };
+        let plain = generate(&params, &Silent).unwrap();
+        let warped = crate::sys::same_on_one_thread_and_three(|| {
+            generate(&GasParams { warp: 0.3, ..params.clone() }, &Silent).unwrap().0
+        });
+        // The core, where the fade is near 1 and the gas itself differs.
+        let n = params.size;
+        let h = |v: &Volume| -> Vec<f64> {
+            (0..n * n * n)
+                .filter(|&i| v.centre(i % n, i / n % n, i / (n * n)).length() < 0.6)
+                .map(|i| f64::from(v.voxels()[i][channel::HYDROGEN]))
+                .collect()
+        };
+        let (a, b) = (h(&plain.0), h(&warped));
+        let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+        let (ma, mb) = (mean(&a), mean(&b));
+        // Read elsewhere, the gas no longer lines up with itself...
+        let spread = (a.iter().map(|x| (x - ma).powi(2)).sum::<f64>() / a.len() as f64).sqrt();
+        let moved = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).sum::<f64>() / a.len() as f64;
+        assert!(moved > 0.25 * spread, "moved by {moved} against a spread of {spread}");
+        // ...but keeps its amount: the same octave sums, moved.
+        assert!((mb / ma - 1.0).abs() < 0.2, "mean {ma} -> {mb}");
+        // And the warp's own fields come from the seed.
+        assert_ne!(
+            warp_fields(&params)[0].sample([0.3, 0.2, 0.1]),
+            warp_fields(&params)[1].sample([0.3, 0.2, 0.1])
+        );
     }
 
     #[test]

@@ -42,6 +42,11 @@ pub struct GasParams {
     /// which at 1 turns the gas into thin sheets and filaments along the noise's zero sets
     /// (`gas::noise::Ridges`). 0 keeps the thesis's smooth octaves. Default 0.
     pub ridges: f32,
+    /// Domain warping, in [0, 0.5] cube units: each voxel takes the octave sums found at its
+    /// position moved by this much times a smooth random displacement (`gas::warp_target`), which
+    /// bends the gas into swirls, folds and stretched filaments. 0 keeps the thesis's gas.
+    /// Default 0.
+    pub warp: f32,
 }
 
 impl Default for GasParams {
@@ -56,6 +61,7 @@ impl Default for GasParams {
             contrast: 0.0,
             coupling: 0.0,
             ridges: 0.0,
+            warp: 0.0,
         }
     }
 }
@@ -112,6 +118,9 @@ impl GasParams {
         }
         if !(0.0..=1.0).contains(&self.ridges) {
             return Err(Error::invalid("ridges", "a number in [0, 1]", self.ridges));
+        }
+        if !(0.0..=0.5).contains(&self.warp) {
+            return Err(Error::invalid("warp", "a number in [0, 0.5] (cube units)", self.warp));
         }
         Ok(())
     }
