@@ -187,10 +187,11 @@ pub struct GasArgs {
 #[command(next_help_heading = "Emission")]
 pub struct BakeArgs {
     /// An ionizing star; repeat for several (at most 8). `auto` places one from the gas (in a cavity
-    /// near the centre, where it lights a large region); X,Y,Z[,L] puts one there in cube
+    /// near the centre, where it lights a large region), `auto:N` a small cluster of N (the same
+    /// star and N - 1 fainter companions, reach 0.5, where the gas around it is most open); X,Y,Z[,L] puts one there in cube
     /// coordinates (the cube is [-1, 1]^3; a star may be outside), L scaling how far its light
     /// reaches (default 1). Each voxel glows by the star that reaches it best [default: auto; 0,0,0 under --preset thesis]
-    #[arg(long, allow_hyphen_values = true, value_name = "auto|X,Y,Z[,L]", value_parser = parse_star)]
+    #[arg(long, allow_hyphen_values = true, value_name = "auto[:N]|X,Y,Z[,L]", value_parser = parse_star)]
     pub star: Vec<StarArg>,
     /// Element colours: sho (sulfur red, hydrogen green, oxygen blue), hydrogen (hydrogen alone, red), hoo (hydrogen red, oxygen teal) or natural (true colour: the lines through the CIE 1931 observer).
     #[arg(long, default_value = EmissionParams::default().palette.name(), value_parser = named(&Palette::ALL, Palette::name))]
@@ -314,17 +315,24 @@ fn parse_colours(s: &str) -> Result<[[f32; 3]; 3], String> {
     Ok(out)
 }
 
-/// One `--star`: placed from the gas, or given.
+/// One `--star`: placed from the gas (a cluster of this many), or given.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum StarArg {
-    Auto,
+    Auto(usize),
     At(Star),
 }
 
 fn parse_star(s: &str) -> Result<StarArg, String> {
-    const EXPECTED: &str = "expected auto, X,Y,Z or X,Y,Z,L with finite numbers and L in [0.001, 100]";
+    const EXPECTED: &str =
+        "expected auto, auto:N (1 to 8), X,Y,Z or X,Y,Z,L with finite numbers and L in [0.001, 100]";
     if s == "auto" {
-        return Ok(StarArg::Auto);
+        return Ok(StarArg::Auto(1));
+    }
+    if let Some(count) = s.strip_prefix("auto:") {
+        return match count.parse::<usize>() {
+            Ok(n) if (1..=Star::MAX_COUNT).contains(&n) => Ok(StarArg::Auto(n)),
+            _ => Err(EXPECTED.to_string()),
+        };
     }
     let star = match s.split(',').count() {
         3 => s.parse::<Numbers<3>>().map(|Numbers([x, y, z])| Star::at(Vec3::new(x, y, z))),

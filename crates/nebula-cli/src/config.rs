@@ -30,23 +30,29 @@ pub fn gas(args: &GasArgs, preset: Preset) -> nebula::Result<GasParams> {
     Ok(params)
 }
 
-/// Emission parameters from the flags, validated, and whether a star is still to be placed from
-/// the gas (then it is left out of `stars` until it is; `stars` may then be empty).
-pub fn emission(args: &BakeArgs, preset: Preset) -> nebula::Result<(EmissionParams, bool)> {
+/// Emission parameters from the flags, validated, and how many stars are still to be placed from
+/// the gas (0 for none; they are left out of `stars` until they are, which may then be empty).
+pub fn emission(args: &BakeArgs, preset: Preset) -> nebula::Result<(EmissionParams, usize)> {
     let bands = preset.ramps();
     let ramp = |n: Option<Numbers<2>>, preset: Ramp| n.map_or(preset, |n| Ramp { a: n.0[0], b: n.0[1] });
     let given = if args.star.is_empty() {
         vec![match preset.star() {
-            StarPlacement::Auto => StarArg::Auto,
+            StarPlacement::Auto => StarArg::Auto(1),
             StarPlacement::At(position) => StarArg::At(Star::at(position)),
         }]
     } else {
         args.star.clone()
     };
-    let autos = given.iter().filter(|s| **s == StarArg::Auto).count();
-    if autos > 1 {
-        return Err(nebula::Error::invalid("star", "auto at most once", format!("auto {autos} times")));
+    let autos: Vec<usize> =
+        given.iter().filter_map(|s| if let StarArg::Auto(n) = s { Some(*n) } else { None }).collect();
+    if autos.len() > 1 {
+        return Err(nebula::Error::invalid(
+            "star",
+            "auto at most once",
+            format!("auto {} times", autos.len()),
+        ));
     }
+    let auto = autos.first().copied().unwrap_or(0);
     let stars: Vec<Star> =
         given.iter().filter_map(|s| if let StarArg::At(s) = s { Some(*s) } else { None }).collect();
     let params = EmissionParams {
@@ -59,12 +65,9 @@ pub fn emission(args: &BakeArgs, preset: Preset) -> nebula::Result<(EmissionPara
         method: args.bake,
         colours: args.colors,
     };
-    // Checked with the star still to be placed standing in at the centre: the count is final.
-    let auto = autos == 1;
+    // Checked with the stars still to be placed standing in at the centre: the count is final.
     let mut checked = params.clone();
-    if auto {
-        checked.stars.insert(0, Star::at(Vec3::ZERO));
-    }
+    checked.stars.splice(0..0, std::iter::repeat_n(Star::at(Vec3::ZERO), auto));
     checked.validate()?;
     Ok((params, auto))
 }

@@ -45,24 +45,39 @@ fn frame(emission: &Emission, camera: &nebula::Camera, aspect: f32, report: &Rep
     framed
 }
 
-/// How to bake: the parameters, and whether the star is still to be placed from the gas.
+/// How to bake: the parameters, and how many stars are still to be placed from the gas.
 #[derive(Debug, Clone)]
 struct Bake {
     params: EmissionParams,
-    auto_star: bool,
+    auto_stars: usize,
 }
 
 impl Bake {
-    /// The parameters with the star placed, where one is left to the program: it goes first.
+    /// The parameters with the stars placed, where some are left to the program: they go first.
     fn place(mut self, density: &Density, report: &Reporter) -> EmissionParams {
-        if self.auto_star {
-            let star = report.stage("place", || nebula::bake::placement::auto_star(density));
-            report.note("star", format!("{},{},{} (auto)", star.x, star.y, star.z));
-            self.params.stars.insert(0, nebula::Star::at(star));
+        if self.auto_stars > 0 {
+            let placed = report.stage("place", || placed_stars(density, self.auto_stars));
+            for s in &placed {
+                report.note("star", format!("{},{},{} (auto)", s.position.x, s.position.y, s.position.z));
+            }
+            self.params.stars.splice(0..0, placed);
         }
         self.params
     }
 }
+
+/// The stars `auto` (or `auto:N`) places: the one from the gas at reach 1, its companions at
+/// reach 0.5.
+fn placed_stars(density: &Density, count: usize) -> Vec<nebula::Star> {
+    nebula::bake::placement::auto_cluster(density, count)
+        .into_iter()
+        .enumerate()
+        .map(|(k, position)| nebula::Star { position, reach: if k == 0 { 1.0 } else { COMPANION_REACH } })
+        .collect()
+}
+
+/// The reach of a placed cluster's companions: fainter than its main star.
+const COMPANION_REACH: f32 = 0.5;
 
 /// Where the emission volume comes from.
 enum Source {
@@ -83,8 +98,8 @@ impl Source {
             let size = nrrd::read_header(path).map_err(|e| input_error("--emission", e))?.size;
             return Ok(Source::Emission { path: path.to_path_buf(), size });
         }
-        let (params, auto_star) = config::emission(bake, preset)?;
-        let bake = Bake { params, auto_star };
+        let (params, auto_stars) = config::emission(bake, preset)?;
+        let bake = Bake { params, auto_stars };
         if let Some(path) = density {
             let size = nrrd::read_header(path).map_err(|e| input_error("--density", e))?.size;
             return Ok(Source::Density { path: path.to_path_buf(), size, bake });
@@ -311,7 +326,7 @@ fn gpu_frames(
             let density =
                 report.stage("generate", || gpu.generate(&gas).and_then(finished)).map_err(failed)?;
             // The star is placed from the gas on the CPU: read it back (in half precision).
-            let bake = if bake.auto_star {
+            let bake = if bake.auto_stars > 0 {
                 let cpu = report.stage("download", || gpu.download(&density)).map_err(failed)?;
                 bake.place(&Density(cpu), report)
             } else {
@@ -409,15 +424,15 @@ pub fn view(args: crate::args::ViewerArgs) -> Result<(), Failure> {
             }
             let (mut camera, render, tone) = config::view(&args.view)?;
             let gas = config::gas(&args.gas, args.view.preset)?;
-            let (mut emission, auto_star) = config::emission(&args.bake, args.view.preset)?;
+            let (mut emission, auto_stars) = config::emission(&args.bake, args.view.preset)?;
             let framing = config::frames_the_light(&args.view);
-            if auto_star || framing {
+            if auto_stars > 0 || framing {
                 // The star placed and the view framed once, from the gas the window will show; the
                 // user moves them from there.
                 check_memory(gas.size, &[Peak::TwoVolumes], None, || format!("--size {}", gas.size))?;
                 let density = nebula::generate(&gas, &nebula::Silent)?;
-                if auto_star {
-                    emission.stars.insert(0, nebula::Star::at(nebula::bake::placement::auto_star(&density)));
+                if auto_stars > 0 {
+                    emission.stars.splice(0..0, placed_stars(&density, auto_stars));
                 }
                 if framing {
                     let light = nebula::bake(&density, &emission, &nebula::Silent)?;

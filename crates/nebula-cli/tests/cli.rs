@@ -97,6 +97,12 @@ fn auto_placement_lights_a_seed_the_centre_leaves_dark() {
     assert!(auto > 0.10, "auto placement lit only {:.1} %", 100.0 * auto);
     let line = report.lines().find(|l| l.trim_start().starts_with("star ")).expect("the star's position");
     assert!(line.ends_with("(auto)"), "{line}");
+    // A cluster: the same star first, then its companions, each reported.
+    let (cluster, report) = run(&["--star", "auto:3"], "cluster.png");
+    let placed: Vec<&str> = report.lines().filter(|l| l.trim_start().starts_with("star ")).collect();
+    assert_eq!(placed.len(), 3, "{report}");
+    assert_eq!(placed[0], line);
+    assert!(cluster >= auto, "the cluster lit {cluster:.3} against the lone star's {auto:.3}");
     let (same, _) = run(&["--star", "auto"], "auto2.png");
     assert_eq!(
         fs::read(dir.path().join("auto.png")).unwrap(),
@@ -480,6 +486,9 @@ fn bad_input_is_refused_with_one_line_and_no_file() {
     assert_refused(&["render", "--star", "0,0,0,inf"], "--star");
     assert_refused(&["render", "--star", "0,0,0,1,2"], "--star");
     assert_refused(&["render", "--star", "auto", "--star", "auto"], "--star");
+    assert_refused(&["render", "--star", "auto:0"], "--star");
+    assert_refused(&["render", "--star", "auto:9"], "--star");
+    assert_refused(&["render", "--star", "auto:two"], "--star");
     let nine: Vec<&str> = (0..9).flat_map(|_| ["--star", "0.1,0,0"]).collect();
     assert_refused(&[&["render"][..], &nine].concat(), "--star");
     assert_refused(&["render", "--detail", "5"], "--detail");

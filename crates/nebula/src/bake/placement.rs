@@ -129,27 +129,64 @@ fn directions() -> Vec<Vec3> {
 /// cells around the best of those.
 pub fn auto_star(density: &Density) -> Vec3 {
     let coarse = Coarse::new(density);
+    centre(coarse.n, best_cell(&coarse, &directions()))
+}
+
+/// A small cluster of `count` stars for `density` (at least one): the star of [`auto_star`]
+/// first, then companions two coarse cells (1/8 of the cube's half-side) from it in the
+/// directions where the gas is most open, best first. Deterministic.
+pub fn auto_cluster(density: &Density, count: usize) -> Vec<Vec3> {
+    let coarse = Coarse::new(density);
     let n = coarse.n;
     let dirs = directions();
-    let score = |p: Vec3| -> f32 {
-        let total: f32 = dirs
-            .iter()
-            .map(|&d| match coarse.reach(p, d) {
-                (length, true) => length,
-                (length, false) => 0.5 * length,
-            })
-            .sum();
-        total / dirs.len() as f32 - CENTRE_PULL * p.length()
-    };
-    let centre =
-        |[x, y, z]: [usize; 3]| Vec3::new(voxel_centre(x, n), voxel_centre(y, n), voxel_centre(z, n));
+    let main = best_cell(&coarse, &dirs);
+    let mut stars = vec![centre(n, main)];
+    let shell: Vec<[usize; 3]> = (0..27)
+        .filter(|&k| k != 13)
+        .map(|k| [k % 3, k / 3 % 3, k / 9].map(|d| 2 * (d as isize - 1)))
+        .map(|d| std::array::from_fn(|a| main[a] as isize + d[a]))
+        .filter(|c: &[isize; 3]| c.iter().all(|&v| v >= 0 && v < n as isize))
+        .map(|c| c.map(|v| v as usize))
+        .collect();
+    let scores: Vec<f32> = shell.par_iter().map(|&c| score(&coarse, &dirs, centre(n, c))).collect();
+    let mut order: Vec<usize> = (0..shell.len()).collect();
+    // Best first; among equals the first in order (a stable sort keeps it).
+    order.sort_by(|&a, &b| scores[b].total_cmp(&scores[a]));
+    stars.extend(order.into_iter().take(count.saturating_sub(1)).map(|k| centre(n, shell[k])));
+    stars
+}
+
+/// A coarse cell's centre in cube coordinates.
+fn centre(n: usize, [x, y, z]: [usize; 3]) -> Vec3 {
+    Vec3::new(voxel_centre(x, n), voxel_centre(y, n), voxel_centre(z, n))
+}
+
+/// How good a star at `p` is: the mean reach of its rays (half for a ray that leaves the gas
+/// without being stopped), less a pull toward the centre.
+fn score(coarse: &Coarse, dirs: &[Vec3], p: Vec3) -> f32 {
+    let total: f32 = dirs
+        .iter()
+        .map(|&d| match coarse.reach(p, d) {
+            (length, true) => length,
+            (length, false) => 0.5 * length,
+        })
+        .sum();
+    total / dirs.len() as f32 - CENTRE_PULL * p.length()
+}
+
+/// The best coarse cell for the star within [`SEARCH_RADIUS`]: every other cell first, then the
+/// cells around the best of those. The centre cell's neighbourhood where none is within.
+fn best_cell(coarse: &Coarse, dirs: &[Vec3]) -> [usize; 3] {
+    let n = coarse.n;
+    let score = |p: Vec3| score(coarse, dirs, p);
+    let centre = |c: [usize; 3]| centre(n, c);
     let within = |c: &[usize; 3]| centre(*c).length() <= SEARCH_RADIUS;
     let coarse_cells: Vec<[usize; 3]> = (0..n * n * n)
         .map(|i| [i % n, i / n % n, i / (n * n)])
         .filter(|c| c.iter().all(|&v| v % 2 == 0) && within(c))
         .collect();
     let Some(first) = best(&coarse_cells, |c| score(centre(*c))) else {
-        return Vec3::ZERO;
+        return [n / 2; 3];
     };
     let around: Vec<[usize; 3]> = (0..27)
         .map(|k| [k % 3, k / 3 % 3, k / 9].map(|d| d as isize - 1))
@@ -158,7 +195,7 @@ pub fn auto_star(density: &Density) -> Vec3 {
         .map(|c| c.map(|v| v as usize))
         .filter(within)
         .collect();
-    centre(best(&around, |c| score(centre(*c))).unwrap_or(first))
+    best(&around, |c| score(centre(*c))).unwrap_or(first)
 }
 
 /// The cell of highest score, the first in order among equals; `None` for no cells.
@@ -186,6 +223,26 @@ mod tests {
         }
         let star = auto_star(&Density(volume));
         assert!((star - bubble).length() < 0.15, "the star at {star}, the bubble at {bubble}");
+    }
+
+    #[test]
+    fn a_cluster_starts_at_the_auto_star_and_spreads_around_it() {
+        let density = crate::generate(
+            &crate::GasParams { size: 48, seed: 3, ..crate::GasParams::default() },
+            &crate::Silent,
+        )
+        .unwrap();
+        let main = auto_star(&density);
+        let cluster = crate::sys::same_on_one_thread_and_three(|| auto_cluster(&density, 4));
+        assert_eq!(cluster.len(), 4);
+        assert_eq!(cluster[0], main);
+        for (k, &s) in cluster.iter().enumerate().skip(1) {
+            let d = (s - main).length();
+            // Two coarse cells (1/16 of the cube's side each) away, along an axis or a diagonal.
+            assert!(d > 0.1 && d < 0.25, "companion {k} at {d}");
+            assert!(cluster[..k].iter().all(|&t| t != s), "companion {k} repeats");
+        }
+        assert_eq!(auto_cluster(&density, 1), vec![main]);
     }
 
     #[test]
