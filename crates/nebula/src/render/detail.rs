@@ -42,7 +42,15 @@ const SEED: u64 = 0x6e65_6275_6c61_0001;
 #[derive(Debug)]
 pub struct DetailField {
     texels: Vec<f32>,
+    /// The texels' values in [`LEVELS`] bins of equal width: each bin's mean value and its share
+    /// of the texels, so that E[exp(a d)] costs a thousand `exp`s rather than a quarter million
+    /// (the viewer asks for it every frame).
+    levels: Vec<(f64, f64)>,
 }
+
+/// Bins of the texels' histogram. Within a bin of width w, exp(a d) differs from its value at the
+/// bin's mean only to second order: a relative error under (a w)^2 / 8, 1e-4 at a = 6.
+const LEVELS: usize = 1024;
 
 impl DetailField {
     /// The texture, built once per process.
@@ -82,7 +90,8 @@ impl DetailField {
         for v in &mut raw {
             *v = (*v - mean) / deviation;
         }
-        DetailField { texels: raw }
+        let levels = histogram(&raw);
+        DetailField { texels: raw, levels }
     }
 
     /// The texels, x fastest (uploaded as they are by the GPU renderer).
@@ -119,6 +128,28 @@ impl DetailField {
     }
 }
 
+fn histogram(values: &[f32]) -> Vec<(f64, f64)> {
+    let (lo, hi) = values.iter().fold((f32::MAX, f32::MIN), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+    let width = f64::from(hi - lo).max(f64::MIN_POSITIVE) / LEVELS as f64;
+    let mut bins = vec![(0.0f64, 0usize); LEVELS];
+    for &v in values {
+        let k = ((f64::from(v - lo) / width) as usize).min(LEVELS - 1);
+        bins[k] = (bins[k].0 + f64::from(v), bins[k].1 + 1);
+    }
+    let total = values.len() as f64;
+    bins.into_iter()
+        .filter(|b| b.1 > 0)
+        .map(|(sum, count)| (sum / count as f64, count as f64 / total))
+        .collect()
+}
+
+impl DetailField {
+    /// E[exp(a d)] over the texels, from their histogram.
+    fn mean_exp(&self, a: f32) -> f32 {
+        self.levels.iter().map(|&(value, share)| share * (f64::from(a) * value).exp()).sum::<f64>() as f32
+    }
+}
+
 fn moments(values: &[f32]) -> (f32, f32) {
     let count = values.len() as f64;
     let mean = values.iter().map(|&v| f64::from(v)).sum::<f64>() / count;
@@ -146,14 +177,11 @@ impl Modulation {
         if amount == 0.0 {
             return Ok(None);
         }
-        let texels = DetailField::shared().texels();
-        let mean_of = |a: f32| {
-            (texels.iter().map(|&d| f64::from((a * d).exp())).sum::<f64>() / texels.len() as f64) as f32
-        };
+        let field = DetailField::shared();
         Ok(Some(Modulation {
             amount,
-            light_norm: 1.0 / mean_of(amount),
-            opacity_norm: 1.0 / mean_of(2.0 * amount),
+            light_norm: 1.0 / field.mean_exp(amount),
+            opacity_norm: 1.0 / field.mean_exp(2.0 * amount),
             texels_per_unit: TILES * TEXELS as f32 / 2.0,
         }))
     }
@@ -234,6 +262,17 @@ mod tests {
         let count = (n * n * n) as f64;
         assert!((light / count - 1.0).abs() < 1e-3, "{}", light / count);
         assert!((opacity / count - 1.0).abs() < 1e-3, "{}", opacity / count);
+    }
+
+    #[test]
+    fn the_histogram_gives_the_mean_of_the_exponential() {
+        let field = DetailField::shared();
+        for a in [0.3f32, 1.6, 6.0] {
+            let exact = field.texels.iter().map(|&d| f64::from((a * d).exp())).sum::<f64>()
+                / field.texels.len() as f64;
+            let binned = f64::from(field.mean_exp(a));
+            assert!((binned / exact - 1.0).abs() < 2e-4, "a = {a}: {binned} vs {exact}");
+        }
     }
 
     #[test]
