@@ -57,6 +57,9 @@ impl ViewerApp {
             ui.label("ridges");
             ui.add(egui::Slider::new(&mut s.gas.ridges, 0.0..=1.0));
             ui.end_row();
+            ui.label("warp");
+            ui.add(egui::Slider::new(&mut s.gas.warp, 0.0..=0.5));
+            ui.end_row();
             let count = s.emission.stars.len();
             let mut remove = None;
             for (k, star) in s.emission.stars.iter_mut().enumerate() {
@@ -100,6 +103,12 @@ impl ViewerApp {
                     }
                 },
             );
+            ui.end_row();
+            ui.label("band sharpness");
+            ui.add(egui::Slider::new(
+                &mut s.emission.sharpness,
+                nebula::Ramp::THESIS_SHARPNESS..=nebula::EmissionParams::MAX_SHARPNESS,
+            ));
             ui.end_row();
             ui.label("exposure");
             ui.add(
