@@ -52,7 +52,7 @@ pub struct ViewerArgs {
           conflicts_with_all = ["size", "seed", "frequency", "fade_radius", "density_scale", "gain", "contrast",
                                "coupling", "ridges", "star", "palette", "colors", "oxygen_ramp", "hydrogen_ramp",
                                "sulfur_ramp", "sharpness", "bake", "eye", "target", "up", "fov", "preset", "step",
-                               "exposure", "tone_map", "jitter", "detail", "encoding"])]
+                               "exposure", "tone_map", "jitter", "detail", "fronts", "encoding"])]
     pub scene: Option<PathBuf>,
     /// Ray cast on the CPU even where there is a GPU.
     #[arg(long)]
@@ -88,7 +88,7 @@ pub struct RenderArgs {
     #[arg(long, value_name = "FILE.nrrd", help_heading = "Input",
           conflicts_with_all = ["density", "size", "seed", "frequency", "fade_radius", "density_scale",
                                "gain", "contrast", "coupling", "ridges", "star", "palette", "colors",
-                               "oxygen_ramp", "hydrogen_ramp", "sulfur_ramp", "sharpness", "bake"])]
+                               "oxygen_ramp", "hydrogen_ramp", "sulfur_ramp", "sharpness", "bake", "fronts"])]
     pub emission: Option<PathBuf>,
     /// Bake and render this exported density volume instead of generating one.
     #[arg(long, value_name = "FILE.nrrd", help_heading = "Input",
@@ -258,6 +258,12 @@ pub struct ViewArgs {
     /// and (twice as strongly) the dust, in [0, 3]; 0 turns it off [default: from the preset: 1.6, or 0 under thesis].
     #[arg(long, allow_hyphen_values = true, value_name = "AMOUNT", value_parser = parse_finite)]
     pub detail: Option<f32>,
+    /// Ionization fronts evaluated at every sample from the interpolated depth, so rims are as
+    /// thin as a sample, and shifted where the detail thickens the gas, by this many times its
+    /// correlation length, in [0, 4]; 0 renders the bands baked per voxel, and a read emission
+    /// volume always renders so [default: from the preset: 2, or 0 under thesis].
+    #[arg(long, allow_hyphen_values = true, value_name = "AMOUNT", value_parser = parse_finite)]
+    pub fronts: Option<f32>,
     /// Pixel encoding: srgb (what displays expect) or linear (the thesis) [default: from the preset].
     #[arg(long, value_name = "ENCODING", value_parser = PossibleValuesParser::new(["srgb", "linear"]).map(|s| s == "srgb"))]
     pub encoding: Option<bool>,

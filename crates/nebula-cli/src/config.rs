@@ -96,6 +96,7 @@ pub fn view(args: &ViewArgs) -> nebula::Result<(Camera, RenderParams, ToneParams
         step: args.step.unwrap_or(preset_render.step),
         jitter: args.jitter.unwrap_or(preset_render.jitter),
         detail: args.detail.unwrap_or(preset_render.detail),
+        fronts: args.fronts.unwrap_or(preset_render.fronts),
     };
     render.validate()?;
     let preset_tone = args.preset.tone_params();

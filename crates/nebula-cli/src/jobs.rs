@@ -108,10 +108,11 @@ impl Source {
     }
 
     /// Refuses the job if its volumes (and image) would not fit in the memory available now.
-    fn check_memory(&self, image: Option<(u32, u32)>) -> Result<(), Failure> {
+    fn check_memory(&self, image: Option<(u32, u32)>, fronts: bool) -> Result<(), Failure> {
         let phases: &[Peak] = match (self, image.is_some()) {
             (Source::Emission { .. }, true) => &[Peak::VolumeAndRenderCopy],
             (Source::Emission { .. }, false) => &[Peak::OneVolume],
+            (_, true) if fronts => &[Peak::TwoVolumes, Peak::DensityAndFrontsCopy],
             (_, true) => &[Peak::TwoVolumes, Peak::VolumeAndRenderCopy],
             (_, false) => &[Peak::TwoVolumes],
         };
@@ -139,12 +140,18 @@ impl Source {
 
     /// The emission volume, and where its stars are (none known for a read emission volume).
     fn emission(self, report: &Reporter) -> Result<(Emission, Vec<nebula::Vec3>), Failure> {
+        self.light(report, false).map(|lit| (lit.emission, lit.positions))
+    }
+
+    /// The emission volume and its stars, and with `fronts` (where there is a density) what
+    /// render-time fronts need beside it.
+    fn light(self, report: &Reporter, fronts: bool) -> Result<Lit, Failure> {
         let (density, bake) = match self {
             Source::Emission { path, .. } => {
                 let emission = report
                     .stage("read", || nrrd::load_emission(path, report))
                     .map_err(|e| input_error("--emission", e))?;
-                return Ok((emission, Vec::new()));
+                return Ok(Lit { emission, positions: Vec::new(), fronts: None });
             }
             Source::Density { path, bake, .. } => {
                 let density = report.stage("read", || nrrd::load_density(path, report));
@@ -155,8 +162,26 @@ impl Source {
             }
         };
         let bake = bake.place(&density, report);
-        Ok((bake_stage(&density, &bake, report)?, positions(&bake)))
+        if !fronts {
+            return Ok(Lit {
+                emission: bake_stage(&density, &bake, report)?,
+                positions: positions(&bake),
+                fronts: None,
+            });
+        }
+        let (emission, depths) =
+            report.stage("bake", || nebula::bake::bake_keeping_depths(&density, &bake, report))?;
+        let bands = nebula::bake::Bands::of(&bake);
+        Ok(Lit { emission, positions: positions(&bake), fronts: Some((density, depths, bands)) })
     }
+}
+
+/// A baked nebula: its emission, its stars, and for render-time fronts the density, the depths
+/// toward the stars and the bands.
+struct Lit {
+    emission: Emission,
+    positions: Vec<nebula::Vec3>,
+    fronts: Option<(Density, Vec<f32>, nebula::bake::Bands)>,
 }
 
 fn positions(params: &EmissionParams) -> Vec<nebula::Vec3> {
@@ -234,7 +259,7 @@ pub fn render(args: RenderArgs) -> Result<(), Failure> {
         args.emission.as_deref(),
     )?;
     expect_extension(&args.output, "png")?;
-    source.check_memory(Some((render.width, render.height)))?;
+    source.check_memory(Some((render.width, render.height)), render.fronts > 0.0)?;
     if args.gpu && args.bake.bake != BakeMethod::Sweep {
         return Err(Failure(format!(
             "--bake {}: the GPU bakes with the sweep only; drop --gpu to bake on the CPU",
@@ -265,14 +290,19 @@ pub fn render(args: RenderArgs) -> Result<(), Failure> {
         return Ok(());
     }
     let colours = source.line_colours();
-    let (emission, positions) = source.emission(&report)?;
+    let Lit { emission, positions, fronts } = source.light(&report, render.fronts > 0.0)?;
     let camera = match framing {
         Some(aspect) => frame(&emission, &camera, aspect, &report),
         None => camera,
     };
     let stars = star_seed.map(|seed| Stars::measure(seed, &positions, &emission, &camera, render.step));
-    let volume = report.stage("prepare", || RenderVolume::new(&emission))?;
-    drop(emission);
+    let volume = match fronts {
+        Some((density, depths, bands)) => {
+            drop(emission);
+            report.stage("prepare", || RenderVolume::with_fronts(&density, &depths, bands))?
+        }
+        None => report.stage("prepare", || RenderVolume::new(&emission))?,
+    };
     let mut image = render_frames(&volume, &camera, &render, args.repeat, &report)?;
     finish_image(&mut image, colours.as_ref(), stars.as_ref(), &camera, &report)?;
     report.stage("write", || {
@@ -300,15 +330,13 @@ fn gpu_frames(
     report.note("gpu", format!("{} ({:?}, {:?})", adapter.name, adapter.backend, adapter.device_type));
     let finished = |v| gpu.wait().map(|()| v);
     let colours = source.line_colours();
-    let (emission, stars) = match source {
+    // The density and the bake's parameters, or a read emission volume.
+    let (density, bake) = match source {
         Source::Emission { path, .. } => {
             let emission = report
                 .stage("read", || nrrd::load_emission(&path, report))
                 .map_err(|e| input_error("--emission", e))?;
-            (
-                report.stage("upload", || gpu.upload(&emission.0).and_then(finished)).map_err(failed)?,
-                Vec::new(),
-            )
+            (report.stage("upload", || gpu.upload(&emission.0).and_then(finished)).map_err(failed)?, None)
         }
         Source::Density { path, bake, .. } => {
             let density = report
@@ -317,10 +345,7 @@ fn gpu_frames(
             let bake = bake.place(&density, report);
             let density =
                 report.stage("upload", || gpu.upload(&density.0).and_then(finished)).map_err(failed)?;
-            (
-                report.stage("bake", || gpu.bake(&density, &bake).and_then(finished)).map_err(failed)?,
-                positions(&bake),
-            )
+            (density, Some(bake))
         }
         Source::Generate { gas, bake } => {
             let density =
@@ -332,10 +357,23 @@ fn gpu_frames(
             } else {
                 bake.params
             };
-            (
-                report.stage("bake", || gpu.bake(&density, &bake).and_then(finished)).map_err(failed)?,
-                positions(&bake),
-            )
+            (density, Some(bake))
+        }
+    };
+    let (emission, fronts, stars) = match &bake {
+        None => (density, None, Vec::new()),
+        Some(bake) if params.fronts > 0.0 => {
+            let (emission, fronts) = report
+                .stage("bake", || {
+                    gpu.bake_keeping_depths(&density, bake).and_then(|v| gpu.wait().map(|()| v))
+                })
+                .map_err(failed)?;
+            (emission, Some((density, fronts)), positions(bake))
+        }
+        Some(bake) => {
+            let emission =
+                report.stage("bake", || gpu.bake(&density, bake).and_then(finished)).map_err(failed)?;
+            (emission, None, positions(bake))
         }
     };
     // Framing and the stars read the light back (in half precision) and work on the CPU, as the
@@ -358,7 +396,11 @@ fn gpu_frames(
     report.stage("prepare", || ());
     let mut image = None;
     for _ in 0..repeat.max(1) {
-        image = Some(report.frame(|| gpu.render(&emission, &camera, params)).map_err(failed)?);
+        let light = match &fronts {
+            Some((density, fronts)) => nebula_gpu::Light::Fronts { density, fronts },
+            None => nebula_gpu::Light::Baked(&emission),
+        };
+        image = Some(report.frame(|| gpu.render(light, &camera, params)).map_err(failed)?);
     }
     let mut image = image.expect("at least one frame");
     finish_image(&mut image, colours.as_ref(), stars.as_ref(), &camera, report)?;
@@ -398,7 +440,7 @@ pub fn export_density(args: ExportDensityArgs) -> Result<(), Failure> {
 pub fn export_emission(args: ExportEmissionArgs) -> Result<(), Failure> {
     let source = Source::new(&args.gas, &args.bake, args.preset, args.density.as_deref(), None)?;
     expect_extension(&args.output, "nrrd")?;
-    source.check_memory(None)?;
+    source.check_memory(None, false)?;
     let output = open_output(&args.output)?;
 
     let report = Reporter::new(args.report.quiet, args.report.timings);

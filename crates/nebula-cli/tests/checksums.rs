@@ -26,9 +26,9 @@ fn the_thesis_preset_at_its_defaults_is_unchanged() {
 }
 
 /// The default preset's look has moved on since the checksums were recorded: its gas (octave
-/// gain 0.6, contrast, coupled channels, ridges), its bands, its render-time detail and its stars. With
-/// these set back as they were, its pixels must not have moved.
-const OLD_GAS_AND_LIGHT: [&str; 18] = [
+/// gain 0.6, contrast, coupled channels, ridges), its bands, its render-time detail and fronts, and its
+/// stars. With these set back as they were, its pixels must not have moved.
+const OLD_GAS_AND_LIGHT: [&str; 20] = [
     "--gain",
     "0.5",
     "--contrast",
@@ -43,6 +43,8 @@ const OLD_GAS_AND_LIGHT: [&str; 18] = [
     "--sharpness",
     "2",
     "--detail",
+    "0",
+    "--fronts",
     "0",
     "--no-stars",
     "--tone-map",
@@ -75,7 +77,7 @@ fn stills_and_volumes_are_unchanged() {
         d,
         &[
             &["render", "-q"][..],
-            &OLD_GAS_AND_LIGHT[..16],
+            &OLD_GAS_AND_LIGHT[..18],
             &[
                 "--size",
                 "40",

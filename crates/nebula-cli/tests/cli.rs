@@ -120,6 +120,26 @@ fn auto_placement_lights_a_seed_the_centre_leaves_dark() {
 }
 
 #[test]
+fn fronts_at_render_time_change_the_default_and_zero_bakes_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    for (fronts, file) in [("0", "baked.png"), ("2", "fronts.png"), ("4", "more.png")] {
+        assert_ok(&nebula(d, &render_args(&["--no-stars", "--fronts", fronts, "-o", file])));
+    }
+    // The default is 2.
+    assert_ok(&nebula(d, &render_args(&["--no-stars", "-o", "default.png"])));
+    assert_eq!(fs::read(d.join("default.png")).unwrap(), fs::read(d.join("fronts.png")).unwrap());
+    let (_, _, baked) = decode(&d.join("baked.png"));
+    let (_, _, fronts) = decode(&d.join("fronts.png"));
+    let (_, _, more) = decode(&d.join("more.png"));
+    // The same nebula, lit alike: close in PSNR, yet not the same pixels; and the amount moves
+    // the fronts.
+    let near = nebula::sys::compare::psnr_u8(&baked, &fronts);
+    assert!(near > 20.0 && near < 60.0, "{near:.1} dB");
+    assert!(nebula::sys::compare::psnr_u8(&fronts, &more) < 60.0);
+}
+
+#[test]
 fn two_stars_light_more_than_either_and_the_gpu_agrees() {
     let dir = tempfile::tempdir().unwrap();
     let run = |stars: &[&str], name: &str, gpu: bool| -> Option<f64> {
@@ -493,6 +513,9 @@ fn bad_input_is_refused_with_one_line_and_no_file() {
     assert_refused(&[&["render"][..], &nine].concat(), "--star");
     assert_refused(&["render", "--detail", "5"], "--detail");
     assert_refused(&["render", "--detail", "-1"], "--detail");
+    assert_refused(&["render", "--fronts", "5"], "--fronts");
+    assert_refused(&["render", "--fronts", "-1"], "--fronts");
+    assert_refused(&["render", "--fronts", "nan"], "--fronts");
     assert_refused(&["export", "density", "--coupling", "2"], "--coupling");
     assert_refused(&["render", "--gain", "0"], "--gain");
     assert_refused(&["render", "--colors", "red,green,blue"], "--colors");
@@ -515,6 +538,8 @@ fn bad_input_is_refused_with_one_line_and_no_file() {
     assert_refused(&["render", "--emission", "missing.nrrd"], "missing.nrrd");
     assert_refused(&["render", "--density", "bad.nrrd"], "bad.nrrd");
     assert_refused(&["render", "--emission", "bad.nrrd", "--seed", "3"], "--seed");
+    // A read emission volume has no depths to apply the bands to.
+    assert_refused(&["render", "--emission", "bad.nrrd", "--fronts", "1"], "--fronts");
     assert_refused(&["export", "volume"], "volume");
     assert_refused(&["render", "--no-such-flag"], "--no-such-flag");
     assert_refused(&["render", "--star", "1e20,0,0"], "--star");
@@ -596,6 +621,13 @@ fn render_on_the_gpu_matches_the_cpu() {
     let (_, _, cpu) = decode(&dir.path().join("cpu.png"));
     let psnr = nebula::sys::compare::psnr_u8(&gpu, &cpu);
     assert!(psnr >= 40.0, "GPU against CPU: {psnr:.1} dB");
+    // The default look too: render-time fronts, detail and stars, on both.
+    assert_ok(&nebula(dir.path(), &render_args(&["--seed", "4", "-o", "auto-cpu.png"])));
+    let (_, _, gpu) = decode(&dir.path().join("auto.png"));
+    let (_, _, cpu) = decode(&dir.path().join("auto-cpu.png"));
+    let psnr = nebula::sys::compare::psnr_u8(&gpu, &cpu);
+    eprintln!("default look, GPU against CPU: {psnr:.1} dB");
+    assert!(psnr >= 35.0, "default look, GPU against CPU: {psnr:.1} dB");
 }
 
 /// Whether `tool` is on the PATH; where it is not, the caller skips, which is allowed only

@@ -20,7 +20,7 @@ struct SweepUniforms {
     sulfur: vec4<f32>,
     ramps: array<vec4<f32>, 2>, // (aH, bH, aO, bO), (aS, bS, sharpness, 0)
     first: u32,             // 1 for the first star: its depths replace the buffer's
-    _pad0: u32,
+    depth_cap: f32,         // where `keep_depths` caps the depths
     _pad1: u32,
     _pad2: u32,
 }
@@ -52,6 +52,7 @@ struct LayerUniforms {
 @group(0) @binding(4) var<uniform> layer: LayerUniforms;
 @group(0) @binding(5) var emission: texture_storage_3d<rgba16float, write>;
 @group(0) @binding(6) var<storage, read_write> depths: array<f32>;
+@group(0) @binding(7) var kept_depths: texture_storage_3d<rgba16float, write>;
 
 const H: f32 = 2.0 / 400.0;
 
@@ -294,4 +295,17 @@ fn emit(@builtin(global_invocation_id) id: vec3<u32>) {
         + u.oxygen.xyz * (strength(u.ramps[0].z, u.ramps[0].w, x) * rho.y)
         + u.sulfur.xyz * (strength(u.ramps[1].x, u.ramps[1].y, x) * rho.z);
     textureStore(emission, g, vec4<f32>(light, rho.w));
+}
+
+// The depths `nebula::render::fast::RenderVolume::with_fronts` stores for render-time fronts:
+// capped a little past where anything glows, so that interpolation near a front sees the same
+// values as on the CPU.
+@compute @workgroup_size(4, 4, 4)
+fn keep_depths(@builtin(global_invocation_id) id: vec3<u32>) {
+    if any(id >= vec3<u32>(u.size)) {
+        return;
+    }
+    let g = vec3<i32>(id);
+    let x = clamp(depths[voxel_index(g)], 0.0, u.depth_cap);
+    textureStore(kept_depths, g, vec4<f32>(x, 0.0, 0.0, 0.0));
 }

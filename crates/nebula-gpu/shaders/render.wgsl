@@ -19,6 +19,9 @@ struct RenderUniforms {
     termination: f32,
     _pad: vec2<u32>,
     detail: vec4<f32>,      // amount (0: off), light norm, opacity norm, texels per cube unit
+    fronts: vec4<f32>,      // on (1) or off (0), correlation length, depth cap, sharpness
+    ramps: array<vec4<f32>, 2>, // (aH, bH, aO, bO), (aS, bS, 0, 0)
+    colours: array<vec4<f32>, 3>, // hydrogen, oxygen, sulfur in xyz
 }
 
 @group(0) @binding(0) var<uniform> u: RenderUniforms;
@@ -26,6 +29,34 @@ struct RenderUniforms {
 @group(0) @binding(2) var linear_clamp: sampler;
 @group(0) @binding(3) var<storage, read_write> pixels: array<vec4<f32>>;
 @group(0) @binding(4) var<storage, read> detail_texels: array<f32>;
+// With fronts: the depths in red, and `emission` is the density.
+@group(0) @binding(5) var depths: texture_3d<f32>;
+
+const H: f32 = 2.0 / 400.0;
+const MAX_SHIFT: f32 = 0.15; // `nebula::render::fronts::MAX_SHIFT`
+
+// `nebula::render::fronts::SampledBands`' strength: `Ramp::strength_with`.
+fn band(a: f32, b: f32, x: f32) -> f32 {
+    if x > a && x < b {
+        let v = (x - (a + (b - a) * 0.5)) * (2.0 / (b - a));
+        return 1.0 - pow(abs(v), u.fronts.w);
+    }
+    return 0.0;
+}
+
+// `nebula::render::fronts::shade`: density `rho` at depth `x`, with the detail's (light, opacity)
+// factors `m` ((1, 1) without detail, which shifts nothing).
+fn front_sample(rho: vec4<f32>, x: f32, m: vec2<f32>) -> vec4<f32> {
+    if x >= u.fronts.z {
+        return vec4<f32>(0.0, 0.0, 0.0, rho.w * m.y);
+    }
+    let kappa = (rho.x + rho.y + rho.z) / (1000.0 * H) + rho.w / (10.0 * H);
+    let shifted = x + clamp(u.fronts.y * kappa * (m.y - 1.0), -MAX_SHIFT, MAX_SHIFT);
+    let light = u.colours[0].xyz * (band(u.ramps[0].x, u.ramps[0].y, shifted) * rho.x)
+        + u.colours[1].xyz * (band(u.ramps[0].z, u.ramps[0].w, shifted) * rho.y)
+        + u.colours[2].xyz * (band(u.ramps[1].x, u.ramps[1].y, shifted) * rho.z);
+    return vec4<f32>(light * m.x, rho.w * m.y);
+}
 
 const DETAIL_TEXELS: u32 = 64u;
 
@@ -88,7 +119,14 @@ fn cast_ray(i: u32, j: u32) -> vec4<f32> {
     for (var k = 0u; k < samples; k++) {
         let p = entry + dir * ((f32(k) + offset) * u.step);
         var v = textureSampleLevel(emission, linear_clamp, (p + 1.0) * 0.5, 0.0);
-        if u.detail.x > 0.0 {
+        if u.fronts.x > 0.0 {
+            let x = textureSampleLevel(depths, linear_clamp, (p + 1.0) * 0.5, 0.0).x;
+            var m = vec2<f32>(1.0);
+            if u.detail.x > 0.0 {
+                m = detail_at(p);
+            }
+            v = front_sample(v, x, m);
+        } else if u.detail.x > 0.0 {
             let m = detail_at(p);
             v *= vec4<f32>(m.x, m.x, m.x, m.y);
         }

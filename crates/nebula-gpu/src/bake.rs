@@ -6,7 +6,7 @@ use nebula::bake::sweep::Side;
 use nebula::{BakeMethod, EmissionParams, Star};
 
 use crate::params::{LayerUniforms, Octant, SweepUniforms};
-use crate::{Gpu, GpuError, GpuVolume, Result, buffer_with};
+use crate::{Gpu, GpuError, GpuFronts, GpuVolume, Result, buffer_with};
 
 /// Layer uniforms sit at this stride so that each dispatch can bind its own with a dynamic offset.
 const LAYER_STRIDE: u64 = 256;
@@ -19,6 +19,8 @@ pub(crate) struct Pipelines {
     combine_layout: wgpu::BindGroupLayout,
     emit: wgpu::ComputePipeline,
     emit_layout: wgpu::BindGroupLayout,
+    keep_depths: wgpu::ComputePipeline,
+    keep_depths_layout: wgpu::BindGroupLayout,
 }
 
 fn entry(binding: u32, ty: wgpu::BindingType) -> wgpu::BindGroupLayoutEntry {
@@ -96,7 +98,18 @@ impl Pipelines {
             "emit",
             &[entry(0, uniform(false)), entry(3, DENSITY), entry(5, write), entry(6, storage(false))],
         );
-        Pipelines { sweep, sweep_layout, combine, combine_layout, emit, emit_layout }
+        let (keep_depths, keep_depths_layout) =
+            make("keep_depths", &[entry(0, uniform(false)), entry(6, storage(false)), entry(7, write)]);
+        Pipelines {
+            sweep,
+            sweep_layout,
+            combine,
+            combine_layout,
+            emit,
+            emit_layout,
+            keep_depths,
+            keep_depths_layout,
+        }
     }
 }
 
@@ -155,7 +168,7 @@ impl StarSweep {
                 [params.sulfur.a, params.sulfur.b, params.sharpness, 0.0],
             ],
             first: u32::from(first),
-            _pad0: 0,
+            depth_cap: nebula::render::fronts::stored_depth_cap(&nebula::bake::Bands::of(params)),
             _pad1: 0,
             _pad2: 0,
         };
@@ -179,6 +192,28 @@ impl Gpu {
     /// `sweep` method: one sweep per star, each folded into the smallest scaled depth, then the
     /// bands.
     pub fn bake(&self, density: &GpuVolume, params: &EmissionParams) -> Result<GpuVolume> {
+        self.bake_inner(density, params, false).map(|(emission, _)| emission)
+    }
+
+    /// [`Gpu::bake`], also keeping what render-time fronts need: like
+    /// `nebula::bake::bake_keeping_depths` and `RenderVolume::with_fronts`, the smallest scaled
+    /// depths (capped where nothing glows) in a volume of their own, and the bands.
+    pub fn bake_keeping_depths(
+        &self,
+        density: &GpuVolume,
+        params: &EmissionParams,
+    ) -> Result<(GpuVolume, GpuFronts)> {
+        let (emission, depths) = self.bake_inner(density, params, true)?;
+        let depths = depths.expect("asked for");
+        Ok((emission, GpuFronts { depths, bands: nebula::bake::Bands::of(params) }))
+    }
+
+    fn bake_inner(
+        &self,
+        density: &GpuVolume,
+        params: &EmissionParams,
+        keep_depths: bool,
+    ) -> Result<(GpuVolume, Option<GpuVolume>)> {
         self.checked(|| {
             params.validate()?;
             if params.method != BakeMethod::Sweep {
@@ -288,14 +323,36 @@ impl Gpu {
                     wgpu::BindGroupEntry { binding: 6, resource: depths.as_entire_binding() },
                 ],
             );
+            let kept = if keep_depths {
+                let kept = self.volume(n as u32, "kept depths")?;
+                let keep_group = group(
+                    &self.bake.keep_depths_layout,
+                    &[
+                        wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 6, resource: depths.as_entire_binding() },
+                        wgpu::BindGroupEntry {
+                            binding: 7,
+                            resource: wgpu::BindingResource::TextureView(&kept.view),
+                        },
+                    ],
+                );
+                Some((kept, keep_group))
+            } else {
+                None
+            };
             {
                 let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor::default());
                 pass.set_pipeline(&self.bake.emit);
                 pass.set_bind_group(0, &emit_group, &[]);
                 pass.dispatch_workgroups(groups, groups, groups);
+                if let Some((_, keep_group)) = &kept {
+                    pass.set_pipeline(&self.bake.keep_depths);
+                    pass.set_bind_group(0, keep_group, &[]);
+                    pass.dispatch_workgroups(groups, groups, groups);
+                }
             }
             self.queue.submit([encoder.finish()]);
-            Ok(emission)
+            Ok((emission, kept.map(|(kept, _)| kept)))
         })
     }
 }

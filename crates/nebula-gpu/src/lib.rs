@@ -131,6 +131,38 @@ pub struct GpuVolume {
     size: u32,
 }
 
+/// What render-time fronts (`nebula::render::fronts`) need beside the density: the smallest
+/// scaled depths toward the stars, capped where nothing glows (in the red channel of a volume),
+/// and the bands. Made by [`Gpu::bake_keeping_depths`].
+#[derive(Debug)]
+pub struct GpuFronts {
+    pub(crate) depths: GpuVolume,
+    pub(crate) bands: nebula::bake::Bands,
+}
+
+/// What the ray caster renders: a baked emission volume, or a density with render-time fronts.
+#[derive(Debug, Clone, Copy)]
+pub enum Light<'a> {
+    Baked(&'a GpuVolume),
+    Fronts { density: &'a GpuVolume, fronts: &'a GpuFronts },
+}
+
+impl<'a> From<&'a GpuVolume> for Light<'a> {
+    fn from(emission: &'a GpuVolume) -> Self {
+        Light::Baked(emission)
+    }
+}
+
+impl<'a> Light<'a> {
+    /// The volume sampled for light or density; its alpha is the neutral gas either way.
+    pub(crate) fn volume(self) -> &'a GpuVolume {
+        match self {
+            Light::Baked(emission) => emission,
+            Light::Fronts { density, .. } => density,
+        }
+    }
+}
+
 impl GpuVolume {
     /// Voxels per side.
     pub fn size(&self) -> u32 {

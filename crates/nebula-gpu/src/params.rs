@@ -41,7 +41,8 @@ pub struct SweepUniforms {
     pub ramps: [[f32; 4]; 2],
     /// 1 for the first star, whose depths replace the buffer's.
     pub first: u32,
-    pub _pad0: u32,
+    /// Where kept depths are capped (`nebula::render::fronts::stored_depth_cap`).
+    pub depth_cap: f32,
     pub _pad1: u32,
     pub _pad2: u32,
 }
@@ -88,6 +89,12 @@ pub struct RenderUniforms {
     pub _pad: [u32; 2],
     /// Render-time detail: amount (0 is off), light norm, opacity norm, texels per cube unit.
     pub detail: [f32; 4],
+    /// Render-time fronts: on (1) or off (0), the correlation length, the depth cap, sharpness.
+    pub fronts: [f32; 4],
+    /// The bands: (aH, bH, aO, bO), (aS, bS, 0, 0).
+    pub ramps: [[f32; 4]; 2],
+    /// Hydrogen's, oxygen's and sulfur's colours, in xyz.
+    pub colours: [[f32; 4]; 3],
 }
 
 /// `shaders/tonemap.wgsl`: `ToneUniforms`.
@@ -202,7 +209,7 @@ mod tests {
                 sulfur,
                 ramps,
                 first,
-                _pad0,
+                depth_cap,
                 _pad1,
                 _pad2
             }
@@ -224,7 +231,10 @@ mod tests {
                 jitter,
                 termination,
                 _pad,
-                detail
+                detail,
+                fronts,
+                ramps,
+                colours
             }
         );
         check!(tonemap, ToneUniforms { width, height, curve, srgb, exposure, _pad0, _pad1, _pad2, colours });

@@ -10,7 +10,7 @@ use nebula::render::stars::{self, Splat};
 use nebula::{Camera, Image, RenderParams, ToneMap, ToneParams};
 
 use crate::params::{RenderUniforms, StarUniforms, ToneUniforms, TransmittanceUniforms};
-use crate::{Gpu, GpuError, GpuVolume, Result, buffer_with, pipeline};
+use crate::{Gpu, GpuError, GpuVolume, Light, Result, buffer_with, pipeline};
 
 /// The ray caster's shader, after the geometry it shares.
 pub(crate) const RENDER_WGSL: &str =
@@ -246,7 +246,7 @@ impl Gpu {
         Ok(())
     }
 
-    fn uniforms(&self, camera: &Camera, params: &RenderParams) -> Result<RenderUniforms> {
+    fn uniforms(&self, light: Light<'_>, camera: &Camera, params: &RenderParams) -> Result<RenderUniforms> {
         params.validate()?;
         let rays = RayGenerator::new(camera, params.width, params.height)?;
         let (forward, right, up) = rays.basis();
@@ -267,6 +267,26 @@ impl Gpu {
             _pad: [0; 2],
             detail: Modulation::new(params.detail)?
                 .map_or([0.0; 4], |m| [m.amount, m.light_norm, m.opacity_norm, m.texels_per_unit]),
+            fronts: match light {
+                Light::Baked(_) => [0.0; 4],
+                Light::Fronts { fronts, .. } => [
+                    1.0,
+                    params.fronts * nebula::render::fronts::FRONT_LENGTH,
+                    nebula::render::fronts::depth_cap(&fronts.bands),
+                    fronts.bands.sharpness,
+                ],
+            },
+            ramps: match light {
+                Light::Baked(_) => [[0.0; 4]; 2],
+                Light::Fronts { fronts, .. } => {
+                    let [h, o, s] = fronts.bands.ramps;
+                    [[h.a, h.b, o.a, o.b], [s.a, s.b, 0.0, 0.0]]
+                }
+            },
+            colours: match light {
+                Light::Baked(_) => [[0.0; 4]; 3],
+                Light::Fronts { fronts, .. } => fronts.bands.colours.map(|c| c.extend(0.0).to_array()),
+            },
         })
     }
 
@@ -289,10 +309,15 @@ impl Gpu {
     fn encode_cast(
         &self,
         encoder: &mut wgpu::CommandEncoder,
-        emission: &GpuVolume,
+        light: Light<'_>,
         uniforms: &RenderUniforms,
         pixels: &wgpu::Buffer,
     ) {
+        // Without fronts the depth binding is the emission again, unread.
+        let depths = match light {
+            Light::Baked(emission) => emission,
+            Light::Fronts { fronts, .. } => &fronts.depths,
+        };
         let d = &self.device;
         let uniform =
             buffer_with(d, "render uniforms", bytemuck::bytes_of(uniforms), wgpu::BufferUsages::UNIFORM);
@@ -303,7 +328,7 @@ impl Gpu {
                 wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() },
                 wgpu::BindGroupEntry {
                     binding: 1,
-                    resource: wgpu::BindingResource::TextureView(&emission.view),
+                    resource: wgpu::BindingResource::TextureView(&light.volume().view),
                 },
                 wgpu::BindGroupEntry {
                     binding: 2,
@@ -311,6 +336,10 @@ impl Gpu {
                 },
                 wgpu::BindGroupEntry { binding: 3, resource: pixels.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 4, resource: self.render.detail.as_entire_binding() },
+                wgpu::BindGroupEntry {
+                    binding: 5,
+                    resource: wgpu::BindingResource::TextureView(&depths.view),
+                },
             ],
         });
         let mut pass = encoder
@@ -320,10 +349,17 @@ impl Gpu {
         pass.dispatch_workgroups(uniforms.width.div_ceil(8), uniforms.height.div_ceil(8), 1);
     }
 
-    /// Renders the emission volume, like `nebula::render::fast::render`, and reads the image back.
-    pub fn render(&self, emission: &GpuVolume, camera: &Camera, params: &RenderParams) -> Result<Image> {
+    /// Renders the emission volume (or a density with render-time fronts), like
+    /// `nebula::render::fast::render`, and reads the image back.
+    pub fn render<'a>(
+        &self,
+        light: impl Into<Light<'a>>,
+        camera: &Camera,
+        params: &RenderParams,
+    ) -> Result<Image> {
+        let light = light.into();
         self.checked(|| {
-            let uniforms = self.uniforms(camera, params)?;
+            let uniforms = self.uniforms(light, camera, params)?;
             let pixels = self.pixel_buffer(params.width, params.height, wgpu::BufferUsages::COPY_SRC)?;
             let readback = self.device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("pixel readback"),
@@ -333,7 +369,7 @@ impl Gpu {
             });
             let mut encoder =
                 self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("render") });
-            self.encode_cast(&mut encoder, emission, &uniforms, &pixels);
+            self.encode_cast(&mut encoder, light, &uniforms, &pixels);
             encoder.copy_buffer_to_buffer(&pixels, 0, &readback, 0, pixels.size());
             self.queue.submit([encoder.finish()]);
             let count = params.width as usize * params.height as usize;
@@ -378,9 +414,9 @@ impl Gpu {
     /// Renders into a display target and tone maps it there, without reading anything back; the
     /// stars' splats added, and through `colours` first where the palette colours per pixel.
     #[allow(clippy::too_many_arguments)]
-    pub fn render_to(
+    pub fn render_to<'a>(
         &self,
-        emission: &GpuVolume,
+        light: impl Into<Light<'a>>,
         camera: &Camera,
         params: &RenderParams,
         tone: &ToneParams,
@@ -388,9 +424,10 @@ impl Gpu {
         stars: Option<&StarsToDraw<'_>>,
         target: &DisplayTarget,
     ) -> Result<()> {
+        let light = light.into();
         self.checked(|| {
             let params = RenderParams { width: target.width, height: target.height, ..params.clone() };
-            let uniforms = self.uniforms(camera, &params)?;
+            let uniforms = self.uniforms(light, camera, &params)?;
             tone.validate()?;
             let tone_uniforms = ToneUniforms {
                 width: target.width,
@@ -413,7 +450,7 @@ impl Gpu {
             let d = &self.device;
             let mut encoder = d
                 .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("render to display") });
-            self.encode_cast(&mut encoder, emission, &uniforms, &target.pixels);
+            self.encode_cast(&mut encoder, light, &uniforms, &target.pixels);
             let uniform = buffer_with(
                 d,
                 "tone uniforms",
@@ -443,7 +480,7 @@ impl Gpu {
                 self.encode_stars(
                     &mut encoder,
                     &target.pixels,
-                    emission,
+                    light.volume(),
                     view,
                     (target.width, target.height),
                     drawn,

@@ -8,7 +8,7 @@ use nebula::{
     BakeMethod, Camera, EmissionParams, GasParams, Preset, Ramp, RenderParams, Silent, Star, ToneMap,
     ToneParams, Vec3,
 };
-use nebula_gpu::Gpu;
+use nebula_gpu::{Gpu, Light};
 
 fn gpu() -> Option<Gpu> {
     match Gpu::headless() {
@@ -199,6 +199,49 @@ fn the_thesis_image_matches_the_cpu() {
         eprintln!("pipeline from {}: {psnr:.1} dB", camera.eye);
         assert!(psnr >= 40.0, "pipeline from {}: {psnr:.1} dB", camera.eye);
     }
+}
+
+#[test]
+fn render_time_fronts_match_the_cpu() {
+    // The default preset's gas, bands, detail and fronts: the density and the depths baked on
+    // the GPU, the bands applied per sample by render.wgsl, against the CPU's fast caster.
+    let Some(gpu) = gpu() else { return };
+    let preset = Preset::Default;
+    let gas_params = GasParams { size: 48, seed: 3, ..preset.gas() };
+    let density = nebula::generate(&gas_params, &Silent).unwrap();
+    let star = nebula::bake::placement::auto_star(&density);
+    let emission_params = preset.emission_params().with_star(star);
+    let (_, depths) = nebula::bake::bake_keeping_depths(&density, &emission_params, &Silent).unwrap();
+    let bands = nebula::bake::Bands::of(&emission_params);
+    let volume = RenderVolume::with_fronts(&density, &depths, bands).unwrap();
+    let params = RenderParams { width: 160, height: 120, ..preset.render_params() };
+    assert!(params.fronts > 0.0 && params.detail > 0.0);
+    let camera = Camera { eye: Vec3::new(0.3, 0.8, 2.4), ..Camera::default() };
+    let cpu = nebula::render::fast::render(&volume, &camera, &params, &Silent).unwrap();
+    let uploaded = gpu.upload(&density.0).unwrap();
+    let (_, fronts) = gpu.bake_keeping_depths(&uploaded, &emission_params).unwrap();
+    let on_gpu = gpu.render(Light::Fronts { density: &uploaded, fronts: &fronts }, &camera, &params).unwrap();
+    let tone = preset.tone_params();
+    let psnr = psnr_u8(
+        &nebula::tonemap::to_rgb8(&cpu, &tone).unwrap(),
+        &nebula::tonemap::to_rgb8(&on_gpu, &tone).unwrap(),
+    );
+    eprintln!(
+        "render-time fronts: {psnr:.1} dB, largest difference {:.2e}",
+        largest_pixel_difference(&cpu, &on_gpu)
+    );
+    // Measured 68.8 dB on lavapipe: half-precision depths and the hardware's filter weights.
+    assert!(psnr >= 50.0, "{psnr:.1} dB");
+    // Fronts differ from the baked light the same gas gives: the parity above is not that of two
+    // baked images.
+    let baked = gpu.bake(&uploaded, &emission_params).unwrap();
+    let baked = gpu.render(&baked, &camera, &params).unwrap();
+    let apart = psnr_u8(
+        &nebula::tonemap::to_rgb8(&baked, &tone).unwrap(),
+        &nebula::tonemap::to_rgb8(&on_gpu, &tone).unwrap(),
+    );
+    eprintln!("baked against fronts: {apart:.1} dB");
+    assert!(apart < psnr, "{apart:.1} dB");
 }
 
 /// Largest difference of any channel of any pixel, in linear light.

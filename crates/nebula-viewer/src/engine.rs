@@ -82,10 +82,11 @@ impl<T> Latest<T> {
 
 /// What the scene worker is asked to do.
 pub enum SceneJob {
-    /// New gas (and, with `bake`, its emission and render volume, for the CPU back end).
-    Generate { gas: GasParams, emission: EmissionParams, bake: bool },
-    /// A new emission volume from the gas already made (CPU back end).
-    Rebake { emission: EmissionParams },
+    /// New gas (and, with `bake`, its emission and render volume, for the CPU back end; with
+    /// `fronts`, one for render-time fronts).
+    Generate { gas: GasParams, emission: EmissionParams, bake: bool, fronts: bool },
+    /// A new render volume from the gas already made (CPU back end).
+    Rebake { emission: EmissionParams, fronts: bool },
 }
 
 /// What it hands back.
@@ -131,8 +132,8 @@ impl SceneWorker {
 /// not displace new gas (the gas is then baked with the rebake's emission).
 fn merge_scene_jobs(waiting: SceneJob, newer: SceneJob) -> SceneJob {
     match (waiting, newer) {
-        (SceneJob::Generate { gas, bake, .. }, SceneJob::Rebake { emission }) => {
-            SceneJob::Generate { gas, emission, bake }
+        (SceneJob::Generate { gas, bake, .. }, SceneJob::Rebake { emission, fronts }) => {
+            SceneJob::Generate { gas, emission, bake, fronts }
         }
         (_, newer) => newer,
     }
@@ -144,12 +145,15 @@ fn scene_loop(jobs: &Latest<SceneJob>, send: &Sender<SceneDone>, progress: &JobP
         let job = jobs.take();
         let start = Instant::now();
         let done = match job {
-            SceneJob::Generate { gas, emission, bake } => match nebula::generate(&gas, progress) {
+            SceneJob::Generate { gas, emission, bake, fronts } => match nebula::generate(&gas, progress) {
                 Ok(d) => {
                     let d = Arc::new(d);
                     density = Some(Arc::clone(&d));
-                    let volume =
-                        if bake { render_volume(&d, &emission, progress).map(Some) } else { Ok(None) };
+                    let volume = if bake {
+                        render_volume(&d, &emission, fronts, progress).map(Some)
+                    } else {
+                        Ok(None)
+                    };
                     match volume {
                         Ok(volume) => SceneDone::Gas { density: d, volume, took: start.elapsed() },
                         Err(e) => SceneDone::Failed(e),
@@ -157,8 +161,8 @@ fn scene_loop(jobs: &Latest<SceneJob>, send: &Sender<SceneDone>, progress: &JobP
                 }
                 Err(e) => SceneDone::Failed(e.to_string()),
             },
-            SceneJob::Rebake { emission } => match &density {
-                Some(d) => match render_volume(d, &emission, progress) {
+            SceneJob::Rebake { emission, fronts } => match &density {
+                Some(d) => match render_volume(d, &emission, fronts, progress) {
                     Ok(volume) => SceneDone::Baked { volume, took: start.elapsed() },
                     Err(e) => SceneDone::Failed(e),
                 },
@@ -173,13 +177,21 @@ fn scene_loop(jobs: &Latest<SceneJob>, send: &Sender<SceneDone>, progress: &JobP
     }
 }
 
+/// The render volume: baked light, or with `fronts` the density and depths for render-time fronts.
 fn render_volume(
     density: &Density,
     emission: &EmissionParams,
+    fronts: bool,
     progress: &JobProgress,
 ) -> Result<Arc<RenderVolume>, String> {
-    let baked = nebula::bake(density, emission, progress).map_err(|e| e.to_string())?;
-    RenderVolume::new(&baked).map(Arc::new).map_err(|e| e.to_string())
+    let volume = if fronts {
+        nebula::bake::bake_keeping_depths(density, emission, progress).and_then(|(_, depths)| {
+            RenderVolume::with_fronts(density, &depths, nebula::bake::Bands::of(emission))
+        })
+    } else {
+        nebula::bake(density, emission, progress).and_then(|baked| RenderVolume::new(&baked))
+    };
+    volume.map(Arc::new).map_err(|e| e.to_string())
 }
 
 /// A CPU frame request.
@@ -291,24 +303,32 @@ mod tests {
     fn a_rebake_does_not_displace_new_gas() {
         let gas = GasParams { seed: 9, ..GasParams::default() };
         let moved = EmissionParams::default().with_star(nebula::Vec3::new(0.5, 0.0, 0.0));
-        let waiting =
-            SceneJob::Generate { gas: gas.clone(), emission: EmissionParams::default(), bake: true };
-        match merge_scene_jobs(waiting, SceneJob::Rebake { emission: moved.clone() }) {
-            SceneJob::Generate { gas: g, emission, bake } => {
+        let waiting = SceneJob::Generate {
+            gas: gas.clone(),
+            emission: EmissionParams::default(),
+            bake: true,
+            fronts: true,
+        };
+        match merge_scene_jobs(waiting, SceneJob::Rebake { emission: moved.clone(), fronts: false }) {
+            SceneJob::Generate { gas: g, emission, bake, fronts } => {
+                assert!(!fronts, "the rebake's kind of volume wins");
                 assert_eq!((g.seed, &emission.stars, bake), (9, &moved.stars, true));
             }
             SceneJob::Rebake { .. } => panic!("the new gas was lost"),
         }
         // Newer gas replaces older gas, and a rebake replaces a rebake.
         let newer = GasParams { seed: 10, ..GasParams::default() };
-        let waiting = SceneJob::Generate { gas, emission: EmissionParams::default(), bake: true };
-        let merged =
-            merge_scene_jobs(waiting, SceneJob::Generate { gas: newer, emission: moved.clone(), bake: true });
+        let waiting =
+            SceneJob::Generate { gas, emission: EmissionParams::default(), bake: true, fronts: true };
+        let merged = merge_scene_jobs(
+            waiting,
+            SceneJob::Generate { gas: newer, emission: moved.clone(), bake: true, fronts: true },
+        );
         assert!(matches!(merged, SceneJob::Generate { gas, .. } if gas.seed == 10));
         let merged = merge_scene_jobs(
-            SceneJob::Rebake { emission: EmissionParams::default() },
-            SceneJob::Rebake { emission: moved.clone() },
+            SceneJob::Rebake { emission: EmissionParams::default(), fronts: true },
+            SceneJob::Rebake { emission: moved.clone(), fronts: true },
         );
-        assert!(matches!(merged, SceneJob::Rebake { emission } if emission.stars == moved.stars));
+        assert!(matches!(merged, SceneJob::Rebake { emission, .. } if emission.stars == moved.stars));
     }
 }

@@ -14,6 +14,9 @@ pub enum Peak {
     TwoVolumes,
     /// An emission volume and its compact copy for the fast ray caster.
     VolumeAndRenderCopy,
+    /// A density, the stars' combined optical depths (one `f32` a voxel) and the compact copy of
+    /// both for the fast caster's render-time fronts.
+    DensityAndFrontsCopy,
 }
 
 /// Peak bytes of a job on volumes of side `size` that optionally renders an image of
@@ -25,6 +28,9 @@ pub fn job_bytes(size: usize, peak: Peak, image: Option<(u32, u32)>) -> Option<u
         Peak::OneVolume => volume,
         Peak::TwoVolumes => volume.checked_mul(2)?.checked_add(sweep_bytes(size)?)?,
         Peak::VolumeAndRenderCopy => volume.checked_add(RenderVolume::bytes(size)?)?,
+        Peak::DensityAndFrontsCopy => {
+            volume.checked_add(volume / 4)?.checked_add(RenderVolume::bytes_with_fronts(size)?)?
+        }
     };
     let image = match image {
         Some((w, h)) => image_bytes(w, h).checked_add((u64::from(w) * u64::from(h)).checked_mul(3)?)?,
@@ -56,6 +62,9 @@ mod tests {
         // The render copy is 8 bytes a voxel plus a cache line of padding per row and slice.
         let copy = job_bytes(256, Peak::VolumeAndRenderCopy, None).unwrap() - (256 << 20);
         assert!(copy > 128 << 20 && copy < 136 << 20, "{copy}");
+        // With fronts: the depths' 4 bytes a voxel, and the copy holds 2 more for each.
+        let fronts = job_bytes(256, Peak::DensityAndFrontsCopy, None).unwrap() - (256 << 20) - (64 << 20);
+        assert!(fronts > 160 << 20 && fronts < 170 << 20, "{fronts}");
         assert_eq!(job_bytes(usize::MAX / 2, Peak::OneVolume, None), None);
     }
 }

@@ -215,6 +215,29 @@ fn renders_refuse_wild_cameras_and_steps() {
         let _ = nebula::render::stars::draw_ionizing(&mut image, &[(Vec3::splat(w), w)], &Camera::default());
         let _ = RenderVolume::new(&wild).map(|v| fast::render(&v, &Camera::default(), &base, &Silent));
         let _ = nebula::render(&wild, &Camera::default(), &base, &Silent);
+        // Render-time fronts over wild densities and depths, and wild amounts.
+        let gas = Density(uniform([w, 1.0, w, w]));
+        let depths = vec![w; 8usize.pow(3)];
+        let bands = nebula::bake::Bands::of(&Preset::Default.emission_params());
+        let params = RenderParams { fronts: w, ..base.clone() };
+        assert_eq!(params.validate().is_ok(), (0.0..=RenderParams::MAX_FRONTS).contains(&w), "fronts {w}");
+        for params in [&base, &params] {
+            let _ = RenderVolume::with_fronts(&gas, &depths, bands)
+                .map(|v| fast::render(&v, &Camera::default(), params, &Silent));
+            let fronts = nebula::render::reference::FrontsVolume { density: &gas, depths: &depths, bands };
+            let _ = nebula::render::reference::render_fronts(&fronts, &Camera::default(), params, &Silent);
+        }
+    }
+    // Depths that do not match the density are refused, not read out of bounds.
+    let gas = small_gas();
+    let bands = nebula::bake::Bands::of(&EmissionParams::default());
+    for len in [0, 7, 9usize.pow(3)] {
+        let depths = vec![0.1; len];
+        assert!(RenderVolume::with_fronts(&gas, &depths, bands).is_err(), "{len} depths");
+        let fronts = nebula::render::reference::FrontsVolume { density: &gas, depths: &depths, bands };
+        assert!(
+            nebula::render::reference::render_fronts(&fronts, &Camera::default(), &base, &Silent).is_err()
+        );
     }
 }
 
@@ -248,10 +271,15 @@ fn measures_and_estimates_take_extremes() {
     let _ = nebula::sys::compare::psnr_u8(&[1, 2, 3], &[1]);
     let _ = nebula::sys::compare::mean_abs_diff([f32::NAN], [1.0]);
     for size in [0, 1, usize::MAX] {
-        for peak in [nebula::memory::Peak::TwoVolumes, nebula::memory::Peak::VolumeAndRenderCopy] {
+        for peak in [
+            nebula::memory::Peak::TwoVolumes,
+            nebula::memory::Peak::VolumeAndRenderCopy,
+            nebula::memory::Peak::DensityAndFrontsCopy,
+        ] {
             let _ = nebula::memory::job_bytes(size, peak, Some((u32::MAX, u32::MAX)));
         }
         let _ = RenderVolume::bytes(size);
+        let _ = RenderVolume::bytes_with_fronts(size);
         let _ = nebula::grid::volume_bytes(size);
     }
     assert!(!nebula::human_bytes(u64::MAX).is_empty());

@@ -9,7 +9,7 @@ use eframe::wgpu;
 use nebula::params::colour::LineColours;
 use nebula::render::fast::RenderVolume;
 use nebula::{Camera, RenderParams, ToneParams};
-use nebula_gpu::{DisplayTarget, Gpu, GpuVolume};
+use nebula_gpu::{DisplayTarget, Gpu, GpuFronts, GpuVolume};
 
 use crate::engine::{FrameJob, FrameWorker, StarRequest};
 
@@ -26,6 +26,8 @@ pub(super) struct GpuEngine {
     pub(super) generate_on_gpu: bool,
     pub(super) density: Option<GpuVolume>,
     pub(super) emission: Option<GpuVolume>,
+    /// The depths for render-time fronts, baked with the emission.
+    fronts: Option<GpuFronts>,
     target: Option<(DisplayTarget, egui::TextureId)>,
 }
 
@@ -78,6 +80,7 @@ impl Engine {
                     generate_on_gpu,
                     density: None,
                     emission: None,
+                    fronts: None,
                     target: None,
                 }))
             }
@@ -119,6 +122,21 @@ impl Engine {
 }
 
 impl GpuEngine {
+    /// Holds `density` and bakes it: the emission and, for render-time fronts, the depths (kept
+    /// always, so that the fronts amount can go to 0 and back without a bake). On failure the
+    /// density is still held and the old light stays.
+    pub(super) fn bake(
+        &mut self,
+        density: GpuVolume,
+        params: &nebula::EmissionParams,
+    ) -> nebula_gpu::Result<()> {
+        let baked = self.gpu.bake_keeping_depths(&density, params);
+        self.density = Some(density);
+        let (emission, fronts) = baked?;
+        (self.emission, self.fronts) = (Some(emission), Some(fronts));
+        Ok(())
+    }
+
     /// Renders synchronously into a display texture of the asked size.
     fn frame(&mut self, request: FrameRequest) -> FrameOutcome {
         let mut out = FrameOutcome::default();
@@ -149,7 +167,12 @@ impl GpuEngine {
                 let result = self
                     .gpu
                     .render_to(
-                        emission,
+                        match (&self.density, &self.fronts) {
+                            (Some(density), Some(fronts)) if request.params.fronts > 0.0 => {
+                                nebula_gpu::Light::Fronts { density, fronts }
+                            }
+                            _ => nebula_gpu::Light::Baked(emission),
+                        },
                         &request.camera,
                         &request.params,
                         &request.tone,

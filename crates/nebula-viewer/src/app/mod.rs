@@ -40,7 +40,8 @@ impl Dirty {
     fn between(old: &Scene, new: &Scene) -> Dirty {
         Dirty {
             gas: old.gas != new.gas,
-            bake: old.emission != new.emission,
+            // Render-time fronts need a render volume of their own kind on the CPU.
+            bake: old.emission != new.emission || (old.render.fronts > 0.0) != (new.render.fronts > 0.0),
             frame: old.camera != new.camera || old.render != new.render || old.tone != new.tone,
         }
     }
@@ -145,16 +146,15 @@ impl ViewerApp {
             return;
         }
         let (gas, emission) = (self.scene.gas.clone(), self.scene.emission.clone());
+        let fronts = self.scene.render.fronts > 0.0;
         if self.dirty.gas {
             self.dirty.gas = false;
             self.dirty.bake = false;
             match &mut self.engine {
                 Engine::Gpu(g) if g.generate_on_gpu => {
-                    let result = g.gpu.generate(&gas).and_then(|d| g.gpu.bake(&d, &emission).map(|e| (d, e)));
+                    let result = g.gpu.generate(&gas).and_then(|d| g.bake(d, &emission));
                     match result {
-                        Ok((d, e)) => {
-                            g.density = Some(d);
-                            g.emission = Some(e);
+                        Ok(()) => {
                             self.dirty.frame = true;
                             self.ready = true;
                             self.error = None;
@@ -162,17 +162,20 @@ impl ViewerApp {
                         Err(e) => self.error = Some(e.to_string()),
                     }
                 }
-                Engine::Gpu(_) => self.scenes.request(SceneJob::Generate { gas, emission, bake: false }),
-                Engine::Cpu(_) => self.scenes.request(SceneJob::Generate { gas, emission, bake: true }),
+                Engine::Gpu(_) => {
+                    self.scenes.request(SceneJob::Generate { gas, emission, bake: false, fronts })
+                }
+                Engine::Cpu(_) => {
+                    self.scenes.request(SceneJob::Generate { gas, emission, bake: true, fronts })
+                }
             }
         } else if self.dirty.bake {
             self.dirty.bake = false;
             match &mut self.engine {
                 Engine::Gpu(g) => {
-                    if let Some(density) = &g.density {
-                        match g.gpu.bake(density, &emission) {
-                            Ok(e) => {
-                                g.emission = Some(e);
+                    if let Some(density) = g.density.take() {
+                        match g.bake(density, &emission) {
+                            Ok(()) => {
                                 self.dirty.frame = true;
                                 self.error = None;
                             }
@@ -180,7 +183,7 @@ impl ViewerApp {
                         }
                     }
                 }
-                Engine::Cpu(_) => self.scenes.request(SceneJob::Rebake { emission }),
+                Engine::Cpu(_) => self.scenes.request(SceneJob::Rebake { emission, fronts }),
             }
         }
     }
@@ -192,14 +195,10 @@ impl ViewerApp {
                 SceneDone::Gas { density, volume, took } => {
                     match &mut self.engine {
                         Engine::Gpu(g) => {
-                            let result = g
-                                .gpu
-                                .upload(&density.0)
-                                .and_then(|d| g.gpu.bake(&d, &self.scene.emission).map(|e| (d, e)));
+                            let result =
+                                g.gpu.upload(&density.0).and_then(|d| g.bake(d, &self.scene.emission));
                             match result {
-                                Ok((d, e)) => {
-                                    g.density = Some(d);
-                                    g.emission = Some(e);
+                                Ok(()) => {
                                     self.error = None;
                                 }
                                 Err(e) => self.error = Some(e.to_string()),

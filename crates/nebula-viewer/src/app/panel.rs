@@ -151,6 +151,9 @@ impl ViewerApp {
             ui.label("detail");
             ui.add(egui::Slider::new(&mut s.render.detail, 0.0..=nebula::RenderParams::MAX_DETAIL));
             ui.end_row();
+            ui.label("fronts");
+            ui.add(egui::Slider::new(&mut s.render.fronts, 0.0..=nebula::RenderParams::MAX_FRONTS));
+            ui.end_row();
             ui.label("field of view");
             ui.add(
                 egui::Slider::new(&mut s.camera.fov_y_degrees, 10.0..=120.0)

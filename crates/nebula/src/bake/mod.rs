@@ -15,7 +15,7 @@ use rayon::prelude::*;
 
 use crate::error::Result;
 use crate::grid::{Density, Emission, Volume, channel};
-use crate::params::{BakeMethod, EmissionParams};
+use crate::params::{BakeMethod, EmissionParams, Ramp};
 use crate::sys::progress::{Progress, Stage};
 use exact::columns_exact;
 use opacity::optical_depth;
@@ -35,12 +35,42 @@ pub(crate) fn check_star(star: glam::Vec3) -> Result<()> {
 /// in alpha.
 #[inline]
 pub fn emit(rho: [f32; 4], x: f32, params: &EmissionParams) -> [f32; 4] {
-    let [hydrogen, oxygen, sulfur] = params.element_colours();
-    let k = params.sharpness;
-    let light = hydrogen * (params.hydrogen.strength_with(x, k) * rho[channel::HYDROGEN])
-        + oxygen * (params.oxygen.strength_with(x, k) * rho[channel::OXYGEN])
-        + sulfur * (params.sulfur.strength_with(x, k) * rho[channel::SULFUR]);
-    [light.x, light.y, light.z, rho[channel::NEUTRAL]]
+    let [r, g, b] = Bands::of(params).light(rho, x);
+    [r, g, b, rho[channel::NEUTRAL]]
+}
+
+/// What turns density and optical depth into light: the elements' bands, their sharpness and
+/// their colours. The bake applies it per voxel; render-time fronts (`render::fronts`) per sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Bands {
+    /// Hydrogen's, oxygen's and sulfur's, in that order.
+    pub ramps: [Ramp; 3],
+    pub sharpness: f32,
+    /// The elements' colours, in the same order.
+    pub colours: [glam::Vec3; 3],
+}
+
+impl Bands {
+    /// The bands of a bake's parameters.
+    pub fn of(params: &EmissionParams) -> Self {
+        Bands {
+            ramps: [params.hydrogen, params.oxygen, params.sulfur],
+            sharpness: params.sharpness,
+            colours: params.element_colours(),
+        }
+    }
+
+    /// The light of density `rho` at optical depth `x`.
+    #[inline(always)]
+    pub fn light(&self, rho: [f32; 4], x: f32) -> [f32; 3] {
+        let k = self.sharpness;
+        let [hydrogen, oxygen, sulfur] = self.colours;
+        let [h, o, s] = self.ramps;
+        let light = hydrogen * (h.strength_with(x, k) * rho[channel::HYDROGEN])
+            + oxygen * (o.strength_with(x, k) * rho[channel::OXYGEN])
+            + sulfur * (s.strength_with(x, k) * rho[channel::SULFUR]);
+        light.to_array()
+    }
 }
 
 /// Bakes the emission volume. Deterministic whatever the number of threads.
@@ -49,42 +79,50 @@ pub fn emit(rho: [f32; 4], x: f32, params: &EmissionParams) -> [f32; 4] {
 /// star that reaches it best, as an ionization front is set by its nearest, brightest source.
 /// The sweep costs one pass per star.
 pub fn bake(density: &Density, params: &EmissionParams, progress: &dyn Progress) -> Result<Emission> {
+    bake_keeping_depths(density, params, progress).map(|(emission, _)| emission)
+}
+
+/// [`bake`], also returning every voxel's smallest scaled depth in storage order: what
+/// render-time fronts (`render::fronts`) need beside the density.
+pub fn bake_keeping_depths(
+    density: &Density,
+    params: &EmissionParams,
+    progress: &dyn Progress,
+) -> Result<(Emission, Vec<f32>)> {
     params.validate()?;
     let volume = &density.0;
     let n = volume.size();
     let mut out = Volume::try_zeroed(n)?;
     progress.start(Stage::Bake, (n * params.stars.len()) as u64);
-    match params.method {
+    let depths = match params.method {
         BakeMethod::Exact => {
-            out.voxels_mut().par_chunks_mut(n * n).enumerate().for_each(|(z, slice)| {
-                for (i, voxel) in slice.iter_mut().enumerate() {
-                    let (x, y) = (i % n, i / n);
-                    let centre = volume.centre(x, y, z);
-                    let depth = params
+            let mut depths = crate::sys::alloc::filled(n * n * n, 0.0f32, "the optical depths")?;
+            depths.par_chunks_mut(n * n).enumerate().for_each(|(z, slice)| {
+                for (i, depth) in slice.iter_mut().enumerate() {
+                    let centre = volume.centre(i % n, i / n, z);
+                    *depth = params
                         .stars
                         .iter()
                         .map(|s| optical_depth(columns_exact(volume, centre, s.position)) / s.reach)
                         .fold(f32::INFINITY, f32::min);
-                    *voxel = emit(volume.voxel(x, y, z), depth, params);
                 }
                 progress.advance(params.stars.len() as u64);
             });
+            depths
         }
-        BakeMethod::Sweep => {
-            let depths = scaled_depths(density, params, progress)?;
-            out.voxels_mut()
-                .par_chunks_mut(n * n)
-                .zip(volume.voxels().par_chunks(n * n))
-                .zip(depths.par_chunks(n * n))
-                .for_each(|((slice, rho), depth)| {
-                    for ((voxel, &rho), &x) in slice.iter_mut().zip(rho).zip(depth) {
-                        *voxel = emit(rho, x, params);
-                    }
-                });
-        }
-    }
+        BakeMethod::Sweep => scaled_depths(density, params, progress)?,
+    };
+    out.voxels_mut()
+        .par_chunks_mut(n * n)
+        .zip(volume.voxels().par_chunks(n * n))
+        .zip(depths.par_chunks(n * n))
+        .for_each(|((slice, rho), depth)| {
+            for ((voxel, &rho), &x) in slice.iter_mut().zip(rho).zip(depth) {
+                *voxel = emit(rho, x, params);
+            }
+        });
     progress.finish();
-    Ok(Emission(out))
+    Ok((Emission(out), depths))
 }
 
 /// Every voxel's smallest x_k / L_k over the stars, by one sweep per star, in storage order.
@@ -124,7 +162,7 @@ pub fn combine(smallest: f32, x: f32, reach: f32) -> f32 {
 mod tests {
     use super::*;
     use crate::Silent;
-    use crate::params::{Palette, Ramp};
+    use crate::params::Palette;
 
     #[test]
     fn bake_applies_bands_and_palette() {

@@ -94,23 +94,11 @@ impl Volume {
     /// Trilinear sample at world point `p`: clamped to the edge inside the cube, zero outside.
     #[inline]
     pub fn sample(&self, p: Vec3) -> Vec4 {
-        // Written as `!(inside)` so that NaN coordinates count as outside.
-        if !(p.x.abs() <= 1.0 && p.y.abs() <= 1.0 && p.z.abs() <= 1.0) {
-            return Vec4::ZERO;
-        }
         let n = self.size;
-        let half = n as f32 * 0.5;
-        let max = (n - 1) as f32;
-        // Grid coordinates are >= 0 after the clamp, so truncation is the floor; the lower corner
-        // stays at most n - 2 so that the upper neighbour exists.
-        let axis = |c: f32| {
-            let g = ((c + 1.0) * half - 0.5).clamp(0.0, max);
-            let i = (g as usize).min(n - 2);
-            (i, g - i as f32)
+        let Some((base, [fx, fy, fz])) = trilinear_corner(n, p) else {
+            return Vec4::ZERO;
         };
-        let ((x, fx), (y, fy), (z, fz)) = (axis(p.x), axis(p.y), axis(p.z));
         let (sy, sz) = (n, n * n);
-        let base = x + sy * y + sz * z;
         // One bounds check for the whole 2x2x2 neighbourhood.
         let cell = &self.voxels[base..base + sz + sy + 2];
         let v = |k: usize| Vec4::from_array(cell[k]);
@@ -119,6 +107,24 @@ impl Volume {
         let x01 = v(sz).lerp(v(sz + 1), fx);
         let x11 = v(sy + sz).lerp(v(sy + sz + 1), fx);
         x00.lerp(x10, fy).lerp(x01.lerp(x11, fy), fz)
+    }
+
+    /// Trilinear sample at world point `p` of a field of one value per voxel of this volume's
+    /// size (`values` in storage order), as [`Volume::sample`] samples the voxels.
+    #[inline]
+    pub fn sample_field(&self, values: &[f32], p: Vec3) -> f32 {
+        let n = self.size;
+        let Some((base, [fx, fy, fz])) = trilinear_corner(n, p) else {
+            return 0.0;
+        };
+        let (sy, sz) = (n, n * n);
+        let cell = &values[base..base + sz + sy + 2];
+        let lerp = |a: f32, b: f32, t: f32| a + t * (b - a);
+        let x00 = lerp(cell[0], cell[1], fx);
+        let x10 = lerp(cell[sy], cell[sy + 1], fx);
+        let x01 = lerp(cell[sz], cell[sz + 1], fx);
+        let x11 = lerp(cell[sy + sz], cell[sy + sz + 1], fx);
+        lerp(lerp(x00, x10, fy), lerp(x01, x11, fy), fz)
     }
 
     /// Per-channel minimum and maximum over all voxels, in parallel (min and max are exact in any
@@ -156,6 +162,27 @@ pub struct Density(pub Volume);
 pub struct Emission(pub Volume);
 
 /// Channel indices of a [`Density`] volume.
+/// The storage index of the lower corner of the trilinear sample at world point `p` in a cube of
+/// side `n`, and its fractions: clamped to the edge inside the cube, `None` outside.
+#[inline]
+fn trilinear_corner(n: usize, p: Vec3) -> Option<(usize, [f32; 3])> {
+    // Written as `!(inside)` so that NaN coordinates count as outside.
+    if !(p.x.abs() <= 1.0 && p.y.abs() <= 1.0 && p.z.abs() <= 1.0) {
+        return None;
+    }
+    let half = n as f32 * 0.5;
+    let max = (n - 1) as f32;
+    // Grid coordinates are >= 0 after the clamp, so truncation is the floor; the lower corner
+    // stays at most n - 2 so that the upper neighbour exists.
+    let axis = |c: f32| {
+        let g = ((c + 1.0) * half - 0.5).clamp(0.0, max);
+        let i = (g as usize).min(n - 2);
+        (i, g - i as f32)
+    };
+    let ((x, fx), (y, fy), (z, fz)) = (axis(p.x), axis(p.y), axis(p.z));
+    Some((x + n * y + n * n * z, [fx, fy, fz]))
+}
+
 pub mod channel {
     /// Hydrogen.
     pub const HYDROGEN: usize = 0;

@@ -46,7 +46,14 @@ impl Ramp {
     pub fn strength_with(self, x: f32, k: f32) -> f32 {
         if x > self.a && x < self.b {
             let u = (x - (self.a + (self.b - self.a) * 0.5)) * 2.0 / (self.b - self.a);
-            1.0 - if k == Self::THESIS_SHARPNESS { u * u } else { u.abs().powf(k) }
+            let power = if k == Self::THESIS_SHARPNESS {
+                u * u
+            } else if k.fract() == 0.0 {
+                whole_power(u.abs(), k as u32)
+            } else {
+                u.abs().powf(k)
+            };
+            1.0 - power
         } else {
             0.0
         }
@@ -62,6 +69,21 @@ impl Ramp {
         }
         Ok(())
     }
+}
+
+/// `base^exponent` by repeated squaring, inline: a few multiplications where `powf` costs tens of
+/// cycles, which counts where the casters evaluate bands at every sample (render-time fronts).
+#[inline(always)]
+fn whole_power(mut base: f32, mut exponent: u32) -> f32 {
+    let mut power = 1.0f32;
+    while exponent > 0 {
+        if exponent & 1 == 1 {
+            power *= base;
+        }
+        base *= base;
+        exponent >>= 1;
+    }
+    power
 }
 
 /// A band as the pair `[a, b]`, as the command line writes it.

@@ -2,7 +2,7 @@
 
 use glam::Vec3;
 
-use super::{GasParams, Ramp, RenderParams, StarPlacement, THESIS_STEP, ToneMap, ToneParams};
+use super::{EmissionParams, GasParams, Ramp, RenderParams, StarPlacement, THESIS_STEP, ToneMap, ToneParams};
 
 /// The default preset's octave gain (see [`GasParams::gain`]).
 const DEFAULT_GAIN: f32 = 0.6;
@@ -27,6 +27,8 @@ pub struct Ramps {
 
 /// The default preset's render-time detail amount (see [`RenderParams::detail`]).
 const DEFAULT_DETAIL: f32 = 1.6;
+/// The default preset's render-time fronts amount (see [`RenderParams::fronts`]).
+const DEFAULT_FRONTS: f32 = 2.0;
 /// The default preset's band sharpness (see [`Preset::sharpness`]).
 const DEFAULT_SHARPNESS: f32 = 8.0;
 
@@ -66,10 +68,16 @@ impl Preset {
                 step: THESIS_STEP / 2.0,
                 jitter: true,
                 detail: DEFAULT_DETAIL,
+                fronts: DEFAULT_FRONTS,
             },
-            Preset::Thesis => {
-                RenderParams { width: 1024, height: 768, step: THESIS_STEP, jitter: false, detail: 0.0 }
-            }
+            Preset::Thesis => RenderParams {
+                width: 1024,
+                height: 768,
+                step: THESIS_STEP,
+                jitter: false,
+                detail: 0.0,
+                fronts: 0.0,
+            },
         }
     }
 
@@ -105,6 +113,12 @@ impl Preset {
             },
             Preset::Thesis => Ramps { oxygen: Ramp::OXYGEN, hydrogen: Ramp::HYDROGEN, sulfur: Ramp::SULFUR },
         }
+    }
+
+    /// The bake's parameters with this preset's bands and sharpness, and one star at the centre.
+    pub fn emission_params(self) -> EmissionParams {
+        let Ramps { oxygen, hydrogen, sulfur } = self.ramps();
+        EmissionParams { oxygen, hydrogen, sulfur, sharpness: self.sharpness(), ..EmissionParams::default() }
     }
 
     /// Whether stars are drawn: the background field and the ionizing stars.

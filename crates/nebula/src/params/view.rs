@@ -79,6 +79,11 @@ pub struct RenderParams {
     /// Detail added at render time, finer than the volume holds (`render::detail`): its amount,
     /// in [0, 3]; 0 is off, as in the thesis. Default the default preset's, 1.6.
     pub detail: f32,
+    /// Ionization fronts evaluated at every sample (`render::fronts`): 0 renders the bands as
+    /// baked into the emission volume, as in the thesis; above 0 the caster applies them to the
+    /// interpolated depth, shifted where the detail thickens or thins the gas by this many times
+    /// [`crate::render::fronts::FRONT_LENGTH`]. In [0, 4]. Default the default preset's, 2.
+    pub fronts: f32,
 }
 
 impl Default for RenderParams {
@@ -105,7 +110,25 @@ impl RenderParams {
                 self.step,
             ));
         }
-        Self::check_detail(self.detail)
+        Self::check_detail(self.detail)?;
+        Self::check_fronts(self.fronts)
+    }
+
+    /// The largest fronts amount: beyond it the shift saturates at
+    /// [`crate::render::fronts::MAX_SHIFT`] in all but the thinnest gas.
+    pub const MAX_FRONTS: f32 = 4.0;
+
+    /// Checks a fronts amount: a number in [0, MAX_FRONTS].
+    pub fn check_fronts(amount: f32) -> Result<()> {
+        if (0.0..=Self::MAX_FRONTS).contains(&amount) {
+            Ok(())
+        } else {
+            Err(Error::invalid(
+                "fronts",
+                format!("a number in [0, {}] (0 renders the baked bands)", Self::MAX_FRONTS),
+                amount,
+            ))
+        }
     }
 
     /// The largest detail amount: beyond it the brightest sheets are e^(2 a) = 400 times the mean

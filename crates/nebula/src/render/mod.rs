@@ -5,6 +5,7 @@ pub mod camera;
 pub mod detail;
 pub mod fast;
 pub mod framing;
+pub mod fronts;
 mod image;
 pub mod reference;
 mod sampling;

@@ -10,9 +10,11 @@ use rayon::prelude::*;
 
 use super::camera::RayGenerator;
 use super::detail::Modulation;
+use super::fronts::SampledBands;
 use super::{Blend, Image, image_bytes, jitter_offset, sample_count};
+use crate::bake::Bands;
 use crate::error::{Error, Result};
-use crate::grid::{Emission, Volume, intersect_cube};
+use crate::grid::{Density, Emission, Volume, intersect_cube};
 use crate::params::{Camera, RenderParams};
 use crate::sys::progress::{Progress, Stage};
 
@@ -26,6 +28,29 @@ pub(crate) fn cast(
     offset: f32,
     detail: Option<&Modulation>,
 ) -> Vec4 {
+    let inner = 1.0 - 1.0 / volume.size() as f32;
+    cast_with(origin, dir, step, offset, |p| {
+        let mut sample = volume.sample(p);
+        if let Some(m) = detail {
+            // At the position the fast caster uses: clamped to the outermost voxel centres.
+            let (light, opacity) = m.factors_at(p.clamp(Vec3::splat(-inner), Vec3::splat(inner)).to_array());
+            sample *= Vec4::new(light, light, light, opacity);
+        }
+        sample
+    })
+}
+
+/// A density, its depths toward the stars and the bands: what [`render_fronts`] renders.
+#[derive(Debug, Clone, Copy)]
+pub struct FrontsVolume<'a> {
+    pub density: &'a Density,
+    /// Every voxel's smallest scaled depth, in storage order (`bake::bake_keeping_depths`).
+    pub depths: &'a [f32],
+    pub bands: Bands,
+}
+
+/// The march shared by the reference casters: `sample` gives the light and opacity at a point.
+fn cast_with(origin: Vec3, dir: Vec3, step: f32, offset: f32, sample: impl Fn(Vec3) -> Vec4) -> Vec4 {
     let Some((t_near, t_far)) = intersect_cube(origin, dir) else {
         return Vec4::ZERO;
     };
@@ -41,13 +66,7 @@ pub(crate) fn cast(
     let mut alpha = 0.0f32;
     for k in 0..samples {
         let p = entry + dir * ((k as f32 + offset) * step);
-        let mut sample = volume.sample(p);
-        if let Some(m) = detail {
-            // At the position the fast caster uses: clamped to the outermost voxel centres.
-            let inner = 1.0 - 1.0 / volume.size() as f32;
-            let (light, opacity) = m.factors_at(p.clamp(Vec3::splat(-inner), Vec3::splat(inner)).to_array());
-            sample *= Vec4::new(light, light, light, opacity);
-        }
+        let sample = sample(p);
         let transmittance = 1.0 - alpha;
         colour += transmittance * blend.colour * sample.truncate();
         // Capped at 1 so that very dense gas saturates instead of overshooting.
@@ -63,9 +82,50 @@ pub fn render(
     params: &RenderParams,
     progress: &dyn Progress,
 ) -> Result<Image> {
+    let volume = &emission.0;
+    render_rays(camera, params, progress, |origin, dir, offset, detail| {
+        cast(volume, origin, dir, params.step, offset, detail)
+    })
+}
+
+/// Renders a density with render-time fronts: the reference of the fast caster on a
+/// `RenderVolume::with_fronts`.
+pub fn render_fronts(
+    fronts: &FrontsVolume,
+    camera: &Camera,
+    params: &RenderParams,
+    progress: &dyn Progress,
+) -> Result<Image> {
+    let n = fronts.density.0.size();
+    if fronts.depths.len() != n * n * n {
+        let want = format!("{} values, one per voxel", n * n * n);
+        return Err(Error::invalid("depths", want, fronts.depths.len()));
+    }
+    let length = params.fronts * super::fronts::FRONT_LENGTH;
+    let bands = SampledBands::new(&fronts.bands);
+    let volume = &fronts.density.0;
+    let inner = 1.0 - 1.0 / n as f32;
+    render_rays(camera, params, progress, |origin, dir, offset, detail| {
+        // The bands applied at every sample to the interpolated depth.
+        cast_with(origin, dir, params.step, offset, |p| {
+            let rho = volume.sample(p).to_array();
+            let x = volume.sample_field(fronts.depths, p);
+            let factors =
+                detail.map(|m| m.factors_at(p.clamp(Vec3::splat(-inner), Vec3::splat(inner)).to_array()));
+            Vec4::from_array(super::fronts::shade(&bands, rho, x, factors, length))
+        })
+    })
+}
+
+/// One ray per pixel, cast by `cast(origin, direction, offset, detail)`, over all cores.
+fn render_rays(
+    camera: &Camera,
+    params: &RenderParams,
+    progress: &dyn Progress,
+    cast: impl Fn(Vec3, Vec3, f32, Option<&Modulation>) -> Vec4 + Sync,
+) -> Result<Image> {
     params.validate()?;
     let rays = RayGenerator::new(camera, params.width, params.height)?;
-    let volume = &emission.0;
     let detail = Modulation::new(params.detail)?;
     let (width, height) = (params.width, params.height);
     let count = width as usize * height as usize;
@@ -81,8 +141,7 @@ pub fn render(
         for (i, pixel) in row.iter_mut().enumerate() {
             let i = i as u32;
             let offset = if params.jitter { jitter_offset(i, j) } else { 0.5 };
-            *pixel = cast(volume, rays.eye(), rays.direction(i, j), params.step, offset, detail.as_ref())
-                .to_array();
+            *pixel = cast(rays.eye(), rays.direction(i, j), offset, detail.as_ref()).to_array();
         }
         progress.advance(1);
     });
@@ -105,7 +164,7 @@ mod tests {
     }
 
     fn thesis(width: u32, height: u32) -> RenderParams {
-        RenderParams { width, height, step: THESIS_STEP, jitter: false, detail: 0.0 }
+        RenderParams { width, height, step: THESIS_STEP, jitter: false, detail: 0.0, fronts: 0.0 }
     }
 
     #[test]

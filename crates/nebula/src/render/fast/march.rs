@@ -21,14 +21,41 @@ pub(super) struct March<'a> {
     pub(super) alpha: f32,
     /// Render-time detail, and the texels per voxel of this volume.
     pub(super) detail: Option<(Modulation, f32)>,
+    /// With render-time fronts: the detail's correlation length (`fronts::depth_shift`).
+    pub(super) front_length: f32,
 }
 
 impl March<'_> {
-    /// A sample's quantised value `v` at grid position `g`, modulated by the detail if any.
-    /// Both loops (scalar and vector) call this, so the factors are the same bits.
+    /// The detail's (light, opacity) factors at grid position `g`, if there is detail.
     #[inline(always)]
-    pub(super) fn detail_factors(&self, g: [f32; 3]) -> Option<(f32, f32)> {
+    fn detail_factors(&self, g: [f32; 3]) -> Option<(f32, f32)> {
         self.detail.map(|(m, texels_per_voxel)| m.factors(g.map(|c| (c + 0.5) * texels_per_voxel)))
+    }
+
+    /// Whether [`March::shade`] changes the fetched value: detail or fronts.
+    #[inline(always)]
+    pub(super) fn shades(&self) -> bool {
+        self.detail.is_some() || self.volume.fronts.is_some()
+    }
+
+    /// A sample's fetched value `v` at grid position `g` turned into what is blended: modulated by
+    /// the detail, and with fronts the bands applied to the interpolated depth. Both loops
+    /// (scalar and vector) call this, so the result is the same bits.
+    #[inline(always)]
+    pub(super) fn shade(&self, v: [f32; 4], at: Corner, g: [f32; 3]) -> [f32; 4] {
+        let detail = self.detail_factors(g);
+        match &self.volume.fronts {
+            None => match detail {
+                Some((light, opacity)) => [v[0] * light, v[1] * light, v[2] * light, v[3] * opacity],
+                None => v,
+            },
+            Some(fronts) => {
+                let scale = self.volume.scale;
+                let rho = [v[0] * scale[0], v[1] * scale[1], v[2] * scale[2], v[3] * scale[3]];
+                let x = depth_scalar(&fronts.depths, self.volume, at) * fronts.depth_scale;
+                crate::render::fronts::shade(&fronts.bands, rho, x, detail, self.front_length)
+            }
+        }
     }
 }
 
@@ -118,8 +145,8 @@ pub(super) fn march_body(
         let corner =
             Corner { base: ix + sy * iy + sz * iz, f: [px - ix as f32, py - iy as f32, pz - iz as f32] };
         let mut v = fetch(volume, corner);
-        if let Some((light, opacity)) = march.detail_factors([px, py, pz]) {
-            v = [v[0] * light, v[1] * light, v[2] * light, v[3] * opacity];
+        if march.shades() {
+            v = march.shade(v, corner, [px, py, pz]);
         }
         r += transmittance * (cr * v[0]);
         g += transmittance * (cg * v[1]);
@@ -196,6 +223,21 @@ pub(super) fn trilinear_scalar(volume: &RenderVolume, at: Corner) -> [f32; 4] {
     lerp(y0, y1, fx)
 }
 
+/// Trilinear depth in quantised units, blended as [`trilinear_scalar`] blends.
+#[inline(always)]
+fn depth_scalar(depths: &[u16], volume: &RenderVolume, at: Corner) -> f32 {
+    let (sy, sz) = (volume.stride_y, volume.stride_z);
+    let cell = &depths[at.base..at.base + sz + sy + 2];
+    let v = |k: usize| f32::from(cell[k]);
+    let [fx, fy, fz] = at.f;
+    let lerp = |a: f32, b: f32, t: f32| a + t * (b - a);
+    let z0 = lerp(v(0), v(sz), fz);
+    let z1 = lerp(v(1), v(sz + 1), fz);
+    let z2 = lerp(v(sy), v(sy + sz), fz);
+    let z3 = lerp(v(sy + 1), v(sy + sz + 1), fz);
+    lerp(lerp(z0, z2, fy), lerp(z1, z3, fy), fx)
+}
+
 #[cfg(test)]
 mod tests {
     use std::cell::Cell;
@@ -217,6 +259,7 @@ mod tests {
             colour: volume.scale.map(|s| s * blend.colour),
             alpha: volume.scale[3] * blend.alpha,
             detail: None,
+            front_length: 0.0,
         };
         let ray = march.setup(Vec3::new(0.0, 0.0, 3.0), Vec3::NEG_Z, 0.5).unwrap();
         let read = Cell::new(0u32);

@@ -56,12 +56,20 @@ pub fn render_at(
     let (width, height) = (params.width as usize, params.height as usize);
     let mut pixels = crate::sys::alloc::filled(width * height, [0.0f32; 4], "the image")?;
     let blend = Blend::for_step(params.step);
+    // With fronts the shaded samples are in the density's units; otherwise in quantised units,
+    // whose scales fold into the blending factors.
+    let (colour, alpha) = if volume.has_fronts() {
+        ([blend.colour; 4], blend.alpha)
+    } else {
+        (volume.scale.map(|s| s * blend.colour), volume.scale[3] * blend.alpha)
+    };
     let march = March {
         volume,
         step: params.step,
-        colour: volume.scale.map(|s| s * blend.colour),
-        alpha: volume.scale[3] * blend.alpha,
+        colour,
+        alpha,
         detail: Modulation::new(params.detail)?.map(|m| (m, m.texels_per_voxel(volume.size))),
+        front_length: params.fronts * crate::render::fronts::FRONT_LENGTH,
     };
     const BAND: usize = 8;
     progress.start(Stage::Render, height.div_ceil(BAND) as u64);
@@ -89,6 +97,7 @@ mod tests {
     use glam::Vec3;
 
     use super::*;
+    use crate::bake::Bands;
     use crate::grid::Emission;
     use crate::grid::Volume;
     use crate::params::Preset;
@@ -132,13 +141,85 @@ mod tests {
 
     #[test]
     fn every_simd_level_gives_the_same_image() {
-        let volume = RenderVolume::new(&scene(32)).unwrap();
+        let (density, depths, bands) = fronts_scene(32);
+        let volumes = [
+            RenderVolume::new(&scene(32)).unwrap(),
+            RenderVolume::with_fronts(&density, &depths, bands).unwrap(),
+        ];
         let params = RenderParams { width: 64, height: 48, ..Preset::Default.render_params() };
-        let scalar = render_at(&volume, &Camera::default(), &params, Level::Scalar, &Silent).unwrap();
-        for level in crate::sys::simd::levels_under_test("every_simd_level_gives_the_same_image") {
-            let image = render_at(&volume, &Camera::default(), &params, level, &Silent).unwrap();
-            assert_eq!(image, scalar, "{level:?}");
+        for volume in &volumes {
+            let scalar = render_at(volume, &Camera::default(), &params, Level::Scalar, &Silent).unwrap();
+            for level in crate::sys::simd::levels_under_test("every_simd_level_gives_the_same_image") {
+                let image = render_at(volume, &Camera::default(), &params, level, &Silent).unwrap();
+                assert_eq!(image, scalar, "{level:?}, fronts {}", volume.has_fronts());
+            }
         }
+    }
+
+    /// The default preset's gas, bands and auto-placed star: density, depths and bands.
+    fn fronts_scene(size: usize) -> (crate::Density, Vec<f32>, crate::render::fronts::Bands) {
+        let gas = crate::GasParams { size, ..Preset::Default.gas() };
+        let density = crate::generate(&gas, &Silent).unwrap();
+        let star = crate::bake::placement::auto_star(&density);
+        let params = Preset::Default.emission_params().with_star(star);
+        let (_, depths) = crate::bake::bake_keeping_depths(&density, &params, &Silent).unwrap();
+        (density, depths, crate::render::fronts::Bands::of(&params))
+    }
+
+    #[test]
+    fn fronts_match_their_reference_renderer() {
+        use crate::render::reference::{FrontsVolume, render_fronts};
+        let (density, depths, bands) = fronts_scene(40);
+        let volume = RenderVolume::with_fronts(&density, &depths, bands).unwrap();
+        let fronts = FrontsVolume { density: &density, depths: &depths, bands };
+        let preset = Preset::Default;
+        for (detail, amount) in [(0.0, 0.0), (1.6, 1.0), (3.0, RenderParams::MAX_FRONTS)] {
+            let params =
+                RenderParams { width: 96, height: 72, detail, fronts: amount, ..preset.render_params() };
+            let camera = Camera { eye: Vec3::new(0.4, 0.9, 2.6), ..Camera::default() };
+            let reference = render_fronts(&fronts, &camera, &params, &Silent).unwrap();
+            let fast = crate::sys::same_on_one_thread_and_three(|| {
+                render(&volume, &camera, &params, &Silent).unwrap()
+            });
+            let psnr = psnr_u8(&to8(&reference, preset), &to8(&fast, preset));
+            assert!(psnr >= 45.0, "detail {detail}, fronts {amount}: {psnr:.1} dB");
+        }
+    }
+
+    #[test]
+    fn fronts_at_render_time_are_sharper_than_baked_ones() {
+        // Uniform gas lit from far along -x: the depth grows along x, 0.7 per unit, and
+        // hydrogen's band ends in a front across the cube. Seen from +z, each column of pixels
+        // looks through one x. Baked, the front is blurred across a voxel (a quarter of the cube
+        // at 8^3); at render time it is as thin as the band's own edge.
+        use crate::params::Star;
+        let n = 8;
+        let density = crate::Density(Volume::from_voxels(n, vec![[0.5, 0.0, 0.0, 0.03]; n * n * n]).unwrap());
+        let star = Star { position: Vec3::new(-40.0, 0.0, 0.0), reach: 1.0 };
+        let params = crate::EmissionParams { stars: vec![star], ..Preset::Default.emission_params() };
+        let (emission, depths) = crate::bake::bake_keeping_depths(&density, &params, &Silent).unwrap();
+        let render_params = RenderParams {
+            width: 200,
+            height: 150,
+            jitter: false,
+            detail: 0.0,
+            fronts: 1.0,
+            ..Preset::Default.render_params()
+        };
+        // The cube's width, 2, spans 2/2.2 of the image's.
+        let camera = Camera { eye: Vec3::new(0.0, 0.0, 50.0), fov_y_degrees: 1.89, ..Camera::default() };
+        // Pixels over which the row's green falls from 90 % to 10 % of its peak.
+        let width_of_front = |volume: &RenderVolume| {
+            let image = render(volume, &camera, &render_params, &Silent).unwrap();
+            let row: Vec<f32> = image.pixels[75 * 200..76 * 200].iter().map(|p| p[1]).collect();
+            let peak = row.iter().fold(0.0f32, |m, &v| m.max(v));
+            let last_above = |level: f32| row.iter().rposition(|&v| v > level * peak).unwrap();
+            last_above(0.1) - last_above(0.9)
+        };
+        let baked = width_of_front(&RenderVolume::new(&emission).unwrap());
+        let sharp =
+            width_of_front(&RenderVolume::with_fronts(&density, &depths, Bands::of(&params)).unwrap());
+        assert!(sharp > 0 && 3 * sharp < baked, "front {sharp} pixels wide at render time, {baked} baked");
     }
 
     #[test]

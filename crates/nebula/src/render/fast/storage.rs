@@ -1,10 +1,11 @@
-//! The fast caster's storage: emission quantised to 16 bits, padded strides, and the map of
-//! empty 8^3-voxel blocks.
+//! The fast caster's storage: emission (or, for render-time fronts, density and depth)
+//! quantised to 16 bits, padded strides, and the map of empty 8^3-voxel blocks.
 
 use rayon::prelude::*;
 
-use crate::error::Result;
-use crate::grid::Emission;
+use crate::error::{Error, Result};
+use crate::grid::{Density, Emission, Volume};
+use crate::render::fronts::{Bands, SampledBands, depth_cap, stored_depth_cap};
 
 /// Blocks are 2^BLOCK_SHIFT voxels on a side.
 pub(super) const BLOCK_SHIFT: usize = 3;
@@ -26,6 +27,19 @@ pub struct RenderVolume {
     pub(super) blocks_per_axis: usize,
     /// Per block, x fastest: true where every sample inside is exactly zero.
     pub(super) empty: Vec<bool>,
+    /// With render-time fronts, the depths; `voxels` then holds the density.
+    pub(super) fronts: Option<StoredFronts>,
+}
+
+/// The depth toward the stars beside a density, for render-time fronts (`render::fronts`).
+#[derive(Clone)]
+pub(super) struct StoredFronts {
+    /// Per voxel, with the voxels' strides: the smallest scaled depth, capped at `cap` (past
+    /// which nothing glows), quantised to 16 bits.
+    pub(super) depths: Vec<u16>,
+    /// The value of one quantisation step of depth.
+    pub(super) depth_scale: f32,
+    pub(super) bands: SampledBands,
 }
 
 impl std::fmt::Debug for RenderVolume {
@@ -40,9 +54,19 @@ impl std::fmt::Debug for RenderVolume {
 impl RenderVolume {
     /// Bytes a render volume of side `size` takes.
     pub fn bytes(size: usize) -> Option<u64> {
+        Self::padded_voxels(size)?.checked_mul(8)
+    }
+
+    /// Bytes a render volume with fronts ([`RenderVolume::with_fronts`]) of side `size` takes:
+    /// two more a voxel, for the depth.
+    pub fn bytes_with_fronts(size: usize) -> Option<u64> {
+        Self::padded_voxels(size)?.checked_mul(10)
+    }
+
+    fn padded_voxels(size: usize) -> Option<u64> {
         let size = u64::try_from(size).ok()?;
         let stride_z = size.checked_add(8)?.checked_mul(size)?.checked_add(8)?;
-        stride_z.checked_mul(size)?.checked_mul(8)
+        stride_z.checked_mul(size)
     }
 
     /// Row and slice strides in voxels: one cache line (eight voxels) of padding each.
@@ -55,23 +79,57 @@ impl RenderVolume {
     pub fn new(emission: &Emission) -> Result<Self> {
         let volume = &emission.0;
         let n = volume.size();
-        let range = volume.channel_range();
-        let scale = range.map(|(_, hi)| if hi > 0.0 { hi / 65535.0 } else { 1.0 });
-        let inv = scale.map(|s| 1.0 / s);
         let (stride_y, stride_z) = Self::strides(n);
-        let mut voxels = crate::sys::alloc::filled(stride_z * n, [0u16; 4], "the render volume")?;
-        voxels.par_chunks_mut(stride_z).zip(volume.voxels().par_chunks(n * n)).for_each(|(out, slice)| {
+        let (voxels, scale) = quantise(volume, stride_y, stride_z)?;
+        let blocks_per_axis = (n - 1).div_ceil(1 << BLOCK_SHIFT);
+        let empty = empty_blocks(n, stride_y, stride_z, blocks_per_axis, |i| voxels[i] != [0; 4]);
+        Ok(RenderVolume { size: n, stride_y, stride_z, voxels, scale, blocks_per_axis, empty, fronts: None })
+    }
+
+    /// A volume for render-time fronts: the density quantised as [`RenderVolume::new`] quantises
+    /// emission, and beside it each voxel's smallest scaled depth (`bake::bake_keeping_depths`),
+    /// to which the caster applies `bands` at every sample.
+    pub fn with_fronts(density: &Density, depths: &[f32], bands: Bands) -> Result<Self> {
+        let volume = &density.0;
+        let n = volume.size();
+        if depths.len() != n * n * n {
+            return Err(Error::invalid(
+                "depths",
+                format!("{} values, one per voxel", n * n * n),
+                depths.len(),
+            ));
+        }
+        let (stride_y, stride_z) = Self::strides(n);
+        let (voxels, scale) = quantise(volume, stride_y, stride_z)?;
+        let (cap, stored_cap) = (depth_cap(&bands), stored_depth_cap(&bands));
+        let depth_scale = stored_cap / 65535.0;
+        let mut stored = crate::sys::alloc::filled(stride_z * n, 0u16, "the render volume's depths")?;
+        stored.par_chunks_mut(stride_z).zip(depths.par_chunks(n * n)).for_each(|(out, slice)| {
             for (out_row, row) in out.chunks_mut(stride_y).zip(slice.chunks_exact(n)) {
-                for (q, v) in out_row.iter_mut().zip(row) {
-                    // Values are >= 0 and at most the channel's maximum: adding a half and truncating
-                    // (saturating) rounds to nearest.
-                    *q = std::array::from_fn(|c| (v[c] * inv[c] + 0.5) as u16);
+                for (q, &x) in out_row.iter_mut().zip(row) {
+                    // NaN and negative depths (none come from a bake) store as 0.
+                    *q = (x.clamp(0.0, stored_cap) / depth_scale + 0.5) as u16;
                 }
             }
         });
+        // A voxel adds nothing when it holds no neutral gas and either no elements or a depth
+        // past the cap (no band reaches it, whatever the detail's shift): a block of such voxels
+        // is skipped exactly.
+        let past_cap = (cap / depth_scale).ceil() as u16;
+        let lit = |i: usize| {
+            let v = voxels[i];
+            v[3] != 0 || (v[..3] != [0; 3] && stored[i] < past_cap)
+        };
         let blocks_per_axis = (n - 1).div_ceil(1 << BLOCK_SHIFT);
-        let empty = empty_blocks(&voxels, n, stride_y, stride_z, blocks_per_axis);
-        Ok(RenderVolume { size: n, stride_y, stride_z, voxels, scale, blocks_per_axis, empty })
+        let empty = empty_blocks(n, stride_y, stride_z, blocks_per_axis, lit);
+        let fronts = Some(StoredFronts { depths: stored, depth_scale, bands: SampledBands::new(&bands) });
+        Ok(RenderVolume { size: n, stride_y, stride_z, voxels, scale, blocks_per_axis, empty, fronts })
+    }
+
+    /// Whether the caster evaluates the bands per sample (a volume made by
+    /// [`RenderVolume::with_fronts`]).
+    pub fn has_fronts(&self) -> bool {
+        self.fronts.is_some()
     }
 
     /// Voxels per side.
@@ -116,11 +174,37 @@ impl RenderVolume {
     }
 }
 
-/// The blocks whose samples are all exactly zero. Block b along an axis holds samples whose lower
-/// corner lies in [8b, 8b + 8), which read voxels 8b..=8b + 8; so a non-zero voxel at i makes
-/// block i >> 3 non-empty, and block (i >> 3) - 1 too when i is a multiple of 8. One pass over the
-/// voxels, slice by slice in parallel.
-fn empty_blocks(voxels: &[[u16; 4]], n: usize, stride_y: usize, stride_z: usize, blocks: usize) -> Vec<bool> {
+/// Each channel of `volume` quantised to 16 bits of its own maximum, with the given strides; and
+/// the value of one step per channel.
+fn quantise(volume: &Volume, stride_y: usize, stride_z: usize) -> Result<(Vec<[u16; 4]>, [f32; 4])> {
+    let n = volume.size();
+    let range = volume.channel_range();
+    let scale = range.map(|(_, hi)| if hi > 0.0 { hi / 65535.0 } else { 1.0 });
+    let inv = scale.map(|s| 1.0 / s);
+    let mut voxels = crate::sys::alloc::filled(stride_z * n, [0u16; 4], "the render volume")?;
+    voxels.par_chunks_mut(stride_z).zip(volume.voxels().par_chunks(n * n)).for_each(|(out, slice)| {
+        for (out_row, row) in out.chunks_mut(stride_y).zip(slice.chunks_exact(n)) {
+            for (q, v) in out_row.iter_mut().zip(row) {
+                // Values are >= 0 and at most the channel's maximum: adding a half and truncating
+                // (saturating) rounds to nearest.
+                *q = std::array::from_fn(|c| (v[c] * inv[c] + 0.5) as u16);
+            }
+        }
+    });
+    Ok((voxels, scale))
+}
+
+/// The blocks none of whose samples reads a voxel for which `lit` (of its storage index) holds.
+/// Block b along an axis holds samples whose lower corner lies in [8b, 8b + 8), which read voxels
+/// 8b..=8b + 8; so a lit voxel at i makes block i >> 3 non-empty, and block (i >> 3) - 1 too when
+/// i is a multiple of 8. One pass over the voxels, slice by slice in parallel.
+fn empty_blocks(
+    n: usize,
+    stride_y: usize,
+    stride_z: usize,
+    blocks: usize,
+    is_lit: impl Fn(usize) -> bool + Sync,
+) -> Vec<bool> {
     let touched = |i: usize| {
         let b = i >> BLOCK_SHIFT;
         let below = (i > 0 && i.is_multiple_of(1 << BLOCK_SHIFT)).then(|| b - 1);
@@ -131,9 +215,9 @@ fn empty_blocks(voxels: &[[u16; 4]], n: usize, stride_y: usize, stride_z: usize,
         .map(|z| {
             let mut lit = vec![false; blocks * blocks];
             for y in 0..n {
-                let row = &voxels[stride_y * y + stride_z * z..][..n];
-                for (x, v) in row.iter().enumerate() {
-                    if *v != [0; 4] {
+                let row = stride_y * y + stride_z * z;
+                for x in 0..n {
+                    if is_lit(row + x) {
                         for by in touched(y).into_iter().flatten() {
                             for bx in touched(x).into_iter().flatten() {
                                 lit[bx + blocks * by] = true;

@@ -4,7 +4,7 @@
 
 use std::arch::x86_64::*;
 
-use super::march::{March, RaySetup, TERMINATION, next_sample_after_block};
+use super::march::{Corner, March, RaySetup, TERMINATION, next_sample_after_block};
 use super::storage::{BLOCK_SHIFT, RenderVolume};
 
 /// The four 16-byte rows (voxels x and x + 1) of a sample's 2x2x2 neighbourhood, at offsets
@@ -78,13 +78,16 @@ fn march(march: &March, ray: RaySetup, fetch: impl Fn(&RenderVolume, usize, __m1
             }
             k += 1;
             let f = _mm_sub_ps(p, _mm_cvtepi32_ps(cell));
-            let mut v = fetch(volume, ix + sy * iy + sz * iz, f);
-            if march.detail.is_some() {
-                let mut g = [0.0f32; 4];
+            let base = ix + sy * iy + sz * iz;
+            let mut v = fetch(volume, base, f);
+            if march.shades() {
+                let (mut g, mut fraction, mut fetched) = ([0.0f32; 4], [0.0f32; 4], [0.0f32; 4]);
                 _mm_storeu_ps(g.as_mut_ptr(), p);
-                if let Some((light, opacity)) = march.detail_factors([g[0], g[1], g[2]]) {
-                    v = _mm_mul_ps(v, _mm_setr_ps(light, light, light, opacity));
-                }
+                _mm_storeu_ps(fraction.as_mut_ptr(), f);
+                _mm_storeu_ps(fetched.as_mut_ptr(), v);
+                let at = Corner { base, f: [fraction[0], fraction[1], fraction[2]] };
+                let shaded = march.shade(fetched, at, [g[0], g[1], g[2]]);
+                v = _mm_setr_ps(shaded[0], shaded[1], shaded[2], shaded[3]);
             }
             colour = _mm_add_ps(colour, _mm_mul_ps(_mm_set1_ps(transmittance), _mm_mul_ps(colour_factor, v)));
             let a = (march.alpha * _mm_cvtss_f32(_mm_permute_ps::<0b11_11_11_11>(v))).min(1.0);
