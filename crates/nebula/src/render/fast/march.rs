@@ -39,10 +39,12 @@ impl March<'_> {
     }
 
     /// A sample's fetched value `v` at grid position `g` turned into what is blended: modulated by
-    /// the detail, and with fronts the bands applied to the interpolated depth. Both loops
-    /// (scalar and vector) call this, so the result is the same bits.
+    /// the detail, and with fronts the bands applied to the interpolated depth, which `depth`
+    /// fetches (in quantised units; the loops fetch it their own way, with the same operations
+    /// in the same order). Both loops (scalar and vector) call this, so the result is the same
+    /// bits.
     #[inline(always)]
-    pub(super) fn shade(&self, v: [f32; 4], at: Corner, g: [f32; 3]) -> [f32; 4] {
+    pub(super) fn shade(&self, v: [f32; 4], depth: impl FnOnce(&[u16]) -> f32, g: [f32; 3]) -> [f32; 4] {
         let detail = self.detail_factors(g);
         match &self.volume.fronts {
             None => match detail {
@@ -52,7 +54,7 @@ impl March<'_> {
             Some(fronts) => {
                 let scale = self.volume.scale;
                 let rho = [v[0] * scale[0], v[1] * scale[1], v[2] * scale[2], v[3] * scale[3]];
-                let x = depth_scalar(&fronts.depths, self.volume, at) * fronts.depth_scale;
+                let x = depth(&fronts.depths) * fronts.depth_scale;
                 crate::render::fronts::shade(&fronts.bands, rho, x, detail, self.front_length)
             }
         }
@@ -146,7 +148,7 @@ pub(super) fn march_body(
             Corner { base: ix + sy * iy + sz * iz, f: [px - ix as f32, py - iy as f32, pz - iz as f32] };
         let mut v = fetch(volume, corner);
         if march.shades() {
-            v = march.shade(v, corner, [px, py, pz]);
+            v = march.shade(v, |depths| depth_scalar(depths, volume, corner), [px, py, pz]);
         }
         r += transmittance * (cr * v[0]);
         g += transmittance * (cg * v[1]);

@@ -4,7 +4,7 @@
 
 use std::arch::x86_64::*;
 
-use super::march::{Corner, March, RaySetup, TERMINATION, next_sample_after_block};
+use super::march::{March, RaySetup, TERMINATION, next_sample_after_block};
 use super::storage::{BLOCK_SHIFT, RenderVolume};
 
 /// The four 16-byte rows (voxels x and x + 1) of a sample's 2x2x2 neighbourhood, at offsets
@@ -41,6 +41,32 @@ fn trilinear_avx2(volume: &RenderVolume, base: usize, f: __m128) -> __m128 {
     let (lo, hi) = (_mm256_castps256_ps128(x), _mm256_extractf128_ps::<1>(x));
     let fx = _mm_permute_ps::<0>(f);
     _mm_add_ps(lo, _mm_mul_ps(fx, _mm_sub_ps(hi, lo)))
+}
+
+/// `march::depth_scalar` in one vector: the eight corners' depths as four pairs of neighbours
+/// along x, blended z, y, x with the same operations in the same order.
+#[inline(always)]
+fn depth_sse(depths: &[u16], volume: &RenderVolume, base: usize, f: __m128) -> f32 {
+    let (sy, sz) = (volume.stride_y, volume.stride_z);
+    let cell = &depths[base..base + sz + sy + 2];
+    let p = cell.as_ptr();
+    // SAFETY: each pair is two u16 at an offset whose pair lies inside `cell`, checked by the
+    // slice above; unaligned reads. SSE4.1 and AVX2 are part of every level this is compiled for.
+    unsafe {
+        let pair = |offset: usize| p.add(offset).cast::<i32>().read_unaligned();
+        let raw = _mm_setr_epi32(pair(0), pair(sy), pair(sz), pair(sy + sz));
+        // (v0, v1, v_sy, v_sy+1) and (v_sz, v_sz+1, v_sy+sz, v_sy+sz+1).
+        let widened = _mm256_cvtepi32_ps(_mm256_cvtepu16_epi32(raw));
+        let (near, far) = (_mm256_castps256_ps128(widened), _mm256_extractf128_ps::<1>(widened));
+        let fz = _mm_permute_ps::<0b10_10_10_10>(f);
+        let z = _mm_add_ps(near, _mm_mul_ps(fz, _mm_sub_ps(far, near)));
+        // (z0, z1) against (z2, z3) along y, then the pair along x.
+        let fy = _mm_permute_ps::<0b01_01_01_01>(f);
+        let y = _mm_add_ps(z, _mm_mul_ps(fy, _mm_sub_ps(_mm_movehl_ps(z, z), z)));
+        let fx = _mm_permute_ps::<0>(f);
+        let x = _mm_add_ps(y, _mm_mul_ps(fx, _mm_sub_ps(_mm_permute_ps::<0b01_01_01_01>(y), y)));
+        _mm_cvtss_f32(x)
+    }
 }
 
 /// The loop of `march_body`, vectorised, sampling with `fetch`.
@@ -81,12 +107,11 @@ fn march(march: &March, ray: RaySetup, fetch: impl Fn(&RenderVolume, usize, __m1
             let base = ix + sy * iy + sz * iz;
             let mut v = fetch(volume, base, f);
             if march.shades() {
-                let (mut g, mut fraction, mut fetched) = ([0.0f32; 4], [0.0f32; 4], [0.0f32; 4]);
+                let (mut g, mut fetched) = ([0.0f32; 4], [0.0f32; 4]);
                 _mm_storeu_ps(g.as_mut_ptr(), p);
-                _mm_storeu_ps(fraction.as_mut_ptr(), f);
                 _mm_storeu_ps(fetched.as_mut_ptr(), v);
-                let at = Corner { base, f: [fraction[0], fraction[1], fraction[2]] };
-                let shaded = march.shade(fetched, at, [g[0], g[1], g[2]]);
+                let depth = |depths: &[u16]| depth_sse(depths, volume, base, f);
+                let shaded = march.shade(fetched, depth, [g[0], g[1], g[2]]);
                 v = _mm_setr_ps(shaded[0], shaded[1], shaded[2], shaded[3]);
             }
             colour = _mm_add_ps(colour, _mm_mul_ps(_mm_set1_ps(transmittance), _mm_mul_ps(colour_factor, v)));
