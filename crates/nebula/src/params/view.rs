@@ -120,15 +120,7 @@ impl RenderParams {
 
     /// Checks a fronts amount: a number in [0, MAX_FRONTS].
     pub fn check_fronts(amount: f32) -> Result<()> {
-        if (0.0..=Self::MAX_FRONTS).contains(&amount) {
-            Ok(())
-        } else {
-            Err(Error::invalid(
-                "fronts",
-                format!("a number in [0, {}] (0 renders the baked bands)", Self::MAX_FRONTS),
-                amount,
-            ))
-        }
+        check_amount("fronts", amount, Self::MAX_FRONTS, "0 renders the baked bands")
     }
 
     /// The largest detail amount: beyond it the brightest sheets are e^(2 a) = 400 times the mean
@@ -137,15 +129,16 @@ impl RenderParams {
 
     /// Checks a detail amount: a number in [0, MAX_DETAIL].
     pub fn check_detail(amount: f32) -> Result<()> {
-        if (0.0..=Self::MAX_DETAIL).contains(&amount) {
-            Ok(())
-        } else {
-            Err(Error::invalid(
-                "detail",
-                format!("a number in [0, {}] (0 turns it off)", Self::MAX_DETAIL),
-                amount,
-            ))
-        }
+        check_amount("detail", amount, Self::MAX_DETAIL, "0 turns it off")
+    }
+}
+
+/// An amount in [0, max], named `name`; `zero` says what 0 means.
+fn check_amount(name: &'static str, amount: f32, max: f32, zero: &str) -> Result<()> {
+    if (0.0..=max).contains(&amount) {
+        Ok(())
+    } else {
+        Err(Error::invalid(name, format!("a number in [0, {max}] ({zero})"), amount))
     }
 }
 
