@@ -8,6 +8,7 @@ use std::str::FromStr;
 
 use clap::builder::{PossibleValuesParser, TypedValueParser};
 use clap::{Args, Parser, Subcommand};
+use nebula::io::exr::Precision;
 use nebula::{
     BakeMethod, Camera, EmissionParams, GasParams, Palette, Preset, RenderParams, Star, ToneMap, Vec3,
 };
@@ -52,7 +53,7 @@ pub struct ViewerArgs {
           conflicts_with_all = ["size", "seed", "frequency", "fade_radius", "density_scale", "gain", "contrast",
                                "coupling", "ridges", "star", "palette", "colors", "oxygen_ramp", "hydrogen_ramp",
                                "sulfur_ramp", "sharpness", "bake", "eye", "target", "up", "fov", "preset", "step",
-                               "exposure", "tone_map", "jitter", "detail", "fronts", "encoding"])]
+                               "exposure", "tone_map", "jitter", "detail", "fronts", "encoding", "dither"])]
     pub scene: Option<PathBuf>,
     /// Ray cast on the CPU even where there is a GPU.
     #[arg(long)]
@@ -95,9 +96,18 @@ pub struct RenderArgs {
           conflicts_with_all = ["size", "seed", "frequency", "fade_radius", "density_scale", "gain", "contrast",
                                "coupling", "ridges"])]
     pub density: Option<PathBuf>,
-    /// The PNG to write.
-    #[arg(short, long, value_name = "FILE.png", default_value = "nebula.png")]
+    /// The image to write: a PNG (tone mapped), or an OpenEXR file (.exr: linear light and
+    /// opacity as cast, no tone map).
+    #[arg(short, long, value_name = "FILE.png|FILE.exr", default_value = "nebula.png")]
     pub output: PathBuf,
+    /// Bits per channel of a PNG: 8, dithered where the preset says, or 16 (round(65535 v), no
+    /// dither needed) [default: 8].
+    #[arg(long, value_name = "8|16",
+          value_parser = PossibleValuesParser::new(["8", "16"]).map(|s| if s == "16" { 16u8 } else { 8 }))]
+    pub bit_depth: Option<u8>,
+    /// Precision of an EXR file's channels: half (16-bit float) or float (32-bit) [default: half].
+    #[arg(long, value_name = "PRECISION", value_parser = named(&Precision::ALL, Precision::name))]
+    pub exr_precision: Option<Precision>,
     /// Generate, bake and render on the GPU (Vulkan, Metal, DX12 or GL through wgpu).
     #[arg(long)]
     pub gpu: bool,
@@ -267,6 +277,10 @@ pub struct ViewArgs {
     /// Pixel encoding: srgb (what displays expect) or linear (the thesis) [default: from the preset].
     #[arg(long, value_name = "ENCODING", value_parser = PossibleValuesParser::new(["srgb", "linear"]).map(|s| s == "srgb"))]
     pub encoding: Option<bool>,
+    /// Ordered (8x8 Bayer) dither before rounding to 8 bits, against banding in faint smooth gas;
+    /// fixed per pixel, so frames of a still camera are identical [default: from the preset: on, or off under thesis].
+    #[arg(long, value_name = "ON|OFF", value_parser = PossibleValuesParser::new(["on", "off"]).map(|s| s == "on"))]
+    pub dither: Option<bool>,
 }
 
 #[derive(Debug, Args)]

@@ -104,6 +104,7 @@ pub fn view(args: &ViewArgs) -> nebula::Result<(Camera, RenderParams, ToneParams
         exposure: args.exposure.unwrap_or(preset_tone.exposure),
         tone_map: args.tone_map.unwrap_or(preset_tone.tone_map),
         srgb: args.encoding.unwrap_or(preset_tone.srgb),
+        dither: args.dither.unwrap_or(preset_tone.dither),
     };
     tone.validate()?;
     Ok((camera, render, tone))

@@ -4,6 +4,7 @@
 use std::fmt;
 use std::path::{Path, PathBuf};
 
+use nebula::io::exr::Precision;
 use nebula::io::{AtomicFile, nrrd, png};
 use nebula::memory::{self, Peak};
 use nebula::params::colour::LineColours;
@@ -246,6 +247,59 @@ fn bake_stage(density: &Density, bake: &EmissionParams, report: &Reporter) -> Re
     Ok(report.stage("bake", || nebula::bake(density, bake, report))?)
 }
 
+/// The kind of file a still goes to, from `-o`'s extension and the options that go with it.
+enum Still {
+    /// Tone mapped, with 16 bits a channel or 8.
+    Png { sixteen: bool },
+    /// Linear light and opacity, as cast.
+    Exr(Precision),
+}
+
+impl Still {
+    fn of(args: &RenderArgs) -> Result<Still, Failure> {
+        let path = &args.output;
+        let is = |extension: &str| path.extension().is_some_and(|e| e.eq_ignore_ascii_case(extension));
+        if is("png") {
+            if args.exr_precision.is_some() {
+                return Err(Failure("--exr-precision: only for an EXR output (-o FILE.exr)".into()));
+            }
+            Ok(Still::Png { sixteen: args.bit_depth == Some(16) })
+        } else if is("exr") {
+            if args.bit_depth.is_some() {
+                return Err(Failure(
+                    "--bit-depth: only for a PNG output; an EXR file holds half or float (--exr-precision)"
+                        .into(),
+                ));
+            }
+            Ok(Still::Exr(args.exr_precision.unwrap_or_default()))
+        } else {
+            Err(Failure(format!(
+                "--output: expected a file name ending in .png or .exr, got {}",
+                path.display()
+            )))
+        }
+    }
+
+    /// Writes the finished image: tone mapped into a PNG, or as it is into an EXR file.
+    fn write(
+        &self,
+        output: AtomicFile,
+        image: &nebula::Image,
+        tone: &nebula::ToneParams,
+    ) -> nebula::Result<()> {
+        let (width, height) = (image.width, image.height);
+        match *self {
+            Still::Png { sixteen: true } => {
+                png::write_rgb16(output, width, height, &nebula::tonemap::to_rgb16(image, tone)?)
+            }
+            Still::Png { sixteen: false } => {
+                png::write_rgb8(output, width, height, &nebula::tonemap::to_rgb8(image, tone)?)
+            }
+            Still::Exr(precision) => nebula::io::exr::write_rgba(output, image, precision),
+        }
+    }
+}
+
 /// `nebula render`.
 pub fn render(args: RenderArgs) -> Result<(), Failure> {
     let (camera, render, tone) = config::view(&args.view)?;
@@ -258,7 +312,7 @@ pub fn render(args: RenderArgs) -> Result<(), Failure> {
         args.density.as_deref(),
         args.emission.as_deref(),
     )?;
-    expect_extension(&args.output, "png")?;
+    let still = Still::of(&args)?;
     source.check_memory(Some((render.width, render.height)), render.fronts > 0.0)?;
     if args.gpu && args.bake.bake != BakeMethod::Sweep {
         return Err(Failure(format!(
@@ -282,10 +336,7 @@ pub fn render(args: RenderArgs) -> Result<(), Failure> {
     #[cfg(feature = "gpu")]
     if let Some(gpu) = gpu {
         let image = gpu_frames(&gpu, source, &camera, (framing, star_seed), &render, args.repeat, &report)?;
-        report.stage("write", || {
-            let rgb = nebula::tonemap::to_rgb8(&image, &tone)?;
-            png::write_rgb8(output, image.width, image.height, &rgb)
-        })?;
+        report.stage("write", || still.write(output, &image, &tone))?;
         report.print_timings();
         return Ok(());
     }
@@ -305,10 +356,7 @@ pub fn render(args: RenderArgs) -> Result<(), Failure> {
     };
     let mut image = render_frames(&volume, &camera, &render, args.repeat, &report)?;
     finish_image(&mut image, colours.as_ref(), stars.as_ref(), &camera, &report)?;
-    report.stage("write", || {
-        let rgb = nebula::tonemap::to_rgb8(&image, &tone)?;
-        png::write_rgb8(output, image.width, image.height, &rgb)
-    })?;
+    report.stage("write", || still.write(output, &image, &tone))?;
     report.print_timings();
     Ok(())
 }

@@ -26,9 +26,9 @@ fn the_thesis_preset_at_its_defaults_is_unchanged() {
 }
 
 /// The default preset's look has moved on since the checksums were recorded: its gas (octave
-/// gain 0.6, contrast, coupled channels, ridges), its bands, its render-time detail and fronts, and its
-/// stars. With these set back as they were, its pixels must not have moved.
-const OLD_GAS_AND_LIGHT: [&str; 20] = [
+/// gain 0.6, contrast, coupled channels, ridges), its bands, its render-time detail and fronts, its
+/// dither and its stars. With these set back as they were, its pixels must not have moved.
+const OLD_GAS_AND_LIGHT: [&str; 22] = [
     "--gain",
     "0.5",
     "--contrast",
@@ -46,6 +46,8 @@ const OLD_GAS_AND_LIGHT: [&str; 20] = [
     "0",
     "--fronts",
     "0",
+    "--dither",
+    "off",
     "--no-stars",
     "--tone-map",
     "exponential",
@@ -77,7 +79,7 @@ fn stills_and_volumes_are_unchanged() {
         d,
         &[
             &["render", "-q"][..],
-            &OLD_GAS_AND_LIGHT[..18],
+            &OLD_GAS_AND_LIGHT[..20],
             &[
                 "--size",
                 "40",
@@ -135,6 +137,8 @@ fn stills_and_volumes_are_unchanged() {
     let view = [
         "--detail",
         "0",
+        "--dither",
+        "off",
         "--tone-map",
         "exponential",
         "--eye",

@@ -120,6 +120,101 @@ fn auto_placement_lights_a_seed_the_centre_leaves_dark() {
 }
 
 #[test]
+fn exr_stills_hold_the_linear_light_and_opacity() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let thesis = ["--preset", "thesis"];
+    assert_ok(&nebula(d, &render_args(&[&thesis[..], &["-o", "thesis.png"]].concat())));
+    assert_ok(&nebula(
+        d,
+        &render_args(&[&thesis[..], &["--exr-precision", "float", "-o", "float.exr"]].concat()),
+    ));
+    assert_ok(&nebula(d, &render_args(&[&thesis[..], &["-o", "half.exr"]].concat())));
+    let (_, _, png) = decode(&d.join("thesis.png"));
+    // The thesis writes round(255 clamp(v)) of linear light: the float file gives back its PNG.
+    let level = |v: f32| (v.clamp(0.0, 1.0) * 255.0).round() as u8;
+    let float = nebula::io::exr::load_rgba(d.join("float.exr")).unwrap();
+    assert_eq!((float.width, float.height), (48, 36));
+    let rgb: Vec<u8> = float.pixels.iter().flat_map(|p| [p[0], p[1], p[2]].map(level)).collect();
+    assert_eq!(rgb, png);
+    // Half precision: within a level, and the same picture.
+    let half = nebula::io::exr::load_rgba(d.join("half.exr")).unwrap();
+    let rgb: Vec<u8> = half.pixels.iter().flat_map(|p| [p[0], p[1], p[2]].map(level)).collect();
+    assert!(rgb.iter().zip(&png).all(|(a, b)| a.abs_diff(*b) <= 1));
+    // A is the accumulated opacity: in [0, 1], and the cloud is partly opaque.
+    assert!(float.pixels.iter().all(|p| (0.0..=1.0).contains(&p[3])));
+    assert!(float.pixels.iter().any(|p| p[3] > 0.05));
+    // The default look is scene-referred: the light before exposure, curve and dither, which
+    // lift faint gas in the PNG above its linear value (by 1.45 in total here).
+    assert_ok(&nebula(d, &render_args(&["--no-stars", "--exr-precision", "float", "-o", "default.exr"])));
+    assert_ok(&nebula(d, &render_args(&["--no-stars", "--dither", "off", "-o", "default.png"])));
+    let light = nebula::io::exr::load_rgba(d.join("default.exr")).unwrap();
+    let (_, _, shown) = decode(&d.join("default.png"));
+    let linear: Vec<u8> = light.pixels.iter().flat_map(|p| [p[0], p[1], p[2]].map(level)).collect();
+    let (sum_linear, sum_shown) =
+        (linear.iter().map(|&v| u64::from(v)).sum::<u64>(), shown.iter().map(|&v| u64::from(v)).sum::<u64>());
+    assert!(
+        sum_linear > 0 && 5 * sum_shown > 6 * sum_linear,
+        "{sum_linear} linear against {sum_shown} shown"
+    );
+    // An independent reader: OpenEXR's own exrheader, where it is installed (CI installs it).
+    if have_tool("exrheader") {
+        let out = Command::new("exrheader").arg(d.join("half.exr")).output().unwrap();
+        let header = String::from_utf8_lossy(&out.stdout);
+        assert!(out.status.success(), "{header}");
+        assert!(header.contains("zip, multi-scanline blocks"), "{header}");
+        assert!(header.contains("increasing y"), "{header}");
+        assert!(!header.contains("tiles"), "{header}");
+        for channel in ["A, 16-bit floating-point", "B, 16-bit floating-point", "R, 16-bit floating-point"] {
+            assert!(header.contains(channel), "{channel}: {header}");
+        }
+        let out = Command::new("exrheader").arg(d.join("float.exr")).output().unwrap();
+        assert!(String::from_utf8_lossy(&out.stdout).contains("G, 32-bit floating-point"));
+        // OpenEXR's library decodes every pixel and writes them again, tiled: the same values.
+        let out =
+            Command::new("exrmaketiled").arg(d.join("float.exr")).arg(d.join("tiled.exr")).output().unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let tiled = nebula::io::exr::load_rgba(d.join("tiled.exr")).unwrap();
+        assert_eq!(tiled.pixels, float.pixels);
+    }
+    assert_refused(&["render", "--bit-depth", "16", "-o", "a.exr"], "--bit-depth");
+    assert_refused(&["render", "--exr-precision", "float", "-o", "a.png"], "--exr-precision");
+    assert_refused(&["render", "--exr-precision", "double", "-o", "a.exr"], "--exr-precision");
+    assert_refused(&["render", "-o", "a.tiff"], "--output");
+}
+
+#[test]
+fn pngs_are_dithered_at_8_bits_and_exact_at_16() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    assert_ok(&nebula(d, &render_args(&["--no-stars", "-o", "dithered.png"])));
+    assert_ok(&nebula(d, &render_args(&["--no-stars", "--dither", "off", "-o", "plain.png"])));
+    assert_ok(&nebula(d, &render_args(&["--no-stars", "--bit-depth", "16", "-o", "deep.png"])));
+    let (_, _, dithered) = decode(&d.join("dithered.png"));
+    let (_, _, plain) = decode(&d.join("plain.png"));
+    // The default dithers: levels move by at most one, and many do.
+    let moved = dithered.iter().zip(&plain).filter(|(a, b)| a != b).count();
+    assert!(dithered.iter().zip(&plain).all(|(a, b)| a.abs_diff(*b) <= 1));
+    assert!(moved > plain.len() / 10, "{moved} of {} values dithered", plain.len());
+    // Sixteen bits a channel, each within half an 8-bit level of the plain image's.
+    let bytes = fs::read(d.join("deep.png")).unwrap();
+    assert_eq!((&bytes[12..16], bytes[24], bytes[25]), (&b"IHDR"[..], 16, 2), "16-bit truecolour");
+    let mut reader = png::Decoder::new(std::io::Cursor::new(bytes)).read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+    reader.next_frame(&mut buf).unwrap();
+    let deep: Vec<u16> = buf.chunks_exact(2).map(|b| u16::from_be_bytes([b[0], b[1]])).collect();
+    assert_eq!(deep.len(), plain.len());
+    for (&d16, &d8) in deep.iter().zip(&plain) {
+        assert!((f64::from(d16) / 257.0 - f64::from(d8)).abs() <= 0.5 + 1e-3, "{d16} against {d8}");
+    }
+    // Frames of a still camera are the same bytes: the pattern is fixed per pixel.
+    assert_ok(&nebula(d, &render_args(&["--no-stars", "-o", "again.png"])));
+    assert_eq!(fs::read(d.join("again.png")).unwrap(), fs::read(d.join("dithered.png")).unwrap());
+    assert_refused(&["render", "--bit-depth", "12"], "--bit-depth");
+    assert_refused(&["render", "--dither", "maybe"], "--dither");
+}
+
+#[test]
 fn fronts_at_render_time_change_the_default_and_zero_bakes_them() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();

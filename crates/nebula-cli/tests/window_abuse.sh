@@ -33,7 +33,9 @@ xdotool mousemove --window "$window" 450 150 mousedown 3 mousemove --window "$wi
 alive "right-drag"
 xdotool windowfocus "$window"; xdotool keydown w; sleep 0.5; xdotool keyup w; alive "fly"
 xdotool key F12
-for _ in $(seq 60); do
+# Up to a minute: the frame with the screenshot is cast on lavapipe or the CPU, beside the other
+# tests of the run.
+for _ in $(seq 120); do
     [ -f nebula-screenshot-1.png ] && break
     sleep 0.5
 done

@@ -20,8 +20,8 @@ pub enum Peak {
 }
 
 /// Peak bytes of a job on volumes of side `size` that optionally renders an image of
-/// `(width, height)` (linear pixels plus the 8-bit copy). `None` means it overflows, which no
-/// machine can hold.
+/// `(width, height)` (linear pixels plus the encoded copy, counted at 16 bits a channel, the
+/// deeper of the two PNG depths). `None` means it overflows, which no machine can hold.
 pub fn job_bytes(size: usize, peak: Peak, image: Option<(u32, u32)>) -> Option<u64> {
     let volume = volume_bytes(size)?;
     let volumes = match peak {
@@ -33,7 +33,7 @@ pub fn job_bytes(size: usize, peak: Peak, image: Option<(u32, u32)>) -> Option<u
         }
     };
     let image = match image {
-        Some((w, h)) => image_bytes(w, h).checked_add((u64::from(w) * u64::from(h)).checked_mul(3)?)?,
+        Some((w, h)) => image_bytes(w, h).checked_add((u64::from(w) * u64::from(h)).checked_mul(6)?)?,
         None => 0,
     };
     volumes.checked_add(image)
@@ -55,10 +55,10 @@ mod tests {
     #[test]
     fn counts_every_buffer() {
         // Two 256^3 volumes of 16-byte voxels: 512 MiB, the sweep's 8 bytes a voxel over 257^3
-        // and the depths' 4 over 256^3; a 1024x768 image: 12 + 2.25 MiB.
+        // and the depths' 4 over 256^3; a 1024x768 image: 12 MiB, and 4.5 for its 16-bit copy.
         let bake = (512 << 20) + 8 * 257u64.pow(3) + (64 << 20);
         assert_eq!(job_bytes(256, Peak::TwoVolumes, None), Some(bake));
-        assert_eq!(job_bytes(256, Peak::TwoVolumes, Some((1024, 768))), Some(bake + 1024 * 768 * 19));
+        assert_eq!(job_bytes(256, Peak::TwoVolumes, Some((1024, 768))), Some(bake + 1024 * 768 * 22));
         // The render copy is 8 bytes a voxel plus a cache line of padding per row and slice.
         let copy = job_bytes(256, Peak::VolumeAndRenderCopy, None).unwrap() - (256 << 20);
         assert!(copy > 128 << 20 && copy < 136 << 20, "{copy}");

@@ -73,19 +73,80 @@ pub fn quantise(v: f32) -> u8 {
     (v.clamp(0.0, 1.0) * 255.0).round() as u8
 }
 
-/// The image's rgb as 8-bit rows, top to bottom, on a black background. Refuses, rather than
-/// aborts, when the memory cannot be had.
+/// A display value in [0, 1] to 8 bits with the ordered dither of pixel (i, j):
+/// floor(255 v + t), t the pixel's threshold in the 8x8 Bayer matrix, (b + 1/2)/64 for b in
+/// 0..64. Over any 8x8 block the thresholds average 1/2, so the mean is round(255 v)'s on
+/// average and a smooth ramp between two levels becomes a fine even pattern of both instead of a
+/// step. The pattern is fixed per pixel, so a still camera gives identical frames.
+#[inline]
+pub fn quantise_dithered(v: f32, i: usize, j: usize) -> u8 {
+    let threshold = (f32::from(BAYER_8[j % 8][i % 8]) + 0.5) / 64.0;
+    // The cast saturates (at most 255 + 63.5/64 floors to 255) and maps NaN to 0.
+    (v.clamp(0.0, 1.0) * 255.0 + threshold).floor() as u8
+}
+
+/// The 8x8 Bayer matrix (Bayer 1973, "An optimum method for two-level rendition of
+/// continuous-tone pictures"): each of 0..64 once, neighbours as far apart in value as can be.
+const BAYER_8: [[u8; 8]; 8] = bayer_8();
+
+/// M(2n) = [[4M, 4M + 2], [4M + 3, 4M + 1]] from M(1) = [0], three times.
+const fn bayer_8() -> [[u8; 8]; 8] {
+    let mut m = [[0u8; 8]; 8];
+    let mut size = 1;
+    while size < 8 {
+        let mut y = 0;
+        while y < size {
+            let mut x = 0;
+            while x < size {
+                let v = 4 * m[y][x];
+                m[y][x] = v;
+                m[y][x + size] = v + 2;
+                m[y + size][x] = v + 3;
+                m[y + size][x + size] = v + 1;
+                x += 1;
+            }
+            y += 1;
+        }
+        size *= 2;
+    }
+    m
+}
+
+/// The image's rgb as 8-bit rows, top to bottom, on a black background, dithered where the
+/// parameters ask. Refuses, rather than aborts, when the memory cannot be had.
 pub fn to_rgb8(image: &Image, params: &ToneParams) -> Result<Vec<u8>> {
     params.validate()?;
-    let bytes = image
-        .pixels
-        .len()
-        .checked_mul(3)
-        .ok_or(Error::OutOfMemory { what: "the 8-bit image", bytes: u64::MAX })?;
+    let mut out = reserve(image, 3, "the 8-bit image")?;
+    let width = (image.width as usize).max(1);
+    out.extend(image.pixels.iter().enumerate().flat_map(|(k, p)| {
+        let shown = tone_pixel([p[0], p[1], p[2]], params);
+        let (i, j) = (k % width, k / width);
+        shown.map(|v| if params.dither { quantise_dithered(v, i, j) } else { quantise(v) })
+    }));
+    Ok(out)
+}
+
+/// The image's rgb as 16-bit rows, top to bottom: round(65535 v), no dither (a level is 1/257 of
+/// an 8-bit one, below any banding a display shows).
+pub fn to_rgb16(image: &Image, params: &ToneParams) -> Result<Vec<u16>> {
+    params.validate()?;
+    let mut out = reserve(image, 3, "the 16-bit image")?;
+    out.extend(image.pixels.iter().flat_map(|p| {
+        tone_pixel([p[0], p[1], p[2]], params).map(|v| (v.clamp(0.0, 1.0) * 65535.0).round() as u16)
+    }));
+    Ok(out)
+}
+
+/// An empty vector with room for `per_pixel` values per pixel of `image`, or the error naming
+/// `what`.
+fn reserve<T>(image: &Image, per_pixel: usize, what: &'static str) -> Result<Vec<T>> {
+    let count =
+        image.pixels.len().checked_mul(per_pixel).ok_or(Error::OutOfMemory { what, bytes: u64::MAX })?;
     let mut out = Vec::new();
-    out.try_reserve_exact(bytes)
-        .map_err(|_| Error::OutOfMemory { what: "the 8-bit image", bytes: bytes as u64 })?;
-    out.extend(image.pixels.iter().flat_map(|p| tone_pixel([p[0], p[1], p[2]], params).map(quantise)));
+    out.try_reserve_exact(count).map_err(|_| Error::OutOfMemory {
+        what,
+        bytes: (count as u64).saturating_mul(std::mem::size_of::<T>() as u64),
+    })?;
     Ok(out)
 }
 
@@ -99,6 +160,51 @@ mod tests {
 
     fn grey(v: f32, params: &ToneParams) -> u8 {
         quantise(tone_pixel([v; 3], params)[0])
+    }
+
+    #[test]
+    fn the_bayer_matrix_holds_each_threshold_once() {
+        let mut seen: Vec<u8> = BAYER_8.iter().flatten().copied().collect();
+        seen.sort_unstable();
+        assert_eq!(seen, (0..64).collect::<Vec<u8>>());
+        // Its 2x2 corner is the base pattern, and neighbours are far apart.
+        assert_eq!([BAYER_8[0][0], BAYER_8[0][1], BAYER_8[1][0], BAYER_8[1][1]], [0, 32, 48, 16]);
+    }
+
+    #[test]
+    fn dither_keeps_exact_levels_and_the_mean() {
+        for k in [0u8, 1, 77, 254, 255] {
+            let v = f32::from(k) / 255.0;
+            for (i, j) in [(0, 0), (3, 5), (7, 7), (100, 9)] {
+                assert_eq!(quantise_dithered(v, i, j), k, "level {k} at {i},{j}");
+            }
+        }
+        // Between levels, an 8x8 block averages to 255 v within a sixty-fourth of a level (the
+        // thresholds' spacing), where rounding is off by up to half a level.
+        for v in [0.1234f32, 0.5 / 255.0, 0.7, 0.999] {
+            let block: f32 =
+                (0..64).map(|b| f32::from(quantise_dithered(v, b % 8, b / 8))).sum::<f32>() / 64.0;
+            assert!((block - 255.0 * v).abs() <= 1.0 / 64.0 + 1e-4, "{v}: {block} against {}", 255.0 * v);
+            for b in 0..64 {
+                let q = i32::from(quantise_dithered(v, b % 8, b / 8));
+                assert!((q - i32::from(quantise(v))).abs() <= 1);
+            }
+        }
+        assert_eq!(quantise_dithered(f32::NAN, 1, 1), 0);
+        assert_eq!(quantise_dithered(2.0, 1, 1), 255);
+    }
+
+    #[test]
+    fn to_rgb8_dithers_where_asked_and_to_rgb16_rounds() {
+        let pixels: Vec<[f32; 4]> = (0..64).map(|k| [0.3 + k as f32 * 1e-4, 0.0, 1.0, 1.0]).collect();
+        let image = Image { width: 8, height: 8, pixels };
+        let plain = thesis();
+        let dithered = ToneParams { dither: true, ..plain.clone() };
+        let (a, b) = (to_rgb8(&image, &plain).unwrap(), to_rgb8(&image, &dithered).unwrap());
+        assert_ne!(a, b);
+        assert!(a.iter().zip(&b).all(|(x, y)| x.abs_diff(*y) <= 1));
+        let deep = to_rgb16(&image, &plain).unwrap();
+        assert_eq!(&deep[..3], &[(0.3f32 * 65535.0).round() as u16, 0, 65535]);
     }
 
     #[test]
@@ -117,7 +223,7 @@ mod tests {
 
     #[test]
     fn rolling_curves_keep_the_hue() {
-        let p = ToneParams { exposure: 1.0, tone_map: ToneMap::Exponential, srgb: false };
+        let p = ToneParams { exposure: 1.0, tone_map: ToneMap::Exponential, srgb: false, dither: false };
         let [r, g, b] = tone_pixel([4.0, 2.0, 0.0], &p);
         assert!((r - (1.0 - (-4.0f32).exp())).abs() < 1e-6);
         assert!((g / r - 0.5).abs() < 1e-6 && b == 0.0);
@@ -143,7 +249,7 @@ mod tests {
     #[test]
     fn tone_curves_are_monotonic_and_bounded() {
         for tone_map in ToneMap::ALL {
-            let p = ToneParams { exposure: 1.0, tone_map, srgb: true };
+            let p = ToneParams { exposure: 1.0, tone_map, srgb: true, dither: false };
             let mut last = -1.0;
             for k in 0..1000 {
                 let v = tone_pixel([k as f32 * 0.01, 0.0, 0.0], &p)[0];
@@ -159,7 +265,7 @@ mod tests {
         assert_eq!(curve(1.0, ToneMap::Reinhard), 0.5);
         assert_eq!(curve(3.0, ToneMap::Reinhard), 0.75);
         assert!((curve(1e6, ToneMap::Reinhard) - 1.0).abs() < 1e-5);
-        let p = ToneParams { exposure: 1.0, tone_map: ToneMap::Reinhard, srgb: false };
+        let p = ToneParams { exposure: 1.0, tone_map: ToneMap::Reinhard, srgb: false, dither: false };
         // The peak 2 maps to 2/3, and the others keep their ratio to it.
         let [r, g, b] = tone_pixel([2.0, 1.0, 0.0], &p);
         assert!((r - 2.0 / 3.0).abs() < 1e-6 && (g - 1.0 / 3.0).abs() < 1e-6 && b == 0.0, "{r} {g} {b}");

@@ -4,6 +4,7 @@
 //! so a failed or interrupted run never leaves a partial file under the target's name.
 
 mod atomic;
+pub mod exr;
 pub mod nrrd;
 pub mod png;
 #[cfg(feature = "serde")]

@@ -17,10 +17,41 @@ pub fn encode_rgb8(out: impl Write, width: u32, height: u32, rgb: &[u8]) -> Resu
     writer.finish()
 }
 
+/// Encodes 16-bit RGB rows (top to bottom) as a PNG: each sample big-endian, as the format
+/// stores it (PNG specification, section 7.1).
+pub fn encode_rgb16(out: impl Write, width: u32, height: u32, rgb: &[u16]) -> Result<(), png::EncodingError> {
+    debug_assert_eq!(rgb.len(), width as usize * height as usize * 3);
+    let mut encoder = png::Encoder::new(out, width, height);
+    encoder.set_color(png::ColorType::Rgb);
+    encoder.set_depth(png::BitDepth::Sixteen);
+    let mut writer = encoder.write_header()?;
+    // Row by row, so the image is never held twice.
+    let mut stream = writer.stream_writer()?;
+    let mut row = Vec::with_capacity(width as usize * 6);
+    for samples in rgb.chunks(width.max(1) as usize * 3) {
+        row.clear();
+        row.extend(samples.iter().flat_map(|v| v.to_be_bytes()));
+        stream.write_all(&row)?;
+    }
+    stream.finish()
+}
+
 /// Writes an 8-bit RGB PNG into an already opened atomic file and commits it.
-pub fn write_rgb8(mut file: AtomicFile, width: u32, height: u32, rgb: &[u8]) -> Result<()> {
+pub fn write_rgb8(file: AtomicFile, width: u32, height: u32, rgb: &[u8]) -> Result<()> {
+    write_with(file, |out| encode_rgb8(out, width, height, rgb))
+}
+
+/// Writes a 16-bit RGB PNG into an already opened atomic file and commits it.
+pub fn write_rgb16(file: AtomicFile, width: u32, height: u32, rgb: &[u16]) -> Result<()> {
+    write_with(file, |out| encode_rgb16(out, width, height, rgb))
+}
+
+fn write_with(
+    mut file: AtomicFile,
+    encode: impl FnOnce(&mut dyn Write) -> Result<(), png::EncodingError>,
+) -> Result<()> {
     let target = file.target().to_path_buf();
-    encode_rgb8(file.writer(), width, height, rgb).map_err(|e| match e {
+    encode(file.writer()).map_err(|e| match e {
         png::EncodingError::IoError(io) => Error::io(&target, io),
         other => Error::format(&target, other.to_string()),
     })?;
@@ -57,6 +88,24 @@ pub fn load_rgb8(path: impl AsRef<Path>) -> Result<(u32, u32, Vec<u8>)> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn sixteen_bit_files_hold_every_level() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("deep.png");
+        let rgb: Vec<u16> = (0..5 * 2 * 3).map(|i| (i * 2237 + 1) as u16).collect();
+        write_rgb16(AtomicFile::create(&path).unwrap(), 5, 2, &rgb).unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        // IHDR, right after the signature and the chunk's length and type: width, height, bit
+        // depth 16, colour type 2 (truecolour).
+        assert_eq!(&bytes[12..16], b"IHDR");
+        assert_eq!((&bytes[16..24], bytes[24], bytes[25]), (&[0, 0, 0, 5, 0, 0, 0, 2][..], 16, 2));
+        let mut reader = png::Decoder::new(std::io::Cursor::new(bytes)).read_info().unwrap();
+        let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+        reader.next_frame(&mut buf).unwrap();
+        let read: Vec<u16> = buf.chunks_exact(2).map(|b| u16::from_be_bytes([b[0], b[1]])).collect();
+        assert_eq!(read, rgb);
+    }
 
     #[test]
     fn round_trip() {

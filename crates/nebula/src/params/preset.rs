@@ -151,8 +151,12 @@ impl Preset {
     /// Tone settings.
     pub fn tone_params(self) -> ToneParams {
         match self {
-            Preset::Default => ToneParams { exposure: 1.6, tone_map: ToneMap::Asinh, srgb: false },
-            Preset::Thesis => ToneParams { exposure: 1.0, tone_map: ToneMap::Clamp, srgb: false },
+            Preset::Default => {
+                ToneParams { exposure: 1.6, tone_map: ToneMap::Asinh, srgb: false, dither: true }
+            }
+            Preset::Thesis => {
+                ToneParams { exposure: 1.0, tone_map: ToneMap::Clamp, srgb: false, dither: false }
+            }
         }
     }
 }

@@ -189,6 +189,9 @@ pub struct ToneParams {
     /// Encode with the sRGB transfer function (what displays expect) instead of writing linear
     /// values.
     pub srgb: bool,
+    /// Ordered dither before rounding to 8 bits (`tonemap::to_rgb8`), against banding in smooth
+    /// faint gas; 16-bit output needs none. On in the default preset, off in the thesis's.
+    pub dither: bool,
 }
 
 impl Default for ToneParams {
