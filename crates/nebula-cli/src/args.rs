@@ -40,6 +40,42 @@ pub enum Command {
     View(ViewerArgs),
 }
 
+/// The flags a scene file stands in for: refused beside `--scene`, which would otherwise ignore
+/// them or be overridden unseen.
+const SCENE_FLAGS: [&str; 31] = [
+    "size",
+    "seed",
+    "frequency",
+    "fade_radius",
+    "density_scale",
+    "gain",
+    "contrast",
+    "coupling",
+    "ridges",
+    "warp",
+    "star",
+    "palette",
+    "colors",
+    "oxygen_ramp",
+    "hydrogen_ramp",
+    "sulfur_ramp",
+    "sharpness",
+    "bake",
+    "eye",
+    "target",
+    "up",
+    "fov",
+    "preset",
+    "step",
+    "exposure",
+    "tone_map",
+    "jitter",
+    "detail",
+    "fronts",
+    "encoding",
+    "dither",
+];
+
 #[derive(Debug, Args)]
 pub struct ViewerArgs {
     #[command(flatten)]
@@ -49,12 +85,11 @@ pub struct ViewerArgs {
     #[command(flatten)]
     pub view: ViewArgs,
     /// Start from this scene file (TOML, as the viewer's Save writes) instead of the flags.
-    #[arg(long, value_name = "FILE.toml", help_heading = "Input",
-          conflicts_with_all = ["size", "seed", "frequency", "fade_radius", "density_scale", "gain", "contrast",
-                               "coupling", "ridges", "star", "palette", "colors", "oxygen_ramp", "hydrogen_ramp",
-                               "sulfur_ramp", "sharpness", "bake", "eye", "target", "up", "fov", "preset", "step",
-                               "exposure", "tone_map", "jitter", "detail", "fronts", "encoding", "dither"])]
+    #[arg(long, value_name = "FILE.toml", help_heading = "Input", conflicts_with_all = SCENE_FLAGS)]
     pub scene: Option<PathBuf>,
+    /// Write the scene shown when the viewer starts (stars placed, camera framed) to this TOML file.
+    #[arg(long, value_name = "FILE.toml", help_heading = "Input")]
+    pub save_scene: Option<PathBuf>,
     /// Ray cast on the CPU even where there is a GPU.
     #[arg(long)]
     pub cpu: bool,
@@ -96,6 +131,15 @@ pub struct RenderArgs {
           conflicts_with_all = ["size", "seed", "frequency", "fade_radius", "density_scale", "gain", "contrast",
                                "coupling", "ridges"])]
     pub density: Option<PathBuf>,
+    /// Render this scene file (TOML: gas, stars, bands, camera, image size, tone) instead of the
+    /// flags; its camera is used as it is, without framing.
+    #[arg(long, value_name = "FILE.toml", help_heading = "Input",
+          conflicts_with_all = SCENE_FLAGS, conflicts_with_all = ["density", "emission", "width", "height"])]
+    pub scene: Option<PathBuf>,
+    /// Write the run's effective scene to this TOML file: every parameter, with the stars as
+    /// placed and the camera as framed, so `--scene` renders the same image again.
+    #[arg(long, value_name = "FILE.toml", help_heading = "Input", conflicts_with_all = ["density", "emission"])]
+    pub save_scene: Option<PathBuf>,
     /// The image to write: a PNG (tone mapped), or an OpenEXR file (.exr: linear light and
     /// opacity as cast, no tone map).
     #[arg(short, long, value_name = "FILE.png|FILE.exr", default_value = "nebula.png")]

@@ -152,7 +152,7 @@ impl Source {
                 let emission = report
                     .stage("read", || nrrd::load_emission(path, report))
                     .map_err(|e| input_error("--emission", e))?;
-                return Ok(Lit { emission, positions: Vec::new(), fronts: None });
+                return Ok(Lit { emission, positions: Vec::new(), fronts: None, bake: None });
             }
             Source::Density { path, bake, .. } => {
                 let density = report.stage("read", || nrrd::load_density(path, report));
@@ -163,17 +163,15 @@ impl Source {
             }
         };
         let bake = bake.place(&density, report);
+        let positions = positions(&bake);
         if !fronts {
-            return Ok(Lit {
-                emission: bake_stage(&density, &bake, report)?,
-                positions: positions(&bake),
-                fronts: None,
-            });
+            let emission = bake_stage(&density, &bake, report)?;
+            return Ok(Lit { emission, positions, fronts: None, bake: Some(bake) });
         }
         let (emission, depths) =
             report.stage("bake", || nebula::bake::bake_keeping_depths(&density, &bake, report))?;
         let bands = nebula::bake::Bands::of(&bake);
-        Ok(Lit { emission, positions: positions(&bake), fronts: Some((density, depths, bands)) })
+        Ok(Lit { emission, positions, fronts: Some((density, depths, bands)), bake: Some(bake) })
     }
 }
 
@@ -183,6 +181,8 @@ struct Lit {
     emission: Emission,
     positions: Vec<nebula::Vec3>,
     fronts: Option<(Density, Vec<f32>, nebula::bake::Bands)>,
+    /// The bake's parameters with the stars as placed; none for a read emission volume.
+    bake: Option<EmissionParams>,
 }
 
 fn positions(params: &EmissionParams) -> Vec<nebula::Vec3> {
@@ -302,17 +302,36 @@ impl Still {
 
 /// `nebula render`.
 pub fn render(args: RenderArgs) -> Result<(), Failure> {
-    let (camera, render, tone) = config::view(&args.view)?;
-    let framing = config::frames_the_light(&args.view).then_some(render.width as f32 / render.height as f32);
-    let star_seed = (args.view.preset.stars() && !args.no_stars).then_some(args.gas.seed);
-    let source = Source::new(
-        &args.gas,
-        &args.bake,
-        args.view.preset,
-        args.density.as_deref(),
-        args.emission.as_deref(),
-    )?;
+    let scene = args.scene.as_deref().map(read_scene).transpose()?;
+    let (camera, render, tone, framing, star_seed, source) = match scene {
+        // A scene is rendered as it is: its camera is not framed; stars are drawn unless asked
+        // not to (a scene does not say which preset made it).
+        Some(scene) => {
+            let star_seed = (!args.no_stars).then_some(scene.gas.seed);
+            let bake = Bake { params: scene.emission, auto_stars: 0 };
+            let source = Source::Generate { gas: scene.gas, bake };
+            (scene.camera, scene.render, scene.tone, None, star_seed, source)
+        }
+        None => {
+            let (camera, render, tone) = config::view(&args.view)?;
+            let aspect = render.width as f32 / render.height as f32;
+            let framing = config::frames_the_light(&args.view).then_some(aspect);
+            let star_seed = (args.view.preset.stars() && !args.no_stars).then_some(args.gas.seed);
+            let source = Source::new(
+                &args.gas,
+                &args.bake,
+                args.view.preset,
+                args.density.as_deref(),
+                args.emission.as_deref(),
+            )?;
+            (camera, render, tone, framing, star_seed, source)
+        }
+    };
     let still = Still::of(&args)?;
+    let gas = match &source {
+        Source::Generate { gas, .. } => Some(gas.clone()),
+        _ => None,
+    };
     source.check_memory(Some((render.width, render.height)), render.fronts > 0.0)?;
     if args.gpu && args.bake.bake != BakeMethod::Sweep {
         return Err(Failure(format!(
@@ -331,17 +350,20 @@ pub fn render(args: RenderArgs) -> Result<(), Failure> {
         return Err(Failure("--gpu: this build has no GPU support (built without the `gpu` feature)".into()));
     }
     let output = open_output(&args.output)?;
+    let scene_output = args.save_scene.as_deref().map(open_scene_output).transpose()?;
 
     let report = Reporter::new(args.report.quiet, args.report.timings);
     #[cfg(feature = "gpu")]
     if let Some(gpu) = gpu {
-        let image = gpu_frames(&gpu, source, &camera, (framing, star_seed), &render, args.repeat, &report)?;
+        let (image, camera, bake) =
+            gpu_frames(&gpu, source, &camera, (framing, star_seed), &render, args.repeat, &report)?;
         report.stage("write", || still.write(output, &image, &tone))?;
+        save_scene(scene_output, gas, bake, camera, render, tone)?;
         report.print_timings();
         return Ok(());
     }
     let colours = source.line_colours();
-    let Lit { emission, positions, fronts } = source.light(&report, render.fronts > 0.0)?;
+    let Lit { emission, positions, fronts, bake } = source.light(&report, render.fronts > 0.0)?;
     let camera = match framing {
         Some(aspect) => frame(&emission, &camera, aspect, &report),
         None => camera,
@@ -357,7 +379,41 @@ pub fn render(args: RenderArgs) -> Result<(), Failure> {
     let mut image = render_frames(&volume, &camera, &render, args.repeat, &report)?;
     finish_image(&mut image, colours.as_ref(), stars.as_ref(), &camera, &report)?;
     report.stage("write", || still.write(output, &image, &tone))?;
+    save_scene(scene_output, gas, bake, camera, render, tone)?;
     report.print_timings();
+    Ok(())
+}
+
+/// A scene file to render, refused with one line naming `--scene` and the key at fault.
+fn read_scene(path: &Path) -> Result<nebula::params::Scene, Failure> {
+    nebula::io::scene::read(path).map_err(|e| Failure(format!("--scene {e}")))
+}
+
+/// The `--save-scene` file, opened before any work so that an unwritable path fails first.
+fn open_scene_output(path: &Path) -> Result<AtomicFile, Failure> {
+    expect_extension(path, "toml").map_err(|_| {
+        Failure(format!("--save-scene: expected a file name ending in .toml, got {}", path.display()))
+    })?;
+    AtomicFile::create(path).map_err(|e| Failure(format!("--save-scene {e}")))
+}
+
+/// Writes the run's effective scene where `--save-scene` asked: the gas, the bake with its stars
+/// as placed, the camera as framed.
+fn save_scene(
+    output: Option<AtomicFile>,
+    gas: Option<GasParams>,
+    emission: Option<EmissionParams>,
+    camera: nebula::Camera,
+    render: nebula::RenderParams,
+    tone: nebula::ToneParams,
+) -> Result<(), Failure> {
+    let Some(output) = output else { return Ok(()) };
+    // `--save-scene` is refused beside `--density` and `--emission`, so both are known here.
+    let (Some(gas), Some(emission)) = (gas, emission) else {
+        return Err(Failure("--save-scene: this run's gas does not come from parameters".into()));
+    };
+    let scene = nebula::params::Scene { gas, emission, camera, render, tone };
+    output.write_all_and_commit(nebula::io::scene::to_toml(&scene).as_bytes())?;
     Ok(())
 }
 
@@ -372,7 +428,7 @@ fn gpu_frames(
     params: &nebula::RenderParams,
     repeat: u32,
     report: &Reporter,
-) -> Result<nebula::Image, Failure> {
+) -> Result<(nebula::Image, nebula::Camera, Option<EmissionParams>), Failure> {
     let failed = |e: nebula_gpu::GpuError| Failure(format!("--gpu: {e}"));
     let adapter = gpu.adapter();
     report.note("gpu", format!("{} ({:?}, {:?})", adapter.name, adapter.backend, adapter.device_type));
@@ -452,7 +508,7 @@ fn gpu_frames(
     }
     let mut image = image.expect("at least one frame");
     finish_image(&mut image, colours.as_ref(), stars.as_ref(), &camera, report)?;
-    Ok(image)
+    Ok((image, camera, bake))
 }
 
 /// Renders `repeat` times (for measuring frame time) and keeps the last image.
@@ -502,6 +558,7 @@ pub fn export_emission(args: ExportEmissionArgs) -> Result<(), Failure> {
 #[cfg(feature = "viewer")]
 pub fn view(args: crate::args::ViewerArgs) -> Result<(), Failure> {
     use nebula_viewer::{Backend, Scene, ViewerOptions};
+    let scene_output = args.save_scene.as_deref().map(open_scene_output).transpose()?;
     let scene = match &args.scene {
         Some(path) => nebula_viewer::scene::load(path).map_err(|e| Failure(format!("--scene {e}")))?,
         None => {
@@ -533,6 +590,9 @@ pub fn view(args: crate::args::ViewerArgs) -> Result<(), Failure> {
             Scene { gas, emission, camera, render, tone }
         }
     };
+    if let Some(output) = scene_output {
+        output.write_all_and_commit(nebula::io::scene::to_toml(&scene).as_bytes())?;
+    }
     if let Some(path) = &args.screenshot {
         expect_extension(path, "png").map_err(|_| {
             Failure(format!("--screenshot: expected a file name ending in .png, got {}", path.display()))

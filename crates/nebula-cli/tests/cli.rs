@@ -120,6 +120,58 @@ fn auto_placement_lights_a_seed_the_centre_leaves_dark() {
 }
 
 #[test]
+fn a_saved_scene_renders_the_same_image_again() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // The default: the star placed from the gas, the camera framed, stars drawn.
+    let out = nebula(d, &render_args(&["--timings", "--seed", "7", "--save-scene", "s.toml", "-o", "a.png"]));
+    assert_ok(&out);
+    let scene = nebula::io::scene::read(&d.join("s.toml")).unwrap();
+    // As placed and as framed: the positions --timings prints.
+    let printed = |key: &str| {
+        let line = stderr(&out).lines().find(|l| l.trim_start().starts_with(key)).unwrap().to_string();
+        let numbers: Vec<f32> = line
+            .split(|c: char| !(c.is_ascii_digit() || c == '.' || c == '-' || c == 'e'))
+            .filter_map(|t| t.parse().ok())
+            .collect();
+        numbers
+    };
+    let star = scene.emission.stars[0].position;
+    assert_eq!(printed("star "), vec![star.x, star.y, star.z]);
+    let (eye, target) = (scene.camera.eye, scene.camera.target);
+    assert_eq!(printed("camera "), vec![eye.x, eye.y, eye.z, target.x, target.y, target.z]);
+    assert_eq!((scene.gas.seed, scene.gas.size, scene.render.width), (7, 16, 48));
+    assert_ok(&nebula(d, &["render", "--scene", "s.toml", "-o", "b.png"]));
+    assert_eq!(fs::read(d.join("a.png")).unwrap(), fs::read(d.join("b.png")).unwrap());
+    // The thesis, whose scene draws no stars only when asked.
+    assert_ok(&nebula(d, &render_args(&["--preset", "thesis", "--save-scene", "t.toml", "-o", "t.png"])));
+    assert_ok(&nebula(d, &["render", "--scene", "t.toml", "--no-stars", "-o", "t2.png"]));
+    assert_eq!(fs::read(d.join("t.png")).unwrap(), fs::read(d.join("t2.png")).unwrap());
+    // A scene saved from a scene is the same scene.
+    assert_ok(&nebula(d, &["render", "--scene", "s.toml", "--save-scene", "again.toml", "-o", "c.png"]));
+    assert_eq!(
+        fs::read_to_string(d.join("again.toml")).unwrap(),
+        fs::read_to_string(d.join("s.toml")).unwrap()
+    );
+
+    fs::write(d.join("bad.toml"), "[gas]\nseed = \"five\"\n").unwrap();
+    let out = nebula(d, &["render", "--scene", "bad.toml", "-o", "x.png"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        stderr(&out).contains("gas.seed") && stderr(&out).trim_end().lines().count() == 1,
+        "{}",
+        stderr(&out)
+    );
+    assert!(!d.join("x.png").exists());
+    assert_refused(&["render", "--scene", "missing.toml"], "missing.toml");
+    assert_refused(&["render", "--scene", "s.toml", "--seed", "3"], "--seed");
+    assert_refused(&["render", "--scene", "s.toml", "--width", "30"], "--width");
+    assert_refused(&["render", "--save-scene", "s.txt"], "--save-scene");
+    assert_refused(&["render", "--density", "bad.nrrd", "--save-scene", "s.toml"], "--save-scene");
+    assert_refused(&["view", "--save-scene", "s.txt"], "--save-scene");
+}
+
+#[test]
 fn exr_stills_hold_the_linear_light_and_opacity() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
