@@ -131,10 +131,9 @@ pub struct RenderArgs {
           conflicts_with_all = ["size", "seed", "frequency", "fade_radius", "density_scale", "gain", "contrast",
                                "coupling", "ridges"])]
     pub density: Option<PathBuf>,
-    /// Render this scene file (TOML: gas, stars, bands, camera, image size, tone) instead of the
-    /// flags; its camera is used as it is, without framing.
-    #[arg(long, value_name = "FILE.toml", help_heading = "Input",
-          conflicts_with_all = SCENE_FLAGS, conflicts_with_all = ["density", "emission", "width", "height"])]
+    /// Render this scene file (TOML: gas, stars, bands, camera, image size, tone); flags given
+    /// beside it override its values. Its camera is used as it is, without framing.
+    #[arg(long, value_name = "FILE.toml", help_heading = "Input", conflicts_with_all = ["density", "emission", "preset"])]
     pub scene: Option<PathBuf>,
     /// Write the run's effective scene to this TOML file: every parameter, with the stars as
     /// placed and the camera as framed, so `--scene` renders the same image again.

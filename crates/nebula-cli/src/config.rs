@@ -5,7 +5,9 @@ use nebula::{
     Camera, EmissionParams, GasParams, Preset, Ramp, RenderParams, Star, StarPlacement, ToneParams, Vec3,
 };
 
-use crate::args::{BakeArgs, GasArgs, Numbers, StarArg, ViewArgs};
+use nebula::params::Scene;
+
+use crate::args::{BakeArgs, GasArgs, Numbers, RenderArgs, StarArg, ViewArgs};
 
 fn vec3(n: [f32; 3]) -> Vec3 {
     Vec3::from_array(n)
@@ -43,18 +45,7 @@ pub fn emission(args: &BakeArgs, preset: Preset) -> nebula::Result<(EmissionPara
     } else {
         args.star.clone()
     };
-    let autos: Vec<usize> =
-        given.iter().filter_map(|s| if let StarArg::Auto(n) = s { Some(*n) } else { None }).collect();
-    if autos.len() > 1 {
-        return Err(nebula::Error::invalid(
-            "star",
-            "auto at most once",
-            format!("auto {} times", autos.len()),
-        ));
-    }
-    let auto = autos.first().copied().unwrap_or(0);
-    let stars: Vec<Star> =
-        given.iter().filter_map(|s| if let StarArg::At(s) = s { Some(*s) } else { None }).collect();
+    let (stars, auto) = stars(&given)?;
     let params = EmissionParams {
         stars,
         palette: args.palette,
@@ -65,11 +56,112 @@ pub fn emission(args: &BakeArgs, preset: Preset) -> nebula::Result<(EmissionPara
         method: args.bake,
         colours: args.colors,
     };
-    // Checked with the stars still to be placed standing in at the centre: the count is final.
+    check_with_placeholders(&params, auto)?;
+    Ok((params, auto))
+}
+
+/// The stars given, and how many `auto` asks to place (it may appear once).
+fn stars(given: &[StarArg]) -> nebula::Result<(Vec<Star>, usize)> {
+    let autos: Vec<usize> =
+        given.iter().filter_map(|s| if let StarArg::Auto(n) = s { Some(*n) } else { None }).collect();
+    if autos.len() > 1 {
+        return Err(nebula::Error::invalid(
+            "star",
+            "auto at most once",
+            format!("auto {} times", autos.len()),
+        ));
+    }
+    let stars = given.iter().filter_map(|s| if let StarArg::At(s) = s { Some(*s) } else { None }).collect();
+    Ok((stars, autos.first().copied().unwrap_or(0)))
+}
+
+/// Checks the bake with the stars still to be placed standing in at the centre: the count is final.
+fn check_with_placeholders(params: &EmissionParams, auto: usize) -> nebula::Result<()> {
     let mut checked = params.clone();
     checked.stars.splice(0..0, std::iter::repeat_n(Star::at(Vec3::ZERO), auto));
-    checked.validate()?;
-    Ok((params, auto))
+    checked.validate()
+}
+
+/// A scene file's parameters with the flags typed beside it (`given`, by name) put over them, and
+/// how many stars `--star auto` leaves to place. Validated.
+pub fn scene_with_flags(mut s: Scene, args: &RenderArgs, given: &[String]) -> nebula::Result<(Scene, usize)> {
+    let typed = |name: &str| given.iter().any(|g| g == name);
+    let (g, b, v) = (&args.gas, &args.bake, &args.view);
+    if typed("size") {
+        s.gas.size = g.size;
+    }
+    if typed("seed") {
+        s.gas.seed = g.seed;
+    }
+    if typed("frequency") {
+        s.gas.base_frequency = g.frequency;
+    }
+    if typed("fade_radius") {
+        s.gas.fade_radius = g.fade_radius;
+    }
+    if typed("density_scale") {
+        s.gas.density_scale = g.density_scale.0;
+    }
+    let set = |field: &mut f32, flag: Option<f32>| *field = flag.unwrap_or(*field);
+    set(&mut s.gas.gain, g.gain);
+    set(&mut s.gas.contrast, g.contrast);
+    set(&mut s.gas.coupling, g.coupling);
+    set(&mut s.gas.ridges, g.ridges);
+    set(&mut s.gas.warp, g.warp);
+    let mut auto = 0;
+    if !b.star.is_empty() {
+        (s.emission.stars, auto) = stars(&b.star)?;
+    }
+    if typed("palette") {
+        s.emission.palette = b.palette;
+    }
+    if b.colors.is_some() {
+        s.emission.colours = b.colors;
+    }
+    let ramp = |field: &mut Ramp, flag: Option<Numbers<2>>| {
+        if let Some(n) = flag {
+            *field = Ramp { a: n.0[0], b: n.0[1] };
+        }
+    };
+    ramp(&mut s.emission.oxygen, b.oxygen_ramp);
+    ramp(&mut s.emission.hydrogen, b.hydrogen_ramp);
+    ramp(&mut s.emission.sulfur, b.sulfur_ramp);
+    set(&mut s.emission.sharpness, b.sharpness);
+    if typed("bake") {
+        s.emission.method = b.bake;
+    }
+    if let Some(eye) = v.eye {
+        s.camera.eye = vec3(eye.0);
+    }
+    if let Some(target) = v.target {
+        s.camera.target = vec3(target.0);
+    }
+    if typed("up") {
+        s.camera.up = vec3(v.up.0);
+    }
+    if typed("fov") {
+        s.camera.fov_y_degrees = v.fov;
+    }
+    if typed("width") {
+        s.render.width = v.width;
+    }
+    if typed("height") {
+        s.render.height = v.height;
+    }
+    set(&mut s.render.step, v.step);
+    s.render.jitter = v.jitter.unwrap_or(s.render.jitter);
+    set(&mut s.render.detail, v.detail);
+    set(&mut s.render.fronts, v.fronts);
+    set(&mut s.tone.exposure, v.exposure);
+    s.tone.tone_map = v.tone_map.unwrap_or(s.tone.tone_map);
+    s.tone.srgb = v.encoding.unwrap_or(s.tone.srgb);
+    s.tone.dither = v.dither.unwrap_or(s.tone.dither);
+    s.gas.validate()?;
+    check_with_placeholders(&s.emission, auto)?;
+    s.camera.validate()?;
+    s.render.validate()?;
+    s.tone.validate()?;
+    Ok((s, auto))
 }
 
 /// Whether the camera is to frame the lit nebula: the preset says so and neither the eye nor the

@@ -301,14 +301,15 @@ impl Still {
 }
 
 /// `nebula render`.
-pub fn render(args: RenderArgs) -> Result<(), Failure> {
+pub fn render(args: RenderArgs, given: &[String]) -> Result<(), Failure> {
     let scene = args.scene.as_deref().map(read_scene).transpose()?;
     let (camera, render, tone, framing, star_seed, source) = match scene {
-        // A scene is rendered as it is: its camera is not framed; stars are drawn unless asked
-        // not to (a scene does not say which preset made it).
+        // A scene is rendered as it is, with the flags typed beside it over it: its camera is not
+        // framed; stars are drawn unless asked not to (a scene does not say which preset made it).
         Some(scene) => {
+            let (scene, auto_stars) = config::scene_with_flags(scene, &args, given)?;
             let star_seed = (!args.no_stars).then_some(scene.gas.seed);
-            let bake = Bake { params: scene.emission, auto_stars: 0 };
+            let bake = Bake { params: scene.emission, auto_stars };
             let source = Source::Generate { gas: scene.gas, bake };
             (scene.camera, scene.render, scene.tone, None, star_seed, source)
         }

@@ -12,8 +12,9 @@ mod sysmem;
 
 use std::process::ExitCode;
 
-use clap::Parser;
 use clap::error::ErrorKind;
+use clap::parser::ValueSource;
+use clap::{CommandFactory, FromArgMatches, Parser};
 
 use args::{Cli, Command, ExportCommand};
 
@@ -34,10 +35,24 @@ fn main() -> ExitCode {
             }
         }
     }
-    let cli = match Cli::try_parse() {
+    let matches = match Cli::command().try_get_matches() {
+        Ok(matches) => matches,
+        Err(e) => return clap_failure(e),
+    };
+    let cli = match Cli::from_arg_matches(&matches) {
         Ok(cli) => cli,
         Err(e) => return clap_failure(e),
     };
+    // The flags typed on the command line (not defaulted): what overrides a scene file.
+    let given: Vec<String> = matches
+        .subcommand_matches("render")
+        .map(|m| {
+            m.ids()
+                .filter(|id| m.value_source(id.as_str()) == Some(ValueSource::CommandLine))
+                .map(|id| id.to_string())
+                .collect()
+        })
+        .unwrap_or_default();
     let command = match cli.command {
         Some(command) => command,
         // A bare `nebula` renders the default nebula.
@@ -47,7 +62,7 @@ fn main() -> ExitCode {
         },
     };
     let result = match command {
-        Command::Render(args) => jobs::render(args),
+        Command::Render(args) => jobs::render(args, &given),
         Command::Export(ExportCommand::Density(args)) => jobs::export_density(args),
         Command::Export(ExportCommand::Emission(args)) => jobs::export_emission(args),
         Command::View(args) => jobs::view(args),

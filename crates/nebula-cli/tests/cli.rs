@@ -164,8 +164,33 @@ fn a_saved_scene_renders_the_same_image_again() {
     );
     assert!(!d.join("x.png").exists());
     assert_refused(&["render", "--scene", "missing.toml"], "missing.toml");
-    assert_refused(&["render", "--scene", "s.toml", "--seed", "3"], "--seed");
-    assert_refused(&["render", "--scene", "s.toml", "--width", "30"], "--width");
+    assert_refused(&["render", "--scene", "s.toml", "--preset", "thesis"], "--preset");
+
+    // Flags typed beside a scene override its values, and only those.
+    let text = fs::read_to_string(d.join("s.toml")).unwrap();
+    assert!(text.contains("seed = 7\n"), "{text}");
+    fs::write(d.join("s9.toml"), text.replace("seed = 7\n", "seed = 9\n")).unwrap();
+    assert_ok(&nebula(d, &["render", "--scene", "s9.toml", "-o", "nine.png"]));
+    let over = ["render", "--scene", "s.toml", "--seed", "9", "--width", "30", "--star", "0.2,0,0"];
+    assert_ok(&nebula(d, &[&over[..], &["--save-scene", "over.toml", "-o", "over.png"]].concat()));
+    let over_scene = nebula::io::scene::read(&d.join("over.toml")).unwrap();
+    let expected = nebula::params::Scene {
+        gas: nebula::GasParams { seed: 9, ..scene.gas.clone() },
+        emission: nebula::EmissionParams {
+            stars: vec![nebula::Star::at(nebula::Vec3::new(0.2, 0.0, 0.0))],
+            ..scene.emission.clone()
+        },
+        render: nebula::RenderParams { width: 30, ..scene.render.clone() },
+        ..scene.clone()
+    };
+    assert_eq!(over_scene, expected);
+    assert_eq!(decode(&d.join("over.png")).0, 30);
+    assert_ok(&nebula(d, &["render", "--scene", "s.toml", "--seed", "9", "-o", "seed9.png"]));
+    assert_eq!(fs::read(d.join("seed9.png")).unwrap(), fs::read(d.join("nine.png")).unwrap());
+    let out = nebula(d, &["render", "--scene", "s.toml", "--fronts", "9", "-o", "bad.png"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(stderr(&out).starts_with("error: --fronts: "), "{}", stderr(&out));
+    assert!(!d.join("bad.png").exists());
     assert_refused(&["render", "--save-scene", "s.txt"], "--save-scene");
     assert_refused(&["render", "--density", "bad.nrrd", "--save-scene", "s.toml"], "--save-scene");
     assert_refused(&["view", "--save-scene", "s.txt"], "--save-scene");
