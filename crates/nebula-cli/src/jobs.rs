@@ -39,8 +39,8 @@ impl From<Error> for Failure {
 }
 
 /// The camera moved to frame the lit nebula, reported with the timings.
-fn frame(emission: &Emission, camera: &nebula::Camera, aspect: f32, report: &Reporter) -> nebula::Camera {
-    let framed = report.stage("frame", || nebula::render::framing::frame(emission, camera, aspect));
+fn frame(framing: impl FnOnce() -> nebula::Camera, report: &Reporter) -> nebula::Camera {
+    let framed = report.stage("frame", framing);
     let (e, t) = (framed.eye, framed.target);
     report.note("camera", format!("eye {},{},{} target {},{},{} (framed)", e.x, e.y, e.z, t.x, t.y, t.z));
     framed
@@ -141,7 +141,10 @@ impl Source {
 
     /// The emission volume, and where its stars are (none known for a read emission volume).
     fn emission(self, report: &Reporter) -> Result<(Emission, Vec<nebula::Vec3>), Failure> {
-        self.light(report, false).map(|lit| (lit.emission, lit.positions))
+        match self.light(report, false)? {
+            Lit { light: Light::Baked(emission), positions, .. } => Ok((emission, positions)),
+            Lit { light: Light::Fronts { .. }, .. } => unreachable!("asked for the baked light"),
+        }
     }
 
     /// The emission volume and its stars, and with `fronts` (where there is a density) what
@@ -152,7 +155,7 @@ impl Source {
                 let emission = report
                     .stage("read", || nrrd::load_emission(path, report))
                     .map_err(|e| input_error("--emission", e))?;
-                return Ok(Lit { emission, positions: Vec::new(), fronts: None, bake: None });
+                return Ok(Lit { light: Light::Baked(emission), positions: Vec::new(), bake: None });
             }
             Source::Density { path, bake, .. } => {
                 let density = report.stage("read", || nrrd::load_density(path, report));
@@ -164,25 +167,60 @@ impl Source {
         };
         let bake = bake.place(&density, report);
         let positions = positions(&bake);
-        if !fronts {
-            let emission = bake_stage(&density, &bake, report)?;
-            return Ok(Lit { emission, positions, fronts: None, bake: Some(bake) });
-        }
-        let (emission, depths) =
-            report.stage("bake", || nebula::bake::bake_keeping_depths(&density, &bake, report))?;
-        let bands = nebula::bake::Bands::of(&bake);
-        Ok(Lit { emission, positions, fronts: Some((density, depths, bands)), bake: Some(bake) })
+        let light = if fronts {
+            // Only the depths: the caster applies the bands itself.
+            let depths = report.stage("bake", || nebula::bake::depths(&density, &bake, report))?;
+            Light::Fronts { density, depths, bands: nebula::bake::Bands::of(&bake) }
+        } else {
+            Light::Baked(bake_stage(&density, &bake, report)?)
+        };
+        Ok(Lit { light, positions, bake: Some(bake) })
     }
 }
 
-/// A baked nebula: its emission, its stars, and for render-time fronts the density, the depths
-/// toward the stars and the bands.
+/// A baked nebula: its light, its stars, and the bake's parameters with the stars as placed
+/// (none for a read emission volume).
 struct Lit {
-    emission: Emission,
+    light: Light,
     positions: Vec<nebula::Vec3>,
-    fronts: Option<(Density, Vec<f32>, nebula::bake::Bands)>,
-    /// The bake's parameters with the stars as placed; none for a read emission volume.
     bake: Option<EmissionParams>,
+}
+
+/// The light as the caster takes it: a baked emission volume, or for render-time fronts the
+/// density, each voxel's depth toward the stars and the bands.
+enum Light {
+    Baked(Emission),
+    Fronts { density: Density, depths: Vec<f32>, bands: nebula::bake::Bands },
+}
+
+impl Light {
+    /// The camera moved to frame the light; the same camera either way for the same nebula.
+    fn frame(&self, camera: &nebula::Camera, aspect: f32) -> nebula::Camera {
+        use nebula::render::framing;
+        match self {
+            Light::Baked(emission) => framing::frame(emission, camera, aspect),
+            Light::Fronts { density, depths, bands } => {
+                framing::frame_fronts(density, depths, bands, camera, aspect)
+            }
+        }
+    }
+
+    /// The neutral density at a point, as the caster samples it (the emission's alpha is the
+    /// density's neutral channel).
+    fn opacity_at(&self, p: nebula::Vec3) -> f32 {
+        match self {
+            Light::Baked(emission) => emission.0.sample(p).w,
+            Light::Fronts { density, .. } => density.0.sample(p).w,
+        }
+    }
+
+    /// The compact copy the fast caster renders.
+    fn into_render_volume(self) -> nebula::Result<RenderVolume> {
+        match self {
+            Light::Baked(emission) => RenderVolume::new(&emission),
+            Light::Fronts { density, depths, bands } => RenderVolume::with_fronts(&density, &depths, bands),
+        }
+    }
 }
 
 fn positions(params: &EmissionParams) -> Vec<nebula::Vec3> {
@@ -200,14 +238,13 @@ impl Stars {
     fn measure(
         seed: u64,
         stars: &[nebula::Vec3],
-        emission: &Emission,
+        opacity_at: impl Fn(nebula::Vec3) -> f32,
         camera: &nebula::Camera,
         step: f32,
     ) -> Stars {
-        let ionizing = stars
-            .iter()
-            .map(|&s| (s, nebula::render::stars::transmittance(emission, camera.eye, s, step)))
-            .collect();
+        let transmittance =
+            |s| nebula::render::stars::transmittance_through(&opacity_at, camera.eye, s, step);
+        let ionizing = stars.iter().map(|&s| (s, transmittance(s))).collect();
         Stars { seed, ionizing }
     }
 
@@ -364,19 +401,14 @@ pub fn render(args: RenderArgs, given: &[String]) -> Result<(), Failure> {
         return Ok(());
     }
     let colours = source.line_colours();
-    let Lit { emission, positions, fronts, bake } = source.light(&report, render.fronts > 0.0)?;
+    let Lit { light, positions, bake } = source.light(&report, render.fronts > 0.0)?;
     let camera = match framing {
-        Some(aspect) => frame(&emission, &camera, aspect, &report),
+        Some(aspect) => frame(|| light.frame(&camera, aspect), &report),
         None => camera,
     };
-    let stars = star_seed.map(|seed| Stars::measure(seed, &positions, &emission, &camera, render.step));
-    let volume = match fronts {
-        Some((density, depths, bands)) => {
-            drop(emission);
-            report.stage("prepare", || RenderVolume::with_fronts(&density, &depths, bands))?
-        }
-        None => report.stage("prepare", || RenderVolume::new(&emission))?,
-    };
+    let opacity_at = |p| light.opacity_at(p);
+    let stars = star_seed.map(|seed| Stars::measure(seed, &positions, opacity_at, &camera, render.step));
+    let volume = report.stage("prepare", || light.into_render_volume())?;
     let mut image = render_frames(&volume, &camera, &render, args.repeat, &report)?;
     finish_image(&mut image, colours.as_ref(), stars.as_ref(), &camera, &report)?;
     report.stage("write", || still.write(output, &image, &tone))?;
@@ -490,11 +522,13 @@ fn gpu_frames(
         None
     };
     let camera = match (framing, &light) {
-        (Some(aspect), Some(light)) => frame(light, camera, aspect, report),
+        (Some(aspect), Some(light)) => {
+            frame(|| nebula::render::framing::frame(light, camera, aspect), report)
+        }
         _ => camera.clone(),
     };
     let stars = star_seed.map(|seed| match &light {
-        Some(light) => Stars::measure(seed, &stars, light, &camera, params.step),
+        Some(light) => Stars::measure(seed, &stars, |p| light.0.sample(p).w, &camera, params.step),
         None => Stars { seed, ionizing: Vec::new() },
     });
     drop(light);

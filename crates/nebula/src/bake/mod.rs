@@ -89,10 +89,28 @@ pub fn bake_keeping_depths(
     params: &EmissionParams,
     progress: &dyn Progress,
 ) -> Result<(Emission, Vec<f32>)> {
-    params.validate()?;
+    let depths = depths(density, params, progress)?;
     let volume = &density.0;
     let n = volume.size();
     let mut out = Volume::try_zeroed(n)?;
+    out.voxels_mut()
+        .par_chunks_mut(n * n)
+        .zip(volume.voxels().par_chunks(n * n))
+        .zip(depths.par_chunks(n * n))
+        .for_each(|((slice, rho), depth)| {
+            for ((voxel, &rho), &x) in slice.iter_mut().zip(rho).zip(depth) {
+                *voxel = emit(rho, x, params);
+            }
+        });
+    Ok((Emission(out), depths))
+}
+
+/// Every voxel's smallest scaled depth toward the stars, in storage order, by the bake's method:
+/// all that render-time fronts need beside the density, without the emission volume.
+pub fn depths(density: &Density, params: &EmissionParams, progress: &dyn Progress) -> Result<Vec<f32>> {
+    params.validate()?;
+    let volume = &density.0;
+    let n = volume.size();
     progress.start(Stage::Bake, (n * params.stars.len()) as u64);
     let depths = match params.method {
         BakeMethod::Exact => {
@@ -112,17 +130,8 @@ pub fn bake_keeping_depths(
         }
         BakeMethod::Sweep => scaled_depths(density, params, progress)?,
     };
-    out.voxels_mut()
-        .par_chunks_mut(n * n)
-        .zip(volume.voxels().par_chunks(n * n))
-        .zip(depths.par_chunks(n * n))
-        .for_each(|((slice, rho), depth)| {
-            for ((voxel, &rho), &x) in slice.iter_mut().zip(rho).zip(depth) {
-                *voxel = emit(rho, x, params);
-            }
-        });
     progress.finish();
-    Ok((Emission(out), depths))
+    Ok(depths)
 }
 
 /// Every voxel's smallest x_k / L_k over the stars, by one sweep per star, in storage order.

@@ -5,7 +5,8 @@
 use glam::Vec3;
 use rayon::prelude::*;
 
-use crate::grid::Emission;
+use crate::bake::Bands;
+use crate::grid::{Density, Emission, Volume};
 use crate::params::Camera;
 
 /// The smallest radius framed, in cube units: a star that lights only a dot is shown in its
@@ -22,18 +23,49 @@ pub const FILL: f32 = 0.9;
 /// [`SHARE`] of the light; `None` for a volume without light.
 pub fn light_extent(emission: &Emission) -> Option<(Vec3, f32)> {
     let volume = &emission.0;
+    extent_of(volume, |v: [f32; 4]| [v[0], v[1], v[2]], |i| volume.voxels()[i])
+}
+
+/// [`light_extent`] of the light `bands` give `density` at `depths` (each voxel's smallest scaled
+/// depth, in storage order): the same as of the emission volume they bake, without baking it.
+pub fn fronts_extent(density: &Density, depths: &[f32], bands: &Bands) -> Option<(Vec3, f32)> {
+    let volume = &density.0;
+    if depths.len() != volume.voxels().len() {
+        return None;
+    }
+    extent_of(volume, |(rho, x): ([f32; 4], f32)| bands.light(rho, x), |i| (volume.voxels()[i], depths[i]))
+}
+
+/// The extent of the light `light` gives each voxel's `value` (by storage index) in a volume
+/// of `volume`'s size; `None` also where the luminances (4 bytes a voxel) cannot be had, which
+/// leaves the camera as it is.
+fn extent_of<T>(
+    volume: &Volume,
+    light: impl Fn(T) -> [f32; 3] + Sync,
+    value: impl Fn(usize) -> T + Sync,
+) -> Option<(Vec3, f32)> {
     let n = volume.size();
-    let luminance = |v: [f32; 4]| 0.2126 * v[0] + 0.7152 * v[1] + 0.0722 * v[2];
+    // Worked out once, for the two passes below (the light of fronts costs three bands a voxel).
+    let mut luminances = Vec::new();
+    if luminances.try_reserve_exact(n * n * n).is_err() {
+        return None;
+    }
+    (0..n * n * n)
+        .into_par_iter()
+        .map(|i| {
+            let v = light(value(i));
+            0.2126 * v[0] + 0.7152 * v[1] + 0.0722 * v[2]
+        })
+        .collect_into_vec(&mut luminances);
+    let luminance = |i: usize| luminances[i];
     // Per slice, in order: the weighted sum of positions, the weight, and the peak.
-    let slices: Vec<([f64; 4], f32)> = volume
-        .voxels()
-        .par_chunks(n * n)
-        .enumerate()
-        .map(|(z, slice)| {
+    let slices: Vec<([f64; 4], f32)> = (0..n)
+        .into_par_iter()
+        .map(|z| {
             let mut sum = [0.0f64; 4];
             let mut peak = 0.0f32;
-            for (i, &v) in slice.iter().enumerate() {
-                let l = luminance(v);
+            for i in 0..n * n {
+                let l = luminance(z * n * n + i);
                 if l > 0.0 {
                     let p = volume.centre(i % n, i / n, z);
                     let w = f64::from(l);
@@ -60,14 +92,12 @@ pub fn light_extent(emission: &Emission) -> Option<(Vec3, f32)> {
     // luminance (per slice, combined in order).
     const BINS: usize = 512;
     let reach = 2.0 * 3f32.sqrt();
-    let histogram = volume
-        .voxels()
-        .par_chunks(n * n)
-        .enumerate()
-        .map(|(z, slice)| {
+    let histogram = (0..n)
+        .into_par_iter()
+        .map(|z| {
             let mut h = vec![0.0f64; BINS];
-            for (i, &v) in slice.iter().enumerate() {
-                let l = luminance(v);
+            for i in 0..n * n {
+                let l = luminance(z * n * n + i);
                 if l > 0.0 {
                     let d = (volume.centre(i % n, i / n, z) - centre).length();
                     h[((d / reach * BINS as f32) as usize).min(BINS - 1)] += f64::from(l);
@@ -97,7 +127,23 @@ pub fn light_extent(emission: &Emission) -> Option<(Vec3, f32)> {
 /// camera itself where there is no light. Deterministic whatever the thread count: the sums are
 /// taken slice by slice and combined in order, and the maximum is exact.
 pub fn frame(emission: &Emission, camera: &Camera, aspect: f32) -> Camera {
-    let Some((centre, radius)) = light_extent(emission) else {
+    frame_extent(light_extent(emission), camera, aspect)
+}
+
+/// [`frame`] for the light of render-time fronts ([`fronts_extent`]): the same camera as the
+/// emission volume they bake would give.
+pub fn frame_fronts(
+    density: &Density,
+    depths: &[f32],
+    bands: &Bands,
+    camera: &Camera,
+    aspect: f32,
+) -> Camera {
+    frame_extent(fronts_extent(density, depths, bands), camera, aspect)
+}
+
+fn frame_extent(extent: Option<(Vec3, f32)>, camera: &Camera, aspect: f32) -> Camera {
+    let Some((centre, radius)) = extent else {
         return camera.clone();
     };
     let back = (camera.eye - camera.target).normalize_or(Vec3::Z);
@@ -171,5 +217,20 @@ mod tests {
         .unwrap();
         let emission = crate::bake(&gas, &crate::EmissionParams::default(), &crate::Silent).unwrap();
         crate::sys::same_on_one_thread_and_three(|| frame(&emission, &Camera::default(), 1.5));
+    }
+
+    #[test]
+    fn fronts_frame_as_the_emission_they_bake() {
+        let gas = crate::GasParams { size: 24, ..crate::Preset::Default.gas() };
+        let density = crate::generate(&gas, &crate::Silent).unwrap();
+        let params = crate::Preset::Default.emission_params().with_star(Vec3::new(0.2, 0.1, 0.0));
+        let (emission, depths) = crate::bake::bake_keeping_depths(&density, &params, &crate::Silent).unwrap();
+        let bands = Bands::of(&params);
+        assert_eq!(fronts_extent(&density, &depths, &bands), light_extent(&emission));
+        assert!(light_extent(&emission).is_some());
+        let camera = Camera::default();
+        assert_eq!(frame_fronts(&density, &depths, &bands, &camera, 1.5), frame(&emission, &camera, 1.5));
+        // Depths that do not fit the density frame nothing.
+        assert_eq!(fronts_extent(&density, &depths[1..], &bands), None);
     }
 }
