@@ -11,7 +11,7 @@ use clap::{Args, Parser, Subcommand};
 use nebula::io::exr::Precision;
 use nebula::skybox::{Engine, Layout};
 use nebula::{
-    BakeMethod, Camera, EmissionParams, GasParams, Palette, Preset, RenderParams, Star, ToneMap, Vec3,
+    BakeMethod, Camera, EmissionParams, GasParams, Model, Palette, Preset, RenderParams, Star, ToneMap, Vec3,
 };
 
 #[derive(Debug, Parser)]
@@ -361,6 +361,47 @@ pub struct BakeArgs {
     /// How the optical depth toward the star is computed: exact integrates every voxel's segment.
     #[arg(long, value_name = "METHOD", default_value = BakeMethod::default().name(), value_parser = named(&BakeMethod::ALL, BakeMethod::name))]
     pub bake: BakeMethod,
+    #[command(flatten)]
+    pub physical: PhysicalArgs,
+}
+
+/// The physical emission model's inputs (`nebula::params::PhysicalParams`).
+#[derive(Debug, Args)]
+#[command(next_help_heading = "Physical model (--model physical)")]
+pub struct PhysicalArgs {
+    /// What turns the gas into light: thesis (bands of optical depth toward the stars) or physical (photoionization: each star's ionizing photons through the gas, hydrogen's ionized fraction from ionization and recombination, the lines from the ionization state; sizes in parsecs).
+    #[arg(long, value_name = "MODEL", default_value = Model::default().name(), value_parser = named(&Model::ALL, Model::name))]
+    pub model: Model,
+    /// The cube's side in parsecs [default: 16].
+    #[arg(long, allow_hyphen_values = true, value_name = "PC", value_parser = parse_number)]
+    pub cube_size_pc: Option<f64>,
+    /// Hydrogen number density in cm^-3 where the hydrogen channel is 1 [default: 100].
+    #[arg(long, allow_hyphen_values = true, value_name = "N0", value_parser = parse_number)]
+    pub hydrogen_density: Option<f64>,
+    /// Ionizing photons per second: one rate for every star, or one per star, comma-separated [default: 5.62e48, an O7 V star].
+    #[arg(long, allow_hyphen_values = true, value_name = "Q[,Q...]", value_parser = parse_numbers)]
+    pub ionizing_photons: Option<Rates>,
+    /// Gas temperature in kelvin; it sets the recombination coefficient [default: 1e4].
+    #[arg(long, allow_hyphen_values = true, value_name = "K", value_parser = parse_number)]
+    pub temperature: Option<f64>,
+    /// Megayears since the stars turned on in neutral gas: the ionization front on its way out. Without it, the equilibrium.
+    #[arg(long, allow_hyphen_values = true, value_name = "MYR", value_parser = parse_number)]
+    pub age: Option<f64>,
+}
+
+/// Photon rates as typed: one or more numbers.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rates(pub Vec<f64>);
+
+fn parse_number(s: &str) -> Result<f64, String> {
+    s.trim().parse::<f64>().map_err(|_| "expected a number".to_string())
+}
+
+fn parse_numbers(s: &str) -> Result<Rates, String> {
+    s.split(',')
+        .map(|v| v.trim().parse::<f64>().map_err(|_| "expected numbers separated by commas".to_string()))
+        .collect::<Result<Vec<_>, _>>()
+        .map(Rates)
 }
 
 #[derive(Debug, Args)]

@@ -2,12 +2,13 @@
 //! `validate` methods; this module only translates.
 
 use nebula::{
-    Camera, EmissionParams, GasParams, Preset, Ramp, RenderParams, Star, StarPlacement, ToneParams, Vec3,
+    Camera, EmissionParams, GasParams, PhysicalParams, Preset, Ramp, RenderParams, Star, StarPlacement,
+    ToneParams, Vec3,
 };
 
 use nebula::params::Scene;
 
-use crate::args::{BakeArgs, GasArgs, LookArgs, Numbers, StarArg, ViewArgs};
+use crate::args::{BakeArgs, GasArgs, LookArgs, Numbers, PhysicalArgs, StarArg, ViewArgs};
 
 fn vec3(n: [f32; 3]) -> Vec3 {
     Vec3::from_array(n)
@@ -55,9 +56,22 @@ pub fn emission(args: &BakeArgs, preset: Preset) -> nebula::Result<(EmissionPara
         sharpness: args.sharpness.unwrap_or(preset.sharpness()),
         method: args.bake,
         colours: args.colors,
+        model: args.physical.model,
+        physical: physical(&args.physical, PhysicalParams::default()),
     };
     check_with_placeholders(&params, auto)?;
     Ok((params, auto))
+}
+
+/// The physical model's inputs: `base` with the flags given put over it.
+fn physical(args: &PhysicalArgs, base: PhysicalParams) -> PhysicalParams {
+    PhysicalParams {
+        cube_size_pc: args.cube_size_pc.unwrap_or(base.cube_size_pc),
+        hydrogen_density: args.hydrogen_density.unwrap_or(base.hydrogen_density),
+        ionizing_photons: args.ionizing_photons.as_ref().map_or(base.ionizing_photons, |r| r.0.clone()),
+        temperature: args.temperature.unwrap_or(base.temperature),
+        age: args.age.or(base.age),
+    }
 }
 
 /// The stars given, and how many `auto` asks to place (it may appear once).
@@ -141,6 +155,10 @@ pub fn scene_with_flags(mut s: Scene, flags: SceneFlags) -> nebula::Result<(Scen
     if typed("bake") {
         s.emission.method = b.bake;
     }
+    if typed("model") {
+        s.emission.model = b.physical.model;
+    }
+    s.emission.physical = physical(&b.physical, s.emission.physical);
     if let Some(v) = flags.view {
         if let Some(eye) = v.eye {
             s.camera.eye = vec3(eye.0);

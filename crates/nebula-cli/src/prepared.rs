@@ -8,7 +8,7 @@ use nebula::io::nrrd;
 use nebula::memory::Peak;
 use nebula::params::colour::LineColours;
 use nebula::render::fast::{self, RenderVolume};
-use nebula::{Density, Emission, EmissionParams, GasParams, Preset};
+use nebula::{Density, Emission, EmissionParams, GasParams, Model, Preset};
 
 use crate::args::{BakeArgs, GasArgs};
 use crate::config;
@@ -102,12 +102,19 @@ impl Source {
 
     /// Refuses the job if its volumes (and image) would not fit in the memory available now.
     pub fn check_memory(&self, image: Option<(u32, u32)>, fronts: bool) -> Result<(), Failure> {
+        let fronts = fronts && !self.is_physical();
+        let bake = match self.bake() {
+            Some(bake) if bake.params.model == Model::Physical => {
+                Peak::Ionizing(bake.params.stars.len() + bake.auto_stars)
+            }
+            _ => Peak::TwoVolumes,
+        };
         let phases: &[Peak] = match (self, image.is_some()) {
             (Source::Emission { .. }, true) => &[Peak::VolumeAndRenderCopy],
             (Source::Emission { .. }, false) => &[Peak::OneVolume],
-            (_, true) if fronts => &[Peak::TwoVolumes, Peak::DensityAndFrontsCopy],
-            (_, true) => &[Peak::TwoVolumes, Peak::VolumeAndRenderCopy],
-            (_, false) => &[Peak::TwoVolumes],
+            (_, true) if fronts => &[bake, Peak::DensityAndFrontsCopy],
+            (_, true) => &[bake, Peak::VolumeAndRenderCopy],
+            (_, false) => &[bake],
         };
         match self {
             Source::Generate { gas, .. } => {
@@ -124,6 +131,22 @@ impl Source {
                 check_memory(size, phases, image, || format!("--size {size}"))
             }
         }
+    }
+
+    /// How to bake, where there is a density to bake.
+    fn bake(&self) -> Option<&Bake> {
+        match self {
+            Source::Generate { bake, .. } | Source::Density { bake, .. } | Source::Made { bake, .. } => {
+                Some(bake)
+            }
+            Source::Emission { .. } => None,
+        }
+    }
+
+    /// Whether the light comes from the physical model, which bakes an emission volume: it has no
+    /// render-time fronts.
+    pub fn is_physical(&self) -> bool {
+        self.bake().is_some_and(|b| b.params.model == Model::Physical)
     }
 
     /// How rendered channels become colour, where the palette does it per pixel (unknown, and so
@@ -328,6 +351,7 @@ impl Prepared {
         (read_back, star_seed): (bool, Option<u64>),
         report: &Reporter,
     ) -> Result<Self, Failure> {
+        let fronts = fronts && !source.is_physical();
         match device {
             None => Prepared::cpu(source, fronts, star_seed, report),
             #[cfg(feature = "gpu")]

@@ -45,8 +45,8 @@ pub use gas::generate;
 pub use glam::{Vec3, Vec4};
 pub use grid::{Density, Emission, Volume};
 pub use params::{
-    BakeMethod, Camera, EmissionParams, GasParams, Palette, Preset, Ramp, RenderParams, Scene, Star,
-    StarPlacement, ToneMap, ToneParams,
+    BakeMethod, Camera, EmissionParams, GasParams, Model, Palette, PhysicalParams, Preset, Ramp,
+    RenderParams, Scene, Star, StarPlacement, ToneMap, ToneParams,
 };
 pub use render::Image;
 pub use render::reference::render;

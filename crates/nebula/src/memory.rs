@@ -20,6 +20,9 @@ pub enum Peak {
     /// A density kept to be baked again (an animation moving its stars) beside a copy of it
     /// going through the bake and [`Peak::DensityAndFrontsCopy`] or [`Peak::VolumeAndRenderCopy`].
     Rebaking,
+    /// A density going through the physical model's bake for this many stars
+    /// (`bake::photoionization`): its per-voxel fields and one star's octant boxes.
+    Ionizing(usize),
 }
 
 /// A density, its depths toward the stars and the fast caster's copy of both.
@@ -38,6 +41,7 @@ pub fn job_bytes(size: usize, peak: Peak, image: Option<(u32, u32)>) -> Option<u
         Peak::TwoVolumes => volume.checked_mul(2)?.checked_add(sweep_bytes(size)?)?,
         Peak::VolumeAndRenderCopy => volume.checked_add(RenderVolume::bytes(size)?)?,
         Peak::DensityAndFrontsCopy => fronts_copy(size)?,
+        Peak::Ionizing(stars) => volume.checked_add(ionizing_bytes(size, stars)?)?,
         Peak::Rebaking => {
             let baking = (volume.checked_mul(2)?.checked_add(sweep_bytes(size)?)?).max(fronts_copy(size)?);
             volume.checked_add(baking)?.checked_add(RenderVolume::bytes(size)?)?
@@ -48,6 +52,17 @@ pub fn job_bytes(size: usize, peak: Peak, image: Option<(u32, u32)>) -> Option<u
         None => 0,
     };
     volumes.checked_add(image)
+}
+
+/// The physical bake's buffers beside the density: per voxel the hydrogen density, four neutral
+/// fractions (the state, the step's start, the mean and the next mean), one flux per star, the
+/// other stars' rates (with several) and the survival (4 bytes each); and one star's octant boxes,
+/// five `f32` a voxel with a ghost layer (mean opacity, opacity, and the three results).
+fn ionizing_bytes(size: usize, stars: usize) -> Option<u64> {
+    let n = u64::try_from(size).ok()?;
+    let per_voxel = 4 * (6 + stars as u64 + u64::from(stars > 1));
+    let boxes = n.checked_add(1)?.checked_pow(3)?.checked_mul(20)?;
+    n.checked_pow(3)?.checked_mul(per_voxel)?.checked_add(boxes)
 }
 
 /// The sweep's buffers at their peak: one star's mean-opacity boxes (one `f32` a voxel, with a
@@ -77,5 +92,9 @@ mod tests {
         let fronts = job_bytes(256, Peak::DensityAndFrontsCopy, None).unwrap() - (256 << 20) - (64 << 20);
         assert!(fronts > 160 << 20 && fronts < 170 << 20, "{fronts}");
         assert_eq!(job_bytes(usize::MAX / 2, Peak::OneVolume, None), None);
+        // The physical bake: 6 fields and 1 flux at 4 bytes a voxel, 20 bytes of boxes over 257^3.
+        let ionizing = job_bytes(256, Peak::Ionizing(1), None).unwrap() - (256 << 20);
+        assert_eq!(ionizing, 28 * 256u64.pow(3) + 20 * 257u64.pow(3));
+        assert!(job_bytes(256, Peak::Ionizing(3), None) > job_bytes(256, Peak::Ionizing(1), None));
     }
 }

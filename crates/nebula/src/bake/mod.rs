@@ -7,6 +7,7 @@
 
 pub mod exact;
 pub mod opacity;
+pub mod photoionization;
 pub mod placement;
 pub mod schedule;
 pub mod sweep;
@@ -15,7 +16,7 @@ use rayon::prelude::*;
 
 use crate::error::Result;
 use crate::grid::{Density, Emission, Volume, channel};
-use crate::params::{BakeMethod, EmissionParams, Ramp};
+use crate::params::{BakeMethod, EmissionParams, Model, Ramp};
 use crate::sys::progress::{Progress, Stage};
 use exact::columns_exact;
 use opacity::optical_depth;
@@ -78,7 +79,13 @@ impl Bands {
 /// With several stars each voxel takes its bands at the smallest of x_k / L_k: the light of the
 /// star that reaches it best, as an ionization front is set by its nearest, brightest source.
 /// The sweep costs one pass per star.
+///
+/// With `model = physical` the light comes from hydrogen's ionization state instead
+/// (`photoionization`).
 pub fn bake(density: &Density, params: &EmissionParams, progress: &dyn Progress) -> Result<Emission> {
+    if params.model == Model::Physical {
+        return photoionization::bake(density, params, progress);
+    }
     bake_keeping_depths(density, params, progress).map(|(emission, _)| emission)
 }
 
@@ -109,6 +116,13 @@ pub fn bake_keeping_depths(
 /// all that render-time fronts need beside the density, without the emission volume.
 pub fn depths(density: &Density, params: &EmissionParams, progress: &dyn Progress) -> Result<Vec<f32>> {
     params.validate()?;
+    if params.model == Model::Physical {
+        return Err(crate::Error::invalid(
+            "fronts",
+            "off with --model physical (its light is baked from the ionization state)",
+            "on",
+        ));
+    }
     let volume = &density.0;
     let n = volume.size();
     progress.start(Stage::Bake, (n * params.stars.len()) as u64);

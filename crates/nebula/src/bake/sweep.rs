@@ -70,7 +70,7 @@ pub(crate) fn layout(size: usize, star: Vec3) -> (Vec3, [Vec<Side>; 3]) {
 
 impl Side {
     #[inline]
-    fn index(self, outward: usize) -> usize {
+    pub(crate) fn index(self, outward: usize) -> usize {
         (self.start as isize + self.step * outward as isize) as usize
     }
 }
@@ -164,7 +164,7 @@ impl MeanOpacity {
 }
 
 impl Side {
-    fn contains(self, g: usize) -> bool {
+    pub(crate) fn contains(self, g: usize) -> bool {
         self.outward_signed(g).is_some()
     }
 
@@ -173,7 +173,7 @@ impl Side {
         (o >= 0 && (o as usize) < self.len).then_some(o as usize)
     }
 
-    fn outward(self, g: usize) -> usize {
+    pub(crate) fn outward(self, g: usize) -> usize {
         self.outward_signed(g).expect("index on this side")
     }
 }

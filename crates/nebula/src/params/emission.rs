@@ -3,6 +3,7 @@
 use glam::Vec3;
 
 use super::check_coordinate;
+use super::physical::{Model, PhysicalParams};
 use crate::error::{Error, Result};
 
 /// The curved ramp of one element: strength 1 at the middle of (a, b), falling to 0 at its ends.
@@ -291,6 +292,10 @@ pub struct EmissionParams {
     /// the palette's. Default none.
     #[cfg_attr(feature = "serde", serde(skip_serializing_if = "Option::is_none"))]
     pub colours: Option<[[f32; 3]; 3]>,
+    /// What turns the density into light. Default `thesis`.
+    pub model: Model,
+    /// The physical model's inputs (`[emission.physical]`), read where `model` is `physical`.
+    pub physical: PhysicalParams,
 }
 
 impl Default for EmissionParams {
@@ -304,6 +309,8 @@ impl Default for EmissionParams {
             method: BakeMethod::Sweep,
             sharpness: Ramp::THESIS_SHARPNESS,
             colours: None,
+            model: Model::Thesis,
+            physical: PhysicalParams::default(),
         }
     }
 }
@@ -358,6 +365,17 @@ impl EmissionParams {
         }
         self.oxygen.validate("oxygen-ramp")?;
         self.hydrogen.validate("hydrogen-ramp")?;
-        self.sulfur.validate("sulfur-ramp")
+        self.sulfur.validate("sulfur-ramp")?;
+        if self.model == Model::Physical {
+            if self.method != BakeMethod::Sweep {
+                return Err(Error::invalid(
+                    "bake",
+                    "sweep with --model physical (its transfer is the sweep's)",
+                    self.method.name(),
+                ));
+            }
+            self.physical.validate(self.stars.len())?;
+        }
+        Ok(())
     }
 }

@@ -4,6 +4,7 @@
 pub mod animation;
 mod emission;
 mod gas;
+mod physical;
 mod preset;
 mod scene;
 mod view;
@@ -13,6 +14,10 @@ use glam::Vec3;
 pub mod colour;
 pub use emission::{BakeMethod, EmissionParams, Palette, Ramp, Star, StarPlacement};
 pub use gas::GasParams;
+pub use physical::{
+    HYDROGEN_CROSS_SECTION, MEGAYEAR_S, Model, O7V_PHOTONS, PARSEC_CM, PhysicalParams, case_b_recombination,
+    front_radius, recombination_time, stromgren_radius,
+};
 pub use preset::{Preset, Ramps};
 pub use scene::Scene;
 pub use view::{Camera, RenderParams, ToneMap, ToneParams};
