@@ -209,6 +209,8 @@ pub enum ExportCommand {
     Density(ExportDensityArgs),
     /// Write the baked emission (channels r, g, b, alpha).
     Emission(ExportEmissionArgs),
+    /// Write hydrogen's ionized fraction x by the physical model (one float channel, NRRD).
+    Ionization(ExportIonizationArgs),
 }
 
 #[derive(Debug, Args)]
@@ -289,6 +291,27 @@ pub struct ExportEmissionArgs {
     /// The file to write: NRRD (.nrrd) or OpenVDB (.vdb: a float grid density, the opacity, and a
     /// vec3s grid emission, the light).
     #[arg(short, long, value_name = "FILE.nrrd|FILE.vdb", default_value = "emission.nrrd")]
+    pub output: PathBuf,
+    #[command(flatten)]
+    pub report: ReportArgs,
+}
+
+#[derive(Debug, Args)]
+pub struct ExportIonizationArgs {
+    #[command(flatten)]
+    pub gas: GasArgs,
+    #[command(flatten)]
+    pub bake: BakeArgs,
+    /// The preset whose gas and star these are (as for `export emission`).
+    #[arg(long, default_value = Preset::default().name(), value_parser = named(&Preset::ALL, Preset::name))]
+    pub preset: Preset,
+    /// Ionize this exported density volume instead of generating one.
+    #[arg(long, value_name = "FILE.nrrd", help_heading = "Input",
+          conflicts_with_all = ["size", "seed", "frequency", "fade_radius", "density_scale", "gain", "contrast",
+                               "coupling", "ridges"])]
+    pub density: Option<PathBuf>,
+    /// The NRRD file to write: the ionized fraction, one float per voxel, placed as the other volumes.
+    #[arg(short, long, value_name = "FILE.nrrd", default_value = "ionization.nrrd")]
     pub output: PathBuf,
     #[command(flatten)]
     pub report: ReportArgs,

@@ -7,9 +7,9 @@ use std::path::{Path, PathBuf};
 use nebula::io::exr::Precision;
 use nebula::io::{AtomicFile, nrrd, png};
 use nebula::memory::{self, Peak};
-use nebula::{BakeMethod, Error, human_bytes};
+use nebula::{BakeMethod, Error, Model, human_bytes};
 
-use crate::args::{ExportDensityArgs, ExportEmissionArgs, RenderArgs};
+use crate::args::{ExportDensityArgs, ExportEmissionArgs, ExportIonizationArgs, RenderArgs};
 use crate::config;
 use crate::prepared::{Bake, Device, Prepared, Source, placed_stars};
 use crate::report::Reporter;
@@ -315,6 +315,26 @@ pub fn export_emission(args: ExportEmissionArgs) -> Result<(), Failure> {
     let report = Reporter::new(args.report.quiet, args.report.timings);
     let (emission, _) = source.emission(&report)?;
     report.stage("write", || format.write(output, &emission.0, nrrd::VolumeKind::Emission, &report))?;
+    report.print_timings();
+    Ok(())
+}
+
+/// `nebula export ionization`: the physical model's ionized fraction (there is none in the
+/// thesis's model, so `--model` does not matter here).
+pub fn export_ionization(args: ExportIonizationArgs) -> Result<(), Failure> {
+    expect_extension(&args.output, "nrrd")?;
+    let mut bake = args.bake;
+    bake.physical.model = Model::Physical;
+    let source = Source::new(&args.gas, &bake, args.preset, args.density.as_deref(), None)?;
+    source.check_memory(None, false)?;
+    let output = open_output(&args.output)?;
+
+    let report = Reporter::new(args.report.quiet, args.report.timings);
+    let ionization = source.ionization(&report)?;
+    let ionized: Vec<f32> = ionization.neutral.iter().map(|y| 1.0 - y).collect();
+    report.stage("write", || {
+        output.write_with(|out| nrrd::write_scalar(out, ionization.size, &ionized, "ionization", &report))
+    })?;
     report.print_timings();
     Ok(())
 }

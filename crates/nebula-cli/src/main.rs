@@ -68,6 +68,7 @@ fn main() -> ExitCode {
         Command::Render(args) => jobs::render(args, &given),
         Command::Export(ExportCommand::Density(args)) => jobs::export_density(args),
         Command::Export(ExportCommand::Emission(args)) => jobs::export_emission(args),
+        Command::Export(ExportCommand::Ionization(args)) => jobs::export_ionization(args),
         Command::View(args) => jobs::view(args, &given),
         Command::Skybox(args) => skybox::run(args, &given),
         Command::Animate(args) => animate::run(args, &given),

@@ -4,6 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
+use nebula::bake::photoionization::Ionization;
 use nebula::io::nrrd;
 use nebula::memory::Peak;
 use nebula::params::colour::LineColours;
@@ -133,6 +134,33 @@ impl Source {
         }
     }
 
+    /// The density, generated or read, and the bake's parameters with the stars placed from it.
+    /// Not for a read emission volume.
+    fn density(self, report: &Reporter) -> Result<(Density, EmissionParams), Failure> {
+        let (density, bake) = match self {
+            Source::Emission { .. } => unreachable!("an emission volume has no density"),
+            Source::Density { path, bake, .. } => {
+                let density = report.stage("read", || nrrd::load_density(path, report));
+                (density.map_err(|e| input_error("--density", e))?, bake)
+            }
+            Source::Generate { gas, bake } => {
+                (report.stage("generate", || nebula::generate(&gas, report))?, bake)
+            }
+            Source::Made { density, bake } => (density, bake),
+        };
+        let bake = bake.place(&density, report);
+        Ok((density, bake))
+    }
+
+    /// Hydrogen's ionization state by the physical model, whatever `--model` says.
+    pub fn ionization(mut self, report: &Reporter) -> Result<Ionization, Failure> {
+        if let Source::Generate { bake, .. } | Source::Density { bake, .. } | Source::Made { bake, .. } = &mut self {
+            bake.params.model = Model::Physical;
+        }
+        let (density, bake) = self.density(report)?;
+        Ok(report.stage("bake", || nebula::bake::photoionization::ionize(&density, &bake, report))?)
+    }
+
     /// How to bake, where there is a density to bake.
     fn bake(&self) -> Option<&Bake> {
         match self {
@@ -178,16 +206,8 @@ impl Source {
                     .map_err(|e| input_error("--emission", e))?;
                 return Ok(Lit { light: Light::Baked(emission), positions: Vec::new(), bake: None });
             }
-            Source::Density { path, bake, .. } => {
-                let density = report.stage("read", || nrrd::load_density(path, report));
-                (density.map_err(|e| input_error("--density", e))?, bake)
-            }
-            Source::Generate { gas, bake } => {
-                (report.stage("generate", || nebula::generate(&gas, report))?, bake)
-            }
-            Source::Made { density, bake } => (density, bake),
+            source => source.density(report)?,
         };
-        let bake = bake.place(&density, report);
         let positions = positions(&bake);
         let light = if fronts {
             // Only the depths: the caster applies the bands itself.

@@ -1,6 +1,6 @@
 // The emission bake on the GPU. Mirrors `nebula::bake::sweep` (the mean opacity toward the star
 // by short characteristics, octant by octant) and `nebula::bake::emit`, in the layer order of
-// `nebula::bake::schedule`, whose tests check it.
+// `nebula::bake::schedule`, whose tests check it. `layers.wgsl` is prepended.
 //
 // The CPU sweeps each octant in lexicographic order; here an octant is swept in layers, each in
 // three dispatches (faces, edges, corner), as `nebula::bake::schedule` explains. The value each
@@ -23,26 +23,6 @@ struct SweepUniforms {
     depth_cap: f32,         // where `keep_depths` caps the depths
     _pad1: u32,
     _pad2: u32,
-}
-
-// Keep in sync with `Octant` in src/params.rs.
-struct Octant {
-    start: vec4<i32>,
-    step: vec4<i32>,
-    lens: vec4<u32>,
-    across: vec4<u32>,      // per axis: ghost density 0: none, 1: across the star's plane, 2: own first voxel
-    shift: vec4<u32>,       // per axis: floor(|offset|) of the first column
-    offset: u32,            // where the octant's box starts in `mean`
-    _pad0: u32,
-    _pad1: u32,
-    _pad2: u32,
-}
-
-// Keep in sync with `LayerUniforms` in src/params.rs.
-struct LayerUniforms {
-    layer: u32,
-    phase: u32,
-    _pad: vec2<u32>,
 }
 
 @group(0) @binding(0) var<uniform> u: SweepUniforms;
@@ -101,12 +81,6 @@ fn kappa_star() -> f32 {
     return kappa(mix(mix(x00, x10, f.y), mix(x01, x11, f.y), f.z));
 }
 
-fn box_index(oct: Octant, o: vec3<i32>) -> u32 {
-    let l = oct.lens.xyz + 1u;
-    let s = vec3<u32>(o + 1);
-    return oct.offset + s.x + l.x * (s.y + l.y * s.z);
-}
-
 // `nebula::bake::sweep::Octant::voxel`: the general rule for one voxel, ending in
 // `nebula::bake::sweep::cell_update`.
 fn sweep_voxel(oct: Octant, o: vec3<i32>) {
@@ -152,57 +126,6 @@ fn sweep_voxel(oct: Octant, o: vec3<i32>) {
         }
     }
     mean[box_index(oct, o)] = mu_q + (0.5 * (kp + k_q) - mu_q) * inv;
-}
-
-// `nebula::bake::schedule::layer_voxel`: the `t`-th voxel of phase `phase` of layer `l` in an
-// octant of lengths `len` and shifts `shift`, or (-1, -1, -1). Phase 1: exactly one axis at l
-// (the layer's faces); 2: exactly two (its edges); 3: all three (its corner). An axis is at l
-// where its outward index is l - shift.
-fn layer_voxel(len: vec3<i32>, shift: vec3<i32>, l: i32, phase: u32, t_in: i32) -> vec3<i32> {
-    var t = t_in;
-    let at = vec3<i32>(l) - shift;                   // the outward index that puts an axis at l
-    let on = (at >= vec3<i32>(0)) & (at < len);        // whether that index exists
-    let below = clamp(at, vec3<i32>(0), len);         // how many indices lie below l
-    let none = vec3<i32>(-1);
-    if phase == 1u {
-        for (var axis = 0; axis < 3; axis++) {
-            if !on[axis] {
-                continue;
-            }
-            let i = (axis + 1) % 3;
-            let j = (axis + 2) % 3;
-            let count = below[i] * below[j];
-            if t < count {
-                var v = vec3<i32>(0);
-                v[axis] = at[axis];
-                v[i] = t % max(below[i], 1);
-                v[j] = t / max(below[i], 1);
-                return v;
-            }
-            t -= count;
-        }
-        return none;
-    }
-    if phase == 2u {
-        for (var free = 0; free < 3; free++) {
-            let i = (free + 1) % 3;
-            let j = (free + 2) % 3;
-            if !on[i] || !on[j] {
-                continue;
-            }
-            if t < below[free] {
-                var v = at;
-                v[free] = t;
-                return v;
-            }
-            t -= below[free];
-        }
-        return none;
-    }
-    if t == 0 && all(on) {
-        return at;
-    }
-    return none;
 }
 
 // `nebula::bake::sweep::Octant::sweep`, one phase of one layer of every octant at a time, in the

@@ -3,13 +3,17 @@
 
 use nebula::bake::schedule::{self, LayerOctant};
 use nebula::bake::sweep::Side;
-use nebula::{BakeMethod, EmissionParams, Star};
+use nebula::{BakeMethod, EmissionParams, Model, Star};
 
 use crate::params::{LayerUniforms, Octant, SweepUniforms};
 use crate::{Gpu, GpuError, GpuFronts, GpuVolume, Result, buffer_with};
 
+/// `shaders/bake.wgsl` after the layer order it shares with the physical bake.
+pub(crate) const BAKE_WGSL: &str =
+    concat!(include_str!("../shaders/layers.wgsl"), include_str!("../shaders/bake.wgsl"));
+
 /// Layer uniforms sit at this stride so that each dispatch can bind its own with a dynamic offset.
-const LAYER_STRIDE: u64 = 256;
+pub(crate) const LAYER_STRIDE: u64 = 256;
 
 #[derive(Debug)]
 pub(crate) struct Pipelines {
@@ -23,11 +27,11 @@ pub(crate) struct Pipelines {
     keep_depths_layout: wgpu::BindGroupLayout,
 }
 
-fn entry(binding: u32, ty: wgpu::BindingType) -> wgpu::BindGroupLayoutEntry {
+pub(crate) fn entry(binding: u32, ty: wgpu::BindingType) -> wgpu::BindGroupLayoutEntry {
     wgpu::BindGroupLayoutEntry { binding, visibility: wgpu::ShaderStages::COMPUTE, ty, count: None }
 }
 
-fn uniform(dynamic: bool) -> wgpu::BindingType {
+pub(crate) fn uniform(dynamic: bool) -> wgpu::BindingType {
     wgpu::BindingType::Buffer {
         ty: wgpu::BufferBindingType::Uniform,
         has_dynamic_offset: dynamic,
@@ -35,7 +39,7 @@ fn uniform(dynamic: bool) -> wgpu::BindingType {
     }
 }
 
-fn storage(read_only: bool) -> wgpu::BindingType {
+pub(crate) fn storage(read_only: bool) -> wgpu::BindingType {
     wgpu::BindingType::Buffer {
         ty: wgpu::BufferBindingType::Storage { read_only },
         has_dynamic_offset: false,
@@ -43,7 +47,7 @@ fn storage(read_only: bool) -> wgpu::BindingType {
     }
 }
 
-const DENSITY: wgpu::BindingType = wgpu::BindingType::Texture {
+pub(crate) const DENSITY: wgpu::BindingType = wgpu::BindingType::Texture {
     sample_type: wgpu::TextureSampleType::Float { filterable: true },
     view_dimension: wgpu::TextureViewDimension::D3,
     multisampled: false,
@@ -51,7 +55,10 @@ const DENSITY: wgpu::BindingType = wgpu::BindingType::Texture {
 
 impl Pipelines {
     pub(crate) fn new(device: &wgpu::Device) -> Self {
-        let module = device.create_shader_module(wgpu::include_wgsl!("../shaders/bake.wgsl"));
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("bake.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(BAKE_WGSL.into()),
+        });
         let make = |label: &str, entries: &[wgpu::BindGroupLayoutEntry]| {
             let layout = device
                 .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some(label), entries });
@@ -114,7 +121,7 @@ impl Pipelines {
 }
 
 /// The shader's view of one octant.
-fn octant_uniforms(octant: &LayerOctant) -> Octant {
+pub(crate) fn octant_uniforms(octant: &LayerOctant) -> Octant {
     let [x, y, z] = octant.sides;
     let ghosts = octant.ghosts.map(|g| g as u32);
     Octant {
@@ -175,23 +182,29 @@ impl StarSweep {
         Ok(StarSweep { uniforms, octants, dispatches: schedule::dispatches(&layer_octants), mean_bytes })
     }
 
-    /// One dynamic-offset block of layer uniforms per dispatch.
-    fn layer_data(&self) -> Vec<u8> {
-        let mut data = vec![0u8; self.dispatches.len().max(1) * LAYER_STRIDE as usize];
-        for (k, &(layer, phase, _)) in self.dispatches.iter().enumerate() {
-            let at = k * LAYER_STRIDE as usize;
-            let block = LayerUniforms { layer, phase, _pad: [0; 2] };
-            data[at..at + std::mem::size_of::<LayerUniforms>()].copy_from_slice(bytemuck::bytes_of(&block));
-        }
-        data
+}
+
+/// One dynamic-offset block of layer uniforms per dispatch.
+pub(crate) fn layer_data(dispatches: &[(u32, u32, u32)]) -> Vec<u8> {
+    let mut data = vec![0u8; dispatches.len().max(1) * LAYER_STRIDE as usize];
+    for (k, &(layer, phase, _)) in dispatches.iter().enumerate() {
+        let at = k * LAYER_STRIDE as usize;
+        let block = LayerUniforms { layer, phase, _pad: [0; 2] };
+        data[at..at + std::mem::size_of::<LayerUniforms>()].copy_from_slice(bytemuck::bytes_of(&block));
     }
+    data
 }
 
 impl Gpu {
     /// Bakes the emission volume from a density volume on the GPU, like `nebula::bake` with the
     /// `sweep` method: one sweep per star, each folded into the smallest scaled depth, then the
     /// bands.
+    ///
+    /// With `model = physical`, the physical model's bake instead (`bake_physical`).
     pub fn bake(&self, density: &GpuVolume, params: &EmissionParams) -> Result<GpuVolume> {
+        if params.model == Model::Physical {
+            return self.bake_physical(density, params);
+        }
         self.bake_inner(density, params, false).map(|(emission, _)| emission)
     }
 
@@ -203,6 +216,11 @@ impl Gpu {
         density: &GpuVolume,
         params: &EmissionParams,
     ) -> Result<(GpuVolume, GpuFronts)> {
+        if params.model == Model::Physical {
+            return Err(GpuError::Unsupported(
+                "the physical model bakes an emission volume: it has no render-time fronts".into(),
+            ));
+        }
         let (emission, depths) = self.bake_inner(density, params, true)?;
         let depths = depths.expect("asked for");
         Ok((emission, GpuFronts { depths, bands: nebula::bake::Bands::of(params) }))
@@ -269,7 +287,7 @@ impl Gpu {
                 let uniform =
                     buffer_with(d, "sweep uniforms", bytemuck::bytes_of(&sweep.uniforms), U::UNIFORM);
                 let octants = buffer_with(d, "octants", bytemuck::cast_slice(&sweep.octants), U::STORAGE);
-                let layers = buffer_with(d, "layers", &sweep.layer_data(), U::UNIFORM);
+                let layers = buffer_with(d, "layers", &layer_data(&sweep.dispatches), U::UNIFORM);
                 let sweep_group = group(
                     &self.bake.sweep_layout,
                     &[

@@ -9,6 +9,7 @@
 
 mod bake;
 mod generate;
+mod photoionization;
 pub mod params;
 mod render;
 
@@ -66,6 +67,7 @@ pub struct Gpu {
     info: wgpu::AdapterInfo,
     generate: generate::Pipelines,
     bake: bake::Pipelines,
+    photoionization: photoionization::Pipelines,
     render: render::Pipelines,
 }
 
@@ -95,8 +97,9 @@ impl Gpu {
     pub fn from_device(device: wgpu::Device, queue: wgpu::Queue, info: wgpu::AdapterInfo) -> Self {
         let generate = generate::Pipelines::new(&device);
         let bake = bake::Pipelines::new(&device);
+        let photoionization = photoionization::Pipelines::new(&device);
         let render = render::Pipelines::new(&device);
-        Gpu { device, queue, info, generate, bake, render }
+        Gpu { device, queue, info, generate, bake, photoionization, render }
     }
 
     /// What the adapter says it is.

@@ -47,6 +47,26 @@ pub struct SweepUniforms {
     pub _pad2: u32,
 }
 
+/// `shaders/photoionization.wgsl`: `PhysicalUniforms`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub struct PhysicalUniforms {
+    /// The star in grid coordinates (xyz) and its strength (w, `Units::strengths`).
+    pub star: [f32; 4],
+    pub size: u32,
+    pub octant_count: u32,
+    pub voxel_depth: f32,
+    pub dt: f32,
+    /// Colours; the temperature scale of H-alpha in `hydrogen[3]`.
+    pub hydrogen: [f32; 4],
+    pub oxygen: [f32; 4],
+    pub sulfur: [f32; 4],
+    pub equilibrium: u32,
+    pub several: u32,
+    pub first: u32,
+    pub _pad: u32,
+}
+
 /// `shaders/bake.wgsl`: `Octant`.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Pod, Zeroable)]
@@ -172,7 +192,7 @@ mod tests {
     #[test]
     fn layouts_match_the_wgsl() {
         let generate = include_str!("../shaders/generate.wgsl");
-        let bake = include_str!("../shaders/bake.wgsl");
+        let bake = crate::bake::BAKE_WGSL;
         let render = crate::render::RENDER_WGSL;
         let tonemap = include_str!("../shaders/tonemap.wgsl");
         let stars = crate::render::STARS_WGSL;
@@ -216,6 +236,25 @@ mod tests {
         );
         check!(bake, Octant { start, step, lens, across, shift, offset, _pad0, _pad1, _pad2 });
         check!(bake, LayerUniforms { layer, phase, _pad });
+        let physical = crate::photoionization::PHOTOIONIZATION_WGSL;
+        check!(
+            physical,
+            PhysicalUniforms {
+                star,
+                size,
+                octant_count,
+                voxel_depth,
+                dt,
+                hydrogen,
+                oxygen,
+                sulfur,
+                equilibrium,
+                several,
+                first,
+                _pad
+            }
+        );
+        check!(physical, Octant { start, step, lens, across, shift, offset, _pad0, _pad1, _pad2 });
         check!(
             render,
             RenderUniforms {

@@ -127,6 +127,51 @@ fn bake_matches_the_cpu() {
 }
 
 #[test]
+fn the_physical_bake_matches_the_cpu() {
+    let Some(gpu) = gpu() else { return };
+    let gas = nebula::generate(&GasParams { size: 40, seed: 5, ..GasParams::default() }, &Silent).unwrap();
+    let on_gpu = gpu.upload(&gas.0).unwrap();
+    let rounded = nebula::Density(gpu.download(&on_gpu).unwrap());
+    let physical = |stars: Vec<Star>, photons: Vec<f64>, age: Option<f64>| EmissionParams {
+        stars,
+        model: nebula::Model::Physical,
+        physical: nebula::PhysicalParams {
+            cube_size_pc: 16.0,
+            ionizing_photons: photons,
+            age,
+            ..nebula::PhysicalParams::default()
+        },
+        ..EmissionParams::default()
+    };
+    let cases = [
+        // At equilibrium: inside, off a corner outside, in the outer half voxel.
+        physical(vec![Star::at(Vec3::new(0.1, -0.05, 0.02))], vec![5e48], None),
+        physical(vec![Star::at(Vec3::new(2.5, 0.4, -0.1))], vec![5e49], None),
+        physical(vec![Star::at(Vec3::new(-1.0 + 0.25 / 20.0, 0.1, 0.2))], vec![5e48], None),
+        // On its way out, 2000 years (1.6 recombination times at 100 cm^-3) after the star
+        // turned on.
+        physical(vec![Star::at(Vec3::ZERO)], vec![5e48], Some(0.002)),
+        // Two stars whose regions meet.
+        physical(vec![Star::at(Vec3::new(-0.3, 0.0, 0.0)), Star::at(Vec3::new(0.3, 0.1, 0.0))], vec![3e48, 2e48], None),
+    ];
+    for params in cases {
+        let cpu = nebula::bake(&rounded, &params, &Silent).unwrap();
+        let baked = gpu.download(&gpu.bake(&on_gpu, &params).unwrap()).unwrap();
+        let (worst, mean) = differences(&cpu.0, &baked);
+        let lit = cpu.0.voxels().iter().filter(|v| v[0] + v[1] + v[2] > 1e-3).count();
+        eprintln!(
+            "physical bake, stars {:?}, age {:?}: {lit} voxels lit, largest difference {worst:.2e}, mean {mean:.2e}",
+            params.stars.iter().map(|s| s.position).collect::<Vec<_>>(),
+            params.physical.age
+        );
+        assert!(lit > 1000, "the case lights {lit} voxels");
+        // The light is stored in half precision (2^-11 relative); the transfer agrees far closer.
+        assert!(worst < 5e-3, "largest difference {worst}");
+        assert!(mean < 1e-4, "mean difference {mean}");
+    }
+}
+
+#[test]
 fn baked_optical_depths_match_the_cpu() {
     // With the default ramps most voxels lie beyond every band (x > 0.4) and emit nothing on
     // either side, hiding depth errors there. Ramps spanning the volume's whole range of depths

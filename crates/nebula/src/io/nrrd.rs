@@ -101,6 +101,50 @@ pub fn write(
     Ok(())
 }
 
+/// Writes one `f32` per voxel (`values`, in storage order, for a cube of `size` voxels a side) as
+/// a three-dimensional NRRD placed as the four-channel volumes are, with `nebula volume:=NAME`.
+pub fn write_scalar(
+    out: &mut impl Write,
+    size: usize,
+    values: &[f32],
+    name: &str,
+    progress: &dyn Progress,
+) -> std::io::Result<()> {
+    let n = size;
+    assert_eq!(values.len(), n * n * n, "one value a voxel");
+    let spacing = 2.0 / n as f64;
+    let origin = -1.0 + 1.0 / n as f64;
+    write!(
+        out,
+        "NRRD0004\n\
+         # Written by nebula {version}\n\
+         content: nebula {name}\n\
+         type: float\n\
+         dimension: 3\n\
+         space dimension: 3\n\
+         sizes: {n} {n} {n}\n\
+         space directions: ({spacing},0,0) (0,{spacing},0) (0,0,{spacing})\n\
+         space origin: ({origin},{origin},{origin})\n\
+         centers: cell cell cell\n\
+         kinds: domain domain domain\n\
+         labels: \"x\" \"y\" \"z\"\n\
+         endian: little\n\
+         encoding: raw\n\
+         nebula volume:={name}\n\n",
+        version = env!("CARGO_PKG_VERSION"),
+    )?;
+    let mut bytes = Vec::with_capacity(n * n * 4);
+    progress.start(Stage::Write, n as u64);
+    for slice in values.chunks(n * n) {
+        bytes.clear();
+        bytes.extend(slice.iter().flat_map(|v| v.to_le_bytes()));
+        out.write_all(&bytes)?;
+        progress.advance(1);
+    }
+    progress.finish();
+    Ok(())
+}
+
 /// Writes a volume into an already opened atomic file and commits it.
 pub fn write_file(
     file: AtomicFile,
