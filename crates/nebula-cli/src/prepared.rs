@@ -154,7 +154,9 @@ impl Source {
 
     /// Hydrogen's ionization state by the physical model, whatever `--model` says.
     pub fn ionization(mut self, report: &Reporter) -> Result<Ionization, Failure> {
-        if let Source::Generate { bake, .. } | Source::Density { bake, .. } | Source::Made { bake, .. } = &mut self {
+        if let Source::Generate { bake, .. } | Source::Density { bake, .. } | Source::Made { bake, .. } =
+            &mut self
+        {
             bake.params.model = Model::Physical;
         }
         let (density, bake) = self.density(report)?;

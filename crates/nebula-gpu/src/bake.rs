@@ -181,7 +181,6 @@ impl StarSweep {
         };
         Ok(StarSweep { uniforms, octants, dispatches: schedule::dispatches(&layer_octants), mean_bytes })
     }
-
 }
 
 /// One dynamic-offset block of layer uniforms per dispatch.

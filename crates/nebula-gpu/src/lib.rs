@@ -9,8 +9,8 @@
 
 mod bake;
 mod generate;
-mod photoionization;
 pub mod params;
+mod photoionization;
 mod render;
 
 use std::fmt;

@@ -69,15 +69,30 @@ impl Pipelines {
                     entry(10, rw()),
                 ],
             ),
-            begin_step: make("begin_step", &[entry(0, uniform(false)), entry(6, rw()), entry(7, rw()), entry(8, rw())]),
+            begin_step: make(
+                "begin_step",
+                &[entry(0, uniform(false)), entry(6, rw()), entry(7, rw()), entry(8, rw())],
+            ),
             other_rates: make(
                 "other_rates",
-                &[entry(0, uniform(false)), entry(3, DENSITY), entry(6, rw()), entry(8, rw()), entry(9, rw())],
+                &[
+                    entry(0, uniform(false)),
+                    entry(3, DENSITY),
+                    entry(6, rw()),
+                    entry(8, rw()),
+                    entry(9, rw()),
+                ],
             ),
             survival: make("survival", &[entry(0, uniform(false)), entry(6, rw()), entry(9, rw())]),
             emit: make(
                 "emit",
-                &[entry(0, uniform(false)), entry(3, DENSITY), entry(6, rw()), entry(7, rw()), entry(11, write)],
+                &[
+                    entry(0, uniform(false)),
+                    entry(3, DENSITY),
+                    entry(6, rw()),
+                    entry(7, rw()),
+                    entry(11, write),
+                ],
             ),
         }
     }

@@ -152,7 +152,11 @@ fn the_physical_bake_matches_the_cpu() {
         // turned on.
         physical(vec![Star::at(Vec3::ZERO)], vec![5e48], Some(0.002)),
         // Two stars whose regions meet.
-        physical(vec![Star::at(Vec3::new(-0.3, 0.0, 0.0)), Star::at(Vec3::new(0.3, 0.1, 0.0))], vec![3e48, 2e48], None),
+        physical(
+            vec![Star::at(Vec3::new(-0.3, 0.0, 0.0)), Star::at(Vec3::new(0.3, 0.1, 0.0))],
+            vec![3e48, 2e48],
+            None,
+        ),
     ];
     for params in cases {
         let cpu = nebula::bake(&rounded, &params, &Silent).unwrap();

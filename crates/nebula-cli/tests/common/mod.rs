@@ -41,3 +41,22 @@ pub fn decode(path: &Path) -> (u32, u32, Vec<u8>) {
     buf.truncate(info.buffer_size());
     (info.width, info.height, buf)
 }
+
+/// Bad input: exit code 2, one line on stderr naming `names`, and nothing written.
+pub fn assert_refused(args: &[&str], names: &str) {
+    let dir = tempfile::tempdir().unwrap();
+    let bad_volume = dir.path().join("bad.nrrd");
+    fs::write(
+        &bad_volume,
+        b"NRRD0004\ntype: float\ndimension: 4\nsizes: 4 8 8 8\nencoding: raw\nendian: little\n\n\0\0\0\0",
+    )
+    .unwrap();
+    let before = files_in(dir.path());
+    let out = nebula(dir.path(), args);
+    let text = stderr(&out);
+    assert_eq!(out.status.code(), Some(2), "{args:?}: {text}");
+    assert_eq!(text.trim_end().lines().count(), 1, "{args:?}: not one line: {text}");
+    assert!(text.contains(names), "{args:?}: '{text}' does not name {names}");
+    assert!(!text.contains("panicked"), "{args:?}: {text}");
+    assert_eq!(files_in(dir.path()), before, "{args:?} left files behind");
+}
