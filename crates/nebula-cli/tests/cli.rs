@@ -894,6 +894,25 @@ fn an_unattended_viewer_run_ends_on_a_failure() {
 }
 
 #[test]
+fn the_viewer_shows_the_physical_model_on_both_back_ends() {
+    let dir = tempfile::tempdir().unwrap();
+    for (backend, name) in [(None, "gpu.png"), (Some("--cpu"), "cpu.png")] {
+        let mut extra =
+            vec!["--model", "physical", "--star", "0,0,0", "--save-scene", "s.toml", "--screenshot", name];
+        extra.extend(backend);
+        let Some(out) = view_under_xvfb(dir.path(), &extra) else { return };
+        assert_ok(&out);
+        assert_shows_the_nebula(&dir.path().join(name));
+        let shown = nebula::io::scene::read(&dir.path().join("s.toml")).unwrap();
+        assert_eq!(shown.emission.model, nebula::Model::Physical);
+    }
+    let (_, _, gpu) = decode(&dir.path().join("gpu.png"));
+    let (_, _, cpu) = decode(&dir.path().join("cpu.png"));
+    assert_ne!(gpu, vec![0; gpu.len()]);
+    assert_ne!(cpu, vec![0; cpu.len()]);
+}
+
+#[test]
 fn flags_beside_a_viewer_scene_override_it() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();

@@ -168,7 +168,7 @@ impl Gpu {
 
             let colours = params.element_colours();
             let uniforms = |star: [f32; 4], first: bool| {
-                let block = PhysicalUniforms {
+                PhysicalUniforms {
                     star,
                     size: n as u32,
                     octant_count: 0,
@@ -181,8 +181,7 @@ impl Gpu {
                     several: u32::from(sweeps.len() > 1),
                     first: u32::from(first),
                     _pad: 0,
-                };
-                block
+                }
             };
             let uniform_buffer =
                 |block: &PhysicalUniforms| buffer_with(d, "physical uniforms", bytemuck::bytes_of(block), U::UNIFORM);

@@ -18,6 +18,12 @@ pub fn check_viewable(scene: &Scene) -> Result<(), String> {
     Ok(())
 }
 
+/// Whether the scene's light is cast with render-time fronts: asked for, and from the thesis's
+/// model (the physical model bakes its light from the ionization state).
+pub fn fronts_at_render_time(scene: &Scene) -> bool {
+    scene.render.fronts > 0.0 && scene.emission.model == nebula::Model::Thesis
+}
+
 /// Reads a scene file the viewer can show.
 pub fn load(path: &Path) -> Result<Scene, String> {
     let scene = nebula::io::scene::read(path).map_err(|e| e.to_string())?;

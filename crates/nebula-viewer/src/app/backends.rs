@@ -130,10 +130,13 @@ impl GpuEngine {
         density: GpuVolume,
         params: &nebula::EmissionParams,
     ) -> nebula_gpu::Result<()> {
-        let baked = self.gpu.bake_keeping_depths(&density, params);
+        let baked = if params.model == nebula::Model::Physical {
+            self.gpu.bake(&density, params).map(|emission| (emission, None))
+        } else {
+            self.gpu.bake_keeping_depths(&density, params).map(|(emission, fronts)| (emission, Some(fronts)))
+        };
         self.density = Some(density);
-        let (emission, fronts) = baked?;
-        (self.emission, self.fronts) = (Some(emission), Some(fronts));
+        (self.emission, self.fronts) = baked.map(|(emission, fronts)| (Some(emission), fronts))?;
         Ok(())
     }
 

@@ -41,7 +41,8 @@ impl Dirty {
         Dirty {
             gas: old.gas != new.gas,
             // Render-time fronts need a render volume of their own kind on the CPU.
-            bake: old.emission != new.emission || (old.render.fronts > 0.0) != (new.render.fronts > 0.0),
+            bake: old.emission != new.emission
+                || crate::scene::fronts_at_render_time(old) != crate::scene::fronts_at_render_time(new),
             frame: old.camera != new.camera || old.render != new.render || old.tone != new.tone,
         }
     }
@@ -146,7 +147,7 @@ impl ViewerApp {
             return;
         }
         let (gas, emission) = (self.scene.gas.clone(), self.scene.emission.clone());
-        let fronts = self.scene.render.fronts > 0.0;
+        let fronts = crate::scene::fronts_at_render_time(&self.scene);
         if self.dirty.gas {
             self.dirty.gas = false;
             self.dirty.bake = false;

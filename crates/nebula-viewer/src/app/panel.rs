@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use egui::{Color32, SliderClamping};
-use nebula::{Palette, ToneMap};
+use nebula::{Model, Palette, ToneMap};
 
 use super::ViewerApp;
 use crate::scene;
@@ -71,13 +71,22 @@ impl ViewerApp {
                     );
                     ui.end_row();
                 }
-                ui.label(format!("star {} reach", k + 1));
+                let physical = s.emission.model == Model::Physical;
+                let per_star = physical && s.emission.physical.ionizing_photons.len() > 1;
+                ui.label(format!("star {} {}", k + 1, if per_star { "photons/s" } else { "reach" }));
                 ui.horizontal(|ui| {
-                    ui.add(
-                        egui::Slider::new(&mut star.reach, 0.1..=4.0)
-                            .logarithmic(true)
-                            .clamping(SliderClamping::Edits),
-                    );
+                    if per_star {
+                        // The physical model reads each star's photon rate; the reach is the
+                        // thesis model's.
+                        let rate = &mut s.emission.physical.ionizing_photons[k];
+                        ui.add(photon_rate_slider(rate));
+                    } else if !physical {
+                        ui.add(
+                            egui::Slider::new(&mut star.reach, 0.1..=4.0)
+                                .logarithmic(true)
+                                .clamping(SliderClamping::Edits),
+                        );
+                    }
                     if count > 1 && ui.small_button("remove").clicked() {
                         remove = Some(k);
                     }
@@ -86,14 +95,66 @@ impl ViewerApp {
             }
             if let Some(k) = remove {
                 s.emission.stars.remove(k);
+                if s.emission.physical.ionizing_photons.len() > 1 {
+                    s.emission.physical.ionizing_photons.remove(k);
+                }
             }
             ui.label("");
             if ui.add_enabled(count < nebula::Star::MAX_COUNT, egui::Button::new("add a star")).clicked() {
                 // Beside the last one, so that its marker is seen and can be dragged away.
                 let last = s.emission.stars.last().map_or(nebula::Vec3::ZERO, |s| s.position);
                 s.emission.stars.push(nebula::Star::at(last + nebula::Vec3::new(0.3, 0.0, 0.0)));
+                let rates = &mut s.emission.physical.ionizing_photons;
+                if rates.len() > 1 {
+                    rates.push(*rates.last().expect("several"));
+                }
             }
             ui.end_row();
+            ui.label("model");
+            egui::ComboBox::from_id_salt("model").selected_text(s.emission.model.name()).show_ui(ui, |ui| {
+                for m in Model::ALL {
+                    ui.selectable_value(&mut s.emission.model, m, m.name());
+                }
+            });
+            ui.end_row();
+            if s.emission.model == Model::Physical {
+                let p = &mut s.emission.physical;
+                if p.ionizing_photons.len() == 1 {
+                    ui.label("Q (photons/s)");
+                    ui.add(photon_rate_slider(&mut p.ionizing_photons[0]));
+                    ui.end_row();
+                }
+                ui.label("N0 (cm⁻³)");
+                ui.add(quantity_slider(&mut p.hydrogen_density, 0.01..=1e5));
+                ui.end_row();
+                ui.label("cube side (pc)");
+                ui.add(quantity_slider(&mut p.cube_size_pc, 0.1..=1000.0));
+                ui.end_row();
+                ui.label("temperature (K)");
+                ui.add(
+                    quantity_slider(&mut p.temperature, 3000.0..=30000.0)
+                        .custom_formatter(|v, _| format!("{v:.0}")),
+                );
+                ui.end_row();
+                ui.label("age (Myr)");
+                ui.horizontal(|ui| {
+                    let mut timed = p.age.is_some();
+                    ui.checkbox(&mut timed, "");
+                    let longest = p.max_age();
+                    let mut age = p.age.unwrap_or(longest / 20.0).min(longest);
+                    if timed {
+                        ui.add(
+                            egui::Slider::new(&mut age, longest * 1e-4..=longest)
+                                .logarithmic(true)
+                                .custom_formatter(|v, _| format!("{v:.2e}")),
+                        );
+                    } else {
+                        ui.label("equilibrium");
+                    }
+                    p.age = timed.then_some(age);
+                });
+                ui.end_row();
+            }
             ui.label("palette");
             egui::ComboBox::from_id_salt("palette").selected_text(s.emission.palette.name()).show_ui(
                 ui,
@@ -196,4 +257,21 @@ impl ViewerApp {
         ui.separator();
         ui.small("drag: orbit · right-drag: look · wheel: zoom · WASD/QE: fly · drag the ring: move the star · R: reset · F12: screenshot");
     }
+}
+
+/// A star's ionizing photons per second, on a logarithmic slider from a B0 star to a cluster.
+fn photon_rate_slider(rate: &mut f64) -> egui::Slider<'_> {
+    egui::Slider::new(rate, 1e46..=1e51)
+        .logarithmic(true)
+        .clamping(SliderClamping::Edits)
+        .custom_formatter(|v, _| format!("{v:.2e}"))
+}
+
+/// A physical quantity on a logarithmic slider, shown to three significant figures (a value of
+/// many digits would widen the panel over the view).
+fn quantity_slider(value: &mut f64, range: std::ops::RangeInclusive<f64>) -> egui::Slider<'_> {
+    egui::Slider::new(value, range)
+        .logarithmic(true)
+        .clamping(SliderClamping::Edits)
+        .custom_formatter(|v, _| format!("{v:.3}"))
 }

@@ -12,8 +12,8 @@ pub const MEGAYEAR_S: f64 = 3.155_76e13;
 pub const HYDROGEN_CROSS_SECTION: f64 = 6.3e-18;
 
 /// Case-B recombination coefficient of hydrogen at temperature `kelvin`, in cm³/s: the fit of Hui
-/// & Gnedin 1997 (MNRAS 292, 27, eq. A2), good to 0.7 % from 1 K to 1e9 K. At 1e4 K it gives
-/// 2.59e-13, the value RT06 uses.
+/// & Gnedin 1997 (MNRAS 292, 27, Appendix A) to the case-B rates of Ferland et al. 1992, for
+/// 1 K to 1e9 K. At 1e4 K it gives 2.59e-13, the value RT06 uses.
 pub fn case_b_recombination(kelvin: f64) -> f64 {
     let lambda = 2.0 * 157_807.0 / kelvin;
     2.753e-14 * lambda.powf(1.5) / (1.0 + (lambda / 2.74).powf(0.407)).powf(2.242)
@@ -102,9 +102,15 @@ impl Default for PhysicalParams {
 pub const O7V_PHOTONS: f64 = 5.623_413_251_903_491e48;
 
 impl PhysicalParams {
-    /// The longest age accepted, in recombination times of density N0: past a few the gas is at
-    /// its equilibrium, which leaving `--age` out gives at once.
-    pub const MAX_AGE_RECOMBINATIONS: f64 = 100.0;
+    /// The longest age accepted, in recombination times of density N0: 200 time steps of a tenth.
+    /// Past a few the gas is at its equilibrium (within e^-20 at 20), which leaving `--age` out
+    /// gives at once.
+    pub const MAX_AGE_RECOMBINATIONS: f64 = 20.0;
+
+    /// The longest age accepted at this density, in megayears.
+    pub fn max_age(&self) -> f64 {
+        Self::MAX_AGE_RECOMBINATIONS * self.recombination_time() / MEGAYEAR_S
+    }
 
     /// Star `k`'s photon rate.
     pub fn photons(&self, k: usize) -> f64 {
@@ -153,7 +159,7 @@ impl PhysicalParams {
                     format!(
                         "at most {} recombination times ({:.4e} Myr at this density; leave --age out for the equilibrium)",
                         Self::MAX_AGE_RECOMBINATIONS,
-                        Self::MAX_AGE_RECOMBINATIONS * self.recombination_time() / MEGAYEAR_S
+                        self.max_age()
                     ),
                     age,
                 ));
