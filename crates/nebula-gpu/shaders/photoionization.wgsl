@@ -189,8 +189,8 @@ fn sweep_voxel(oct: Octant, o: vec3<i32>) {
     } else {
         mean[here] = at_q.x + (0.5 * (k_p + at_q.y) - at_q.x) * inv;
     }
-    // Positive floats order as their bits do.
-    atomicMax(&change[0], bitcast<u32>(abs(mean_neutral[i] - result.y)));
+    // How far the neutral hydrogen moved; positive floats order as their bits do.
+    atomicMax(&change[0], bitcast<u32>(abs(mean_neutral[i] - result.y) * rho));
     neutral[i] = result.x;
     mean_neutral[i] = result.y;
     flux[i] = f;

@@ -50,9 +50,12 @@ use crate::grid::{Density, Volume, channel};
 use crate::params::{EmissionParams, HYDROGEN_CROSS_SECTION, MEGAYEAR_S, PARSEC_CM, PhysicalParams};
 use crate::sys::progress::{Progress, Stage};
 
-/// How far no voxel's mean neutral fraction may move between rounds for several stars to have
-/// converged.
-pub const TOLERANCE: f32 = 1e-4;
+/// How far no voxel's mean neutral hydrogen density (the mean neutral fraction times rho_H, so
+/// in units of N0) may move between rounds for several stars to have converged. Where their
+/// regions overlap, the rounds move a shared front about a voxel each at first (a voxel is
+/// optically thick, and each star's flux, held from its last sweep, stops at its old front), then
+/// settle geometrically: tens of rounds for a close cluster (BENCHMARKS.md).
+pub const TOLERANCE: f32 = 1e-3;
 /// The most rounds of sweeps over several stars; more is an error, not a hang.
 pub const ITERATION_CAP: usize = 200;
 /// The longest time step, in recombination times of density N0 (C2-Ray's scheme stays accurate
@@ -490,10 +493,13 @@ pub fn ionize(density: &Density, params: &EmissionParams, progress: &dyn Progres
                 let fields = Fields { hydrogen: &hydrogen, start: &start, others: others.as_deref() };
                 let cell = (units.voxel_depth, units.strengths[s]);
                 stars[s].run(&fields, cell, dt, &mut neutral, &mut next_mean, &mut fluxes[s])?;
+                // How far the neutral hydrogen moved, in units of N0: empty voxels, whose neutral
+                // fraction means nothing, do not count.
                 change = change.max(
                     mean.par_iter()
                         .zip(next_mean.par_iter())
-                        .map(|(a, b)| (a - b).abs())
+                        .zip(hydrogen.par_iter())
+                        .map(|((a, b), rho)| (a - b).abs() * rho)
                         .reduce(|| 0.0, f32::max),
                 );
                 std::mem::swap(&mut mean, &mut next_mean);
@@ -881,8 +887,16 @@ mod tests {
         let two = ionize(&density, &physical(&[p, p], 10.0, 100.0, 1e48, None), &Silent).unwrap();
         assert!(two.rounds > 1);
         let worst = one.neutral.iter().zip(&two.neutral).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
-        eprintln!("two stars in one place: {} rounds, largest difference {worst:.2e}", two.rounds);
-        assert!(worst < 5e-3, "{worst}");
+        let ionized = |v: &[f32]| v.iter().map(|y| f64::from(1.0 - y)).sum::<f64>();
+        let (alone, pair) = (ionized(&one.neutral), ionized(&two.neutral));
+        eprintln!(
+            "two stars in one place: {} rounds, ionized volume {pair:.1} voxels against {alone:.1}, largest difference {worst:.2e}",
+            two.rounds
+        );
+        // The rounds stop once no voxel's neutral density moves by 1e-3 N0 (0.0014 in y here);
+        // the shared front is still settling then, by a few times that.
+        assert!(worst < 2e-2, "{worst}");
+        assert!((pair / alone - 1.0).abs() < 2e-3, "{pair} vs {alone}");
     }
 
     #[test]
@@ -890,7 +904,7 @@ mod tests {
         let params = crate::GasParams { size: 16, seed: 4, ..crate::GasParams::default() };
         let density = crate::generate(&params, &Silent).unwrap();
         let bake =
-            physical(&[Vec3::new(0.2, 0.0, -0.1), Vec3::new(-0.5, 0.3, 0.2)], 16.0, 100.0, 5e48, Some(0.05));
+            physical(&[Vec3::new(0.2, 0.0, -0.1), Vec3::new(-0.5, 0.3, 0.2)], 16.0, 100.0, 5e48, Some(0.01));
         crate::sys::same_on_one_thread_and_three(|| ionize(&density, &bake, &Silent).unwrap());
     }
 
