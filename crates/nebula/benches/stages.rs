@@ -79,6 +79,12 @@ fn bake(c: &mut Criterion) {
                 b.iter(|| nebula::bake(black_box(&gas), &params, &Silent).unwrap())
             });
         }
+        // The physical model to equilibrium, one O7 V star in 100 cm^-3 in a 16 pc cube (the
+        // defaults), against the thesis's sweep above on the same gas.
+        let physical = EmissionParams { model: nebula::Model::Physical, ..EmissionParams::default() };
+        group.bench_function(format!("physical {size}^3"), |b| {
+            b.iter(|| nebula::bake(black_box(&gas), &physical, &Silent).unwrap())
+        });
     }
     group.finish();
 }
