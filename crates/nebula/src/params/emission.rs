@@ -292,9 +292,12 @@ pub struct EmissionParams {
     /// the palette's. Default none.
     #[cfg_attr(feature = "serde", serde(skip_serializing_if = "Option::is_none"))]
     pub colours: Option<[[f32; 3]; 3]>,
-    /// What turns the density into light. Default `thesis`.
+    /// What turns the density into light. Default `thesis` (left out of files).
+    #[cfg_attr(feature = "serde", serde(skip_serializing_if = "Model::is_thesis"))]
     pub model: Model,
-    /// The physical model's inputs (`[emission.physical]`), read where `model` is `physical`.
+    /// The physical model's inputs (`[emission.physical]`), read where `model` is `physical`;
+    /// left out of files at their defaults.
+    #[cfg_attr(feature = "serde", serde(skip_serializing_if = "PhysicalParams::is_default"))]
     pub physical: PhysicalParams,
 }
 

@@ -54,6 +54,11 @@ impl Model {
     /// Every model, in the order the help lists them.
     pub const ALL: [Model; 2] = [Model::Thesis, Model::Physical];
 
+    /// Whether it is the thesis's (the default, which files leave out).
+    pub fn is_thesis(&self) -> bool {
+        *self == Model::Thesis
+    }
+
     /// Its name on the command line and in files.
     pub fn name(self) -> &'static str {
         match self {
@@ -110,6 +115,11 @@ impl PhysicalParams {
     /// The longest age accepted at this density, in megayears.
     pub fn max_age(&self) -> f64 {
         Self::MAX_AGE_RECOMBINATIONS * self.recombination_time() / MEGAYEAR_S
+    }
+
+    /// Whether every field has its default (files then leave the table out).
+    pub fn is_default(&self) -> bool {
+        *self == Self::default()
     }
 
     /// Star `k`'s photon rate.
@@ -188,11 +198,11 @@ mod tests {
 
     #[test]
     fn the_recombination_coefficient_falls_with_temperature() {
-        assert!(case_b_recombination(5e3) > case_b_recombination(1e4));
-        assert!(case_b_recombination(2e4) < case_b_recombination(1e4));
-        // Close to the T^-0.7 power law near 1e4 K.
-        let ratio = case_b_recombination(2e4) / case_b_recombination(1e4);
-        assert!((ratio - 2f64.powf(-0.7)).abs() < 0.03, "{ratio}");
+        // Osterbrock & Ferland 2006, Table 2.1: alpha_B at 5000, 10 000 and 20 000 K.
+        for (kelvin, table) in [(5e3, 4.54e-13), (1e4, 2.59e-13), (2e4, 1.43e-13)] {
+            let fit = case_b_recombination(kelvin);
+            assert!((fit / table - 1.0).abs() < 0.01, "{kelvin} K: {fit:e} vs {table:e}");
+        }
     }
 
     #[test]
