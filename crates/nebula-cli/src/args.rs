@@ -273,8 +273,9 @@ pub struct ExportDensityArgs {
     pub report: ReportArgs,
 }
 
+/// What an export bakes from: the gas (generated, or a density file), the bake and the preset.
 #[derive(Debug, Args)]
-pub struct ExportEmissionArgs {
+pub struct ExportSourceArgs {
     #[command(flatten)]
     pub gas: GasArgs,
     #[command(flatten)]
@@ -288,6 +289,12 @@ pub struct ExportEmissionArgs {
           conflicts_with_all = ["size", "seed", "frequency", "fade_radius", "density_scale", "gain", "contrast",
                                "coupling", "ridges"])]
     pub density: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+pub struct ExportEmissionArgs {
+    #[command(flatten)]
+    pub source: ExportSourceArgs,
     /// The file to write: NRRD (.nrrd) or OpenVDB (.vdb: a float grid density, the opacity, and a
     /// vec3s grid emission, the light).
     #[arg(short, long, value_name = "FILE.nrrd|FILE.vdb", default_value = "emission.nrrd")]
@@ -299,17 +306,7 @@ pub struct ExportEmissionArgs {
 #[derive(Debug, Args)]
 pub struct ExportIonizationArgs {
     #[command(flatten)]
-    pub gas: GasArgs,
-    #[command(flatten)]
-    pub bake: BakeArgs,
-    /// The preset whose gas and star these are (as for `export emission`).
-    #[arg(long, default_value = Preset::default().name(), value_parser = named(&Preset::ALL, Preset::name))]
-    pub preset: Preset,
-    /// Ionize this exported density volume instead of generating one.
-    #[arg(long, value_name = "FILE.nrrd", help_heading = "Input",
-          conflicts_with_all = ["size", "seed", "frequency", "fade_radius", "density_scale", "gain", "contrast",
-                               "coupling", "ridges"])]
-    pub density: Option<PathBuf>,
+    pub source: ExportSourceArgs,
     /// The NRRD file to write: the ionized fraction, one float per voxel, placed as the other volumes.
     #[arg(short, long, value_name = "FILE.nrrd", default_value = "ionization.nrrd")]
     pub output: PathBuf,

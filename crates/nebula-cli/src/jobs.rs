@@ -307,7 +307,8 @@ pub fn export_density(args: ExportDensityArgs) -> Result<(), Failure> {
 
 /// `nebula export emission`.
 pub fn export_emission(args: ExportEmissionArgs) -> Result<(), Failure> {
-    let source = Source::new(&args.gas, &args.bake, args.preset, args.density.as_deref(), None)?;
+    let s = &args.source;
+    let source = Source::new(&s.gas, &s.bake, s.preset, s.density.as_deref(), None)?;
     let format = VolumeFormat::of(&args.output)?;
     source.check_memory(None, false)?;
     let output = open_output(&args.output)?;
@@ -323,9 +324,9 @@ pub fn export_emission(args: ExportEmissionArgs) -> Result<(), Failure> {
 /// thesis's model, so `--model` does not matter here).
 pub fn export_ionization(args: ExportIonizationArgs) -> Result<(), Failure> {
     expect_extension(&args.output, "nrrd")?;
-    let mut bake = args.bake;
-    bake.physical.model = Model::Physical;
-    let source = Source::new(&args.gas, &bake, args.preset, args.density.as_deref(), None)?;
+    let mut s = args.source;
+    s.bake.physical.model = Model::Physical;
+    let source = Source::new(&s.gas, &s.bake, s.preset, s.density.as_deref(), None)?;
     source.check_memory(None, false)?;
     let output = open_output(&args.output)?;
 
@@ -445,15 +446,14 @@ pub fn view(args: crate::args::ViewerArgs, given: &[String]) -> Result<(), Failu
     let (width, height) = (scene.render.width, scene.render.height);
     // The viewer holds what `render` holds (the CPU back end bakes and casts on the CPU).
     let size = scene.gas.size;
-    check_memory(
-        size,
-        &[Peak::TwoVolumes, Peak::VolumeAndRenderCopy],
-        Some((width, height)),
-        || match &args.scene {
-            Some(path) => format!("--scene {}: size {size}", path.display()),
-            None => format!("--size {size}"),
-        },
-    )?;
+    let bake = match scene.emission.model {
+        Model::Physical => Peak::Ionizing(scene.emission.stars.len()),
+        Model::Thesis => Peak::TwoVolumes,
+    };
+    check_memory(size, &[bake, Peak::VolumeAndRenderCopy], Some((width, height)), || match &args.scene {
+        Some(path) => format!("--scene {}: size {size}", path.display()),
+        None => format!("--size {size}"),
+    })?;
     // The panel takes about 270 points beside the view.
     let options = ViewerOptions {
         scene,

@@ -88,12 +88,7 @@ fn sweep_voxel(oct: Octant, o: vec3<i32>) {
     for (var axis = 0u; axis < 3u; axis++) {
         d[axis] = abs(f32(oct.start[axis] + oct.step[axis] * o[axis]) - u.star[axis]);
     }
-    var m = 2u;
-    if d.x >= d.y && d.x >= d.z {
-        m = 0u;
-    } else if d.y >= d.z {
-        m = 1u;
-    }
+    let m = dominant_axis(d);
     let dm = d[m];
     let kp = kappa_at(oct, o);
     if dm < 1.0 {
@@ -128,20 +123,6 @@ fn sweep_voxel(oct: Octant, o: vec3<i32>) {
     mean[box_index(oct, o)] = mu_q + (0.5 * (kp + k_q) - mu_q) * inv;
 }
 
-// `nebula::bake::sweep::Octant::sweep`, one phase of one layer of every octant at a time, in the
-// order of `nebula::bake::schedule::layer_voxel`.
-@compute @workgroup_size(64)
-fn sweep(@builtin(global_invocation_id) id: vec3<u32>) {
-    if id.y >= u.octant_count {
-        return;
-    }
-    let oct = octants[id.y];
-    let o = layer_voxel(vec3<i32>(oct.lens.xyz), vec3<i32>(oct.shift.xyz), i32(layer.layer), layer.phase, i32(id.x));
-    if o.x < 0 {
-        return;
-    }
-    sweep_voxel(oct, o);
-}
 
 // `nebula::params::Ramp::strength_with`, at the sharpness in `u.ramps[1].z`.
 fn strength(a: f32, b: f32, x: f32) -> f32 {

@@ -1,5 +1,7 @@
 // The sweep's octants and their layer order, shared by bake.wgsl and photoionization.wgsl, which
 // it is prepended to (WGSL has no include): `nebula::bake::schedule` lays them out and tests them.
+// Each of the two declares the bindings `u` (with `octant_count`), `octants` and `layer`, and
+// its own `sweep_voxel`, which the `sweep` kernel below runs.
 
 // Keep in sync with `Octant` in src/params.rs.
 struct Octant {
@@ -26,6 +28,18 @@ fn box_index(oct: Octant, o: vec3<i32>) -> u32 {
     let l = oct.lens.xyz + 1u;
     let s = vec3<u32>(o + 1);
     return oct.offset + s.x + l.x * (s.y + l.y * s.z);
+}
+
+// The axis along which a voxel at |offset| `d` from the star steps toward it, x before y before
+// z on ties, as `nebula::bake::sweep::Octant::voxel` picks it.
+fn dominant_axis(d: vec3<f32>) -> u32 {
+    if d.x >= d.y && d.x >= d.z {
+        return 0u;
+    }
+    if d.y >= d.z {
+        return 1u;
+    }
+    return 2u;
 }
 
 // `nebula::bake::schedule::layer_voxel`: the `t`-th voxel of phase `phase` of layer `l` in an
@@ -79,3 +93,19 @@ fn layer_voxel(len: vec3<i32>, shift: vec3<i32>, l: i32, phase: u32, t_in: i32) 
     return none;
 }
 
+
+// `nebula::bake::sweep::Octant::sweep` (in bake.wgsl) or `nebula::bake::photoionization::Octant::sweep`
+// (in photoionization.wgsl), one phase of one layer of every octant at a time, in the order of
+// `nebula::bake::schedule::layer_voxel`.
+@compute @workgroup_size(64)
+fn sweep(@builtin(global_invocation_id) id: vec3<u32>) {
+    if id.y >= u.octant_count {
+        return;
+    }
+    let oct = octants[id.y];
+    let o = layer_voxel(vec3<i32>(oct.lens.xyz), vec3<i32>(oct.shift.xyz), i32(layer.layer), layer.phase, i32(id.x));
+    if o.x < 0 {
+        return;
+    }
+    sweep_voxel(oct, o);
+}

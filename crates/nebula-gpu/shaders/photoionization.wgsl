@@ -135,12 +135,7 @@ fn sweep_voxel(oct: Octant, o: vec3<i32>) {
     }
     let i = voxel_index(g);
     let r = length(d);
-    var m = 2u;
-    if d.x >= d.y && d.x >= d.z {
-        m = 0u;
-    } else if d.y >= d.z {
-        m = 1u;
-    }
+    let m = dominant_axis(d);
     let dm = d[m];
     let rho = hydrogen_at(g);
     let here = box_index(oct, o);
@@ -196,20 +191,6 @@ fn sweep_voxel(oct: Octant, o: vec3<i32>) {
     flux[i] = f;
 }
 
-// `nebula::bake::photoionization::StarSweep::run`, one phase of one layer of every octant at a
-// time, in the order of `nebula::bake::schedule::layer_voxel`.
-@compute @workgroup_size(64)
-fn sweep(@builtin(global_invocation_id) id: vec3<u32>) {
-    if id.y >= u.octant_count {
-        return;
-    }
-    let oct = octants[id.y];
-    let o = layer_voxel(vec3<i32>(oct.lens.xyz), vec3<i32>(oct.shift.xyz), i32(layer.layer), layer.phase, i32(id.x));
-    if o.x < 0 {
-        return;
-    }
-    sweep_voxel(oct, o);
-}
 
 // `nebula::bake::photoionization::path_across`.
 fn path_across(d: vec3<f32>) -> f32 {

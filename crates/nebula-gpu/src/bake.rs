@@ -60,22 +60,7 @@ impl Pipelines {
             source: wgpu::ShaderSource::Wgsl(BAKE_WGSL.into()),
         });
         let make = |label: &str, entries: &[wgpu::BindGroupLayoutEntry]| {
-            let layout = device
-                .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some(label), entries });
-            let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-                label: Some(label),
-                bind_group_layouts: &[Some(&layout)],
-                immediate_size: 0,
-            });
-            let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                label: Some(label),
-                layout: Some(&pipeline_layout),
-                module: &module,
-                entry_point: Some(label),
-                compilation_options: Default::default(),
-                cache: None,
-            });
-            (pipeline, layout)
+            compute_pipeline(device, &module, label, entries)
         };
         let (sweep, sweep_layout) = make(
             "sweep",
@@ -118,6 +103,32 @@ impl Pipelines {
             keep_depths_layout,
         }
     }
+}
+
+/// The compute pipeline of entry point `label` with a bind group layout of `entries`, and that
+/// layout (explicit, for the dynamic offsets of the layer uniforms).
+pub(crate) fn compute_pipeline(
+    device: &wgpu::Device,
+    module: &wgpu::ShaderModule,
+    label: &str,
+    entries: &[wgpu::BindGroupLayoutEntry],
+) -> (wgpu::ComputePipeline, wgpu::BindGroupLayout) {
+    let layout =
+        device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some(label), entries });
+    let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+        label: Some(label),
+        bind_group_layouts: &[Some(&layout)],
+        immediate_size: 0,
+    });
+    let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+        label: Some(label),
+        layout: Some(&pipeline_layout),
+        module,
+        entry_point: Some(label),
+        compilation_options: Default::default(),
+        cache: None,
+    });
+    (pipeline, layout)
 }
 
 /// The shader's view of one octant.

@@ -5,7 +5,9 @@ use nebula::EmissionParams;
 use nebula::bake::photoionization::{ITERATION_CAP, TOLERANCE, Units, temperature_scale};
 use nebula::bake::schedule::{self, LayerOctant};
 
-use crate::bake::{DENSITY, LAYER_STRIDE, entry, layer_data, octant_uniforms, storage, uniform};
+use crate::bake::{
+    DENSITY, LAYER_STRIDE, compute_pipeline, entry, layer_data, octant_uniforms, storage, uniform,
+};
 use crate::params::{Octant, PhysicalUniforms};
 use crate::{Gpu, GpuError, GpuVolume, Result, buffer_with};
 
@@ -29,22 +31,7 @@ impl Pipelines {
             source: wgpu::ShaderSource::Wgsl(PHOTOIONIZATION_WGSL.into()),
         });
         let make = |label: &str, entries: &[wgpu::BindGroupLayoutEntry]| {
-            let layout = device
-                .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some(label), entries });
-            let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-                label: Some(label),
-                bind_group_layouts: &[Some(&layout)],
-                immediate_size: 0,
-            });
-            let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                label: Some(label),
-                layout: Some(&pipeline_layout),
-                module: &module,
-                entry_point: Some(label),
-                compilation_options: Default::default(),
-                cache: None,
-            });
-            (pipeline, layout)
+            compute_pipeline(device, &module, label, entries)
         };
         let rw = || storage(false);
         let write = wgpu::BindingType::StorageTexture {

@@ -44,7 +44,7 @@
 use glam::Vec3;
 use rayon::prelude::*;
 
-use super::sweep::{Side, cell_update, ghost_source, layout};
+use super::sweep::{Side, cell_update, dominant_axis, ghost_source, layout};
 use crate::error::{Error, Result};
 use crate::grid::{Density, Volume, channel};
 use crate::params::{EmissionParams, HYDROGEN_CROSS_SECTION, MEGAYEAR_S, PARSEC_CM, PhysicalParams};
@@ -374,13 +374,7 @@ impl Octant {
                     let o = [a, b, c];
                     let d = Vec3::new(self.offsets[0][a], self.offsets[1][b], self.offsets[2][c]);
                     let r = d.length();
-                    let m = if d.x >= d.y && d.x >= d.z {
-                        0
-                    } else if d.y >= d.z {
-                        1
-                    } else {
-                        2
-                    };
+                    let m = dominant_axis(d.to_array());
                     let dm = d[m];
                     let rho = fields.hydrogen[g];
                     let here = index(o.map(|v| v as isize));

@@ -336,13 +336,7 @@ impl Octant {
                 + (self.lens[0] + 1) * ((u[1] + 1) as usize + (self.lens[1] + 1) * (u[2] + 1) as usize)
         };
         let here = index(o.map(|v| v as isize));
-        let m = if d[0] >= d[1] && d[0] >= d[2] {
-            0
-        } else if d[1] >= d[2] {
-            1
-        } else {
-            2
-        };
+        let m = dominant_axis(d);
         let dm = d[m];
         if dm < 1.0 {
             // Within a voxel of the star on every axis: straight to it.
@@ -368,6 +362,19 @@ impl Octant {
             }
         }
         cell_update(mu_q, k[here], k_q, inv)
+    }
+}
+
+/// The axis along which a voxel at |offset| `d` from the star steps toward it: the largest, x
+/// before y before z on ties. `shaders/layers.wgsl`'s `dominant_axis` is its twin.
+#[inline]
+pub(crate) fn dominant_axis(d: [f32; 3]) -> usize {
+    if d[0] >= d[1] && d[0] >= d[2] {
+        0
+    } else if d[1] >= d[2] {
+        1
+    } else {
+        2
     }
 }
 

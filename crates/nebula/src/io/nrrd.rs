@@ -40,8 +40,8 @@ impl VolumeKind {
 
     fn labels(self) -> &'static str {
         match self {
-            VolumeKind::Density => "\"H O S neutral\" \"x\" \"y\" \"z\"",
-            VolumeKind::Emission => "\"r g b alpha\" \"x\" \"y\" \"z\"",
+            VolumeKind::Density => "\"H O S neutral\"",
+            VolumeKind::Emission => "\"r g b alpha\"",
         }
     }
 
@@ -64,31 +64,8 @@ pub fn write(
     progress: &dyn Progress,
 ) -> std::io::Result<()> {
     let n = volume.size();
-    let spacing = 2.0 / n as f64;
-    // The first voxel's centre, -1 + 1/N, in the same precision as the spacing.
-    let origin = -1.0 + 1.0 / n as f64;
-    write!(
-        out,
-        "NRRD0004\n\
-         # Written by nebula {version}\n\
-         content: nebula {kind}\n\
-         type: float\n\
-         dimension: 4\n\
-         space dimension: 3\n\
-         sizes: 4 {n} {n} {n}\n\
-         space directions: none ({spacing},0,0) (0,{spacing},0) (0,0,{spacing})\n\
-         space origin: ({origin},{origin},{origin})\n\
-         centers: ??? cell cell cell\n\
-         kinds: {axis_kind} domain domain domain\n\
-         labels: {labels}\n\
-         endian: little\n\
-         encoding: raw\n\
-         nebula volume:={kind}\n\n",
-        version = env!("CARGO_PKG_VERSION"),
-        kind = kind.name(),
-        axis_kind = kind.axis_kind(),
-        labels = kind.labels(),
-    )?;
+    let channels = Channels { kind: kind.axis_kind(), labels: kind.labels() };
+    write_header(out, n, kind.name(), Some(channels))?;
     let mut bytes = Vec::with_capacity(n * n * 16);
     progress.start(Stage::Write, n as u64);
     for slice in volume.voxels().chunks(n * n) {
@@ -99,6 +76,50 @@ pub fn write(
     }
     progress.finish();
     Ok(())
+}
+
+/// The channel axis of a four-channel volume: its kind and labels.
+struct Channels {
+    kind: &'static str,
+    labels: &'static str,
+}
+
+/// The header of a cube of `n` voxels a side, with a channel axis first where given, placed so
+/// that the voxel centres lie at -1 + (i + 1/2) 2/N, and `nebula volume:=NAME`.
+fn write_header(
+    out: &mut impl Write,
+    n: usize,
+    name: &str,
+    channels: Option<Channels>,
+) -> std::io::Result<()> {
+    let spacing = 2.0 / n as f64;
+    // The first voxel's centre, -1 + 1/N, in the same precision as the spacing.
+    let origin = -1.0 + 1.0 / n as f64;
+    let (dimension, sizes, none, centers, kinds, labels) = match &channels {
+        Some(c) => {
+            (4, format!("4 {n} {n} {n}"), "none ", "??? ", format!("{} ", c.kind), format!("{} ", c.labels))
+        }
+        None => (3, format!("{n} {n} {n}"), "", "", String::new(), String::new()),
+    };
+    write!(
+        out,
+        "NRRD0004\n\
+         # Written by nebula {version}\n\
+         content: nebula {name}\n\
+         type: float\n\
+         dimension: {dimension}\n\
+         space dimension: 3\n\
+         sizes: {sizes}\n\
+         space directions: {none}({spacing},0,0) (0,{spacing},0) (0,0,{spacing})\n\
+         space origin: ({origin},{origin},{origin})\n\
+         centers: {centers}cell cell cell\n\
+         kinds: {kinds}domain domain domain\n\
+         labels: {labels}\"x\" \"y\" \"z\"\n\
+         endian: little\n\
+         encoding: raw\n\
+         nebula volume:={name}\n\n",
+        version = env!("CARGO_PKG_VERSION"),
+    )
 }
 
 /// Writes one `f32` per voxel (`values`, in storage order, for a cube of `size` voxels a side) as
@@ -112,27 +133,7 @@ pub fn write_scalar(
 ) -> std::io::Result<()> {
     let n = size;
     assert_eq!(values.len(), n * n * n, "one value a voxel");
-    let spacing = 2.0 / n as f64;
-    let origin = -1.0 + 1.0 / n as f64;
-    write!(
-        out,
-        "NRRD0004\n\
-         # Written by nebula {version}\n\
-         content: nebula {name}\n\
-         type: float\n\
-         dimension: 3\n\
-         space dimension: 3\n\
-         sizes: {n} {n} {n}\n\
-         space directions: ({spacing},0,0) (0,{spacing},0) (0,0,{spacing})\n\
-         space origin: ({origin},{origin},{origin})\n\
-         centers: cell cell cell\n\
-         kinds: domain domain domain\n\
-         labels: \"x\" \"y\" \"z\"\n\
-         endian: little\n\
-         encoding: raw\n\
-         nebula volume:={name}\n\n",
-        version = env!("CARGO_PKG_VERSION"),
-    )?;
+    write_header(out, n, name, None)?;
     let mut bytes = Vec::with_capacity(n * n * 4);
     progress.start(Stage::Write, n as u64);
     for slice in values.chunks(n * n) {
