@@ -256,3 +256,52 @@ fn bad_physical_inputs_are_refused_with_one_line_and_no_file() {
     assert_refused(&["export", "ionization", "--size", "16", "-o", "x.vdb"], "--output");
     assert_refused(&["export", "ionization", "--size", "16", "--age", "-2", "-o", "x.nrrd"], "--age");
 }
+
+#[test]
+fn the_physical_model_bakes_for_every_output() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = ["--model", "physical", "--size", "24", "--star", "0,0,0"];
+    let run = |args: &[&str]| {
+        let mut all = args.to_vec();
+        all.extend_from_slice(&model);
+        all.push("-q");
+        assert_ok(&nebula(dir.path(), &all));
+    };
+    run(&["export", "emission", "-o", "light.nrrd"]);
+    run(&["skybox", "--eye", "0,0,0", "--face-size", "16", "--layout", "cross", "-o", "sky.png"]);
+    run(&[
+        "animate",
+        "--orbit",
+        "1",
+        "--duration",
+        "0.2",
+        "--fps",
+        "10",
+        "--width",
+        "32",
+        "--height",
+        "24",
+        "-o",
+        "f-%02d.png",
+    ]);
+    // The exported light is the physical model's: it renders as the direct path does.
+    let view =
+        ["--width", "48", "--height", "36", "--eye", "1.3,0.75,2.2", "--target", "0,0,0", "--no-stars", "-q"];
+    let mut direct = vec!["render", "-o", "direct.png"];
+    direct.extend_from_slice(&model);
+    direct.extend_from_slice(&view);
+    assert_ok(&nebula(dir.path(), &direct));
+    let mut read = vec!["render", "--emission", "light.nrrd", "-o", "read.png"];
+    read.extend_from_slice(&view);
+    assert_ok(&nebula(dir.path(), &read));
+    assert_eq!(
+        fs::read(dir.path().join("direct.png")).unwrap(),
+        fs::read(dir.path().join("read.png")).unwrap()
+    );
+    assert!(lit(&dir.path().join("direct.png")) > 20);
+    assert!(
+        dir.path().join("sky.png").exists()
+            && dir.path().join("f-00.png").exists()
+            && dir.path().join("f-01.png").exists()
+    );
+}
