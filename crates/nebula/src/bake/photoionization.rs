@@ -6,7 +6,8 @@
 //! octant by octant. A voxel p's ray from the star enters it with optical depth
 //! `tau_in = tau(q) + k_q ds / 2`, where q is where the ray crosses the plane of voxel centres one
 //! layer nearer the star, `tau(q)` and `k_q` are interpolated from the four voxels around q (all
-//! done), and `ds = |p - q|` is the path across p. The photons absorbed in p per neutral atom are
+//! done; weighted toward the thinnest, [`interpolate_at_q`]), and `ds = |p - q|` is the path
+//! across p. The photons absorbed in p per neutral atom are
 //!
 //! ```text
 //! Gamma = Q sigma / (4 pi r^2) e^(-tau_in) (1 - e^(-dtau)) / dtau,   dtau = n_H y sigma ds,
@@ -30,7 +31,8 @@
 //! equilibrium, and the mean neutral fraction over the step (which also sets the opacity seen
 //! downstream) is found by a bracketed root search. Several stars add their rates per voxel; each
 //! star's sweep holds the others' rates from the latest sweeps, and the stars are swept again
-//! until no voxel's mean neutral fraction moves by [`TOLERANCE`] (at most [`ITERATION_CAP`] rounds).
+//! until no voxel's mean neutral hydrogen moves by [`TOLERANCE`] (at most [`ITERATION_CAP`]
+//! rounds).
 //!
 //! **Limits.** One frequency (13.6 eV, sigma = 6.3e-18 cm²: grey, no hardening of the spectrum),
 //! hydrogen only, a fixed temperature, static gas (no expansion, no pressure), no diffuse field
