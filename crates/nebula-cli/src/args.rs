@@ -225,7 +225,8 @@ pub struct RenderArgs {
     #[arg(long, value_name = "FILE.nrrd", help_heading = "Input",
           conflicts_with_all = ["density", "size", "seed", "frequency", "fade_radius", "density_scale",
                                "gain", "contrast", "coupling", "ridges", "star", "palette", "colors",
-                               "oxygen_ramp", "hydrogen_ramp", "sulfur_ramp", "sharpness", "bake", "fronts"])]
+                               "oxygen_ramp", "hydrogen_ramp", "sulfur_ramp", "sharpness", "bake", "fronts",
+                               "model", "cube_size_pc", "hydrogen_density", "ionizing_photons", "temperature", "age"])]
     pub emission: Option<PathBuf>,
     /// Bake and render this exported density volume instead of generating one.
     #[arg(long, value_name = "FILE.nrrd", help_heading = "Input",

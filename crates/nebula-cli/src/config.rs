@@ -2,8 +2,8 @@
 //! `validate` methods; this module only translates.
 
 use nebula::{
-    Camera, EmissionParams, GasParams, PhysicalParams, Preset, Ramp, RenderParams, Star, StarPlacement,
-    ToneParams, Vec3,
+    Camera, EmissionParams, GasParams, Model, PhysicalParams, Preset, Ramp, RenderParams, Star,
+    StarPlacement, ToneParams, Vec3,
 };
 
 use nebula::params::Scene;
@@ -47,6 +47,7 @@ pub fn emission(args: &BakeArgs, preset: Preset) -> nebula::Result<(EmissionPara
         args.star.clone()
     };
     let (stars, auto) = stars(&given)?;
+    check_physical_flags(&args.physical, args.physical.model)?;
     let params = EmissionParams {
         stars,
         palette: args.palette,
@@ -61,6 +62,28 @@ pub fn emission(args: &BakeArgs, preset: Preset) -> nebula::Result<(EmissionPara
     };
     check_with_placeholders(&params, auto)?;
     Ok((params, auto))
+}
+
+/// Refuses the physical model's flags where the model is the thesis's, which would ignore them.
+fn check_physical_flags(args: &PhysicalArgs, model: Model) -> nebula::Result<()> {
+    if model == Model::Physical {
+        return Ok(());
+    }
+    let given = [
+        ("cube-size-pc", args.cube_size_pc.map(|v| v.to_string())),
+        ("hydrogen-density", args.hydrogen_density.map(|v| v.to_string())),
+        ("ionizing-photons", args.ionizing_photons.as_ref().map(|r| format!("{:?}", r.0))),
+        ("temperature", args.temperature.map(|v| v.to_string())),
+        ("age", args.age.map(|v| v.to_string())),
+    ];
+    match given.into_iter().find_map(|(name, value)| value.map(|v| (name, v))) {
+        Some((name, value)) => Err(nebula::Error::invalid(
+            name,
+            "--model physical beside it (the thesis model has no physical inputs)",
+            value,
+        )),
+        None => Ok(()),
+    }
 }
 
 /// The physical model's inputs: `base` with the flags given put over it.
@@ -158,6 +181,7 @@ pub fn scene_with_flags(mut s: Scene, flags: SceneFlags) -> nebula::Result<(Scen
     if typed("model") {
         s.emission.model = b.physical.model;
     }
+    check_physical_flags(&b.physical, s.emission.model)?;
     s.emission.physical = physical(&b.physical, s.emission.physical);
     if let Some(v) = flags.view {
         if let Some(eye) = v.eye {

@@ -210,6 +210,14 @@ fn a_physical_scene_renders_the_same_image_again() {
         fs::read(dir.path().join("first.png")).unwrap(),
         fs::read(dir.path().join("thin.png")).unwrap()
     );
+    // Beside a thesis scene, a physical flag is refused rather than ignored.
+    assert_ok(&nebula(
+        dir.path(),
+        &["render", "-q", "--size", "16", "--save-scene", "t.toml", "-o", "t.png"],
+    ));
+    let out = nebula(dir.path(), &["render", "-q", "--scene", "t.toml", "--age", "1", "-o", "t2.png"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(stderr(&out).contains("--age"), "{}", stderr(&out));
     // A wrong value in the file names its key.
     fs::write(
         dir.path().join("bad.toml"),
@@ -251,6 +259,14 @@ fn bad_physical_inputs_are_refused_with_one_line_and_no_file() {
         "--hydrogen-density",
     );
     assert_refused(&render(&["--ionizing-photons", "1e80"]), "--ionizing-photons");
+    // The physical inputs without the physical model would be ignored: refused by name.
+    assert_refused(&["render", "--size", "16", "--age", "1", "-o", "x.png"], "--age");
+    assert_refused(
+        &["render", "--size", "16", "--hydrogen-density", "10", "-o", "x.png"],
+        "--hydrogen-density",
+    );
+    assert_refused(&["view", "--size", "16", "--ionizing-photons", "1e49"], "--ionizing-photons");
+    assert_refused(&["render", "--emission", "bad.nrrd", "--model", "physical", "-o", "x.png"], "--model");
     // The physical model's transfer is the sweep.
     assert_refused(&render(&["--bake", "exact"]), "--bake");
     assert_refused(&["export", "ionization", "--size", "16", "-o", "x.vdb"], "--output");
