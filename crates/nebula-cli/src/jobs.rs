@@ -419,7 +419,9 @@ pub fn view(args: crate::args::ViewerArgs, given: &[String]) -> Result<(), Failu
             if auto_stars > 0 || framing {
                 // The star placed and the view framed once, from the gas the window will show; the
                 // user moves them from there.
-                check_memory(gas.size, &[Peak::TwoVolumes], None, || format!("--size {}", gas.size))?;
+                check_memory(gas.size, &[bake_peak(&emission, auto_stars)], None, || {
+                    format!("--size {}", gas.size)
+                })?;
                 let density = nebula::generate(&gas, &nebula::Silent)?;
                 if auto_stars > 0 {
                     emission.stars.splice(0..0, placed_stars(&density, auto_stars));
@@ -446,14 +448,15 @@ pub fn view(args: crate::args::ViewerArgs, given: &[String]) -> Result<(), Failu
     let (width, height) = (scene.render.width, scene.render.height);
     // The viewer holds what `render` holds (the CPU back end bakes and casts on the CPU).
     let size = scene.gas.size;
-    let bake = match scene.emission.model {
-        Model::Physical => Peak::Ionizing(scene.emission.stars.len()),
-        Model::Thesis => Peak::TwoVolumes,
-    };
-    check_memory(size, &[bake, Peak::VolumeAndRenderCopy], Some((width, height)), || match &args.scene {
-        Some(path) => format!("--scene {}: size {size}", path.display()),
-        None => format!("--size {size}"),
-    })?;
+    check_memory(
+        size,
+        &[bake_peak(&scene.emission, 0), Peak::VolumeAndRenderCopy],
+        Some((width, height)),
+        || match &args.scene {
+            Some(path) => format!("--scene {}: size {size}", path.display()),
+            None => format!("--size {size}"),
+        },
+    )?;
     // The panel takes about 270 points beside the view.
     let options = ViewerOptions {
         scene,
@@ -465,6 +468,15 @@ pub fn view(args: crate::args::ViewerArgs, given: &[String]) -> Result<(), Failu
         stars: args.view.look.preset.stars() && !args.no_stars,
     };
     nebula_viewer::run(options).map_err(Failure)
+}
+
+/// What baking `emission` with `more` stars still to place holds at its peak, by its model.
+#[cfg(feature = "viewer")]
+fn bake_peak(emission: &nebula::EmissionParams, more: usize) -> Peak {
+    match emission.model {
+        Model::Physical => Peak::Ionizing(emission.stars.len() + more),
+        Model::Thesis => Peak::TwoVolumes,
+    }
 }
 
 /// `nebula view` in a build without the viewer.

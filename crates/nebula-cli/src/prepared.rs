@@ -416,15 +416,7 @@ impl Prepared {
                 (report.stage("upload", || gpu.upload(&emission.0).and_then(finished)).map_err(failed)?, None)
             }
             source @ (Source::Density { .. } | Source::Made { .. }) => {
-                let (density, bake) = match source {
-                    Source::Density { path, bake, .. } => {
-                        let density = report.stage("read", || nrrd::load_density(&path, report));
-                        (density.map_err(|e| input_error("--density", e))?, bake)
-                    }
-                    Source::Made { density, bake } => (density, bake),
-                    _ => unreachable!("matched above"),
-                };
-                let bake = bake.place(&density, report);
+                let (density, bake) = source.density(report)?;
                 let density =
                     report.stage("upload", || gpu.upload(&density.0).and_then(finished)).map_err(failed)?;
                 (density, Some(bake))
