@@ -33,10 +33,11 @@ xdotool mousemove --window "$window" 450 150 mousedown 3 mousemove --window "$wi
 alive "right-drag"
 xdotool windowfocus "$window"; xdotool keydown w; sleep 0.5; xdotool keyup w; alive "fly"
 xdotool windowfocus "$window"; xdotool key F12
-# Up to a minute: the frame with the screenshot is cast on lavapipe or the CPU, beside the other
-# tests of the run. A key press can be lost while the window is being remapped and resized, so
-# F12 is pressed again every 15 seconds until the file is there (the viewer numbers each one).
-for k in $(seq 120); do
+# Up to three minutes: the frame with the screenshot is cast on lavapipe or the CPU, beside the
+# other tests of the run (a minute was once too little on CI's two loaded cores). A key press can
+# be lost while the window is being remapped and resized, so F12 is pressed again every 15
+# seconds until the file is there (the viewer numbers each one).
+for k in $(seq 360); do
     ls nebula-screenshot-*.png >/dev/null 2>&1 && break
     [ $((k % 30)) -eq 0 ] && { xdotool windowfocus "$window"; xdotool key F12; }
     sleep 0.5
