@@ -339,7 +339,8 @@ impl VideoSpec {
 
     /// Opens the video's temporary file and starts ffmpeg writing into it, frames from stdin.
     fn start(self) -> Result<Video, Failure> {
-        let output = AtomicFile::create(&self.path).map_err(|e| Failure(format!("--video {e}")))?;
+        let mut output = AtomicFile::create(&self.path).map_err(|e| Failure(format!("--video {e}")))?;
+        let temp = output.external_path().map_err(|e| Failure(format!("--video {e}")))?;
         let (width, height) = self.size;
         let mut child = Command::new("ffmpeg")
             .args(["-hide_banner", "-loglevel", "error", "-nostdin", "-y", "-f", "rawvideo"])
@@ -347,7 +348,7 @@ impl VideoSpec {
             .args(["-s", &format!("{width}x{height}"), "-framerate", &self.fps.to_string(), "-i", "-"])
             .args(&self.codec_args)
             .args(["-f", self.format])
-            .arg(output.temp_path())
+            .arg(&temp)
             .stdin(Stdio::piped())
             .stdout(Stdio::null())
             .stderr(Stdio::piped())

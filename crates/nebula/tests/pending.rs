@@ -2,7 +2,6 @@
 //! process of its own: beside the library's other tests it would remove their files too.
 
 use std::fs;
-use std::io::Write;
 
 use nebula::io::{AtomicFile, remove_pending};
 
@@ -10,8 +9,9 @@ use nebula::io::{AtomicFile, remove_pending};
 fn pending_files_can_be_removed_from_outside() {
     let dir = tempfile::tempdir().unwrap();
     let mut file = AtomicFile::create(dir.path().join("big.nrrd")).unwrap();
-    file.writer().write_all(b"half").unwrap();
-    file.writer().flush().unwrap();
+    // The named temporary file, as on a file system without anonymous files (and for ffmpeg).
+    let temp = file.external_path().unwrap();
+    fs::write(&temp, b"half").unwrap();
     assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 1);
     remove_pending();
     assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 0);

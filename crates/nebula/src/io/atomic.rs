@@ -1,14 +1,16 @@
-use std::fs::{self, File, OpenOptions};
+use std::fs::{self, File, OpenOptions, Permissions};
 use std::io::{BufWriter, Write};
+use std::os::unix::fs::{OpenOptionsExt, PermissionsExt};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
 use crate::error::{Error, Result};
 
-/// Temporary files not yet committed or dropped, so that an interrupted process can remove them.
+/// Named temporary files not yet committed or dropped, so that an interrupted process can remove
+/// them. Anonymous ones (`O_TMPFILE`) need no list: the kernel frees them with the process.
 static PENDING: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
 
-/// Removes every temporary file of an [`AtomicFile`] still open. For a front end's signal
+/// Removes every named temporary file of an [`AtomicFile`] still open. For a front end's signal
 /// handler: a killed process runs no destructors.
 pub fn remove_pending() {
     let pending = PENDING.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
@@ -17,71 +19,206 @@ pub fn remove_pending() {
     }
 }
 
+fn remember(path: &Path) {
+    PENDING.lock().unwrap_or_else(|poisoned| poisoned.into_inner()).push(path.to_path_buf());
+}
+
 fn forget(path: &Path) {
     let mut pending = PENDING.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
     pending.retain(|p| p != path);
 }
 
+/// The longest file name most file systems take (ext4, xfs, btrfs, tmpfs: 255 bytes).
+const NAME_MAX: usize = 255;
+
+/// Symbolic links followed before giving up, as the kernel does (`ELOOP`).
+const MAX_LINKS: usize = 40;
+
 /// A file written under a temporary name beside its target and renamed into place by
-/// [`AtomicFile::commit`]. Dropped without committing, it removes the temporary file.
+/// [`AtomicFile::commit`]. Dropped without committing, it leaves nothing.
 ///
-/// Creating it early checks that the target can be written before any long computation starts.
+/// - [`AtomicFile::create`] checks, before any long computation, that the target can be written;
+///   it creates nothing.
+/// - The content goes to an anonymous file (`O_TMPFILE`) that has no name until commit, so that
+///   even a process killed by SIGKILL or the out-of-memory killer leaves nothing behind. Where the
+///   file system has no anonymous files, it goes to a named temporary file, removed on error,
+///   on drop and by [`remove_pending`].
+/// - A symbolic link is written through: its target is replaced and the link stays.
+/// - A file that exists keeps its permissions; a read-only one is refused, not replaced.
 #[derive(Debug)]
 pub struct AtomicFile {
     target: PathBuf,
-    temp: PathBuf,
-    writer: Option<BufWriter<File>>,
+    folder: PathBuf,
+    /// The existing target's permissions, given to the new file.
+    permissions: Option<Permissions>,
+    state: State,
+}
+
+#[derive(Debug)]
+enum State {
+    /// Checked but not opened: nothing on disk yet.
+    Closed,
+    /// Being written.
+    Open { writer: BufWriter<File>, temp: Temp },
+    /// A named file that another program writes (ffmpeg).
+    External(PathBuf),
+    /// Committed or failed: nothing left to clean.
+    Done,
+}
+
+#[derive(Debug)]
+enum Temp {
+    /// `O_TMPFILE`: linked in at commit.
+    Anonymous,
+    /// A named temporary file beside the target.
+    Named(PathBuf),
 }
 
 impl AtomicFile {
-    /// Opens a temporary file beside `target`. Fails if the target's folder does not exist or
-    /// cannot be written, or if the target is a folder.
+    /// Checks that `target` can be written: its folder exists and can be written, and it is not a
+    /// folder, a special file or a read-only file. A symbolic link is followed to the file it names.
     pub fn create(target: impl AsRef<Path>) -> Result<Self> {
-        let target = target.as_ref().to_path_buf();
-        let name =
-            target.file_name().ok_or_else(|| Error::format(&target, "expected a file name, got a folder"))?;
-        if target.is_dir() {
-            return Err(Error::format(&target, "is a folder; expected a file name"));
+        let given = target.as_ref();
+        if given.file_name().is_none() || given.as_os_str().to_string_lossy().ends_with('/') {
+            return Err(Error::format(given, "expected a file name, got a folder"));
         }
+        let target = follow_links(given)?;
         let folder = match target.parent() {
             Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
             _ => PathBuf::from("."),
         };
-        let mut temp_name = std::ffi::OsString::from(".");
-        temp_name.push(name);
-        temp_name.push(format!(".{}.tmp", std::process::id()));
-        let temp = folder.join(temp_name);
-        let file =
-            OpenOptions::new().write(true).create_new(true).open(&temp).map_err(|e| Error::io(&target, e))?;
-        PENDING.lock().unwrap_or_else(|poisoned| poisoned.into_inner()).push(temp.clone());
-        Ok(AtomicFile { target, temp, writer: Some(BufWriter::with_capacity(1 << 20, file)) })
+        let permissions = match fs::metadata(&target) {
+            Ok(meta) if meta.is_dir() => {
+                return Err(Error::format(given, "is a folder; expected a file name"));
+            }
+            Ok(meta) if !meta.is_file() => {
+                return Err(Error::format(
+                    given,
+                    "is not a regular file (a device, pipe or socket); expected a file to write",
+                ));
+            }
+            Ok(meta) if meta.permissions().mode() & 0o222 == 0 => {
+                return Err(Error::format(
+                    given,
+                    "exists and is read-only; make it writable or remove it to replace it",
+                ));
+            }
+            Ok(meta) => Some(meta.permissions()),
+            Err(_) => None,
+        };
+        match fs::metadata(&folder) {
+            Ok(meta) if meta.is_dir() => {}
+            Ok(_) => return Err(Error::format(&folder, "is not a folder")),
+            Err(e) => return Err(Error::io(&folder, e)),
+        }
+        let file = AtomicFile { target, folder, permissions, state: State::Closed };
+        // An anonymous file proves the folder writable and vanishes when closed.
+        match file.open_anonymous() {
+            Ok(probe) => drop(probe),
+            Err(Unsupported::No(e)) => return Err(Error::io(given, e)),
+            Err(Unsupported::Yes) => {
+                let (probe, path) = file.open_named()?;
+                drop(probe);
+                let _ = fs::remove_file(&path);
+                forget(&path);
+            }
+        }
+        Ok(file)
     }
 
-    /// The file's final name.
+    /// The file's final name (a symbolic link's target, where one was given).
     pub fn target(&self) -> &Path {
         &self.target
     }
 
-    /// The temporary file, for a program that writes the content itself (ffmpeg); it is renamed
-    /// into place by [`AtomicFile::commit`] as if written through [`AtomicFile::writer`].
-    pub fn temp_path(&self) -> &Path {
-        &self.temp
-    }
-
-    /// Where to write the content.
-    pub fn writer(&mut self) -> &mut BufWriter<File> {
-        self.writer.as_mut().expect("writer is present until commit")
-    }
-
-    /// Flushes, syncs and renames the file into place.
-    pub fn commit(mut self) -> Result<()> {
-        let writer = self.writer.take().expect("writer is present until commit");
-        let file = writer.into_inner().map_err(|e| Error::io(&self.target, e.into_error()))?;
-        file.sync_all().map_err(|e| Error::io(&self.target, e))?;
+    /// A named temporary file for a program that writes the content itself (ffmpeg); it is
+    /// renamed into place by [`AtomicFile::commit`] and removed if the run fails.
+    pub fn external_path(&mut self) -> Result<PathBuf> {
+        if let State::External(path) = &self.state {
+            return Ok(path.clone());
+        }
+        assert!(matches!(self.state, State::Closed), "external_path before any writing");
+        let (file, path) = self.open_named()?;
         drop(file);
-        fs::rename(&self.temp, &self.target).map_err(|e| Error::io(&self.target, e))?;
-        forget(&self.temp);
-        Ok(())
+        self.state = State::External(path.clone());
+        Ok(path)
+    }
+
+    /// Where to write the content. The temporary file is made on the first call, so that nothing
+    /// exists on disk until the bytes are ready.
+    pub fn writer(&mut self) -> Result<&mut BufWriter<File>> {
+        if matches!(self.state, State::Closed) {
+            let (file, temp) = match self.open_anonymous() {
+                Ok(file) => (file, Temp::Anonymous),
+                Err(Unsupported::No(e)) => return Err(Error::io(&self.target, e)),
+                Err(Unsupported::Yes) => {
+                    let (file, path) = self.open_named()?;
+                    (file, Temp::Named(path))
+                }
+            };
+            self.state = State::Open { writer: BufWriter::with_capacity(1 << 20, file), temp };
+        }
+        match &mut self.state {
+            State::Open { writer, .. } => Ok(writer),
+            _ => panic!("writer after commit or external_path"),
+        }
+    }
+
+    /// Flushes, syncs and moves the file into place. On failure nothing is left behind.
+    pub fn commit(mut self) -> Result<()> {
+        if matches!(self.state, State::Closed) {
+            self.writer()?;
+        }
+        let result = match std::mem::replace(&mut self.state, State::Done) {
+            State::Open { writer, temp } => self.finish(writer, temp),
+            State::External(path) => {
+                let placed = self.place(&path);
+                if placed.is_err() {
+                    let _ = fs::remove_file(&path);
+                }
+                forget(&path);
+                placed
+            }
+            State::Closed | State::Done => unreachable!("opened above"),
+        };
+        result
+    }
+
+    fn finish(&self, writer: BufWriter<File>, temp: Temp) -> Result<()> {
+        let named = match &temp {
+            Temp::Named(path) => Some(path.clone()),
+            Temp::Anonymous => None,
+        };
+        let result = (|| {
+            let file = writer.into_inner().map_err(|e| Error::io(&self.target, e.into_error()))?;
+            file.sync_all().map_err(|e| Error::io(&self.target, e))?;
+            match temp {
+                Temp::Named(path) => self.place(&path),
+                Temp::Anonymous => {
+                    let path = self.temp_name();
+                    link_anonymous(&file, &path).map_err(|e| Error::io(&self.target, e))?;
+                    remember(&path);
+                    let placed = self.place(&path);
+                    if placed.is_err() {
+                        let _ = fs::remove_file(&path);
+                    }
+                    forget(&path);
+                    placed
+                }
+            }
+        })();
+        if let Some(path) = named {
+            if result.is_err() {
+                let _ = fs::remove_file(&path);
+            }
+            forget(&path);
+        }
+        result
+    }
+
+    /// Renames a complete temporary file over the target.
+    fn place(&self, temp: &Path) -> Result<()> {
+        fs::rename(temp, &self.target).map_err(|e| Error::io(&self.target, e))
     }
 
     /// Writes the content with `write` and commits; an error names the target.
@@ -90,7 +227,7 @@ impl AtomicFile {
         write: impl FnOnce(&mut BufWriter<File>) -> std::io::Result<()>,
     ) -> Result<()> {
         let target = self.target.clone();
-        write(self.writer()).map_err(|e| Error::io(&target, e))?;
+        write(self.writer()?).map_err(|e| Error::io(&target, e))?;
         self.commit()
     }
 
@@ -98,36 +235,176 @@ impl AtomicFile {
     pub fn write_all_and_commit(self, bytes: &[u8]) -> Result<()> {
         self.write_with(|out| out.write_all(bytes))
     }
+
+    /// The mode a new file gets: the existing target's, else the usual 0666 less the umask.
+    fn mode(&self) -> u32 {
+        self.permissions.as_ref().map_or(0o666, |p| p.mode() & 0o7777)
+    }
+
+    fn open_anonymous(&self) -> std::result::Result<File, Unsupported> {
+        // Linking it in later goes through /proc; without /proc, use a named file.
+        if !Path::new("/proc/self/fd").is_dir() {
+            return Err(Unsupported::Yes);
+        }
+        let opened = OpenOptions::new()
+            .write(true)
+            .mode(self.mode())
+            .custom_flags(libc::O_TMPFILE)
+            .open(&self.folder);
+        match opened {
+            Ok(file) => {
+                self.keep_permissions(&file).map_err(Unsupported::No)?;
+                Ok(file)
+            }
+            // Kernels and file systems without O_TMPFILE answer one of these.
+            Err(e) if matches!(e.raw_os_error(), Some(libc::EOPNOTSUPP | libc::EISDIR | libc::EINVAL)) => {
+                Err(Unsupported::Yes)
+            }
+            Err(e) => Err(Unsupported::No(e)),
+        }
+    }
+
+    fn open_named(&self) -> Result<(File, PathBuf)> {
+        let path = self.temp_name();
+        let file = OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .mode(self.mode())
+            .open(&path)
+            .map_err(|e| Error::io(&self.target, e))?;
+        remember(&path);
+        if let Err(e) = self.keep_permissions(&file) {
+            let _ = fs::remove_file(&path);
+            forget(&path);
+            return Err(Error::io(&self.target, e));
+        }
+        Ok((file, path))
+    }
+
+    /// The umask narrows the mode given at open; an existing file's mode is restored exactly.
+    fn keep_permissions(&self, file: &File) -> std::io::Result<()> {
+        match &self.permissions {
+            Some(p) => file.set_permissions(p.clone()),
+            None => Ok(()),
+        }
+    }
+
+    /// `.NAME.PID.tmp` beside the target, shortened with a hash of the name where that would be
+    /// longer than a file name may be.
+    fn temp_name(&self) -> PathBuf {
+        let name = self.target.file_name().expect("checked in create").to_string_lossy();
+        let suffix = format!(".{}.tmp", std::process::id());
+        let mut temp = format!(".{name}{suffix}");
+        if temp.len() > NAME_MAX {
+            use std::hash::{Hash, Hasher};
+            let mut hasher = std::collections::hash_map::DefaultHasher::new();
+            name.hash(&mut hasher);
+            let tag = format!("~{:016x}", hasher.finish());
+            let mut keep = NAME_MAX - 1 - tag.len() - suffix.len();
+            while !name.is_char_boundary(keep) {
+                keep -= 1;
+            }
+            temp = format!(".{}{tag}{suffix}", &name[..keep]);
+        }
+        self.folder.join(temp)
+    }
 }
 
 impl Drop for AtomicFile {
     fn drop(&mut self) {
-        // Uncommitted: take the partial content away. Committed: the temp name no longer exists.
-        if self.writer.take().is_some() {
-            let _ = fs::remove_file(&self.temp);
-            forget(&self.temp);
+        // Uncommitted: take the partial content away. An anonymous file goes with its handle.
+        match std::mem::replace(&mut self.state, State::Done) {
+            State::Open { writer, temp: Temp::Named(path) } => {
+                drop(writer);
+                let _ = fs::remove_file(&path);
+                forget(&path);
+            }
+            State::External(path) => {
+                let _ = fs::remove_file(&path);
+                forget(&path);
+            }
+            State::Open { temp: Temp::Anonymous, .. } | State::Closed | State::Done => {}
         }
     }
+}
+
+/// Why an anonymous temporary file could not be opened.
+enum Unsupported {
+    /// The file system has none: use a named one.
+    Yes,
+    /// A real failure (permissions, a full disk).
+    No(std::io::Error),
+}
+
+/// Gives an `O_TMPFILE` file the name `path`.
+fn link_anonymous(file: &File, path: &Path) -> std::io::Result<()> {
+    use std::ffi::CString;
+    use std::os::unix::ffi::OsStrExt;
+    use std::os::unix::io::AsRawFd;
+    let from = CString::new(format!("/proc/self/fd/{}", file.as_raw_fd())).expect("no NUL");
+    let to = CString::new(path.as_os_str().as_bytes())
+        .map_err(|_| std::io::Error::new(std::io::ErrorKind::InvalidInput, "a NUL in the file name"))?;
+    // SAFETY: both are valid NUL-terminated strings that outlive the call.
+    let status =
+        unsafe { libc::linkat(libc::AT_FDCWD, from.as_ptr(), libc::AT_FDCWD, to.as_ptr(), libc::AT_SYMLINK_FOLLOW) };
+    if status == 0 { Ok(()) } else { Err(std::io::Error::last_os_error()) }
+}
+
+/// The file a path names once its symbolic links are followed (it need not exist: a dangling
+/// link names the file to create).
+fn follow_links(path: &Path) -> Result<PathBuf> {
+    let mut current = path.to_path_buf();
+    for _ in 0..MAX_LINKS {
+        match fs::symlink_metadata(&current) {
+            Ok(meta) if meta.file_type().is_symlink() => {
+                let link = fs::read_link(&current).map_err(|e| Error::io(path, e))?;
+                current = match current.parent() {
+                    Some(parent) if link.is_relative() => parent.join(link),
+                    _ => link,
+                };
+            }
+            _ => return Ok(current),
+        }
+    }
+    Err(Error::format(path, format!("more than {MAX_LINKS} symbolic links; expected a file")))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
+    fn entries(dir: &Path) -> Vec<String> {
+        let mut names: Vec<String> =
+            fs::read_dir(dir).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+        names.sort();
+        names
+    }
+
     #[test]
     fn commit_renames_and_drop_cleans_up() {
         let dir = tempfile::tempdir().unwrap();
         let target = dir.path().join("out.bin");
         let mut file = AtomicFile::create(&target).unwrap();
-        file.writer().write_all(b"partial").unwrap();
+        file.writer().unwrap().write_all(b"partial").unwrap();
         assert!(!target.exists());
         drop(file);
         assert!(!target.exists());
-        assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 0, "temp file left behind");
+        assert!(entries(dir.path()).is_empty(), "temp file left behind");
 
         AtomicFile::create(&target).unwrap().write_all_and_commit(b"whole").unwrap();
         assert_eq!(fs::read(&target).unwrap(), b"whole");
-        assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 1);
+        assert_eq!(entries(dir.path()), ["out.bin"]);
+    }
+
+    #[test]
+    fn nothing_exists_on_disk_until_commit() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut file = AtomicFile::create(dir.path().join("out.bin")).unwrap();
+        assert!(entries(dir.path()).is_empty(), "create made a file");
+        file.writer().unwrap().write_all(&[7; 3 << 20]).unwrap();
+        assert!(entries(dir.path()).is_empty(), "the content has a name before commit");
+        file.commit().unwrap();
+        assert_eq!(entries(dir.path()), ["out.bin"]);
     }
 
     #[test]
@@ -135,5 +412,50 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         assert!(AtomicFile::create(dir.path().join("no/such/folder/out.png")).is_err());
         assert!(AtomicFile::create(dir.path()).is_err());
+        assert!(AtomicFile::create("/dev/null").is_err(), "a device is not replaced");
+    }
+
+    #[test]
+    fn symbolic_links_are_written_through() {
+        let dir = tempfile::tempdir().unwrap();
+        let real = dir.path().join("real.png");
+        fs::write(&real, b"old").unwrap();
+        let link = dir.path().join("link.png");
+        std::os::unix::fs::symlink("real.png", &link).unwrap();
+        AtomicFile::create(&link).unwrap().write_all_and_commit(b"new").unwrap();
+        assert!(fs::symlink_metadata(&link).unwrap().file_type().is_symlink(), "the link was replaced");
+        assert_eq!(fs::read(&real).unwrap(), b"new");
+        // A dangling link names the file to make.
+        let dangling = dir.path().join("dangling.png");
+        std::os::unix::fs::symlink("made.png", &dangling).unwrap();
+        AtomicFile::create(&dangling).unwrap().write_all_and_commit(b"made").unwrap();
+        assert_eq!(fs::read(dir.path().join("made.png")).unwrap(), b"made");
+    }
+
+    #[test]
+    fn an_existing_file_keeps_its_mode_and_a_read_only_one_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let target = dir.path().join("out.bin");
+        fs::write(&target, b"old").unwrap();
+        fs::set_permissions(&target, Permissions::from_mode(0o640)).unwrap();
+        AtomicFile::create(&target).unwrap().write_all_and_commit(b"new").unwrap();
+        assert_eq!(fs::metadata(&target).unwrap().permissions().mode() & 0o7777, 0o640);
+
+        fs::set_permissions(&target, Permissions::from_mode(0o444)).unwrap();
+        let error = AtomicFile::create(&target).unwrap_err().to_string();
+        assert!(error.contains("read-only"), "{error}");
+        assert_eq!(fs::read(&target).unwrap(), b"new");
+    }
+
+    #[test]
+    fn the_longest_legal_name_gets_a_temporary_name_that_fits() {
+        let dir = tempfile::tempdir().unwrap();
+        for name in ["a".repeat(250) + ".png", "é".repeat(125) + ".png"] {
+            let target = dir.path().join(&name);
+            let file = AtomicFile::create(&target).unwrap();
+            assert!(file.temp_name().file_name().unwrap().len() <= NAME_MAX);
+            file.write_all_and_commit(b"x").unwrap();
+            assert_eq!(fs::read(&target).unwrap(), b"x");
+        }
     }
 }

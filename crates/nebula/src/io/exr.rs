@@ -115,7 +115,7 @@ pub fn load_rgba(path: impl AsRef<std::path::Path>) -> Result<Image> {
 /// Writes `image` as an EXR file into an already opened atomic file and commits it.
 pub fn write_rgba(mut file: AtomicFile, image: &Image, precision: Precision) -> Result<()> {
     let target = file.target().to_path_buf();
-    encode_rgba(file.writer(), image, precision).map_err(|e| match e {
+    encode_rgba(file.writer()?, image, precision).map_err(|e| match e {
         exr::error::Error::Io(io) => Error::io(&target, io),
         other => Error::format(&target, other.to_string()),
     })?;

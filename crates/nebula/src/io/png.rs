@@ -51,7 +51,7 @@ fn write_with(
     encode: impl FnOnce(&mut dyn Write) -> Result<(), png::EncodingError>,
 ) -> Result<()> {
     let target = file.target().to_path_buf();
-    encode(file.writer()).map_err(|e| match e {
+    encode(file.writer()?).map_err(|e| match e {
         png::EncodingError::IoError(io) => Error::io(&target, io),
         other => Error::format(&target, other.to_string()),
     })?;
