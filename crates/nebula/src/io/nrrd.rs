@@ -10,7 +10,7 @@ use std::io::{BufRead, BufReader, Read, Write};
 use std::path::Path;
 
 use crate::error::{Error, Result};
-use crate::grid::{Density, Emission, Volume, volume_bytes};
+use crate::grid::{Density, Emission, MIN_SIZE, Volume, volume_bytes};
 use crate::io::AtomicFile;
 use crate::sys::progress::{Progress, Stage};
 
@@ -108,8 +108,8 @@ fn write_header(
          content: nebula {name}\n\
          type: float\n\
          dimension: {dimension}\n\
-         space dimension: 3\n\
          sizes: {sizes}\n\
+         space dimension: 3\n\
          space directions: {none}({spacing},0,0) (0,{spacing},0) (0,0,{spacing})\n\
          space origin: ({origin},{origin},{origin})\n\
          centers: {centers}cell cell cell\n\
@@ -193,7 +193,7 @@ pub fn read_header(path: impl AsRef<Path>) -> Result<Header> {
 
 /// Opens a volume file, positioned at its data, with its header checked against the file's length.
 fn open(path: &Path) -> Result<(BufReader<File>, Header)> {
-    let file = File::open(path).map_err(|e| Error::io(path, e))?;
+    let file = crate::io::open_input(path)?;
     let file_len = file.metadata().map_err(|e| Error::io(path, e))?.len();
     let mut reader = BufReader::with_capacity(1 << 20, file);
     let header = parse_header(&mut reader, path)?;
@@ -224,6 +224,12 @@ fn parse_header(reader: &mut impl BufRead, path: &Path) -> Result<Header> {
             .read_until(b'\n', line)
             .map_err(|e| Error::io(path, e))?;
         consumed += read;
+        if line.last() != Some(&b'\n') && consumed >= MAX_HEADER_BYTES {
+            return Err(Error::format(
+                path,
+                format!("the header runs past {} KiB; expected a NRRD header of short text lines", MAX_HEADER_BYTES / 1024),
+            ));
+        }
         if read == 0 || line.last() != Some(&b'\n') {
             return Ok(false);
         }
@@ -246,7 +252,7 @@ fn parse_header(reader: &mut impl BufRead, path: &Path) -> Result<Header> {
     let mut kind = None;
     loop {
         if !next_line(&mut line)? {
-            return Err(bad("malformed NRRD header: expected a blank line before the data".into()));
+            return Err(bad("the file ends inside the NRRD header; expected a blank line before the data".into()));
         }
         if line.is_empty() {
             break;
@@ -258,6 +264,9 @@ fn parse_header(reader: &mut impl BufRead, path: &Path) -> Result<Header> {
         }
         if let Some((key, value)) = text.split_once(":=") {
             if key == "nebula volume" {
+                if kind.is_some() {
+                    return Err(bad("the key 'nebula volume' appears twice; expected it once".into()));
+                }
                 kind = Some(match value {
                     "density" => VolumeKind::Density,
                     "emission" => VolumeKind::Emission,
@@ -275,7 +284,10 @@ fn parse_header(reader: &mut impl BufRead, path: &Path) -> Result<Header> {
             let more = if text.chars().count() > 60 { "..." } else { "" };
             return Err(bad(format!("malformed NRRD header line '{shown}{more}': expected 'field: value'")));
         };
-        fields.insert(field.to_ascii_lowercase(), value.trim().to_string());
+        let field = field.to_ascii_lowercase();
+        if fields.insert(field.clone(), value.trim().to_string()).is_some() {
+            return Err(bad(format!("the field '{field}' appears twice; expected each field once")));
+        }
     }
 
     let field = |name: &str| -> Result<&str> {
@@ -302,10 +314,10 @@ fn parse_header(reader: &mut impl BufRead, path: &Path) -> Result<Header> {
         })
         .collect::<Result<_>>()?;
     let size = match sizes[..] {
-        [4, x, y, z] if x == y && y == z && x >= 2 => x,
+        [4, x, y, z] if x == y && y == z && x >= MIN_SIZE => x,
         _ => {
             return Err(bad(format!(
-                "unsupported sizes '{}': expected 4 N N N with N >= 2 (four channels on a cube)",
+                "unsupported sizes '{}': expected 4 N N N with N >= {MIN_SIZE} (four channels on a cube)",
                 field("sizes")?
             )));
         }
@@ -331,12 +343,54 @@ fn parse_header(reader: &mut impl BufRead, path: &Path) -> Result<Header> {
             ));
         }
     }
+    if let Some(directions) = fields.get("space directions") {
+        check_vectors(directions, 4, true).map_err(|why| {
+            bad(format!("malformed space directions '{}': {why}", shorten(directions)))
+        })?;
+    }
+    if let Some(origin) = fields.get("space origin") {
+        check_vectors(origin, 1, false)
+            .map_err(|why| bad(format!("malformed space origin '{}': {why}", shorten(origin))))?;
+    }
     for skip in ["line skip", "lineskip", "byte skip", "byteskip"] {
         if fields.get(skip).is_some_and(|v| v != "0") {
             return Err(bad(format!("'{skip}' is not supported; expected the data right after the header")));
         }
     }
     Ok(Header { size, kind, big_endian, data_offset: consumed as u64 })
+}
+
+/// Checks a list of `count` vectors `(x,y,z)` of finite numbers (the first may be `none`, for the
+/// channel axis, where `channel_first`).
+fn check_vectors(text: &str, count: usize, channel_first: bool) -> std::result::Result<(), String> {
+    let items: Vec<&str> = text.split_whitespace().collect();
+    let wanted = if channel_first { "none and three vectors (x,y,z)" } else { "one vector (x,y,z)" };
+    if items.len() != count {
+        return Err(format!("expected {wanted}"));
+    }
+    for (i, item) in items.iter().enumerate() {
+        if channel_first && i == 0 {
+            if *item != "none" {
+                return Err("expected none for the channel axis".into());
+            }
+            continue;
+        }
+        let inner = item
+            .strip_prefix('(')
+            .and_then(|s| s.strip_suffix(')'))
+            .ok_or_else(|| format!("expected {wanted}"))?;
+        let numbers: Vec<f64> = inner.split(',').filter_map(|v| v.trim().parse().ok()).collect();
+        if numbers.len() != 3 || inner.split(',').count() != 3 || numbers.iter().any(|v| !v.is_finite()) {
+            return Err("expected three finite numbers in each vector".into());
+        }
+    }
+    Ok(())
+}
+
+/// A header value cut short for a message.
+fn shorten(text: &str) -> String {
+    let shown: String = text.chars().take(60).collect();
+    if text.chars().count() > 60 { format!("{shown}...") } else { shown }
 }
 
 /// Reads a volume, checking that the file holds exactly its data and that every value is finite
@@ -412,25 +466,28 @@ mod tests {
     #[test]
     fn round_trip_and_layout() {
         let dir = tempfile::tempdir().unwrap();
-        let volume = sample_volume(4);
+        let volume = sample_volume(8);
         let bytes = write_bytes(&volume, VolumeKind::Density);
         let text_end = bytes.windows(2).position(|w| w == b"\n\n").unwrap() + 2;
         let header = std::str::from_utf8(&bytes[..text_end]).unwrap();
         for line in [
             "type: float",
             "dimension: 4",
-            "sizes: 4 4 4 4",
+            "sizes: 4 8 8 8",
             "encoding: raw",
             "endian: little",
-            "space directions: none (0.5,0,0) (0,0.5,0) (0,0,0.5)",
-            "space origin: (-0.75,-0.75,-0.75)",
+            "space directions: none (0.25,0,0) (0,0.25,0) (0,0,0.25)",
+            "space origin: (-0.875,-0.875,-0.875)",
         ] {
             assert!(header.lines().any(|l| l == line), "missing '{line}' in\n{header}");
         }
+        // VTK's reader takes the fields in order and needs the sizes before the space dimension.
+        let at = |field: &str| header.find(field).unwrap();
+        assert!(at("sizes:") < at("space dimension:") && at("dimension:") < at("sizes:"), "{header}");
         // Channel fastest: the second float of voxel 5 is its oxygen, 0.5.
         let at = text_end + (5 * 4 + 1) * 4;
         assert_eq!(f32::from_le_bytes(bytes[at..at + 4].try_into().unwrap()), 0.5);
-        assert_eq!(bytes.len() - text_end, 4 * 4 * 64);
+        assert_eq!(bytes.len() - text_end, 4 * 4 * 512);
 
         let path = file_with(&dir, &bytes);
         assert_eq!(read(&path, VolumeKind::Density, &crate::Silent).unwrap(), volume);
@@ -440,9 +497,9 @@ mod tests {
     #[test]
     fn big_endian_files_are_read() {
         let dir = tempfile::tempdir().unwrap();
-        let volume = sample_volume(2);
+        let volume = sample_volume(8);
         let mut bytes =
-            b"NRRD0004\ntype: float\ndimension: 4\nsizes: 4 2 2 2\nencoding: raw\nendian: big\n\n".to_vec();
+            b"NRRD0004\ntype: float\ndimension: 4\nsizes: 4 8 8 8\nencoding: raw\nendian: big\n\n".to_vec();
         bytes.extend(volume.voxels().iter().flatten().flat_map(|v| v.to_be_bytes()));
         assert_eq!(read(file_with(&dir, &bytes), VolumeKind::Emission, &crate::Silent).unwrap(), volume);
     }
@@ -457,7 +514,7 @@ mod tests {
 
     #[test]
     fn malformed_files_are_explained() {
-        let good = write_bytes(&sample_volume(4), VolumeKind::Emission);
+        let good = write_bytes(&sample_volume(8), VolumeKind::Emission);
         let header_end = good.windows(2).position(|w| w == b"\n\n").unwrap() + 2;
         let header = std::str::from_utf8(&good[..header_end]).unwrap();
         let with = |from: &str, to: &str| {
@@ -472,11 +529,11 @@ mod tests {
         );
         assert!(error_of(&with("dimension: 4", "dimension: 3"), VolumeKind::Emission).contains("dimension"));
         assert!(
-            error_of(&with("sizes: 4 4 4 4", "sizes: 3 4 4 4"), VolumeKind::Emission)
+            error_of(&with("sizes: 4 8 8 8", "sizes: 3 8 8 8"), VolumeKind::Emission)
                 .contains("expected 4 N N N")
         );
         assert!(
-            error_of(&with("sizes: 4 4 4 4", "sizes: 4 4 x 4"), VolumeKind::Emission)
+            error_of(&with("sizes: 4 8 8 8", "sizes: 4 8 x 8"), VolumeKind::Emission)
                 .contains("malformed sizes")
         );
         assert!(
@@ -488,7 +545,7 @@ mod tests {
             error_of(&with("type: float", "type float"), VolumeKind::Emission)
                 .contains("malformed NRRD header line")
         );
-        assert!(error_of(&good[..header_end - 1], VolumeKind::Emission).contains("blank line"));
+        assert!(error_of(&good[..header_end - 1], VolumeKind::Emission).contains("ends inside the NRRD header"));
         assert!(error_of(&good[..good.len() - 3], VolumeKind::Emission).contains("truncated"));
         let mut long = good.clone();
         long.push(0);
@@ -498,14 +555,57 @@ mod tests {
                 .contains("holds an emission volume; expected a density volume")
         );
         assert!(
-            error_of(&with("sizes: 4 4 4 4", "sizes: 4 99999999 99999999 99999999"), VolumeKind::Emission)
+            error_of(&with("sizes: 4 8 8 8", "sizes: 4 99999999 99999999 99999999"), VolumeKind::Emission)
                 .contains("too large")
         );
     }
 
     #[test]
+    fn the_header_is_read_strictly() {
+        let good = write_bytes(&sample_volume(8), VolumeKind::Emission);
+        let header_end = good.windows(2).position(|w| w == b"\n\n").unwrap() + 2;
+        let header = std::str::from_utf8(&good[..header_end]).unwrap();
+        let with = |from: &str, to: &str| {
+            let mut b = header.replacen(from, to, 1).into_bytes();
+            b.extend_from_slice(&good[header_end..]);
+            b
+        };
+        let duplicated = with("sizes: 4 8 8 8\n", "sizes: 4 8 8 8\nsizes: 4 8 8 8\n");
+        assert!(error_of(&duplicated, VolumeKind::Emission).contains("the field 'sizes' appears twice"));
+        let twice = with("nebula volume:=emission\n", "nebula volume:=emission\nnebula volume:=emission\n");
+        assert!(error_of(&twice, VolumeKind::Emission).contains("'nebula volume' appears twice"));
+        let nan = with("(0,0.25,0)", "(0,nan,0)");
+        assert!(error_of(&nan, VolumeKind::Emission).contains("malformed space directions"), "{}", error_of(&nan, VolumeKind::Emission));
+        let origin = with("space origin: (-0.875,-0.875,-0.875)", "space origin: (inf,0,0)");
+        assert!(error_of(&origin, VolumeKind::Emission).contains("malformed space origin"));
+        let short = with("none (0.25,0,0)", "(0.25,0,0)");
+        assert!(error_of(&short, VolumeKind::Emission).contains("malformed space directions"));
+        // Below the smallest --size.
+        let mut small = b"NRRD0004\ntype: float\ndimension: 4\nsizes: 4 4 4 4\nencoding: raw\nendian: little\n\n".to_vec();
+        small.extend(vec![0u8; 4 * 4 * 64]);
+        assert!(error_of(&small, VolumeKind::Emission).contains("N >= 8"));
+        // One endless line is a header too long, not a missing blank line.
+        let mut endless = b"NRRD0004\ncontent: ".to_vec();
+        endless.extend(vec![b'x'; 200_000]);
+        assert!(error_of(&endless, VolumeKind::Emission).contains("runs past 64 KiB"));
+    }
+
+    #[test]
+    fn without_the_key_the_caller_says_the_kind() {
+        let good = write_bytes(&sample_volume(8), VolumeKind::Emission);
+        let key = b"nebula volume:=emission\n";
+        let cut = good.windows(key.len()).position(|w| w == key).unwrap();
+        let mut bytes = good[..cut].to_vec();
+        bytes.extend_from_slice(&good[cut + key.len()..]);
+        let dir = tempfile::tempdir().unwrap();
+        let path = file_with(&dir, &bytes);
+        assert!(read(&path, VolumeKind::Emission, &crate::Silent).is_ok());
+        assert!(read(&path, VolumeKind::Density, &crate::Silent).is_ok());
+    }
+
+    #[test]
     fn detached_data_and_skips_are_refused() {
-        let good = write_bytes(&sample_volume(2), VolumeKind::Emission);
+        let good = write_bytes(&sample_volume(8), VolumeKind::Emission);
         let header_end = good.windows(2).position(|w| w == b"\n\n").unwrap() + 1;
         let with_line = |line: &str| {
             let mut b = good[..header_end].to_vec();
@@ -535,8 +635,8 @@ mod tests {
 
     #[test]
     fn non_finite_values_are_refused() {
-        let mut volume = sample_volume(2);
-        volume.voxels_mut()[3][2] = f32::NAN;
+        let mut volume = sample_volume(8);
+        volume.voxels_mut()[9][2] = f32::NAN;
         let reason = error_of(&write_bytes(&volume, VolumeKind::Density), VolumeKind::Density);
         assert!(reason.contains("voxel (1, 1, 0) channel 2 is NaN"), "{reason}");
     }

@@ -66,7 +66,7 @@ pub fn save_rgb8(path: impl AsRef<Path>, width: u32, height: u32, rgb: &[u8]) ->
 /// Reads an 8-bit RGB or RGBA PNG as (width, height, RGB rows).
 pub fn load_rgb8(path: impl AsRef<Path>) -> Result<(u32, u32, Vec<u8>)> {
     let path = path.as_ref();
-    let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    let file = crate::io::open_input(path)?;
     let bad = |e: png::DecodingError| Error::format(path, format!("not a readable PNG: {e}"));
     let mut reader = png::Decoder::new(std::io::BufReader::new(file)).read_info().map_err(bad)?;
     let size = reader.output_buffer_size().ok_or_else(|| Error::format(path, "PNG too large"))?;

@@ -21,9 +21,19 @@ pub fn to_toml(scene: &Scene) -> String {
     toml::to_string_pretty(scene).unwrap_or_else(|e| unreachable!("a scene always serialises: {e}"))
 }
 
+/// The largest scene file read: scenes are a few hundred bytes.
+const MAX_SCENE_BYTES: u64 = 1 << 20;
+
 /// Reads a scene file; every part must be valid.
 pub fn read(path: &Path) -> Result<Scene> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    use std::io::Read;
+    let file = crate::io::open_input(path)?;
+    let mut bytes = Vec::new();
+    file.take(MAX_SCENE_BYTES + 1).read_to_end(&mut bytes).map_err(|e| Error::io(path, e))?;
+    if bytes.len() as u64 > MAX_SCENE_BYTES {
+        return Err(Error::format(path, "is larger than 1 MiB; expected a scene file (a few hundred bytes of TOML)"));
+    }
+    let text = String::from_utf8(bytes).map_err(|_| Error::format(path, "is not UTF-8 text; expected a TOML scene"))?;
     from_toml(&text).map_err(|reason| Error::format(path, reason))
 }
 
