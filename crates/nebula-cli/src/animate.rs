@@ -110,6 +110,8 @@ pub fn run(args: AnimateArgs, given: &[String]) -> Result<(), Failure> {
     let mut video = video_spec.map(VideoSpec::start).transpose()?;
 
     let report = Reporter::new(args.report.quiet, args.report.timings);
+    let rays = u64::from(width) * u64::from(height) * u64::from(range.end - range.start);
+    report.announce_cast(rays, scene.render.step, device.is_some());
     let stars = |bake: &nebula::EmissionParams| bake.stars.iter().map(|s| s.position).collect::<Vec<_>>();
     // Prepared once, or (where keys move the stars) from a density kept for every frame's bake.
     let (mut prepared, kept) = if animation.moves_stars() {
@@ -305,10 +307,7 @@ impl VideoSpec {
             "mkv" => ("matroska", &["-c:v", "libx264", "-pix_fmt", "yuv420p"]),
             "webm" => ("webm", &["-c:v", "libvpx-vp9", "-pix_fmt", "yuv420p"]),
             _ => {
-                return Err(Failure(format!(
-                    "--video: expected a file name ending in .mp4, .mov, .mkv or .webm, got {}",
-                    path.display()
-                )));
+                return Err(crate::jobs::wrong_extension("--video", path, ".mp4, .mov, .mkv or .webm"));
             }
         };
         let codec_args: Vec<String> = match user_args {

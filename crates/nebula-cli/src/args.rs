@@ -196,7 +196,7 @@ pub struct ViewerArgs {
     #[arg(long, help_heading = "Camera and image")]
     pub no_stars: bool,
     /// Render this many frames once the scene is ready, print their times, and exit.
-    #[arg(long, value_name = "N", value_parser = parse_repeat, help_heading = "Reporting")]
+    #[arg(long, allow_hyphen_values = true, value_name = "N", value_parser = parse_repeat, help_heading = "Reporting")]
     pub frames: Option<u32>,
     /// With --frames: save the window's image to this PNG before exiting.
     #[arg(long, value_name = "FILE.png", requires = "frames", help_heading = "Reporting")]
@@ -251,7 +251,7 @@ pub struct RenderArgs {
     #[arg(long)]
     pub gpu: bool,
     /// Render the frame this many times and report the median frame time with --timings.
-    #[arg(long, value_name = "N", default_value_t = 1, value_parser = parse_repeat, help_heading = "Reporting")]
+    #[arg(long, allow_hyphen_values = true, value_name = "N", default_value_t = 1, value_parser = parse_repeat, help_heading = "Reporting")]
     pub repeat: u32,
     /// Draw no stars: neither the background field nor the ionizing star (the thesis draws none).
     #[arg(long, help_heading = "Camera and image")]
@@ -524,12 +524,53 @@ fn named<T: Copy + Send + Sync + 'static>(
         .map(move |s| *all.iter().find(|&&v| name(v) == s).expect("the parser accepts only listed names"))
 }
 
-fn parse_integer<T: FromStr>(s: &str) -> Result<T, String> {
-    s.trim().parse().map_err(|_| "expected a whole number".to_string())
+/// A whole number of type `T`; one too large or negative is told so, with the type's range.
+fn parse_integer<T: TryFrom<u128> + Bounded>(s: &str) -> Result<T, String> {
+    let s = s.trim();
+    let digits = s.strip_prefix('+').unwrap_or(s);
+    if let Some(rest) = digits.strip_prefix('-') {
+        if !rest.is_empty() && rest.bytes().all(|b| b.is_ascii_digit()) {
+            return Err(format!("expected a whole number from 0 to {}, got a negative one", T::MAX));
+        }
+    }
+    if digits.is_empty() || !digits.bytes().all(|b| b.is_ascii_digit()) {
+        return Err("expected a whole number".to_string());
+    }
+    match digits.parse::<u128>().ok().and_then(|v| T::try_from(v).ok()) {
+        Some(v) => Ok(v),
+        None => Err(format!("{} is too large; expected a whole number from 0 to {}", compact(s), T::MAX)),
+    }
+}
+
+/// The integer types the command line reads, with their largest value for messages.
+trait Bounded {
+    const MAX: u64;
+}
+
+impl Bounded for u32 {
+    const MAX: u64 = u32::MAX as u64;
+}
+
+impl Bounded for u64 {
+    const MAX: u64 = u64::MAX;
+}
+
+impl Bounded for usize {
+    const MAX: u64 = usize::MAX as u64;
+}
+
+/// A long run of digits cut to its first and last few, for a message.
+fn compact(s: &str) -> String {
+    if s.chars().count() <= 24 {
+        return s.to_string();
+    }
+    let head: String = s.chars().take(10).collect();
+    let tail: String = s.chars().rev().take(6).collect::<Vec<_>>().into_iter().rev().collect();
+    format!("{head}...{tail} ({} characters)", s.chars().count())
 }
 
 fn parse_repeat(s: &str) -> Result<u32, String> {
-    match s.trim().parse::<u32>() {
+    match parse_integer::<u32>(s) {
         Ok(v) if (1..=10_000).contains(&v) => Ok(v),
         _ => Err("expected a whole number from 1 to 10000".to_string()),
     }
@@ -582,7 +623,7 @@ fn parse_star(s: &str) -> Result<StarArg, String> {
             .map(|Numbers([x, y, z, reach])| Star { position: Vec3::new(x, y, z), reach }),
         _ => return Err(EXPECTED.to_string()),
     }
-    .map_err(|_| EXPECTED.to_string())?;
+    .map_err(|why| if why.contains("out of range") { why } else { EXPECTED.to_string() })?;
     if !(star.reach >= Star::MIN_REACH && star.reach <= Star::MAX_REACH) {
         return Err(EXPECTED.to_string());
     }
@@ -592,6 +633,10 @@ fn parse_star(s: &str) -> Result<StarArg, String> {
 fn parse_finite(s: &str) -> Result<f32, String> {
     match s.trim().parse::<f32>() {
         Ok(v) if v.is_finite() => Ok(v),
+        // A number typed in full but past f32's range (1e300) is not "not finite" to its writer.
+        Ok(_) if s.trim().parse::<f64>().is_ok_and(f64::is_finite) => {
+            Err(format!("{} is out of range; expected a number within ±3.4e38", compact(s.trim())))
+        }
         _ => Err("expected a finite number".to_string()),
     }
 }
@@ -611,7 +656,9 @@ impl<const K: usize> FromStr for Numbers<K> {
         }
         let mut out = [0.0; K];
         for (slot, part) in out.iter_mut().zip(parts) {
-            *slot = parse_finite(part).map_err(|_| expected())?;
+            *slot = parse_finite(part).map_err(|why| {
+                if why.contains("out of range") { format!("{why}, in each of the {K}") } else { expected() }
+            })?;
         }
         Ok(Numbers(out))
     }

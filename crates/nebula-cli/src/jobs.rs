@@ -72,10 +72,7 @@ impl Still {
             }
             Ok(Still::Exr(exr_precision.unwrap_or_default()))
         } else {
-            Err(Failure(format!(
-                "--output: expected a file name ending in .png or .exr, got {}",
-                path.display()
-            )))
+            Err(wrong_extension("--output", path, ".png or .exr"))
         }
     }
 
@@ -218,6 +215,8 @@ pub fn render(args: RenderArgs, given: &[String]) -> Result<(), Failure> {
     let scene_output = args.save_scene.as_deref().map(open_scene_output).transpose()?;
 
     let report = Reporter::new(args.report.quiet, args.report.timings);
+    let rays = u64::from(render.width) * u64::from(render.height) * u64::from(args.repeat.max(1));
+    report.announce_cast(rays, render.step, device.is_some());
     let fronts = render.fronts > 0.0;
     let prepared = Prepared::new(device, source, fronts, (framing.is_some(), star_seed), &report)?;
     let camera = match framing {
@@ -269,9 +268,7 @@ fn read_scene(path: &Path) -> Result<nebula::params::Scene, Failure> {
 
 /// The `--save-scene` file, opened before any work so that an unwritable path fails first.
 pub(crate) fn open_scene_output(path: &Path) -> Result<AtomicFile, Failure> {
-    expect_extension(path, "toml").map_err(|_| {
-        Failure(format!("--save-scene: expected a file name ending in .toml, got {}", path.display()))
-    })?;
+    expect_extension("--save-scene", path, "toml")?;
     AtomicFile::create(path).map_err(|e| Failure(format!("--save-scene {e}")))
 }
 
@@ -323,7 +320,7 @@ pub fn export_emission(args: ExportEmissionArgs) -> Result<(), Failure> {
 /// `nebula export ionization`: the physical model's ionized fraction (there is none in the
 /// thesis's model, so `--model` does not matter here).
 pub fn export_ionization(args: ExportIonizationArgs) -> Result<(), Failure> {
-    expect_extension(&args.output, "nrrd")?;
+    expect_extension("--output", &args.output, "nrrd")?;
     let mut s = args.source;
     s.bake.physical.model = Model::Physical;
     let source = Source::new(&s.gas, &s.bake, s.preset, s.density.as_deref(), None)?;
@@ -356,10 +353,7 @@ impl VolumeFormat {
         } else if is("vdb") {
             Ok(VolumeFormat::Vdb)
         } else {
-            Err(Failure(format!(
-                "--output: expected a file name ending in .nrrd or .vdb, got {}",
-                path.display()
-            )))
+            Err(wrong_extension("--output", path, ".nrrd or .vdb"))
         }
     }
 
@@ -439,9 +433,7 @@ pub fn view(args: crate::args::ViewerArgs, given: &[String]) -> Result<(), Failu
         output.write_all_and_commit(nebula::io::scene::to_toml(&scene).as_bytes())?;
     }
     if let Some(path) = &args.screenshot {
-        expect_extension(path, "png").map_err(|_| {
-            Failure(format!("--screenshot: expected a file name ending in .png, got {}", path.display()))
-        })?;
+        expect_extension("--screenshot", path, "png")?;
         // Proves the folder can be written before the window opens; removed again on drop.
         AtomicFile::create(path).map_err(|e| Failure(format!("--screenshot {e}")))?;
     }
@@ -500,13 +492,26 @@ pub(crate) fn open_output(path: &Path) -> Result<AtomicFile, Failure> {
     })
 }
 
-fn expect_extension(path: &Path, extension: &str) -> Result<(), Failure> {
+fn expect_extension(flag: &str, path: &Path, extension: &str) -> Result<(), Failure> {
     let matches = path.extension().is_some_and(|e| e.eq_ignore_ascii_case(extension));
-    if matches {
-        Ok(())
-    } else {
-        Err(Failure(format!("--output: expected a file name ending in .{extension}, got {}", path.display())))
+    if matches { Ok(()) } else { Err(wrong_extension(flag, path, &format!(".{extension}"))) }
+}
+
+/// `flag`'s file name lacks one of the `expected` extensions (".png or .exr"). A name that is
+/// only an extension (`.png`, a hidden file with no extension) is told so.
+pub(crate) fn wrong_extension(flag: &str, path: &Path, expected: &str) -> Failure {
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let first = expected.split_whitespace().next().unwrap_or(expected).trim_end_matches(',');
+    if name.starts_with('.')
+        && name[1..].find('.').is_none()
+        && expected.contains(name.to_ascii_lowercase().as_str())
+    {
+        return Failure(format!(
+            "{flag}: '{}' is only an extension; expected a name before it, such as nebula{first}",
+            path.display()
+        ));
     }
+    Failure(format!("{flag}: expected a file name ending in {expected}, got {}", path.display()))
 }
 
 /// Estimates the job's peak memory (the largest of its phases) and refuses it, before allocating,

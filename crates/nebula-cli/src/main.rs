@@ -22,14 +22,12 @@ use clap::{CommandFactory, FromArgMatches, Parser};
 use args::{Cli, Command, ExportCommand};
 
 fn main() -> ExitCode {
-    // An interrupted run leaves no partial output: the handler removes open temporary files.
-    // (SIGKILL, e.g. from the out-of-memory killer, cannot be caught; memory is checked up front.)
-    let _ = ctrlc::set_handler(|| {
-        nebula::io::remove_pending();
-        eprintln!("\ninterrupted; no partial file left behind");
-        std::process::exit(130);
-    });
-    if let Ok(name) = std::env::var("NEBULA_SIMD") {
+    quiet_wayland_probe();
+    handle_signals();
+    warn_about_threads();
+    if let Ok(name) = std::env::var("NEBULA_SIMD").map(|n| n.trim().to_string())
+        && !name.is_empty()
+    {
         match nebula::sys::simd::Level::from_name(&name) {
             Some(level) => nebula::sys::simd::set_cap(level),
             None => {
@@ -82,11 +80,72 @@ fn main() -> ExitCode {
     }
 }
 
-/// Help and version go to stdout with success; every real parse error becomes one line.
+/// Mesa's Vulkan device-select layer looks for a Wayland compositor when the adapters are listed,
+/// and with no `XDG_RUNTIME_DIR` libwayland prints "error: XDG_RUNTIME_DIR is invalid" for
+/// every try: noise for a headless render, where no compositor can be found anyway. There the
+/// layer is turned off (`NODEVICE_SELECT`, its documented switch). It must run before any thread
+/// starts, as setting the environment is only sound then.
+fn quiet_wayland_probe() {
+    let set = |name: &str| std::env::var_os(name).is_some_and(|v| !v.is_empty());
+    let runtime_dir = std::env::var_os("XDG_RUNTIME_DIR").is_some_and(|d| std::path::Path::new(&d).is_dir());
+    if !runtime_dir && !set("WAYLAND_DISPLAY") && !set("WAYLAND_SOCKET") && !set("NODEVICE_SELECT") {
+        // SAFETY: called first in main, while this is the only thread.
+        unsafe { std::env::set_var("NODEVICE_SELECT", "1") };
+    }
+}
+
+/// Rayon takes `RAYON_NUM_THREADS` as given; far more threads than cores only adds switching
+/// (2000 threads on two cores ran 50 times slower), and a value it cannot read is ignored.
+fn warn_about_threads() {
+    let Ok(text) = std::env::var("RAYON_NUM_THREADS") else { return };
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    match text.trim().parse::<usize>() {
+        Ok(n) if n > 4 * cores => eprintln!(
+            "warning: RAYON_NUM_THREADS={n} is far more than this machine's {cores} cores; it runs slower, not faster"
+        ),
+        Err(_) if !text.trim().is_empty() => {
+            eprintln!("warning: RAYON_NUM_THREADS={text} is not a whole number; it is ignored")
+        }
+        _ => {}
+    }
+}
+
+/// An interrupted run leaves no partial output and exits with the shell's code for the signal,
+/// 128 + its number: 130 for SIGINT, 143 for SIGTERM, 129 for SIGHUP. Unfinished outputs are
+/// anonymous files that vanish with the process, or named ones that the handler removes; SIGKILL
+/// cannot be caught, but leaves only anonymous files, which the kernel frees.
+fn handle_signals() {
+    use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
+    let Ok(mut signals) = signal_hook::iterator::Signals::new([SIGINT, SIGTERM, SIGHUP]) else {
+        return;
+    };
+    std::thread::spawn(move || {
+        if let Some(signal) = signals.forever().next() {
+            nebula::io::remove_pending();
+            let name = match signal {
+                SIGINT => "interrupted",
+                SIGTERM => "terminated",
+                _ => "hung up",
+            };
+            eprintln!("\n{name}; no partial file left behind");
+            std::process::exit(128 + signal);
+        }
+    });
+}
+
+/// Help and version go to stdout with success (or exit 2 if stdout cannot take them); every real
+/// parse error becomes one line.
 fn clap_failure(e: clap::Error) -> ExitCode {
     if matches!(e.kind(), ErrorKind::DisplayHelp | ErrorKind::DisplayVersion) {
-        let _ = e.print();
-        return ExitCode::SUCCESS;
+        use std::io::Write;
+        let written = write!(std::io::stdout(), "{}", e.render()).and_then(|()| std::io::stdout().flush());
+        return match written {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(why) => {
+                eprintln!("error: cannot write the help to stdout: {why}");
+                ExitCode::from(2)
+            }
+        };
     }
     if e.kind() == ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand {
         let _ = e.print();

@@ -11,6 +11,35 @@ use nebula::{Progress, Stage};
 /// A bar appears once its stage has run this long.
 const SHOW_AFTER: Duration = Duration::from_secs(1);
 
+/// What one core of the CPU caster takes per sample, roughly: 37 ns at 256³ with the default
+/// view (BENCHMARKS.md, "Why the render target is missed").
+const SECONDS_PER_SAMPLE: f64 = 40e-9;
+
+/// A cast expected to take longer than this is announced with its estimate.
+const ANNOUNCE_AFTER_S: f64 = 60.0;
+
+/// The most samples `rays` rays can take through the cube at `step`: its diagonal, 2√3, each.
+pub fn most_samples(rays: u64, step: f32) -> f64 {
+    rays as f64 * (2.0 * 3f64.sqrt() / f64::from(step)).ceil()
+}
+
+/// The note for a CPU cast of up to `samples` samples on `cores` cores, if it may be long.
+pub fn long_cast_note(samples: f64, cores: usize) -> Option<String> {
+    let seconds = samples * SECONDS_PER_SAMPLE / cores.max(1) as f64;
+    if seconds < ANNOUNCE_AFTER_S {
+        return None;
+    }
+    let time = if seconds < 2.0 * 3600.0 {
+        format!("{:.0} minutes", (seconds / 60.0).ceil())
+    } else {
+        format!("{:.1} hours", seconds / 3600.0)
+    };
+    let cores = if cores == 1 { "1 core".to_string() } else { format!("{cores} cores") };
+    Some(format!(
+        "note: up to {samples:.1e} samples to cast; this may take up to {time} on {cores} (Ctrl-C stops it)"
+    ))
+}
+
 #[derive(Debug)]
 struct Bar {
     bar: ProgressBar,
@@ -21,6 +50,7 @@ struct Bar {
 /// Progress bars and stage timings for one run.
 #[derive(Debug)]
 pub struct Reporter {
+    quiet: bool,
     bars: bool,
     timings: bool,
     current: Mutex<Option<Bar>>,
@@ -36,6 +66,7 @@ pub struct Reporter {
 impl Reporter {
     pub fn new(quiet: bool, timings: bool) -> Self {
         Reporter {
+            quiet,
             bars: !quiet && std::io::stderr().is_terminal(),
             timings,
             current: Mutex::new(None),
@@ -61,6 +92,17 @@ impl Reporter {
         let out = work();
         self.frames.lock().expect("no panics while locked").push(start.elapsed());
         out
+    }
+
+    /// Says, unless quiet, how long a CPU cast of `rays` rays at `step` may take where that is
+    /// long: a 16384² still or a tiny step should not start in silence.
+    pub fn announce_cast(&self, rays: u64, step: f32, gpu: bool) {
+        if self.quiet || gpu {
+            return;
+        }
+        if let Some(note) = long_cast_note(most_samples(rays, step), rayon::current_num_threads()) {
+            eprintln!("{note}");
+        }
     }
 
     /// Names what the bars that follow are about ("face px 1/6"), until the next label.
@@ -146,5 +188,22 @@ impl Progress for Reporter {
         if let Some(bar) = self.current.lock().expect("no panics while locked").take() {
             bar.bar.finish_and_clear();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn long_casts_are_announced_and_short_ones_are_not() {
+        // The default 1024×768 still at step 0.01: a few seconds, no note.
+        assert_eq!(long_cast_note(most_samples(1024 * 768, 0.01), 2), None);
+        // 16384² at the same step: 9.3e10 samples, half an hour on two cores.
+        let note = long_cast_note(most_samples(16384 * 16384, 0.01), 2).unwrap();
+        assert!(note.starts_with("note: up to 9.3e10 samples"), "{note}");
+        assert!(note.contains("31 minutes on 2 cores"), "{note}");
+        let days = long_cast_note(1e15, 1).unwrap();
+        assert!(days.contains("hours on 1 core"), "{days}");
     }
 }

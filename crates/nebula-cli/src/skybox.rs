@@ -80,6 +80,7 @@ pub fn run(args: SkyboxArgs, given: &[String]) -> Result<(), Failure> {
     };
 
     let report = Reporter::new(args.report.quiet, args.report.timings);
+    report.announce_cast(6 * u64::from(side).pow(2), render.step, device.is_some());
     let prepared = Prepared::new(device, source, render.fronts > 0.0, (false, star_seed), &report)?;
     // The scene's camera looks from the eye toward the target it had (or down -z from the centre).
     let target = if (target - eye).length() > 1e-6 { target } else { eye + nebula::Vec3::NEG_Z };

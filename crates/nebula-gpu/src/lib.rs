@@ -71,16 +71,26 @@ pub struct Gpu {
     render: render::Pipelines,
 }
 
+/// An adapter from `backends`, or from `WGPU_BACKEND` where that is set.
+fn headless_adapter(
+    backends: wgpu::Backends,
+) -> std::result::Result<wgpu::Adapter, wgpu::RequestAdapterError> {
+    let descriptor = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+    let backends = wgpu::Backends::from_env().unwrap_or(backends);
+    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor { backends, ..descriptor });
+    pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
+        power_preference: wgpu::PowerPreference::HighPerformance,
+        ..Default::default()
+    }))
+}
+
 impl Gpu {
     /// A device without a window, for stills and tests. Prefers a hardware adapter; takes a
     /// software one (lavapipe, llvmpipe) where that is all there is.
     pub fn headless() -> Result<Self> {
-        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
-        let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
-            power_preference: wgpu::PowerPreference::HighPerformance,
-            ..Default::default()
-        }))
-        .map_err(|e| GpuError::NoAdapter(e.to_string()))?;
+        let adapter = headless_adapter(wgpu::Backends::PRIMARY)
+            .or_else(|_| headless_adapter(wgpu::Backends::GL))
+            .map_err(|e| GpuError::NoAdapter(e.to_string()))?;
         let info = adapter.get_info();
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("nebula"),

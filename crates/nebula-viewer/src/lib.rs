@@ -44,6 +44,27 @@ pub struct ViewerOptions {
     pub stars: bool,
 }
 
+/// A library's message without the source locations some put in it (`os error at
+/// /root/.cargo/registry/.../mod.rs:765: reason`), which mean nothing to a user.
+fn without_source_paths(message: &str) -> String {
+    let mut out = String::new();
+    let mut rest = message;
+    while let Some(at) = rest.find(" at /") {
+        let tail = &rest[at + 4..];
+        // The location ends at ".rs:LINE:" (or ".rs:LINE" at the end).
+        let Some(rs) = tail.find(".rs:") else { break };
+        let after = &tail[rs + 4..];
+        let digits = after.bytes().take_while(u8::is_ascii_digit).count();
+        if digits == 0 {
+            break;
+        }
+        out.push_str(&rest[..at]);
+        rest = &after[digits..];
+    }
+    out.push_str(rest);
+    out
+}
+
 /// Whether wgpu can find any adapter at all (decides between wgpu and OpenGL painting).
 fn wgpu_adapter_exists() -> bool {
     let instance =
@@ -54,6 +75,12 @@ fn wgpu_adapter_exists() -> bool {
 /// Opens the window and runs until it is closed.
 pub fn run(options: ViewerOptions) -> Result<(), String> {
     scene::check_viewable(&options.scene)?;
+    let set = |name: &str| std::env::var_os(name).is_some_and(|v| !v.is_empty());
+    if !(set("DISPLAY") || set("WAYLAND_DISPLAY") || set("WAYLAND_SOCKET")) {
+        return Err("no display to open a window on: DISPLAY and WAYLAND_DISPLAY are unset \
+                    (run it in a desktop session or under xvfb-run; `nebula render` needs no display)"
+            .into());
+    }
     let use_wgpu = wgpu_adapter_exists();
     let mut native = eframe::NativeOptions {
         viewport: egui::ViewportBuilder::default()
@@ -83,9 +110,24 @@ pub fn run(options: ViewerOptions) -> Result<(), String> {
             ))
         }),
     )
-    .map_err(|e| format!("the window could not be opened: {e}"))?;
+    .map_err(|e| format!("the window could not be opened: {}", without_source_paths(&e.to_string())))?;
     match failure.lock().unwrap_or_else(|p| p.into_inner()).take() {
         Some(error) => Err(error),
         None => Ok(()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn source_locations_are_taken_out_of_library_messages() {
+        let winit = "winit EventLoopError: os error at /root/.cargo/registry/src/index.crates.io-1949cf8c6b5b557f/winit-0.30.13/src/platform_impl/linux/mod.rs:765: neither WAYLAND_DISPLAY nor DISPLAY is set.";
+        assert_eq!(
+            without_source_paths(winit),
+            "winit EventLoopError: os error: neither WAYLAND_DISPLAY nor DISPLAY is set."
+        );
+        assert_eq!(without_source_paths("looked at /tmp/x"), "looked at /tmp/x");
     }
 }

@@ -48,7 +48,7 @@ pub type Result<T, E = Error> = std::result::Result<T, E>;
 impl Error {
     /// Shorthand for [`Error::InvalidParameter`].
     pub fn invalid(name: &'static str, expected: impl Into<String>, got: impl fmt::Display) -> Self {
-        Error::InvalidParameter { name, expected: expected.into(), got: got.to_string() }
+        Error::InvalidParameter { name, expected: expected.into(), got: compact_numbers(&got.to_string()) }
     }
 
     pub(crate) fn format(path: impl Into<PathBuf>, reason: impl Into<String>) -> Self {
@@ -58,6 +58,18 @@ impl Error {
     pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
         Error::Io { path: path.into(), source }
     }
+}
+
+/// Each comma-separated number written in whichever of its plain and exponent forms is shorter,
+/// so that 1e30 is echoed as `1e30`, not as 31 digits.
+pub(crate) fn compact_numbers(text: &str) -> String {
+    text.split(',')
+        .map(|part| match part.trim().parse::<f64>() {
+            Ok(v) if v.is_finite() && format!("{v:e}").len() < part.len() => format!("{v:e}"),
+            _ => part.to_string(),
+        })
+        .collect::<Vec<_>>()
+        .join(",")
 }
 
 impl fmt::Display for Error {
@@ -111,5 +123,13 @@ mod tests {
     fn invalid_parameter_names_the_input_and_the_expectation() {
         let e = Error::invalid("size", "an integer of at least 8", 4);
         assert_eq!(e.to_string(), "size: expected an integer of at least 8, got 4");
+    }
+
+    #[test]
+    fn huge_and_tiny_numbers_are_echoed_short() {
+        let star = format!("{},{},{}", 1e30f32, 0.25f32, 1e-12f32);
+        let e = Error::invalid("star", "a point", star);
+        assert_eq!(e.to_string(), "star: expected a point, got 1e30,0.25,1e-12");
+        assert_eq!(compact_numbers("sho"), "sho");
     }
 }

@@ -246,11 +246,8 @@ impl AtomicFile {
         if !Path::new("/proc/self/fd").is_dir() {
             return Err(Unsupported::Yes);
         }
-        let opened = OpenOptions::new()
-            .write(true)
-            .mode(self.mode())
-            .custom_flags(libc::O_TMPFILE)
-            .open(&self.folder);
+        let opened =
+            OpenOptions::new().write(true).mode(self.mode()).custom_flags(libc::O_TMPFILE).open(&self.folder);
         match opened {
             Ok(file) => {
                 self.keep_permissions(&file).map_err(Unsupported::No)?;
@@ -345,8 +342,9 @@ fn link_anonymous(file: &File, path: &Path) -> std::io::Result<()> {
     let to = CString::new(path.as_os_str().as_bytes())
         .map_err(|_| std::io::Error::new(std::io::ErrorKind::InvalidInput, "a NUL in the file name"))?;
     // SAFETY: both are valid NUL-terminated strings that outlive the call.
-    let status =
-        unsafe { libc::linkat(libc::AT_FDCWD, from.as_ptr(), libc::AT_FDCWD, to.as_ptr(), libc::AT_SYMLINK_FOLLOW) };
+    let status = unsafe {
+        libc::linkat(libc::AT_FDCWD, from.as_ptr(), libc::AT_FDCWD, to.as_ptr(), libc::AT_SYMLINK_FOLLOW)
+    };
     if status == 0 { Ok(()) } else { Err(std::io::Error::last_os_error()) }
 }
 
@@ -374,8 +372,10 @@ mod tests {
     use super::*;
 
     fn entries(dir: &Path) -> Vec<String> {
-        let mut names: Vec<String> =
-            fs::read_dir(dir).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+        let mut names: Vec<String> = fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
         names.sort();
         names
     }

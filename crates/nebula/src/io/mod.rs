@@ -55,8 +55,11 @@ mod tests {
         // SAFETY: a valid NUL-terminated path.
         assert_eq!(unsafe { libc::mkfifo(name.as_ptr(), 0o600) }, 0);
         // A FIFO with no writer is refused at once instead of blocking.
-        for (path, what) in [(fifo.as_path(), "a pipe or FIFO"), (dir.path(), "a folder"), (Path::new("/dev/null"), "a device")]
-        {
+        for (path, what) in [
+            (fifo.as_path(), "a pipe or FIFO"),
+            (dir.path(), "a folder"),
+            (Path::new("/dev/null"), "a device"),
+        ] {
             let error = open_input(path).unwrap_err().to_string();
             assert!(error.contains(&format!("is {what}; expected a regular file")), "{error}");
         }

@@ -227,7 +227,10 @@ fn parse_header(reader: &mut impl BufRead, path: &Path) -> Result<Header> {
         if line.last() != Some(&b'\n') && consumed >= MAX_HEADER_BYTES {
             return Err(Error::format(
                 path,
-                format!("the header runs past {} KiB; expected a NRRD header of short text lines", MAX_HEADER_BYTES / 1024),
+                format!(
+                    "the header runs past {} KiB; expected a NRRD header of short text lines",
+                    MAX_HEADER_BYTES / 1024
+                ),
             ));
         }
         if read == 0 || line.last() != Some(&b'\n') {
@@ -252,7 +255,9 @@ fn parse_header(reader: &mut impl BufRead, path: &Path) -> Result<Header> {
     let mut kind = None;
     loop {
         if !next_line(&mut line)? {
-            return Err(bad("the file ends inside the NRRD header; expected a blank line before the data".into()));
+            return Err(bad(
+                "the file ends inside the NRRD header; expected a blank line before the data".into()
+            ));
         }
         if line.is_empty() {
             break;
@@ -344,9 +349,8 @@ fn parse_header(reader: &mut impl BufRead, path: &Path) -> Result<Header> {
         }
     }
     if let Some(directions) = fields.get("space directions") {
-        check_vectors(directions, 4, true).map_err(|why| {
-            bad(format!("malformed space directions '{}': {why}", shorten(directions)))
-        })?;
+        check_vectors(directions, 4, true)
+            .map_err(|why| bad(format!("malformed space directions '{}': {why}", shorten(directions))))?;
     }
     if let Some(origin) = fields.get("space origin") {
         check_vectors(origin, 1, false)
@@ -545,7 +549,9 @@ mod tests {
             error_of(&with("type: float", "type float"), VolumeKind::Emission)
                 .contains("malformed NRRD header line")
         );
-        assert!(error_of(&good[..header_end - 1], VolumeKind::Emission).contains("ends inside the NRRD header"));
+        assert!(
+            error_of(&good[..header_end - 1], VolumeKind::Emission).contains("ends inside the NRRD header")
+        );
         assert!(error_of(&good[..good.len() - 3], VolumeKind::Emission).contains("truncated"));
         let mut long = good.clone();
         long.push(0);
@@ -575,13 +581,19 @@ mod tests {
         let twice = with("nebula volume:=emission\n", "nebula volume:=emission\nnebula volume:=emission\n");
         assert!(error_of(&twice, VolumeKind::Emission).contains("'nebula volume' appears twice"));
         let nan = with("(0,0.25,0)", "(0,nan,0)");
-        assert!(error_of(&nan, VolumeKind::Emission).contains("malformed space directions"), "{}", error_of(&nan, VolumeKind::Emission));
+        assert!(
+            error_of(&nan, VolumeKind::Emission).contains("malformed space directions"),
+            "{}",
+            error_of(&nan, VolumeKind::Emission)
+        );
         let origin = with("space origin: (-0.875,-0.875,-0.875)", "space origin: (inf,0,0)");
         assert!(error_of(&origin, VolumeKind::Emission).contains("malformed space origin"));
         let short = with("none (0.25,0,0)", "(0.25,0,0)");
         assert!(error_of(&short, VolumeKind::Emission).contains("malformed space directions"));
         // Below the smallest --size.
-        let mut small = b"NRRD0004\ntype: float\ndimension: 4\nsizes: 4 4 4 4\nencoding: raw\nendian: little\n\n".to_vec();
+        let mut small =
+            b"NRRD0004\ntype: float\ndimension: 4\nsizes: 4 4 4 4\nencoding: raw\nendian: little\n\n"
+                .to_vec();
         small.extend(vec![0u8; 4 * 4 * 64]);
         assert!(error_of(&small, VolumeKind::Emission).contains("N >= 8"));
         // One endless line is a header too long, not a missing blank line.

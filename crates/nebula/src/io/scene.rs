@@ -31,9 +31,13 @@ pub fn read(path: &Path) -> Result<Scene> {
     let mut bytes = Vec::new();
     file.take(MAX_SCENE_BYTES + 1).read_to_end(&mut bytes).map_err(|e| Error::io(path, e))?;
     if bytes.len() as u64 > MAX_SCENE_BYTES {
-        return Err(Error::format(path, "is larger than 1 MiB; expected a scene file (a few hundred bytes of TOML)"));
+        return Err(Error::format(
+            path,
+            "is larger than 1 MiB; expected a scene file (a few hundred bytes of TOML)",
+        ));
     }
-    let text = String::from_utf8(bytes).map_err(|_| Error::format(path, "is not UTF-8 text; expected a TOML scene"))?;
+    let text = String::from_utf8(bytes)
+        .map_err(|_| Error::format(path, "is not UTF-8 text; expected a TOML scene"))?;
     from_toml(&text).map_err(|reason| Error::format(path, reason))
 }
 

@@ -60,11 +60,22 @@ impl Ramp {
         }
     }
 
+    /// The deepest band end taken: optical depths past it are black under any band, and within it
+    /// the band's width, middle and 2/width, all derived in f32, stay finite.
+    pub const MAX_DEPTH: f32 = 1e6;
+
     fn validate(self, name: &'static str) -> Result<()> {
-        if !(self.a.is_finite() && self.b.is_finite() && self.a < self.b) {
+        let width = self.b - self.a;
+        let within = |v: f32| v.abs() <= Self::MAX_DEPTH;
+        if !(within(self.a)
+            && within(self.b)
+            && self.a < self.b
+            && width.is_finite()
+            && (2.0 / width).is_finite())
+        {
             return Err(Error::invalid(
                 name,
-                "two finite numbers a,b with a < b",
+                format!("two numbers a,b with a < b, each within ±{:e}", Self::MAX_DEPTH),
                 format!("{},{}", self.a, self.b),
             ));
         }

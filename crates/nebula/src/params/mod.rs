@@ -46,7 +46,7 @@ pub fn check_coordinate(name: &'static str, v: Vec3) -> crate::Result<()> {
 }
 
 pub(crate) fn fmt_vec(v: Vec3) -> String {
-    format!("{},{},{}", v.x, v.y, v.z)
+    crate::error::compact_numbers(&format!("{},{},{}", v.x, v.y, v.z))
 }
 
 #[cfg(test)]
@@ -157,6 +157,9 @@ mod tests {
 
         let e = EmissionParams { hydrogen: Ramp { a: 0.4, b: 0.15 }, ..EmissionParams::default() };
         assert_eq!(name(e.validate().unwrap_err()), "hydrogen-ramp");
+        // Each end finite, but the width overflows f32: refused before it blackens an image.
+        let e = EmissionParams { oxygen: Ramp { a: -3e38, b: 3e38 }, ..EmissionParams::default() };
+        assert_eq!(name(e.validate().unwrap_err()), "oxygen-ramp");
         let r = RenderParams { step: 0.0, ..RenderParams::default() };
         assert_eq!(name(r.validate().unwrap_err()), "step");
     }

@@ -45,7 +45,11 @@ impl Camera {
         }
         let forward = self.target - self.eye;
         if !(forward.length() >= 1e-6) {
-            return Err(Error::invalid("target", "a point different from the eye", fmt_vec(self.target)));
+            return Err(Error::invalid(
+                "target",
+                format!("a point at least 1e-6 from the eye (at {})", fmt_vec(self.eye)),
+                fmt_vec(self.target),
+            ));
         }
         if !(forward.normalize().cross(self.up.normalize()).length() >= 1e-5) {
             return Err(Error::invalid(
