@@ -602,3 +602,108 @@ print('ok')
         String::from_utf8_lossy(&out.stderr)
     );
 }
+
+/// What one reader found in a NRRD file (a line of `tests/readers/nrrd_readers.py`).
+#[derive(Debug)]
+struct ReaderView {
+    dimensions: Vec<usize>,
+    spacing: Vec<f64>,
+    origin: Vec<f64>,
+    components: usize,
+    values: Vec<Vec<f32>>,
+}
+
+fn parse_reader_line(line: &str) -> (String, ReaderView) {
+    let mut parts = line.split_whitespace();
+    let name = parts.next().unwrap().to_string();
+    let fields: std::collections::HashMap<&str, &str> =
+        parts.map(|p| p.split_once('=').unwrap_or_else(|| panic!("{line}"))).collect();
+    let numbers = |s: &str| s.split(',').map(|v| v.parse::<f64>().unwrap()).collect::<Vec<_>>();
+    let view = ReaderView {
+        dimensions: numbers(fields["dimensions"]).iter().map(|&v| v as usize).collect(),
+        spacing: numbers(fields["spacing"]),
+        origin: numbers(fields["origin"]),
+        components: fields["components"].parse().unwrap(),
+        values: fields["values"]
+            .split(';')
+            .map(|voxel| numbers(voxel).iter().map(|&v| v as f32).collect())
+            .collect(),
+    };
+    (name, view)
+}
+
+/// ParaView's reader (VTK's vtkNrrdReader), SimpleITK and pynrrd read our exports as we wrote
+/// them: a 32³ grid, not 32×32×1 (VTK reads the fields in order and once tripped on the space
+/// dimension before the sizes), the spacing 2/N, the first voxel's centre as origin, the channel
+/// count, and the voxels' values.
+#[test]
+fn paraview_simpleitk_and_pynrrd_read_the_nrrd_exports() {
+    let test = "paraview_simpleitk_and_pynrrd_read_the_nrrd_exports";
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/readers/nrrd_readers.py");
+    let python = std::env::var("NEBULA_NRRD_PYTHON").unwrap_or_else(|_| "python3".into());
+    let has_readers = Command::new(&python)
+        .args(["-c", "import nrrd, SimpleITK, vtkmodules.vtkIOImage"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !has_readers {
+        let reason =
+            format!("{python} lacks pynrrd, SimpleITK or vtk (set NEBULA_NRRD_PYTHON to one that has them)");
+        nebula_testkit::skip(test, &reason, nebula_testkit::REQUIRE_NRRD_READERS);
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let n = 32usize;
+    let voxels = [(16usize, 15usize, 17usize), (9, 20, 14), (22, 11, 19), (0, 0, 0)];
+    let size = n.to_string();
+    for (kind, extra) in
+        [("density", &[][..]), ("emission", &[][..]), ("ionization", &["--model", "physical"][..])]
+    {
+        let file = format!("{kind}.nrrd");
+        assert_ok(&nebula(
+            d,
+            &[&["export", kind, "-q", "--size", &size, "--seed", "4", "-o", &file], extra].concat(),
+        ));
+        // Ours: the library's reader for the four-channel volumes, the raw floats for the scalar one.
+        let ours: Vec<Vec<f32>> = if kind == "ionization" {
+            let bytes = fs::read(d.join(&file)).unwrap();
+            let data = &bytes[bytes.len() - n * n * n * 4..];
+            voxels
+                .iter()
+                .map(|&(x, y, z)| {
+                    let at = (x + n * (y + n * z)) * 4;
+                    vec![f32::from_le_bytes(data[at..at + 4].try_into().unwrap())]
+                })
+                .collect()
+        } else {
+            let kind = if kind == "density" {
+                nebula::io::nrrd::VolumeKind::Density
+            } else {
+                nebula::io::nrrd::VolumeKind::Emission
+            };
+            let volume = nebula::io::nrrd::read(d.join(&file), kind, &nebula::Silent).unwrap();
+            voxels.iter().map(|&(x, y, z)| volume.voxels()[x + n * (y + n * z)].to_vec()).collect()
+        };
+        assert!(ours.iter().flatten().any(|&v| v > 0.0), "{kind}: the voxels checked are all zero");
+        let arguments: Vec<String> = voxels.iter().map(|(x, y, z)| format!("{x},{y},{z}")).collect();
+        let out = Command::new(&python).arg(&script).arg(d.join(&file)).args(&arguments).output().unwrap();
+        assert!(out.status.success(), "{kind}: {}", String::from_utf8_lossy(&out.stderr));
+        let text = String::from_utf8(out.stdout).unwrap();
+        let views: Vec<(String, ReaderView)> = text.lines().map(parse_reader_line).collect();
+        let names: Vec<&str> = views.iter().map(|(name, _)| name.as_str()).collect();
+        assert_eq!(names, ["pynrrd", "simpleitk", "vtk"], "{text}");
+        let spacing = 2.0 / n as f64;
+        let origin = -1.0 + 1.0 / n as f64;
+        for (reader, view) in &views {
+            assert_eq!(view.dimensions, [n, n, n], "{kind}, {reader}");
+            for (&s, &o) in view.spacing.iter().zip(&view.origin) {
+                assert!(
+                    (s - spacing).abs() < 1e-9 && (o - origin).abs() < 1e-9,
+                    "{kind}, {reader}: {view:?}"
+                );
+            }
+            assert_eq!(view.components, if kind == "ionization" { 1 } else { 4 }, "{kind}, {reader}");
+            assert_eq!(view.values, ours, "{kind}, {reader}");
+        }
+    }
+}

@@ -17,6 +17,10 @@ pub const REQUIRE_OPENVDB: &str = "NEBULA_REQUIRE_OPENVDB";
 /// Set where ffmpeg and ffprobe are installed: a missing one fails the video tests.
 pub const REQUIRE_FFMPEG: &str = "NEBULA_REQUIRE_FFMPEG";
 
+/// Set where pynrrd, SimpleITK and VTK are installed (CI puts them in a virtual environment and
+/// names its interpreter in `NEBULA_NRRD_PYTHON`): a missing one fails the NRRD reader tests.
+pub const REQUIRE_NRRD_READERS: &str = "NEBULA_REQUIRE_NRRD_READERS";
+
 /// Whether `flag` is set to 1.
 pub fn required(flag: &str) -> bool {
     std::env::var(flag).as_deref() == Ok("1")
