@@ -21,6 +21,10 @@ pub const REQUIRE_FFMPEG: &str = "NEBULA_REQUIRE_FFMPEG";
 /// names its interpreter in `NEBULA_NRRD_PYTHON`): a missing one fails the NRRD reader tests.
 pub const REQUIRE_NRRD_READERS: &str = "NEBULA_REQUIRE_NRRD_READERS";
 
+/// Set where the tests run as root and may mount a small tmpfs (CI does): a test that needs a
+/// disk that really fills up fails instead of skipping.
+pub const REQUIRE_MOUNT: &str = "NEBULA_REQUIRE_MOUNT";
+
 /// Whether `flag` is set to 1.
 pub fn required(flag: &str) -> bool {
     std::env::var(flag).as_deref() == Ok("1")

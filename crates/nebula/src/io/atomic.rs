@@ -83,6 +83,13 @@ impl AtomicFile {
             return Err(Error::format(given, "expected a file name, got a folder"));
         }
         let target = follow_links(given)?;
+        let name_bytes = target.file_name().map_or(0, |n| n.len());
+        if name_bytes > NAME_MAX {
+            return Err(Error::format(
+                given,
+                format!("the file name is {name_bytes} bytes long; expected at most {NAME_MAX}"),
+            ));
+        }
         let folder = match target.parent() {
             Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
             _ => PathBuf::from("."),
