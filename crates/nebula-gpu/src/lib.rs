@@ -357,8 +357,17 @@ fn pipeline(device: &wgpu::Device, module: &wgpu::ShaderModule, entry: &str) -> 
     })
 }
 
-/// A uniform or storage buffer holding `data`.
+/// A uniform or storage buffer holding `data`. Not wgpu's `create_buffer_init`, which panics on
+/// a lost device: here the buffer is then merely invalid, and the error scope around the
+/// operation reports it.
 fn buffer_with(device: &wgpu::Device, label: &str, data: &[u8], usage: wgpu::BufferUsages) -> wgpu::Buffer {
-    use wgpu::util::DeviceExt;
-    device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents: data, usage })
+    let align = wgpu::COPY_BUFFER_ALIGNMENT;
+    let size = (data.len() as u64).div_ceil(align).max(1) * align;
+    let buffer =
+        device.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size, usage, mapped_at_creation: true });
+    if let Ok(mut range) = buffer.get_mapped_range_mut(..) {
+        range.slice(..data.len()).copy_from_slice(data);
+    }
+    buffer.unmap();
+    buffer
 }

@@ -483,3 +483,27 @@ fn jobs_beyond_the_devices_limits_are_refused_as_too_large() {
         too_large(gpu.render(&emission, &Camera::default(), &params).map(drop), "an image");
     }
 }
+
+/// A device lost mid-render (destroyed from another thread while the cast runs, as a driver
+/// reset or an unplugged GPU would lose it) is an error from `render`, not a panic or a hang;
+/// and so is every call after it.
+#[test]
+fn a_device_lost_mid_render_is_an_error() {
+    let Some(gpu) = gpu() else { return };
+    let gas = nebula::generate(&GasParams { size: 32, ..GasParams::default() }, &Silent).unwrap();
+    let emission = nebula::bake(&gas, &EmissionParams::default(), &Silent).unwrap();
+    let uploaded = gpu.upload(&emission.0).unwrap();
+    let params = RenderParams { width: 2048, height: 2048, ..Preset::Thesis.render_params() };
+    let camera = Camera::default();
+    let rendered = std::thread::scope(|scope| {
+        let cast = scope.spawn(|| gpu.render(&uploaded, &camera, &params));
+        std::thread::sleep(std::time::Duration::from_millis(50));
+        gpu.device().destroy();
+        cast.join().expect("render does not panic")
+    });
+    // The cast may have finished before the loss; the next one cannot.
+    let after = gpu.render(&uploaded, &camera, &params);
+    assert!(rendered.is_err() || after.is_err(), "a destroyed device still renders");
+    let error = after.expect_err("a destroyed device renders nothing").to_string();
+    assert_eq!(error.lines().count(), 1, "{error}");
+}
