@@ -694,4 +694,75 @@ mod tests {
         assert!("1,inf,3".parse::<Numbers<3>>().is_err());
         assert_eq!(Numbers([0.15, 0.4]).to_string(), "0.15,0.4");
     }
+
+    #[test]
+    fn integers_past_their_type_say_so() {
+        assert_eq!(parse_integer::<u64>("18446744073709551615"), Ok(u64::MAX));
+        let too_large = parse_integer::<u64>("18446744073709551616").unwrap_err();
+        assert!(too_large.contains("is too large; expected a whole number from 0 to 18446744073709551615"));
+        assert!(parse_integer::<u32>("-1").unwrap_err().contains("negative"));
+        assert_eq!(parse_integer::<u32>("x").unwrap_err(), "expected a whole number");
+        assert!(parse_finite("1e300").unwrap_err().contains("1e300 is out of range"));
+        assert_eq!(parse_finite("nan").unwrap_err(), "expected a finite number");
+    }
+
+    // Fuzzing the number parsers: any text, and text near what they accept. They never panic,
+    // and what they accept is in range and reads back as written.
+    proptest::proptest! {
+        #[test]
+        fn the_number_parsers_never_panic_and_accept_only_valid_values(text in "\\PC{0,40}") {
+            check_parsers(&text);
+        }
+
+        #[test]
+        fn numbers_near_the_accepted_ones_are_parsed_or_refused(
+            parts in proptest::collection::vec(
+                proptest::prop_oneof![
+                    proptest::num::f64::ANY.prop_map(|v| v.to_string()),
+                    proptest::num::u64::ANY.prop_map(|v| v.to_string()),
+                    proptest::num::i64::ANY.prop_map(|v| v.to_string()),
+                    proptest::sample::select(vec!["auto", "auto:", "1e30", "-0", "+5", " 7 ", "..", "..=", ",", "0x10", "1_000", "#ff00ff"])
+                        .prop_map(str::to_string),
+                ],
+                1..5,
+            ),
+            joiner in proptest::sample::select(vec![",", "..", "..=", ":", ""]),
+        ) {
+            check_parsers(&parts.join(joiner));
+        }
+    }
+
+    use proptest::strategy::Strategy;
+
+    fn check_parsers(text: &str) {
+        if let Ok(v) = parse_integer::<u32>(text) {
+            assert_eq!(text.trim().trim_start_matches('+').parse::<u32>(), Ok(v));
+        }
+        if let Ok(v) = parse_integer::<u64>(text) {
+            assert_eq!(text.trim().trim_start_matches('+').parse::<u64>(), Ok(v));
+        }
+        if let Ok(v) = parse_finite(text) {
+            assert!(v.is_finite(), "{text}: {v}");
+        }
+        if let Ok(v) = parse_repeat(text) {
+            assert!((1..=10_000).contains(&v));
+        }
+        if let Ok(Numbers(values)) = text.parse::<Numbers<3>>() {
+            assert!(values.iter().all(|v| v.is_finite()), "{text}");
+        }
+        if let Ok(StarArg::At(star)) = parse_star(text) {
+            assert!(star.position.is_finite() && (Star::MIN_REACH..=Star::MAX_REACH).contains(&star.reach));
+        }
+        if let Ok(StarArg::Auto(n)) = parse_star(text) {
+            assert!((1..=Star::MAX_COUNT).contains(&n));
+        }
+        if let Ok(range) = parse_frame_range(text) {
+            assert!(range.end <= u64::from(u32::MAX) + 1);
+        }
+        if let Ok(colours) = parse_colours(text) {
+            assert!(colours.iter().flatten().all(|c| (0.0..=1.0).contains(c)));
+        }
+        let _ = parse_number(text);
+        let _ = parse_numbers(text);
+    }
 }

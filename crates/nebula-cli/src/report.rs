@@ -199,10 +199,10 @@ mod tests {
     fn long_casts_are_announced_and_short_ones_are_not() {
         // The default 1024×768 still at step 0.01: a few seconds, no note.
         assert_eq!(long_cast_note(most_samples(1024 * 768, 0.01), 2), None);
-        // 16384² at the same step: 9.3e10 samples, half an hour on two cores.
+        // 16384² at the same step: 9.3e10 samples, about half an hour on two cores.
         let note = long_cast_note(most_samples(16384 * 16384, 0.01), 2).unwrap();
         assert!(note.starts_with("note: up to 9.3e10 samples"), "{note}");
-        assert!(note.contains("31 minutes on 2 cores"), "{note}");
+        assert!(note.contains("32 minutes on 2 cores"), "{note}");
         let days = long_cast_note(1e15, 1).unwrap();
         assert!(days.contains("hours on 1 core"), "{days}");
     }

@@ -363,8 +363,12 @@ fn pipeline(device: &wgpu::Device, module: &wgpu::ShaderModule, entry: &str) -> 
 fn buffer_with(device: &wgpu::Device, label: &str, data: &[u8], usage: wgpu::BufferUsages) -> wgpu::Buffer {
     let align = wgpu::COPY_BUFFER_ALIGNMENT;
     let size = (data.len() as u64).div_ceil(align).max(1) * align;
-    let buffer =
-        device.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size, usage, mapped_at_creation: true });
+    let buffer = device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some(label),
+        size,
+        usage,
+        mapped_at_creation: true,
+    });
     if let Ok(mut range) = buffer.get_mapped_range_mut(..) {
         range.slice(..data.len()).copy_from_slice(data);
     }
