@@ -956,3 +956,98 @@ fn the_viewer_refuses_bad_input_like_render() {
     assert!(stderr(&out).contains("missing.toml"), "{}", stderr(&out));
     assert!(files_in(dir.path()).is_empty());
 }
+
+fn nebula_env(dir: &Path, args: &[&str], set: &[(&str, &str)], unset: &[&str]) -> Output {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_nebula"));
+    command.current_dir(dir).args(args);
+    for (name, value) in set {
+        command.env(name, value);
+    }
+    for name in unset {
+        command.env_remove(name);
+    }
+    command.output().expect("nebula runs")
+}
+
+#[test]
+fn help_that_cannot_be_written_fails() {
+    let full = fs::File::create("/dev/full").unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_nebula")).arg("--help").stdout(full).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(stderr(&out).contains("cannot write the help to stdout: No space left"), "{}", stderr(&out));
+}
+
+#[test]
+fn an_empty_nebula_simd_means_unset() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = nebula_env(dir.path(), &render_args(&["-q", "-o", "x.png"]), &[("NEBULA_SIMD", "")], &[]);
+    assert_ok(&out);
+    assert!(stderr(&out).is_empty(), "{}", stderr(&out));
+}
+
+#[test]
+fn far_more_threads_than_cores_are_warned_about() {
+    let dir = tempfile::tempdir().unwrap();
+    let cores = std::thread::available_parallelism().unwrap().get();
+    let threads = (4 * cores + 1).to_string();
+    let out =
+        nebula_env(dir.path(), &render_args(&["-q", "-o", "x.png"]), &[("RAYON_NUM_THREADS", &threads)], &[]);
+    assert_ok(&out);
+    assert!(
+        stderr(&out).contains(&format!("RAYON_NUM_THREADS={threads} is far more than")),
+        "{}",
+        stderr(&out)
+    );
+    let out =
+        nebula_env(dir.path(), &render_args(&["-q", "-o", "y.png"]), &[("RAYON_NUM_THREADS", "2")], &[]);
+    assert!(stderr(&out).is_empty(), "{}", stderr(&out));
+}
+
+#[test]
+fn a_long_cast_is_announced_before_it_starts() {
+    use std::io::{BufRead, BufReader};
+    let dir = tempfile::tempdir().unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_nebula"))
+        .current_dir(dir.path())
+        .args(["render", "--size", "8", "--step", "0.0001", "-o", "slow.png"])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    BufReader::new(child.stderr.take().unwrap()).read_line(&mut line).unwrap();
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(line.starts_with("note: up to 2.7e10 samples to cast; this may take up to"), "{line}");
+    assert!(files_in(dir.path()).is_empty());
+}
+
+/// Mesa's device-select layer probes for Wayland; without XDG_RUNTIME_DIR that printed two
+/// "error:" lines on a successful GPU render.
+#[test]
+fn a_gpu_render_without_a_runtime_folder_prints_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let args = render_args(&["--gpu", "-q", "-o", "gpu.png"]);
+    let out = nebula_env(dir.path(), &args, &[], &["XDG_RUNTIME_DIR", "WAYLAND_DISPLAY", "NODEVICE_SELECT"]);
+    if !out.status.success() {
+        let test = "a_gpu_render_without_a_runtime_folder_prints_nothing";
+        nebula_testkit::skip(test, stderr(&out).trim(), nebula_testkit::REQUIRE_GPU);
+        return;
+    }
+    assert!(stderr(&out).is_empty(), "{}", stderr(&out));
+}
+
+#[test]
+fn the_viewer_without_a_display_says_so_in_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = nebula_env(
+        dir.path(),
+        &["view", "--size", "16"],
+        &[],
+        &["DISPLAY", "WAYLAND_DISPLAY", "WAYLAND_SOCKET", "XDG_RUNTIME_DIR"],
+    );
+    assert_eq!(out.status.code(), Some(2));
+    let text = stderr(&out);
+    assert_eq!(text.trim().lines().count(), 1, "{text}");
+    assert!(text.contains("no display to open a window on"), "{text}");
+    assert!(!text.contains(".cargo/registry"), "{text}");
+}
