@@ -528,10 +528,11 @@ fn named<T: Copy + Send + Sync + 'static>(
 fn parse_integer<T: TryFrom<u128> + Bounded>(s: &str) -> Result<T, String> {
     let s = s.trim();
     let digits = s.strip_prefix('+').unwrap_or(s);
-    if let Some(rest) = digits.strip_prefix('-') {
-        if !rest.is_empty() && rest.bytes().all(|b| b.is_ascii_digit()) {
-            return Err(format!("expected a whole number from 0 to {}, got a negative one", T::MAX));
-        }
+    if let Some(rest) = digits.strip_prefix('-')
+        && !rest.is_empty()
+        && rest.bytes().all(|b| b.is_ascii_digit())
+    {
+        return Err(format!("expected a whole number from 0 to {}, got a negative one", T::MAX));
     }
     if digits.is_empty() || !digits.bytes().all(|b| b.is_ascii_digit()) {
         return Err("expected a whole number".to_string());

@@ -176,7 +176,7 @@ impl AtomicFile {
         if matches!(self.state, State::Closed) {
             self.writer()?;
         }
-        let result = match std::mem::replace(&mut self.state, State::Done) {
+        match std::mem::replace(&mut self.state, State::Done) {
             State::Open { writer, temp } => self.finish(writer, temp),
             State::External(path) => {
                 let placed = self.place(&path);
@@ -187,8 +187,7 @@ impl AtomicFile {
                 placed
             }
             State::Closed | State::Done => unreachable!("opened above"),
-        };
-        result
+        }
     }
 
     fn finish(&self, writer: BufWriter<File>, temp: Temp) -> Result<()> {
