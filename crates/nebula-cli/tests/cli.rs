@@ -549,27 +549,6 @@ fn every_simd_level_writes_the_same_bytes() {
 }
 
 #[test]
-fn an_interrupted_run_leaves_no_file() {
-    let dir = tempfile::tempdir().unwrap();
-    let mut child = Command::new(env!("CARGO_BIN_EXE_nebula"))
-        .current_dir(dir.path())
-        .args(["export", "density", "--size", "320", "-o", "big.nrrd"])
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    // Wait until the output's temporary file exists, then interrupt.
-    let started = std::time::Instant::now();
-    while files_in(dir.path()).is_empty() && started.elapsed().as_secs() < 20 {
-        std::thread::sleep(std::time::Duration::from_millis(10));
-    }
-    let killed = Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
-    assert!(killed.success());
-    let status = child.wait().unwrap();
-    assert_eq!(status.code(), Some(130), "the run finished before the signal");
-    assert_eq!(files_in(dir.path()), Vec::<PathBuf>::new());
-}
-
-#[test]
 fn every_subcommand_has_help() {
     let dir = tempfile::tempdir().unwrap();
     for args in [

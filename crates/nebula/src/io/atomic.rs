@@ -115,8 +115,9 @@ impl AtomicFile {
         };
         match fs::metadata(&folder) {
             Ok(meta) if meta.is_dir() => {}
-            Ok(_) => return Err(Error::format(&folder, "is not a folder")),
-            Err(e) => return Err(Error::io(&folder, e)),
+            Ok(_) => return Err(Error::format(given, format!("{} is not a folder", folder.display()))),
+            // The target is named: it is what the user typed.
+            Err(e) => return Err(Error::io(given, e)),
         }
         let file = AtomicFile { target, folder, permissions, state: State::Closed };
         // An anonymous file proves the folder writable and vanishes when closed.
