@@ -3,7 +3,7 @@
 mod common;
 
 use std::fs;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output};
 
 use common::{assert_ok, assert_refused, decode, files_in, nebula, nebula_with_threads, stderr};
