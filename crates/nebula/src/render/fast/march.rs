@@ -4,7 +4,7 @@
 
 use glam::Vec3;
 
-use super::storage::{BLOCK_SHIFT, RenderVolume};
+use super::storage::{BLOCK_SHIFT, RenderVolume, STRIDE_Y, STRIDE_Z};
 use crate::grid::intersect_cube;
 use crate::render::detail::Modulation;
 use crate::render::sample_count;
@@ -81,8 +81,8 @@ impl March<'_> {
         })
     }
 
-    /// Marches one ray.
-    pub(super) fn ray(&self, level: Level, ray: RaySetup) -> [f32; 4] {
+    /// Marches one ray: its pixel and the samples it evaluated (for cycles per sample).
+    pub(super) fn ray(&self, level: Level, ray: RaySetup) -> ([f32; 4], u32) {
         match level {
             #[cfg(target_arch = "x86_64")]
             // SAFETY: the level is supported by this CPU (checked).
@@ -111,7 +111,8 @@ pub(super) struct Corner {
     pub(super) f: [f32; 3],
 }
 
-/// Marches one ray: `samples` samples at grid positions g0 + (k + offset) dg.
+/// Marches one ray: `samples` samples at grid positions g0 + (k + offset) dg. Returns the pixel
+/// and how many samples were evaluated (not skipped as empty, not past termination).
 #[inline(always)]
 pub(super) fn march_body(
     march: &March,
@@ -120,17 +121,17 @@ pub(super) fn march_body(
     offset: f32,
     samples: u32,
     fetch: impl Fn(&RenderVolume, Corner) -> [f32; 4],
-) -> [f32; 4] {
+) -> ([f32; 4], u32) {
     let volume = march.volume;
     let n = volume.size;
     let max = (n - 1) as f32;
     let last = n - 2;
-    let (sy, sz) = (volume.stride_y, volume.stride_z);
     let [cr, cg, cb, _] = march.colour;
     let alpha = march.alpha;
     let (mut r, mut g, mut b) = (0.0f32, 0.0f32, 0.0f32);
     let mut transmittance = 1.0f32;
     let mut k = 0u32;
+    let mut evaluated = 0u32;
     while k < samples {
         let t = k as f32 + offset;
         let (px, py, pz) = (
@@ -140,15 +141,15 @@ pub(super) fn march_body(
         );
         // Clamped coordinates are >= 0, so truncation is the floor.
         let (ix, iy, iz) = ((px as usize).min(last), (py as usize).min(last), (pz as usize).min(last));
-        if volume.block_empty([ix, iy, iz]) {
+        let Some(base) = volume.base([ix, iy, iz]) else {
             k = next_sample_after_block(volume, [ix, iy, iz], g0, dg, offset, k);
             continue;
-        }
-        let corner =
-            Corner { base: ix + sy * iy + sz * iz, f: [px - ix as f32, py - iy as f32, pz - iz as f32] };
+        };
+        let corner = Corner { base, f: [px - ix as f32, py - iy as f32, pz - iz as f32] };
         let mut v = fetch(volume, corner);
+        evaluated += 1;
         if march.shades() {
-            v = march.shade(v, |depths| depth_scalar(depths, volume, corner), [px, py, pz]);
+            v = march.shade(v, |depths| depth_scalar(depths, corner), [px, py, pz]);
         }
         r += transmittance * (cr * v[0]);
         g += transmittance * (cg * v[1]);
@@ -160,7 +161,7 @@ pub(super) fn march_body(
         }
         k += 1;
     }
-    [r, g, b, 1.0 - transmittance]
+    ([r, g, b, 1.0 - transmittance], evaluated)
 }
 
 /// The first sample index past the empty block holding `cell`, at least k + 1. Conservative:
@@ -209,7 +210,7 @@ pub(super) fn next_sample_after_block(
 /// Trilinear sample in quantised units: z, then y, then x, as the vector versions do.
 #[inline(always)]
 pub(super) fn trilinear_scalar(volume: &RenderVolume, at: Corner) -> [f32; 4] {
-    let (sy, sz) = (volume.stride_y, volume.stride_z);
+    let (sy, sz) = (STRIDE_Y, STRIDE_Z);
     let cell = &volume.voxels[at.base..at.base + sz + sy + 2];
     let v = |k: usize| cell[k].map(f32::from);
     let [fx, fy, fz] = at.f;
@@ -227,8 +228,8 @@ pub(super) fn trilinear_scalar(volume: &RenderVolume, at: Corner) -> [f32; 4] {
 
 /// Trilinear depth in quantised units, blended as [`trilinear_scalar`] blends.
 #[inline(always)]
-fn depth_scalar(depths: &[u16], volume: &RenderVolume, at: Corner) -> f32 {
-    let (sy, sz) = (volume.stride_y, volume.stride_z);
+fn depth_scalar(depths: &[u16], at: Corner) -> f32 {
+    let (sy, sz) = (STRIDE_Y, STRIDE_Z);
     let cell = &depths[at.base..at.base + sz + sy + 2];
     let v = |k: usize| f32::from(cell[k]);
     let [fx, fy, fz] = at.f;
@@ -265,10 +266,11 @@ mod tests {
         };
         let ray = march.setup(Vec3::new(0.0, 0.0, 3.0), Vec3::NEG_Z, 0.5).unwrap();
         let read = Cell::new(0u32);
-        let pixel = march_body(&march, ray.g0, ray.dg, ray.offset, ray.samples, |v, at| {
+        let (pixel, evaluated) = march_body(&march, ray.g0, ray.dg, ray.offset, ray.samples, |v, at| {
             read.set(read.get() + 1);
             trilinear_scalar(v, at)
         });
+        assert_eq!(evaluated, read.get(), "the count is of the samples fetched");
         (read.get(), ray.samples, pixel)
     }
 

@@ -51,6 +51,18 @@ pub fn render_at(
     level: Level,
     progress: &dyn Progress,
 ) -> Result<Image> {
+    render_counted(volume, camera, params, level, progress).map(|(image, _)| image)
+}
+
+/// [`render_at`], also counting the samples evaluated over all rays (those not skipped as
+/// empty or past early termination): the denominator of cycles per sample.
+pub fn render_counted(
+    volume: &RenderVolume,
+    camera: &Camera,
+    params: &RenderParams,
+    level: Level,
+    progress: &dyn Progress,
+) -> Result<(Image, u64)> {
     params.validate()?;
     let rays = RayGenerator::new(camera, params.width, params.height)?;
     let (width, height) = (params.width as usize, params.height as usize);
@@ -73,23 +85,31 @@ pub fn render_at(
     };
     const BAND: usize = 8;
     progress.start(Stage::Render, height.div_ceil(BAND) as u64);
-    pixels.par_chunks_mut(width * BAND).enumerate().for_each(|(band, rows)| {
-        let rows_here = rows.len() / width;
-        // Tiles of 8x8 pixels keep neighbouring rays, which read the same voxels, together.
-        for tile_x in (0..width).step_by(BAND) {
-            for r in 0..rows_here {
-                let j = (band * BAND + r) as u32;
-                for i in tile_x..(tile_x + BAND).min(width) {
-                    let offset = if params.jitter { jitter_offset(i as u32, j) } else { 0.5 };
-                    let ray = march.setup(rays.eye(), rays.direction(i as u32, j), offset);
-                    rows[r * width + i] = ray.map_or([0.0; 4], |ray| march.ray(level, ray));
+    let samples: u64 = pixels
+        .par_chunks_mut(width * BAND)
+        .enumerate()
+        .map(|(band, rows)| {
+            let rows_here = rows.len() / width;
+            let mut samples = 0u64;
+            // Tiles of 8x8 pixels keep neighbouring rays, which read the same voxels, together.
+            for tile_x in (0..width).step_by(BAND) {
+                for r in 0..rows_here {
+                    let j = (band * BAND + r) as u32;
+                    for i in tile_x..(tile_x + BAND).min(width) {
+                        let offset = if params.jitter { jitter_offset(i as u32, j) } else { 0.5 };
+                        let ray = march.setup(rays.eye(), rays.direction(i as u32, j), offset);
+                        let (pixel, evaluated) = ray.map_or(([0.0; 4], 0), |ray| march.ray(level, ray));
+                        rows[r * width + i] = pixel;
+                        samples += u64::from(evaluated);
+                    }
                 }
             }
-        }
-        progress.advance(1);
-    });
+            progress.advance(1);
+            samples
+        })
+        .sum();
     progress.finish();
-    Ok(Image { width: params.width, height: params.height, pixels })
+    Ok((Image { width: params.width, height: params.height, pixels }, samples))
 }
 
 #[cfg(test)]

@@ -5,13 +5,13 @@
 use std::arch::x86_64::*;
 
 use super::march::{March, RaySetup, TERMINATION, next_sample_after_block};
-use super::storage::{BLOCK_SHIFT, RenderVolume};
+use super::storage::{BLOCK_SHIFT, NO_BRICK, RenderVolume, STRIDE_Y, STRIDE_Z, brick_base};
 
 /// The four 16-byte rows (voxels x and x + 1) of a sample's 2x2x2 neighbourhood, at offsets
 /// 0, sy, sz and sy + sz from `base`; one bounds check for all.
 #[inline(always)]
 fn rows(volume: &RenderVolume, base: usize) -> [__m128i; 4] {
-    let (sy, sz) = (volume.stride_y, volume.stride_z);
+    let (sy, sz) = (STRIDE_Y, STRIDE_Z);
     let cell = &volume.voxels[base..base + sz + sy + 2];
     let p = cell.as_ptr();
     // SAFETY: each row is two [u16; 4] (16 bytes) at an offset whose pair lies inside
@@ -46,8 +46,8 @@ fn trilinear_avx2(volume: &RenderVolume, base: usize, f: __m128) -> __m128 {
 /// `march::depth_scalar` in one vector: the eight corners' depths as four pairs of neighbours
 /// along x, blended z, y, x with the same operations in the same order.
 #[inline(always)]
-fn depth_sse(depths: &[u16], volume: &RenderVolume, base: usize, f: __m128) -> f32 {
-    let (sy, sz) = (volume.stride_y, volume.stride_z);
+fn depth_sse(depths: &[u16], base: usize, f: __m128) -> f32 {
+    let (sy, sz) = (STRIDE_Y, STRIDE_Z);
     let cell = &depths[base..base + sz + sy + 2];
     let p = cell.as_ptr();
     // SAFETY: each pair is two u16 at an offset whose pair lies inside `cell`, checked by the
@@ -71,10 +71,13 @@ fn depth_sse(depths: &[u16], volume: &RenderVolume, base: usize, f: __m128) -> f
 
 /// The loop of `march_body`, vectorised, sampling with `fetch`.
 #[inline(always)]
-fn march(march: &March, ray: RaySetup, fetch: impl Fn(&RenderVolume, usize, __m128) -> __m128) -> [f32; 4] {
+fn march(
+    march: &March,
+    ray: RaySetup,
+    fetch: impl Fn(&RenderVolume, usize, __m128) -> __m128,
+) -> ([f32; 4], u32) {
     let volume = march.volume;
     let n = volume.size;
-    let (sy, sz) = (volume.stride_y, volume.stride_z);
     let blocks = volume.blocks_per_axis;
     let RaySetup { g0, dg, offset, samples } = ray;
     // SAFETY (all intrinsics below): SSE4.1 is part of every level this is compiled for.
@@ -87,6 +90,7 @@ fn march(march: &March, ray: RaySetup, fetch: impl Fn(&RenderVolume, usize, __m1
         let mut colour = _mm_setzero_ps();
         let mut transmittance = 1.0f32;
         let mut k = 0u32;
+        let mut evaluated = 0u32;
         while k < samples {
             let t = _mm_set1_ps(k as f32 + offset);
             let p = _mm_min_ps(_mm_max_ps(_mm_add_ps(g0v, _mm_mul_ps(dgv, t)), _mm_setzero_ps()), maxv);
@@ -98,19 +102,21 @@ fn march(march: &March, ray: RaySetup, fetch: impl Fn(&RenderVolume, usize, __m1
                 _mm_extract_epi32::<2>(cell) as usize,
             );
             let block = (ix >> BLOCK_SHIFT) + blocks * ((iy >> BLOCK_SHIFT) + blocks * (iz >> BLOCK_SHIFT));
-            if volume.empty[block] {
+            let brick = volume.bricks[block];
+            if brick == NO_BRICK {
                 k = next_sample_after_block(volume, [ix, iy, iz], g0, dg, offset, k);
                 continue;
             }
             k += 1;
+            evaluated += 1;
             let f = _mm_sub_ps(p, _mm_cvtepi32_ps(cell));
-            let base = ix + sy * iy + sz * iz;
+            let base = brick_base(brick, [ix, iy, iz]);
             let mut v = fetch(volume, base, f);
             if march.shades() {
                 let (mut g, mut fetched) = ([0.0f32; 4], [0.0f32; 4]);
                 _mm_storeu_ps(g.as_mut_ptr(), p);
                 _mm_storeu_ps(fetched.as_mut_ptr(), v);
-                let depth = |depths: &[u16]| depth_sse(depths, volume, base, f);
+                let depth = |depths: &[u16]| depth_sse(depths, base, f);
                 let shaded = march.shade(fetched, depth, [g[0], g[1], g[2]]);
                 v = _mm_setr_ps(shaded[0], shaded[1], shaded[2], shaded[3]);
             }
@@ -124,17 +130,17 @@ fn march(march: &March, ray: RaySetup, fetch: impl Fn(&RenderVolume, usize, __m1
         let mut out = [0.0f32; 4];
         _mm_storeu_ps(out.as_mut_ptr(), colour);
         out[3] = 1.0 - transmittance;
-        out
+        (out, evaluated)
     }
 }
 
 #[target_feature(enable = "avx2,fma")]
-pub(super) fn march_avx2(m: &March, ray: RaySetup) -> [f32; 4] {
+pub(super) fn march_avx2(m: &March, ray: RaySetup) -> ([f32; 4], u32) {
     march(m, ray, |v, base, f| trilinear_avx2(v, base, f))
 }
 
 #[target_feature(enable = "avx512f,avx512dq,avx2,fma")]
-pub(super) fn march_avx512(m: &March, ray: RaySetup) -> [f32; 4] {
+pub(super) fn march_avx512(m: &March, ray: RaySetup) -> ([f32; 4], u32) {
     // A 512-bit first stage (two rows per vector) measured no faster: the same kernel, with
     // AVX-512's encodings and registers.
     march(m, ray, |v, base, f| trilinear_avx2(v, base, f))
