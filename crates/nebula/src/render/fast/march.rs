@@ -4,7 +4,7 @@
 
 use glam::Vec3;
 
-use super::storage::{BLOCK_SHIFT, RenderVolume, STRIDE_Y, STRIDE_Z};
+use super::storage::{BLOCK_SHIFT, RenderVolume};
 use crate::grid::intersect_cube;
 use crate::render::detail::Modulation;
 use crate::render::sample_count;
@@ -126,6 +126,7 @@ pub(super) fn march_body(
     let n = volume.size;
     let max = (n - 1) as f32;
     let last = n - 2;
+    let (sy, sz) = (volume.stride_y, volume.stride_z);
     let [cr, cg, cb, _] = march.colour;
     let alpha = march.alpha;
     let (mut r, mut g, mut b) = (0.0f32, 0.0f32, 0.0f32);
@@ -141,15 +142,16 @@ pub(super) fn march_body(
         );
         // Clamped coordinates are >= 0, so truncation is the floor.
         let (ix, iy, iz) = ((px as usize).min(last), (py as usize).min(last), (pz as usize).min(last));
-        let Some(base) = volume.base([ix, iy, iz]) else {
+        if volume.block_empty([ix, iy, iz]) {
             k = next_sample_after_block(volume, [ix, iy, iz], g0, dg, offset, k);
             continue;
-        };
-        let corner = Corner { base, f: [px - ix as f32, py - iy as f32, pz - iz as f32] };
+        }
+        let corner =
+            Corner { base: ix + sy * iy + sz * iz, f: [px - ix as f32, py - iy as f32, pz - iz as f32] };
         let mut v = fetch(volume, corner);
         evaluated += 1;
         if march.shades() {
-            v = march.shade(v, |depths| depth_scalar(depths, corner), [px, py, pz]);
+            v = march.shade(v, |depths| depth_scalar(depths, volume, corner), [px, py, pz]);
         }
         r += transmittance * (cr * v[0]);
         g += transmittance * (cg * v[1]);
@@ -210,7 +212,7 @@ pub(super) fn next_sample_after_block(
 /// Trilinear sample in quantised units: z, then y, then x, as the vector versions do.
 #[inline(always)]
 pub(super) fn trilinear_scalar(volume: &RenderVolume, at: Corner) -> [f32; 4] {
-    let (sy, sz) = (STRIDE_Y, STRIDE_Z);
+    let (sy, sz) = (volume.stride_y, volume.stride_z);
     let cell = &volume.voxels[at.base..at.base + sz + sy + 2];
     let v = |k: usize| cell[k].map(f32::from);
     let [fx, fy, fz] = at.f;
@@ -228,8 +230,8 @@ pub(super) fn trilinear_scalar(volume: &RenderVolume, at: Corner) -> [f32; 4] {
 
 /// Trilinear depth in quantised units, blended as [`trilinear_scalar`] blends.
 #[inline(always)]
-fn depth_scalar(depths: &[u16], at: Corner) -> f32 {
-    let (sy, sz) = (STRIDE_Y, STRIDE_Z);
+fn depth_scalar(depths: &[u16], volume: &RenderVolume, at: Corner) -> f32 {
+    let (sy, sz) = (volume.stride_y, volume.stride_z);
     let cell = &depths[at.base..at.base + sz + sy + 2];
     let v = |k: usize| f32::from(cell[k]);
     let [fx, fy, fz] = at.f;

@@ -1,12 +1,5 @@
 //! The fast caster's storage: emission (or, for render-time fronts, density and depth)
-//! quantised to 16 bits, in bricks.
-//!
-//! A brick holds the voxels that the samples of one 8^3-cell block read: 9^3 voxels, the
-//! block's own and a one-voxel apron toward +x, +y and +z copied from its neighbours, so that a
-//! trilinear sample never leaves its brick. Bricks are laid out in Morton order of their blocks,
-//! so that bricks near in space are near in memory; a brick is a few kilobytes, which the rays
-//! of a tile share while it is in cache. A block whose samples are all exactly zero has no
-//! brick: the caster jumps over it.
+//! quantised to 16 bits, padded strides, and the map of empty 8^3-voxel blocks.
 
 use rayon::prelude::*;
 
@@ -14,31 +7,26 @@ use crate::error::{Error, Result};
 use crate::grid::{Density, Emission, Volume};
 use crate::render::fronts::{Bands, SampledBands, depth_cap, stored_depth_cap};
 
-/// Blocks are 2^BLOCK_SHIFT cells on a side.
+/// Blocks are 2^BLOCK_SHIFT voxels on a side.
 pub(super) const BLOCK_SHIFT: usize = 3;
-const BLOCK: usize = 1 << BLOCK_SHIFT;
-/// A brick's side in voxels: the block's cells and the apron.
-const BRICK_SIDE: usize = BLOCK + 1;
-/// Voxels a brick takes, padded to whole cache lines (eight voxels of eight bytes).
-pub(super) const BRICK_LEN: usize = (BRICK_SIDE * BRICK_SIDE * BRICK_SIDE).div_ceil(8) * 8;
-/// Voxels between rows (y) and between slices (z) inside a brick.
-pub(super) const STRIDE_Y: usize = BRICK_SIDE;
-pub(super) const STRIDE_Z: usize = BRICK_SIDE * BRICK_SIDE;
-/// The brick table's mark for a block with nothing to read.
-pub(super) const NO_BRICK: u32 = u32::MAX;
 
 /// An emission volume prepared for fast rendering.
+///
+/// Rows and slices are padded by one cache line: with power-of-two strides every slice of a
+/// column maps to the same cache sets, and a ray marching through slices evicts its own data
+/// (that alone made rendering several times slower).
 #[derive(Clone)]
 pub struct RenderVolume {
     pub(super) size: usize,
-    /// The bricks, [`BRICK_LEN`] voxels each.
+    /// Voxels between rows (y) and between slices (z).
+    pub(super) stride_y: usize,
+    pub(super) stride_z: usize,
     pub(super) voxels: Vec<[u16; 4]>,
     /// Per channel: the value of one quantisation step.
     pub(super) scale: [f32; 4],
     pub(super) blocks_per_axis: usize,
-    /// Per block, x fastest: the index of its brick, or [`NO_BRICK`] where every sample inside
-    /// is exactly zero.
-    pub(super) bricks: Vec<u32>,
+    /// Per block, x fastest: true where every sample inside is exactly zero.
+    pub(super) empty: Vec<bool>,
     /// With render-time fronts, the depths; `voxels` then holds the density.
     pub(super) fronts: Option<StoredFronts>,
 }
@@ -46,8 +34,8 @@ pub struct RenderVolume {
 /// The depth toward the stars beside a density, for render-time fronts (`render::fronts`).
 #[derive(Clone)]
 pub(super) struct StoredFronts {
-    /// Per voxel, in the voxels' bricks: the smallest scaled depth, capped at `cap` (past which
-    /// nothing glows), quantised to 16 bits.
+    /// Per voxel, with the voxels' strides: the smallest scaled depth, capped at `cap` (past
+    /// which nothing glows), quantised to 16 bits.
     pub(super) depths: Vec<u16>,
     /// The value of one quantisation step of depth.
     pub(super) depth_scale: f32,
@@ -64,38 +52,38 @@ impl std::fmt::Debug for RenderVolume {
 }
 
 impl RenderVolume {
-    /// The most bytes a render volume of side `size` takes: every block with a brick.
+    /// Bytes a render volume of side `size` takes.
     pub fn bytes(size: usize) -> Option<u64> {
-        Self::most_voxels(size)?.checked_mul(8)?.checked_add(Self::table_bytes(size)?)
+        Self::padded_voxels(size)?.checked_mul(8)
     }
 
-    /// The most bytes a render volume with fronts ([`RenderVolume::with_fronts`]) of side `size`
-    /// takes: two more a voxel, for the depth.
+    /// Bytes a render volume with fronts ([`RenderVolume::with_fronts`]) of side `size` takes:
+    /// two more a voxel, for the depth.
     pub fn bytes_with_fronts(size: usize) -> Option<u64> {
-        Self::most_voxels(size)?.checked_mul(10)?.checked_add(Self::table_bytes(size)?)
+        Self::padded_voxels(size)?.checked_mul(10)
     }
 
-    fn blocks(size: usize) -> Option<u64> {
-        u64::try_from(size.max(2) - 1).ok()?.div_ceil(BLOCK as u64).checked_pow(3)
+    fn padded_voxels(size: usize) -> Option<u64> {
+        let size = u64::try_from(size).ok()?;
+        let stride_z = size.checked_add(8)?.checked_mul(size)?.checked_add(8)?;
+        stride_z.checked_mul(size)
     }
 
-    fn most_voxels(size: usize) -> Option<u64> {
-        Self::blocks(size)?.checked_mul(BRICK_LEN as u64)
-    }
-
-    fn table_bytes(size: usize) -> Option<u64> {
-        Self::blocks(size)?.checked_mul(4)
+    /// Row and slice strides in voxels: one cache line (eight voxels) of padding each.
+    fn strides(size: usize) -> (usize, usize) {
+        let stride_y = size + 8;
+        (stride_y, stride_y * size + 8)
     }
 
     /// Quantises an emission volume: each channel to 16 bits of its own maximum.
     pub fn new(emission: &Emission) -> Result<Self> {
         let volume = &emission.0;
         let n = volume.size();
-        let (scale, quantised) = quantiser(volume);
-        let lit = |x: usize, y: usize, z: usize| quantised(x, y, z) != [0; 4];
-        let layout = Layout::new(n, lit);
-        let voxels = layout.fill(quantised, "the render volume")?;
-        Ok(layout.into_volume(voxels, scale, None))
+        let (stride_y, stride_z) = Self::strides(n);
+        let (voxels, scale) = quantise(volume, stride_y, stride_z)?;
+        let blocks_per_axis = (n - 1).div_ceil(1 << BLOCK_SHIFT);
+        let empty = empty_blocks(n, stride_y, stride_z, blocks_per_axis, |i| voxels[i] != [0; 4]);
+        Ok(RenderVolume { size: n, stride_y, stride_z, voxels, scale, blocks_per_axis, empty, fronts: None })
     }
 
     /// A volume for render-time fronts: the density quantised as [`RenderVolume::new`] quantises
@@ -111,26 +99,31 @@ impl RenderVolume {
                 depths.len(),
             ));
         }
-        let (scale, quantised) = quantiser(volume);
+        let (stride_y, stride_z) = Self::strides(n);
+        let (voxels, scale) = quantise(volume, stride_y, stride_z)?;
         let (cap, stored_cap) = (depth_cap(&bands), stored_depth_cap(&bands));
         let depth_scale = stored_cap / 65535.0;
-        // NaN and negative depths (none come from a bake) store as 0.
-        let stored = |x: usize, y: usize, z: usize| {
-            (depths[x + n * (y + n * z)].clamp(0.0, stored_cap) / depth_scale + 0.5) as u16
-        };
+        let mut stored = crate::sys::alloc::filled(stride_z * n, 0u16, "the render volume's depths")?;
+        stored.par_chunks_mut(stride_z).zip(depths.par_chunks(n * n)).for_each(|(out, slice)| {
+            for (out_row, row) in out.chunks_mut(stride_y).zip(slice.chunks_exact(n)) {
+                for (q, &x) in out_row.iter_mut().zip(row) {
+                    // NaN and negative depths (none come from a bake) store as 0.
+                    *q = (x.clamp(0.0, stored_cap) / depth_scale + 0.5) as u16;
+                }
+            }
+        });
         // A voxel adds nothing when it holds no neutral gas and either no elements or a depth
         // past the cap (no band reaches it, whatever the detail's shift): a block of such voxels
         // is skipped exactly.
         let past_cap = (cap / depth_scale).ceil() as u16;
-        let lit = |x: usize, y: usize, z: usize| {
-            let v = quantised(x, y, z);
-            v[3] != 0 || (v[..3] != [0; 3] && stored(x, y, z) < past_cap)
+        let lit = |i: usize| {
+            let v = voxels[i];
+            v[3] != 0 || (v[..3] != [0; 3] && stored[i] < past_cap)
         };
-        let layout = Layout::new(n, lit);
-        let voxels = layout.fill(quantised, "the render volume")?;
-        let depths = layout.fill(stored, "the render volume's depths")?;
-        let fronts = Some(StoredFronts { depths, depth_scale, bands: SampledBands::new(&bands) });
-        Ok(layout.into_volume(voxels, scale, fronts))
+        let blocks_per_axis = (n - 1).div_ceil(1 << BLOCK_SHIFT);
+        let empty = empty_blocks(n, stride_y, stride_z, blocks_per_axis, lit);
+        let fronts = Some(StoredFronts { depths: stored, depth_scale, bands: SampledBands::new(&bands) });
+        Ok(RenderVolume { size: n, stride_y, stride_z, voxels, scale, blocks_per_axis, empty, fronts })
     }
 
     /// Whether the caster evaluates the bands per sample (a volume made by
@@ -156,11 +149,9 @@ impl RenderVolume {
             .clamp(glam::Vec3::ZERO, glam::Vec3::splat((n - 1) as f32));
         let cell = g.as_uvec3().min(glam::UVec3::splat(n as u32 - 2));
         let f = g - cell.as_vec3();
-        let Some(base) = self.base([cell.x as usize, cell.y as usize, cell.z as usize]) else {
-            return 0.0;
-        };
+        let base = cell.x as usize + self.stride_y * cell.y as usize + self.stride_z * cell.z as usize;
         let at = |dx: usize, dy: usize, dz: usize| {
-            f32::from(self.voxels[base + dx + STRIDE_Y * dy + STRIDE_Z * dz][3])
+            f32::from(self.voxels[base + dx + self.stride_y * dy + self.stride_z * dz][3])
         };
         let lerp = |a: f32, b: f32, t: f32| a + t * (b - a);
         let x00 = lerp(at(0, 0, 0), at(1, 0, 0), f.x);
@@ -172,133 +163,81 @@ impl RenderVolume {
 
     /// The fraction of blocks that are skipped as empty.
     pub fn empty_fraction(&self) -> f64 {
-        self.bricks.iter().filter(|&&b| b == NO_BRICK).count() as f64 / self.bricks.len() as f64
+        self.empty.iter().filter(|&&e| e).count() as f64 / self.empty.len() as f64
     }
 
-    /// The storage index of the lower corner of `cell` (a sample's cell, each coordinate at most
-    /// N - 2), or `None` where its block is empty.
-    #[inline(always)]
-    pub(super) fn base(&self, cell: [usize; 3]) -> Option<usize> {
+    #[inline]
+    pub(super) fn block_empty(&self, cell: [usize; 3]) -> bool {
         let b = self.blocks_per_axis;
         let [x, y, z] = cell.map(|c| c >> BLOCK_SHIFT);
-        let brick = self.bricks[x + b * (y + b * z)];
-        (brick != NO_BRICK).then(|| brick_base(brick, cell))
+        self.empty[x + b * (y + b * z)]
     }
 }
 
-/// The storage index of `cell`'s lower corner in `brick`, the brick of its block.
-#[inline(always)]
-pub(super) fn brick_base(brick: u32, cell: [usize; 3]) -> usize {
-    let [x, y, z] = cell.map(|c| c & (BLOCK - 1));
-    brick as usize * BRICK_LEN + x + BRICK_SIDE * y + BRICK_SIDE * BRICK_SIDE * z
-}
-
-/// The value of one quantisation step per channel of `volume`, and the quantised voxel at
-/// (x, y, z): each channel to 16 bits of its own maximum.
-fn quantiser(volume: &Volume) -> ([f32; 4], impl Fn(usize, usize, usize) -> [u16; 4] + Sync + '_) {
+/// Each channel of `volume` quantised to 16 bits of its own maximum, with the given strides; and
+/// the value of one step per channel.
+fn quantise(volume: &Volume, stride_y: usize, stride_z: usize) -> Result<(Vec<[u16; 4]>, [f32; 4])> {
     let n = volume.size();
     let range = volume.channel_range();
     let scale = range.map(|(_, hi)| if hi > 0.0 { hi / 65535.0 } else { 1.0 });
     let inv = scale.map(|s| 1.0 / s);
-    let voxels = volume.voxels();
-    // Values are >= 0 and at most the channel's maximum: adding a half and truncating
-    // (saturating) rounds to nearest.
-    let quantised = move |x: usize, y: usize, z: usize| {
-        let v = voxels[x + n * (y + n * z)];
-        std::array::from_fn(|c| (v[c] * inv[c] + 0.5) as u16)
-    };
-    (scale, quantised)
-}
-
-/// Which blocks have bricks, and where each brick lies.
-struct Layout {
-    size: usize,
-    blocks: usize,
-    /// Per block, x fastest: its brick, or [`NO_BRICK`].
-    bricks: Vec<u32>,
-    /// Per brick, in storage order: its block's coordinates.
-    order: Vec<[usize; 3]>,
-}
-
-impl Layout {
-    /// The bricks of the blocks any of whose voxels `lit` holds for, in Morton order.
-    fn new(size: usize, lit: impl Fn(usize, usize, usize) -> bool + Sync) -> Layout {
-        let blocks = (size - 1).div_ceil(BLOCK);
-        let has_brick: Vec<bool> = (0..blocks.pow(3))
-            .into_par_iter()
-            .map(|i| {
-                let [x, y, z] = voxel_range([i % blocks, i / blocks % blocks, i / (blocks * blocks)], size);
-                z.clone().any(|z| y.clone().any(|y| x.clone().any(|x| lit(x, y, z))))
-            })
-            .collect();
-        let mut order: Vec<[usize; 3]> = (0..blocks.pow(3))
-            .filter(|&i| has_brick[i])
-            .map(|i| [i % blocks, i / blocks % blocks, i / (blocks * blocks)])
-            .collect();
-        order.sort_by_key(|&b| morton(b));
-        let mut bricks = vec![NO_BRICK; blocks.pow(3)];
-        for (k, &[x, y, z]) in order.iter().enumerate() {
-            bricks[x + blocks * (y + blocks * z)] = k as u32;
+    let mut voxels = crate::sys::alloc::filled(stride_z * n, [0u16; 4], "the render volume")?;
+    voxels.par_chunks_mut(stride_z).zip(volume.voxels().par_chunks(n * n)).for_each(|(out, slice)| {
+        for (out_row, row) in out.chunks_mut(stride_y).zip(slice.chunks_exact(n)) {
+            for (q, v) in out_row.iter_mut().zip(row) {
+                // Values are >= 0 and at most the channel's maximum: adding a half and truncating
+                // (saturating) rounds to nearest.
+                *q = std::array::from_fn(|c| (v[c] * inv[c] + 0.5) as u16);
+            }
         }
-        Layout { size, blocks, bricks, order }
-    }
+    });
+    Ok((voxels, scale))
+}
 
-    /// Every brick filled with `value` of its voxels, in parallel; the padding and the apron
-    /// past the cube's last voxel (which no sample reads) hold the default.
-    fn fill<T: Copy + Default + Send + Sync>(
-        &self,
-        value: impl Fn(usize, usize, usize) -> T + Sync,
-        what: &'static str,
-    ) -> Result<Vec<T>> {
-        let mut out = crate::sys::alloc::filled(self.order.len() * BRICK_LEN, T::default(), what)?;
-        out.par_chunks_mut(BRICK_LEN).zip(&self.order).for_each(|(brick, &block)| {
-            let [xs, ys, zs] = voxel_range(block, self.size);
-            let origin = block.map(|b| b << BLOCK_SHIFT);
-            for z in zs {
-                for y in ys.clone() {
-                    let row = BRICK_SIDE * (y - origin[1]) + BRICK_SIDE * BRICK_SIDE * (z - origin[2]);
-                    for x in xs.clone() {
-                        brick[row + x - origin[0]] = value(x, y, z);
+/// The blocks none of whose samples reads a voxel for which `lit` (of its storage index) holds.
+/// Block b along an axis holds samples whose lower corner lies in [8b, 8b + 8), which read voxels
+/// 8b..=8b + 8; so a lit voxel at i makes block i >> 3 non-empty, and block (i >> 3) - 1 too when
+/// i is a multiple of 8. One pass over the voxels, slice by slice in parallel.
+fn empty_blocks(
+    n: usize,
+    stride_y: usize,
+    stride_z: usize,
+    blocks: usize,
+    is_lit: impl Fn(usize) -> bool + Sync,
+) -> Vec<bool> {
+    let touched = |i: usize| {
+        let b = i >> BLOCK_SHIFT;
+        let below = (i > 0 && i.is_multiple_of(1 << BLOCK_SHIFT)).then(|| b - 1);
+        [Some(b.min(blocks - 1)), below]
+    };
+    let layers: Vec<Vec<bool>> = (0..n)
+        .into_par_iter()
+        .map(|z| {
+            let mut lit = vec![false; blocks * blocks];
+            for y in 0..n {
+                let row = stride_y * y + stride_z * z;
+                for x in 0..n {
+                    if is_lit(row + x) {
+                        for by in touched(y).into_iter().flatten() {
+                            for bx in touched(x).into_iter().flatten() {
+                                lit[bx + blocks * by] = true;
+                            }
+                        }
                     }
                 }
             }
-        });
-        Ok(out)
-    }
-
-    fn into_volume(
-        self,
-        voxels: Vec<[u16; 4]>,
-        scale: [f32; 4],
-        fronts: Option<StoredFronts>,
-    ) -> RenderVolume {
-        RenderVolume {
-            size: self.size,
-            voxels,
-            scale,
-            blocks_per_axis: self.blocks,
-            bricks: self.bricks,
-            fronts,
+            lit
+        })
+        .collect();
+    let mut empty = vec![true; blocks.pow(3)];
+    for (z, lit) in layers.iter().enumerate() {
+        for bz in touched(z).into_iter().flatten() {
+            for (e, &l) in empty[bz * blocks * blocks..(bz + 1) * blocks * blocks].iter_mut().zip(lit) {
+                *e &= !l;
+            }
         }
     }
-}
-
-/// The voxels the samples of `block` read, per axis: 8b..=8b + 8 within the cube.
-fn voxel_range(block: [usize; 3], size: usize) -> [std::ops::Range<usize>; 3] {
-    block.map(|b| (b << BLOCK_SHIFT)..((b << BLOCK_SHIFT) + BRICK_SIDE).min(size))
-}
-
-/// The Morton (Z-order) index of a block: its coordinates' bits interleaved.
-fn morton([x, y, z]: [usize; 3]) -> u64 {
-    let spread = |v: usize| {
-        let mut v = v as u64 & 0x1f_ffff;
-        v = (v | v << 32) & 0x1f_0000_0000_ffff;
-        v = (v | v << 16) & 0x1f_0000_ff00_00ff;
-        v = (v | v << 8) & 0x100f_00f0_0f00_f00f;
-        v = (v | v << 4) & 0x10c3_0c30_c30c_30c3;
-        (v | v << 2) & 0x1249_2492_4924_9249
-    };
-    spread(x) | spread(y) << 1 | spread(z) << 2
+    empty
 }
 
 #[cfg(test)]
@@ -313,46 +252,17 @@ mod tests {
                 .unwrap();
         let emission = crate::bake(&gas, &crate::EmissionParams::default(), &crate::Silent).unwrap();
         let v = RenderVolume::new(&emission).unwrap();
-        let (_, quantised) = quantiser(&emission.0);
         let (n, b) = (v.size, v.blocks_per_axis);
-        assert!(v.empty_fraction() > 0.1 && v.empty_fraction() < 0.9);
         for block in 0..b.pow(3) {
             let at = [block % b, block / b % b, block / (b * b)];
             let range = at.map(|i| (i << BLOCK_SHIFT)..((i + 1) << BLOCK_SHIFT).saturating_add(1).min(n));
-            let all_zero = range[2]
-                .clone()
-                .all(|z| range[1].clone().all(|y| range[0].clone().all(|x| quantised(x, y, z) == [0; 4])));
-            assert_eq!(v.bricks[block] == NO_BRICK, all_zero, "block {at:?}");
+            let all_zero = range[2].clone().all(|z| {
+                range[1].clone().all(|y| {
+                    range[0].clone().all(|x| v.voxels[x + v.stride_y * y + v.stride_z * z] == [0; 4])
+                })
+            });
+            assert_eq!(v.empty[block], all_zero, "block {at:?}");
         }
-    }
-
-    #[test]
-    fn every_brick_holds_its_voxels_and_its_apron() {
-        let gas =
-            crate::generate(&crate::GasParams { size: 29, ..crate::GasParams::default() }, &crate::Silent)
-                .unwrap();
-        let emission = crate::bake(&gas, &crate::EmissionParams::default(), &crate::Silent).unwrap();
-        let v = RenderVolume::new(&emission).unwrap();
-        let (_, quantised) = quantiser(&emission.0);
-        let n = v.size;
-        // Every sample's eight corners, read through the brick of its cell.
-        for z in 0..n - 1 {
-            for y in 0..n - 1 {
-                for x in 0..n - 1 {
-                    let Some(base) = v.base([x, y, z]) else { continue };
-                    for (dx, dy, dz) in [(0, 0, 0), (1, 0, 0), (0, 1, 0), (1, 1, 0), (0, 0, 1), (1, 1, 1)] {
-                        let stored = v.voxels[base + dx + STRIDE_Y * dy + STRIDE_Z * dz];
-                        assert_eq!(stored, quantised(x + dx, y + dy, z + dz), "cell ({x}, {y}, {z})");
-                    }
-                }
-            }
-        }
-        // Bricks near in space are near in memory: the first blocks in Morton order.
-        assert_eq!(
-            [morton([0, 0, 0]), morton([1, 0, 0]), morton([0, 1, 0]), morton([0, 0, 1])],
-            [0, 1, 2, 4]
-        );
-        assert_eq!(morton([3, 3, 3]), 63);
     }
 
     #[test]

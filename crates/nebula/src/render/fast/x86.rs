@@ -5,13 +5,13 @@
 use std::arch::x86_64::*;
 
 use super::march::{March, RaySetup, TERMINATION, next_sample_after_block};
-use super::storage::{BLOCK_SHIFT, NO_BRICK, RenderVolume, STRIDE_Y, STRIDE_Z, brick_base};
+use super::storage::{BLOCK_SHIFT, RenderVolume};
 
 /// The four 16-byte rows (voxels x and x + 1) of a sample's 2x2x2 neighbourhood, at offsets
 /// 0, sy, sz and sy + sz from `base`; one bounds check for all.
 #[inline(always)]
 fn rows(volume: &RenderVolume, base: usize) -> [__m128i; 4] {
-    let (sy, sz) = (STRIDE_Y, STRIDE_Z);
+    let (sy, sz) = (volume.stride_y, volume.stride_z);
     let cell = &volume.voxels[base..base + sz + sy + 2];
     let p = cell.as_ptr();
     // SAFETY: each row is two [u16; 4] (16 bytes) at an offset whose pair lies inside
@@ -46,8 +46,8 @@ fn trilinear_avx2(volume: &RenderVolume, base: usize, f: __m128) -> __m128 {
 /// `march::depth_scalar` in one vector: the eight corners' depths as four pairs of neighbours
 /// along x, blended z, y, x with the same operations in the same order.
 #[inline(always)]
-fn depth_sse(depths: &[u16], base: usize, f: __m128) -> f32 {
-    let (sy, sz) = (STRIDE_Y, STRIDE_Z);
+fn depth_sse(depths: &[u16], volume: &RenderVolume, base: usize, f: __m128) -> f32 {
+    let (sy, sz) = (volume.stride_y, volume.stride_z);
     let cell = &depths[base..base + sz + sy + 2];
     let p = cell.as_ptr();
     // SAFETY: each pair is two u16 at an offset whose pair lies inside `cell`, checked by the
@@ -78,6 +78,7 @@ fn march(
 ) -> ([f32; 4], u32) {
     let volume = march.volume;
     let n = volume.size;
+    let (sy, sz) = (volume.stride_y, volume.stride_z);
     let blocks = volume.blocks_per_axis;
     let RaySetup { g0, dg, offset, samples } = ray;
     // SAFETY (all intrinsics below): SSE4.1 is part of every level this is compiled for.
@@ -102,21 +103,20 @@ fn march(
                 _mm_extract_epi32::<2>(cell) as usize,
             );
             let block = (ix >> BLOCK_SHIFT) + blocks * ((iy >> BLOCK_SHIFT) + blocks * (iz >> BLOCK_SHIFT));
-            let brick = volume.bricks[block];
-            if brick == NO_BRICK {
+            if volume.empty[block] {
                 k = next_sample_after_block(volume, [ix, iy, iz], g0, dg, offset, k);
                 continue;
             }
             k += 1;
             evaluated += 1;
             let f = _mm_sub_ps(p, _mm_cvtepi32_ps(cell));
-            let base = brick_base(brick, [ix, iy, iz]);
+            let base = ix + sy * iy + sz * iz;
             let mut v = fetch(volume, base, f);
             if march.shades() {
                 let (mut g, mut fetched) = ([0.0f32; 4], [0.0f32; 4]);
                 _mm_storeu_ps(g.as_mut_ptr(), p);
                 _mm_storeu_ps(fetched.as_mut_ptr(), v);
-                let depth = |depths: &[u16]| depth_sse(depths, base, f);
+                let depth = |depths: &[u16]| depth_sse(depths, volume, base, f);
                 let shaded = march.shade(fetched, depth, [g[0], g[1], g[2]]);
                 v = _mm_setr_ps(shaded[0], shaded[1], shaded[2], shaded[3]);
             }
