@@ -95,24 +95,6 @@ impl March<'_> {
     }
 }
 
-impl March<'_> {
-    /// Marches up to eight rays together where `level` has a packet form and the samples need
-    /// no per-sample shading; `None` where they must go one by one.
-    pub(super) fn packet(&self, level: Level, rays: &[Option<RaySetup>; 8]) -> Option<[([f32; 4], u32); 8]> {
-        #[cfg(target_arch = "x86_64")]
-        {
-            // Gathers index 32-bit words with 32-bit offsets.
-            let indexable = self.volume.voxels.len() * 2 < i32::MAX as usize;
-            if level >= Level::Avx2 && level.is_supported() && !self.shades() && indexable {
-                // SAFETY: AVX2 (and FMA, part of the same level) is supported, checked above.
-                return Some(unsafe { super::x86::march_packet_avx2(self, rays) });
-            }
-        }
-        let _ = (level, rays);
-        None
-    }
-}
-
 /// One ray's samples: `samples` of them at grid positions g0 + (k + offset) dg.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct RaySetup {

@@ -95,23 +95,12 @@ pub fn render_counted(
             for tile_x in (0..width).step_by(BAND) {
                 for r in 0..rows_here {
                     let j = (band * BAND + r) as u32;
-                    let setups: [Option<march::RaySetup>; BAND] = std::array::from_fn(|l| {
-                        let i = tile_x + l;
+                    for i in tile_x..(tile_x + BAND).min(width) {
                         let offset = if params.jitter { jitter_offset(i as u32, j) } else { 0.5 };
-                        (i < width)
-                            .then(|| march.setup(rays.eye(), rays.direction(i as u32, j), offset))
-                            .flatten()
-                    });
-                    // A tile's row of rays in the lanes of one packet where the level has one,
-                    // else ray by ray: the same pixels either way.
-                    let marched = march.packet(level, &setups).unwrap_or_else(|| {
-                        setups.map(|ray| ray.map_or(([0.0; 4], 0), |ray| march.ray(level, ray)))
-                    });
-                    for (l, (pixel, evaluated)) in marched.into_iter().enumerate() {
-                        if tile_x + l < width {
-                            rows[r * width + tile_x + l] = pixel;
-                            samples += u64::from(evaluated);
-                        }
+                        let ray = march.setup(rays.eye(), rays.direction(i as u32, j), offset);
+                        let (pixel, evaluated) = ray.map_or(([0.0; 4], 0), |ray| march.ray(level, ray));
+                        rows[r * width + i] = pixel;
+                        samples += u64::from(evaluated);
                     }
                 }
             }
@@ -177,9 +166,9 @@ mod tests {
             RenderVolume::new(&scene(32)).unwrap(),
             RenderVolume::with_fronts(&density, &depths, bands).unwrap(),
         ];
-        // The thesis's settings (no detail) march rays in packets at the vector levels; the
-        // default's shade each sample and go ray by ray. Widths that are not a multiple of the
-        // packet leave lanes without rays; inside the cloud, rays skip blocks at different times.
+        // The thesis's settings (no detail) and the default's (detail, and fronts in the second
+        // volume), from outside the cloud and inside it, at a width that is not a multiple of
+        // the tiles: the same pixels and the same count of samples at every level.
         let cameras = [Camera::default(), Camera { eye: Vec3::new(0.1, 0.05, 0.2), ..Camera::default() }];
         for preset in [Preset::Default, Preset::Thesis] {
             let params = RenderParams { width: 61, height: 45, ..preset.render_params() };
