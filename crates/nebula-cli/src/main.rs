@@ -121,13 +121,16 @@ fn handle_signals() {
     };
     std::thread::spawn(move || {
         if let Some(signal) = signals.forever().next() {
-            nebula::io::remove_pending();
+            nebula::io::remove_pending_before_exit();
             let name = match signal {
                 SIGINT => "interrupted",
                 SIGTERM => "terminated",
                 _ => "hung up",
             };
-            eprintln!("\n{name}; no partial file left behind");
+            // Not eprintln!, which panics where stderr is gone (a closed terminal after SIGHUP):
+            // the exit must happen whatever the message does.
+            use std::io::Write;
+            let _ = writeln!(std::io::stderr(), "\n{name}; no partial file left behind");
             std::process::exit(128 + signal);
         }
     });

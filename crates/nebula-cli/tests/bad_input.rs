@@ -322,7 +322,8 @@ fn expand(arg: &str, fx: &Path, out: &Path) -> String {
 }
 
 /// Sends `signal` once `stage` is under way: after its delay, or for the write, once the
-/// process holds a file open in `folder`.
+/// process has written into a file it holds open in `folder` (not the empty probe that checks
+/// the folder at the start).
 fn signal_during(child: &mut Child, signal: i32, stage: Stage, folder: &Path) {
     let pid = child.id();
     if stage == Stage::Write {
@@ -333,7 +334,15 @@ fn signal_during(child: &mut Child, signal: i32, stage: Stage, folder: &Path) {
             assert!(child.try_wait().unwrap().is_none(), "the job ended before its write was seen");
             if let Ok(fds) = fs::read_dir(format!("/proc/{pid}/fd")) {
                 for fd in fds.flatten() {
-                    if fs::read_link(fd.path()).is_ok_and(|target| target.starts_with(&folder)) {
+                    let position = || {
+                        let info =
+                            fs::read_to_string(format!("/proc/{pid}/fdinfo/{}", fd.file_name().to_str()?))
+                                .ok()?;
+                        info.lines().find_map(|l| l.strip_prefix("pos:"))?.trim().parse::<u64>().ok()
+                    };
+                    if fs::read_link(fd.path()).is_ok_and(|target| target.starts_with(&folder))
+                        && position().is_some_and(|p| p > 0)
+                    {
                         break 'wait;
                     }
                 }
@@ -401,6 +410,10 @@ fn check(row: &Row, fx: &Path) {
         assert_eq!(text.trim().lines().count(), 1, "{what}: not one line: {text}");
     }
     assert!(text.contains(row.names), "{what}: '{}' does not name {}", text.trim(), row.names);
+    if row.fault == Fault::FullDisk {
+        let full = text.contains("No space left") || text.contains("File too large");
+        assert!(full, "{what}: not the full disk's error: {text}");
+    }
     assert!(!text.contains("panicked") && !text.contains(".cargo/registry"), "{what}: {text}");
     for (folder, before) in watched.iter().zip(&before) {
         assert_eq!(&files_in(folder), before, "{what}: files left behind in {}", folder.display());

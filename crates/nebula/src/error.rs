@@ -65,7 +65,10 @@ impl Error {
 pub(crate) fn compact_numbers(text: &str) -> String {
     text.split(',')
         .map(|part| match part.trim().parse::<f64>() {
-            Ok(v) if v.is_finite() && format!("{v:e}").len() < part.len() => format!("{v:e}"),
+            // Only long ones: `--size 100000` is echoed as typed, not as 1e5.
+            Ok(v) if v.is_finite() && part.trim().len() > 12 && format!("{v:e}").len() < part.len() => {
+                format!("{v:e}")
+            }
             _ => part.to_string(),
         })
         .collect::<Vec<_>>()
@@ -131,5 +134,6 @@ mod tests {
         let e = Error::invalid("star", "a point", star);
         assert_eq!(e.to_string(), "star: expected a point, got 1e30,0.25,1e-12");
         assert_eq!(compact_numbers("sho"), "sho");
+        assert_eq!(compact_numbers("100000"), "100000");
     }
 }

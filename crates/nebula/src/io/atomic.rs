@@ -19,6 +19,16 @@ pub fn remove_pending() {
     }
 }
 
+/// [`remove_pending`] for a process about to exit: the list stays locked, so that no other thread
+/// can make a named temporary file between the removal and the exit.
+pub fn remove_pending_before_exit() {
+    let pending = PENDING.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+    for path in pending.iter() {
+        let _ = fs::remove_file(path);
+    }
+    std::mem::forget(pending);
+}
+
 fn remember(path: &Path) {
     PENDING.lock().unwrap_or_else(|poisoned| poisoned.into_inner()).push(path.to_path_buf());
 }
@@ -51,8 +61,13 @@ pub struct AtomicFile {
     folder: PathBuf,
     /// The existing target's permissions, given to the new file.
     permissions: Option<Permissions>,
+    /// This process's count of atomic files, so that two never share a temporary name.
+    serial: u64,
     state: State,
 }
+
+/// Atomic files made so far by this process.
+static SERIAL: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
 
 #[derive(Debug)]
 enum State {
@@ -119,7 +134,8 @@ impl AtomicFile {
             // The target is named: it is what the user typed.
             Err(e) => return Err(Error::io(given, e)),
         }
-        let file = AtomicFile { target, folder, permissions, state: State::Closed };
+        let serial = SERIAL.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let file = AtomicFile { target, folder, permissions, serial, state: State::Closed };
         // An anonymous file proves the folder writable and vanishes when closed.
         match file.open_anonymous() {
             Ok(probe) => drop(probe),
@@ -180,7 +196,10 @@ impl AtomicFile {
         match std::mem::replace(&mut self.state, State::Done) {
             State::Open { writer, temp } => self.finish(writer, temp),
             State::External(path) => {
-                let placed = self.place(&path);
+                // Another program wrote it: sync it here before it takes the target's name.
+                let synced =
+                    File::open(&path).and_then(|f| f.sync_all()).map_err(|e| Error::io(&self.target, e));
+                let placed = synced.and_then(|()| self.place(&path));
                 if placed.is_err() {
                     let _ = fs::remove_file(&path);
                 }
@@ -203,8 +222,12 @@ impl AtomicFile {
                 Temp::Named(path) => self.place(&path),
                 Temp::Anonymous => {
                     let path = self.temp_name();
-                    link_anonymous(&file, &path).map_err(|e| Error::io(&self.target, e))?;
+                    // Listed before it has a name, so that a signal never finds it unlisted.
                     remember(&path);
+                    if let Err(e) = link_anonymous(&file, &path) {
+                        forget(&path);
+                        return Err(Error::io(&self.target, e));
+                    }
                     let placed = self.place(&path);
                     if placed.is_err() {
                         let _ = fs::remove_file(&path);
@@ -270,13 +293,16 @@ impl AtomicFile {
 
     fn open_named(&self) -> Result<(File, PathBuf)> {
         let path = self.temp_name();
-        let file = OpenOptions::new()
-            .write(true)
-            .create_new(true)
-            .mode(self.mode())
-            .open(&path)
-            .map_err(|e| Error::io(&self.target, e))?;
+        // Listed before it exists, so that a signal never finds it unlisted.
         remember(&path);
+        let opened = OpenOptions::new().write(true).create_new(true).mode(self.mode()).open(&path);
+        let file = match opened {
+            Ok(file) => file,
+            Err(e) => {
+                forget(&path);
+                return Err(Error::io(&self.target, e));
+            }
+        };
         if let Err(e) = self.keep_permissions(&file) {
             let _ = fs::remove_file(&path);
             forget(&path);
@@ -297,7 +323,7 @@ impl AtomicFile {
     /// longer than a file name may be.
     fn temp_name(&self) -> PathBuf {
         let name = self.target.file_name().expect("checked in create").to_string_lossy();
-        let suffix = format!(".{}.tmp", std::process::id());
+        let suffix = format!(".{}.{}.tmp", std::process::id(), self.serial);
         let mut temp = format!(".{name}{suffix}");
         if temp.len() > NAME_MAX {
             use std::hash::{Hash, Hasher};
@@ -355,6 +381,29 @@ fn link_anonymous(file: &File, path: &Path) -> std::io::Result<()> {
     if status == 0 { Ok(()) } else { Err(std::io::Error::last_os_error()) }
 }
 
+/// The kernel's rule for links in shared folders (`fs.protected_symlinks`): in a sticky,
+/// world-writable folder such as /tmp, a link is followed only if it belongs to this user or to
+/// the folder's owner. Following it in user space must not get around that, or a link planted
+/// in /tmp by someone else would have the target it names replaced.
+fn refuse_planted_link(link: &Path, meta: &fs::Metadata) -> std::result::Result<(), String> {
+    use std::os::unix::fs::MetadataExt;
+    let folder = match link.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    let Ok(folder_meta) = fs::metadata(folder) else { return Ok(()) };
+    let shared = folder_meta.mode() & 0o1002 == 0o1002;
+    // SAFETY: geteuid has no preconditions and cannot fail.
+    let me = unsafe { libc::geteuid() };
+    if shared && meta.uid() != me && meta.uid() != folder_meta.uid() {
+        return Err(format!(
+            "is a symbolic link in the shared folder {} that belongs to another user; refusing to write through it",
+            folder.display()
+        ));
+    }
+    Ok(())
+}
+
 /// The file a path names once its symbolic links are followed (it need not exist: a dangling
 /// link names the file to create).
 fn follow_links(path: &Path) -> Result<PathBuf> {
@@ -362,6 +411,7 @@ fn follow_links(path: &Path) -> Result<PathBuf> {
     for _ in 0..MAX_LINKS {
         match fs::symlink_metadata(&current) {
             Ok(meta) if meta.file_type().is_symlink() => {
+                refuse_planted_link(&current, &meta).map_err(|why| Error::format(path, why))?;
                 let link = fs::read_link(&current).map_err(|e| Error::io(path, e))?;
                 current = match current.parent() {
                     Some(parent) if link.is_relative() => parent.join(link),
@@ -437,6 +487,36 @@ mod tests {
         std::os::unix::fs::symlink("made.png", &dangling).unwrap();
         AtomicFile::create(&dangling).unwrap().write_all_and_commit(b"made").unwrap();
         assert_eq!(fs::read(dir.path().join("made.png")).unwrap(), b"made");
+    }
+
+    #[test]
+    fn a_link_planted_by_another_user_in_a_sticky_folder_is_not_followed() {
+        let dir = tempfile::tempdir().unwrap();
+        let shared = dir.path().join("shared");
+        fs::create_dir(&shared).unwrap();
+        fs::set_permissions(&shared, Permissions::from_mode(0o1777)).unwrap();
+        let victim = dir.path().join("victim.png");
+        fs::write(&victim, b"mine").unwrap();
+        let link = shared.join("out.png");
+        std::os::unix::fs::symlink(&victim, &link).unwrap();
+        // Someone else's link: only root can make one here.
+        if std::os::unix::fs::lchown(&link, Some(65534), Some(65534)).is_err() {
+            nebula_testkit::skip(
+                "a_link_planted_by_another_user_in_a_sticky_folder_is_not_followed",
+                "giving a link to another user needs root",
+                nebula_testkit::REQUIRE_MOUNT,
+            );
+            return;
+        }
+        let error = AtomicFile::create(&link).unwrap_err().to_string();
+        assert!(error.contains("belongs to another user; refusing to write through it"), "{error}");
+        assert_eq!(fs::read(&victim).unwrap(), b"mine");
+        // The same link in a folder that is not shared is followed.
+        let private = dir.path().join("private.png");
+        std::os::unix::fs::symlink(&victim, &private).unwrap();
+        std::os::unix::fs::lchown(&private, Some(65534), Some(65534)).unwrap();
+        AtomicFile::create(&private).unwrap().write_all_and_commit(b"new").unwrap();
+        assert_eq!(fs::read(&victim).unwrap(), b"new");
     }
 
     #[test]

@@ -367,7 +367,18 @@ fn parse_header(reader: &mut impl BufRead, path: &Path) -> Result<Header> {
 /// Checks a list of `count` vectors `(x,y,z)` of finite numbers (the first may be `none`, for the
 /// channel axis, where `channel_first`).
 fn check_vectors(text: &str, count: usize, channel_first: bool) -> std::result::Result<(), String> {
-    let items: Vec<&str> = text.split_whitespace().collect();
+    // Items are `none` or a parenthesised vector, which may hold spaces: `(0.5, 0, 0)`.
+    let mut items: Vec<&str> = Vec::new();
+    let mut rest = text.trim_start();
+    while !rest.is_empty() {
+        let end = if rest.starts_with('(') {
+            rest.find(')').map_or(rest.len(), |i| i + 1)
+        } else {
+            rest.find(char::is_whitespace).unwrap_or(rest.len())
+        };
+        items.push(&rest[..end]);
+        rest = rest[end..].trim_start();
+    }
     let wanted = if channel_first { "none and three vectors (x,y,z)" } else { "one vector (x,y,z)" };
     if items.len() != count {
         return Err(format!("expected {wanted}"));
@@ -588,6 +599,12 @@ mod tests {
         );
         let origin = with("space origin: (-0.875,-0.875,-0.875)", "space origin: (inf,0,0)");
         assert!(error_of(&origin, VolumeKind::Emission).contains("malformed space origin"));
+        let spaced = with("(0,0.25,0)", "( 0, 0.25 , 0 )");
+        let dir = tempfile::tempdir().unwrap();
+        assert!(
+            read(file_with(&dir, &spaced), VolumeKind::Emission, &crate::Silent).is_ok(),
+            "spaces inside a vector"
+        );
         let short = with("none (0.25,0,0)", "(0.25,0,0)");
         assert!(error_of(&short, VolumeKind::Emission).contains("malformed space directions"));
         // Below the smallest --size.
