@@ -434,7 +434,7 @@ pub fn view(args: crate::args::ViewerArgs, given: &[String]) -> Result<(), Failu
     }
     if let Some(path) = &args.screenshot {
         expect_extension("--screenshot", path, "png")?;
-        // Proves the folder can be written before the window opens; removed again on drop.
+        // Proves the folder can be written before the window opens; it creates nothing.
         AtomicFile::create(path).map_err(|e| Failure(format!("--screenshot {e}")))?;
     }
     let (width, height) = (scene.render.width, scene.render.height);
@@ -501,11 +501,9 @@ fn expect_extension(flag: &str, path: &Path, extension: &str) -> Result<(), Fail
 /// only an extension (`.png`, a hidden file with no extension) is told so.
 pub(crate) fn wrong_extension(flag: &str, path: &Path, expected: &str) -> Failure {
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let first = expected.split_whitespace().next().unwrap_or(expected).trim_end_matches(',');
-    if name.starts_with('.')
-        && name[1..].find('.').is_none()
-        && expected.contains(name.to_ascii_lowercase().as_str())
-    {
+    let mut extensions = expected.split([' ', ',']).filter(|e| e.starts_with('.'));
+    let first = extensions.clone().next().unwrap_or(expected);
+    if extensions.any(|e| e.eq_ignore_ascii_case(&name)) {
         return Failure(format!(
             "{flag}: '{}' is only an extension; expected a name before it, such as nebula{first}",
             path.display()

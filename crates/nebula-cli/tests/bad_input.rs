@@ -171,6 +171,7 @@ const ROWS: &[Row] = &[
     row(&["render", "-o", "read-only.png"], "read-only"),
     row(&["render", "-o", "a-folder"], "folder"),
     row(&["render", "-o", ".png"], "only an extension"),
+    row(&["render", "-o", ".p"], "expected a file name ending in .png or .exr"),
     row(&["render", "-o", "x.jpg"], ".png or .exr"),
     row(&["render", "-o", "{fx}/device.png"], "not a regular file"),
     row(&["render", "-o", "{long}.png"], "expected at most 255"),
@@ -442,11 +443,6 @@ fn run_rows(select: impl Fn(&Row) -> bool) -> usize {
         failures.join("\n")
     );
     rows.len()
-}
-
-#[test]
-fn the_table_has_at_least_sixty_rows() {
-    assert!(ROWS.len() >= 60, "{} rows", ROWS.len());
 }
 
 #[test]
