@@ -996,7 +996,7 @@ fn a_long_cast_is_announced_before_it_starts() {
     BufReader::new(child.stderr.take().unwrap()).read_line(&mut line).unwrap();
     child.kill().unwrap();
     child.wait().unwrap();
-    assert!(line.starts_with("note: up to 2.7e10 samples to cast; this may take up to"), "{line}");
+    assert!(line.starts_with("note: up to 2.7e10 samples to cast; this may take about"), "{line}");
     assert!(files_in(dir.path()).is_empty());
 }
 
