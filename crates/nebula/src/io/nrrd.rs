@@ -519,6 +519,13 @@ mod tests {
         assert_eq!(read(file_with(&dir, &bytes), VolumeKind::Emission, &crate::Silent).unwrap(), volume);
     }
 
+    /// `good` with the first `from` in its header made `to`.
+    fn edited(good: &[u8], from: &str, to: &str) -> Vec<u8> {
+        let header_end = good.windows(2).position(|w| w == b"\n\n").unwrap() + 2;
+        let header = std::str::from_utf8(&good[..header_end]).unwrap();
+        [header.replacen(from, to, 1).as_bytes(), &good[header_end..]].concat()
+    }
+
     fn error_of(bytes: &[u8], kind: VolumeKind) -> String {
         let dir = tempfile::tempdir().unwrap();
         match read(file_with(&dir, bytes), kind, &crate::Silent) {
@@ -530,13 +537,7 @@ mod tests {
     #[test]
     fn malformed_files_are_explained() {
         let good = write_bytes(&sample_volume(8), VolumeKind::Emission);
-        let header_end = good.windows(2).position(|w| w == b"\n\n").unwrap() + 2;
-        let header = std::str::from_utf8(&good[..header_end]).unwrap();
-        let with = |from: &str, to: &str| {
-            let mut b = header.replace(from, to).into_bytes();
-            b.extend_from_slice(&good[header_end..]);
-            b
-        };
+        let with = |from: &str, to: &str| edited(&good, from, to);
         assert!(error_of(b"PNG\x89 nonsense", VolumeKind::Emission).contains("not a NRRD file"));
         assert!(
             error_of(&with("type: float", "type: double"), VolumeKind::Emission)
@@ -561,7 +562,8 @@ mod tests {
                 .contains("malformed NRRD header line")
         );
         assert!(
-            error_of(&good[..header_end - 1], VolumeKind::Emission).contains("ends inside the NRRD header")
+            error_of(&good[..good.windows(2).position(|w| w == b"\n\n").unwrap() + 1], VolumeKind::Emission)
+                .contains("ends inside the NRRD header")
         );
         assert!(error_of(&good[..good.len() - 3], VolumeKind::Emission).contains("truncated"));
         let mut long = good.clone();
@@ -580,13 +582,7 @@ mod tests {
     #[test]
     fn the_header_is_read_strictly() {
         let good = write_bytes(&sample_volume(8), VolumeKind::Emission);
-        let header_end = good.windows(2).position(|w| w == b"\n\n").unwrap() + 2;
-        let header = std::str::from_utf8(&good[..header_end]).unwrap();
-        let with = |from: &str, to: &str| {
-            let mut b = header.replacen(from, to, 1).into_bytes();
-            b.extend_from_slice(&good[header_end..]);
-            b
-        };
+        let with = |from: &str, to: &str| edited(&good, from, to);
         let duplicated = with("sizes: 4 8 8 8\n", "sizes: 4 8 8 8\nsizes: 4 8 8 8\n");
         assert!(error_of(&duplicated, VolumeKind::Emission).contains("the field 'sizes' appears twice"));
         let twice = with("nebula volume:=emission\n", "nebula volume:=emission\nnebula volume:=emission\n");
