@@ -20,6 +20,10 @@ pub enum Peak {
     /// A density kept to be baked again (an animation moving its stars) beside a copy of it
     /// going through the bake and [`Peak::DensityAndFrontsCopy`] or [`Peak::VolumeAndRenderCopy`].
     Rebaking,
+    /// The volumes streamed by slice (`bake::streamed`): each voxel's opacity and depth while the
+    /// stars are swept, then the depths released as the fast caster's copy fills; and the slices
+    /// in flight, two per thread.
+    Streamed,
     /// A density going through the physical model's bake for this many stars
     /// (`bake::photoionization`): its per-voxel fields and one star's octant boxes.
     Ionizing(usize),
@@ -42,6 +46,12 @@ pub fn job_bytes(size: usize, peak: Peak, image: Option<(u32, u32)>) -> Option<u
         Peak::VolumeAndRenderCopy => volume.checked_add(RenderVolume::bytes(size)?)?,
         Peak::DensityAndFrontsCopy => fronts_copy(size)?,
         Peak::Ionizing(stars) => volume.checked_add(ionizing_bytes(size, stars)?)?,
+        Peak::Streamed => {
+            let n = u64::try_from(size).ok()?;
+            let sweeping = n.checked_pow(3)?.checked_mul(8)?;
+            let slices = n.checked_mul(n)?.checked_mul(32 * rayon::current_num_threads() as u64)?;
+            sweeping.max(RenderVolume::bytes(size)?).checked_add(slices)?
+        }
         Peak::Rebaking => {
             let baking = (volume.checked_mul(2)?.checked_add(sweep_bytes(size)?)?).max(fronts_copy(size)?);
             volume.checked_add(baking)?.checked_add(RenderVolume::bytes(size)?)?
@@ -65,13 +75,13 @@ fn ionizing_bytes(size: usize, stars: usize) -> Option<u64> {
     n.checked_pow(3)?.checked_mul(per_voxel)?.checked_add(boxes)
 }
 
-/// The sweep's buffers at their peak: one star's mean-opacity boxes (one `f32` a voxel, with a
-/// ghost layer), the opacities running octants hold beside them (one `f32` a voxel), and the
-/// smallest scaled depth over the stars so far (one `f32` a voxel).
+/// The sweep's buffers at their peak: the smallest scaled depth over the stars so far (one `f32`
+/// a voxel), and the octants' windows, two layers of opacity and mean opacity each, with ghosts
+/// (32 bytes over a padded slice's area, all octants together).
 fn sweep_bytes(size: usize) -> Option<u64> {
     let n = u64::try_from(size).ok()?;
-    let padded = n.checked_add(1)?;
-    padded.checked_pow(3)?.checked_mul(8)?.checked_add(n.checked_pow(3)?.checked_mul(4)?)
+    let padded = n.checked_add(2)?;
+    padded.checked_pow(2)?.checked_mul(32)?.checked_add(n.checked_pow(3)?.checked_mul(4)?)
 }
 
 #[cfg(test)]
@@ -80,9 +90,9 @@ mod tests {
 
     #[test]
     fn counts_every_buffer() {
-        // Two 256^3 volumes of 16-byte voxels: 512 MiB, the sweep's 8 bytes a voxel over 257^3
-        // and the depths' 4 over 256^3; a 1024x768 image: 12 MiB, and 4.5 for its 16-bit copy.
-        let bake = (512 << 20) + 8 * 257u64.pow(3) + (64 << 20);
+        // Two 256^3 volumes of 16-byte voxels: 512 MiB, the depths' 4 bytes a voxel over 256^3
+        // and the sweep's windows; a 1024x768 image: 12 MiB, and 4.5 for its 16-bit copy.
+        let bake = (512 << 20) + 32 * 258u64.pow(2) + (64 << 20);
         assert_eq!(job_bytes(256, Peak::TwoVolumes, None), Some(bake));
         assert_eq!(job_bytes(256, Peak::TwoVolumes, Some((1024, 768))), Some(bake + 1024 * 768 * 22));
         // The render copy is 8 bytes a voxel plus a cache line of padding per row and slice.
@@ -96,5 +106,15 @@ mod tests {
         let ionizing = job_bytes(256, Peak::Ionizing(1), None).unwrap() - (256 << 20);
         assert_eq!(ionizing, 28 * 256u64.pow(3) + 20 * 257u64.pow(3));
         assert!(job_bytes(256, Peak::Ionizing(3), None) > job_bytes(256, Peak::Ionizing(1), None));
+        // Streamed: 8 bytes a voxel, sweeping or filling the caster's copy, and the slices in
+        // flight; under a quarter of what holding the volumes whole takes.
+        let streamed = job_bytes(1024, Peak::Streamed, None).unwrap();
+        let copy = RenderVolume::bytes(1024).unwrap();
+        let threads = rayon::current_num_threads() as u64;
+        assert_eq!(streamed, copy + 32 * threads * 1024 * 1024);
+        assert!(
+            job_bytes(512, Peak::Streamed, None).unwrap() * 4
+                < job_bytes(512, Peak::TwoVolumes, None).unwrap()
+        );
     }
 }

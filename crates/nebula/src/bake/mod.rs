@@ -10,6 +10,7 @@ pub mod opacity;
 pub mod photoionization;
 pub mod placement;
 pub mod schedule;
+pub mod streamed;
 pub mod sweep;
 
 use rayon::prelude::*;
@@ -155,22 +156,15 @@ pub fn scaled_depths(
     params: &EmissionParams,
     progress: &dyn Progress,
 ) -> Result<Vec<f32>> {
-    let n = density.0.size();
+    let volume = &density.0;
+    let n = volume.size();
     let mut depths = crate::sys::alloc::filled(n * n * n, f32::INFINITY, "the optical depths")?;
+    let mut slices: Vec<&mut [f32]> = depths.chunks_mut(n * n).collect();
+    let kappas = sweep::voxel_kappas(volume);
     for star in &params.stars {
-        let field = sweep::MeanOpacity::sweep(density, star.position)?;
-        depths.par_chunks_mut(n * n).enumerate().for_each_init(
-            || vec![0.0f32; n],
-            |row_depths, (z, slice)| {
-                for (y, row) in slice.chunks_exact_mut(n).enumerate() {
-                    field.depth_row(y, z, row_depths);
-                    for (d, &x) in row.iter_mut().zip(row_depths.iter()) {
-                        *d = combine(*d, x, star.reach);
-                    }
-                }
-                progress.advance(1);
-            },
-        );
+        check_star(star.position)?;
+        let kappa_star = opacity::kappa(volume.sample(star.position).to_array());
+        sweep::fold_depths(n, star.position, &kappas, kappa_star, star.reach, &mut slices, progress);
     }
     Ok(depths)
 }

@@ -27,7 +27,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 use super::opacity::kappa;
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::grid::{Density, Volume};
 
 /// The short-characteristics update of one voxel: its mean opacity toward the star from the mean
@@ -94,73 +94,70 @@ fn sides(s: f32, n: usize) -> Vec<Side> {
 /// Optical depth at every voxel centre, in storage order.
 pub fn optical_depths(density: &Density, star: Vec3) -> Result<Vec<f32>> {
     super::check_star(star)?;
-    let n = density.0.size();
-    let field = MeanOpacity::sweep(density, star)?;
-    let mut depths = crate::sys::alloc::filled(n * n * n, 0.0f32, "the optical depth")?;
-    depths.par_chunks_mut(n * n).enumerate().for_each(|(z, slice)| {
-        for (y, row) in slice.chunks_exact_mut(n).enumerate() {
-            field.depth_row(y, z, row);
-        }
-    });
+    let volume = &density.0;
+    let n = volume.size();
+    let mut depths = crate::sys::alloc::filled(n * n * n, f32::INFINITY, "the optical depth")?;
+    let mut slices: Vec<&mut [f32]> = depths.chunks_mut(n * n).collect();
+    // With a reach of 1 the smallest of infinity and x / 1 is x itself.
+    let kappa_star = kappa(volume.sample(star).to_array());
+    fold_depths(n, star, &voxel_kappas(volume), kappa_star, 1.0, &mut slices, &crate::Silent);
     Ok(depths)
 }
 
-/// The mean opacity toward the star (x / r) of every voxel, held per octant in the sweep's own
-/// outward order, with what is needed to turn it back into optical depth.
-pub(crate) struct MeanOpacity {
-    n: usize,
-    star: Vec3,
-    /// Per axis, the sides of the star; an octant is one side per axis.
-    axes: [Vec<Side>; 3],
-    /// Per octant (x side fastest), its box of mean opacities with one ghost layer below each
-    /// axis, as [`Octant`] lays it out.
-    boxes: Vec<Vec<f32>>,
+/// The opacity of voxel (x, y, z), read from a density held whole.
+pub(crate) fn voxel_kappas(volume: &Volume) -> impl Fn(usize, usize, usize) -> f32 + Sync + '_ {
+    let n = volume.size();
+    move |x, y, z| kappa(volume.voxels()[x + n * (y + n * z)])
 }
 
-impl MeanOpacity {
-    pub(crate) fn sweep(density: &Density, star: Vec3) -> Result<Self> {
-        super::check_star(star)?;
-        let volume = &density.0;
-        let n = volume.size();
-        let (grid_star, axes) = layout(n, star);
-        let kappa_star = kappa(volume.sample(star).to_array());
-        let mut octants = Vec::new();
-        for &z in &axes[2] {
-            for &y in &axes[1] {
-                for &x in &axes[0] {
-                    octants.push(Octant::new([x, y, z], n, grid_star));
-                }
+/// One star's sweep folded into the smallest scaled depths so far: every voxel's optical depth
+/// x toward `star` becomes `combine(d, x, reach)` in `slices` (one per z, storage order).
+/// `kappa_at(x, y, z)` is a voxel's opacity and `kappa_star` the opacity sampled at the star.
+///
+/// The sweep streams: each octant holds two layers of its box (the one being swept and the one
+/// before it, nearer the star), and a layer's depths are written as soon as it is done. The two
+/// sides of the star along z run in parallel, and within a side the octants of each layer.
+pub(crate) fn fold_depths(
+    n: usize,
+    star: Vec3,
+    kappa_at: &(impl Fn(usize, usize, usize) -> f32 + Sync),
+    kappa_star: f32,
+    reach: f32,
+    slices: &mut [&mut [f32]],
+    progress: &dyn crate::sys::progress::Progress,
+) {
+    let (grid_star, axes) = layout(n, star);
+    // The low side along z (step -1) holds indices 0..=start, the high side start..n.
+    let split = axes[2].iter().find(|s| s.step > 0).map_or(n, |s| s.start);
+    let (low, high) = slices.split_at_mut(split);
+    let (mut low, mut high) = (Some(low), Some(high));
+    let sides: Vec<(Side, &mut [&mut [f32]])> = axes[2]
+        .iter()
+        .map(|&side| (side, if side.step > 0 { high.take() } else { low.take() }))
+        .map(|(side, out)| (side, out.expect("at most one side each way")))
+        .collect();
+    let sweep_side = |(z_side, out): (Side, &mut [&mut [f32]])| {
+        let first = if z_side.step > 0 { z_side.start } else { 0 };
+        let mut octants: Vec<(Octant, Window)> = Vec::new();
+        for &y in &axes[1] {
+            for &x in &axes[0] {
+                let octant = Octant::new([x, y, z_side], n, grid_star);
+                let window = Window::new(octant.lens);
+                octants.push((octant, window));
             }
         }
-        let boxes =
-            octants.par_iter().map(|octant| octant.sweep(volume, kappa_star)).collect::<Result<Vec<_>>>()?;
-        Ok(MeanOpacity { n, star: grid_star, axes, boxes })
-    }
-
-    /// The optical depth of row (y, z), in storage order.
-    pub(crate) fn depth_row(&self, y: usize, z: usize, out: &mut [f32]) {
-        let n = self.n;
-        let voxel = 2.0 / n as f32;
-        let side_of = |axis: usize, g: usize| {
-            let sides = &self.axes[axis];
-            let k = sides.iter().position(|s| s.contains(g)).expect("the sides cover the axis");
-            (k, sides[k].outward(g))
-        };
-        let ((ky, b), (kz, c)) = (side_of(1, y), side_of(2, z));
-        let (dy, dz) = (y as f32 - self.star.y, z as f32 - self.star.z);
-        let rest = dy * dy + dz * dz;
-        let xs = self.axes[0].len();
-        for (kx, side) in self.axes[0].iter().enumerate() {
-            let lens = [side.len, self.axes[1][ky].len, self.axes[2][kz].len];
-            let mean = &self.boxes[kx + xs * (ky + self.axes[1].len() * kz)];
-            let row = Octant::row_start(lens, b, c);
-            for a in 0..side.len {
-                let g = side.index(a);
-                let dx = g as f32 - self.star.x;
-                out[g] = mean[row + a] * ((dx * dx + rest).sqrt() * voxel);
+        for c in 0..z_side.len {
+            octants
+                .par_iter_mut()
+                .for_each(|(octant, window)| octant.sweep_layer(c, window, kappa_at, kappa_star));
+            let z = z_side.index(c);
+            for (octant, window) in &octants {
+                octant.write_depths(c, window, grid_star, reach, &mut out[z - first]);
             }
+            progress.advance(1);
         }
-    }
+    };
+    sides.into_par_iter().for_each(sweep_side);
 }
 
 impl Side {
@@ -196,6 +193,23 @@ struct Octant {
     n: usize,
 }
 
+/// Two layers of an octant's box, the one being swept and the one before it (nearer the star),
+/// each (len_x + 1) (len_y + 1) values with the ghost row and column; and the scratch of rows led
+/// by x.
+struct Window {
+    k: Vec<f32>,
+    mu: Vec<f32>,
+    alpha: Vec<f32>,
+    beta: Vec<f32>,
+}
+
+impl Window {
+    fn new([lx, ly, _]: [usize; 3]) -> Self {
+        let layers = 2 * (lx + 1) * (ly + 1);
+        Window { k: vec![0.0; layers], mu: vec![0.0; layers], alpha: vec![0.0; lx], beta: vec![0.0; lx] }
+    }
+}
+
 /// The voxel whose density the ghost layer of `side` holds: the one across the star's plane; the
 /// side's own first voxel when the star sits in the cube's outer half voxel (between the last
 /// voxel centre and the face, where sampling clamps the edge voxel outward); none (zero density)
@@ -222,11 +236,6 @@ impl Octant {
         Octant { sides, lens, offsets, across, ghosts, n }
     }
 
-    /// Where voxel (0, b, c)'s value sits in a box, ghosts included.
-    fn row_start(lens: [usize; 3], b: usize, c: usize) -> usize {
-        1 + (lens[0] + 1) * ((b + 1) + (lens[1] + 1) * (c + 1))
-    }
-
     /// The global index along `axis` of outward index `o`, where -1 is the ghost; `None` for
     /// zero density.
     fn global(&self, axis: usize, o: isize) -> Option<usize> {
@@ -237,103 +246,133 @@ impl Octant {
         (g < self.n as isize).then_some(g as usize)
     }
 
-    /// The opacity per unit length of every voxel of the box, ghosts included (zero outside the
-    /// cube), in the box's layout.
-    fn kappas(&self, volume: &Volume) -> Result<Vec<f32>> {
-        let [lx, ly, lz] = self.lens;
-        let count = (lx + 1) * (ly + 1) * (lz + 1);
-        let mut out = Vec::new();
-        out.try_reserve_exact(count)
-            .map_err(|_| Error::OutOfMemory { what: "the sweep", bytes: count as u64 * 8 })?;
-        let n = self.n;
-        for c in -1..lz as isize {
-            let gz = self.global(2, c);
-            for b in -1..ly as isize {
-                let gy = self.global(1, b);
-                for a in -1..lx as isize {
-                    let value = match (self.global(0, a), gy, gz) {
-                        (Some(x), Some(y), Some(z)) => kappa(volume.voxels()[x + n * (y + n * z)]),
-                        _ => 0.0,
-                    };
-                    out.push(value);
-                }
+    /// Fills a layer of the window (its kappa half) with the opacity per unit length of layer
+    /// `c` of the box (-1 for the ghost layer), ghosts included and zero outside the cube.
+    fn kappa_layer(&self, c: isize, layer: &mut [f32], kappa_at: &impl Fn(usize, usize, usize) -> f32) {
+        let [lx, ly, _] = self.lens;
+        let gz = self.global(2, c);
+        let mut i = 0;
+        for b in -1..ly as isize {
+            let gy = self.global(1, b);
+            for a in -1..lx as isize {
+                layer[i] = match (self.global(0, a), gy, gz) {
+                    (Some(x), Some(y), Some(z)) => kappa_at(x, y, z),
+                    _ => 0.0,
+                };
+                i += 1;
             }
         }
-        Ok(out)
     }
 
-    /// Sweeps the octant outward and returns its box of mean opacities.
-    fn sweep(&self, volume: &Volume, kappa_star: f32) -> Result<Vec<f32>> {
-        let k = self.kappas(volume)?;
-        let mut mu = crate::sys::alloc::filled(k.len(), 0.0f32, "the sweep")?;
-        let [lx, ly, lz] = self.lens;
+    /// Sweeps layer `c` of the octant (outward along z) into `window`, whose second layer then
+    /// holds it and whose first the layer before (or the ghost layer, for the first).
+    fn sweep_layer(
+        &self,
+        c: usize,
+        window: &mut Window,
+        kappa_at: &impl Fn(usize, usize, usize) -> f32,
+        kappa_star: f32,
+    ) {
+        let [lx, ly, _] = self.lens;
         let stride_b = lx + 1;
         let stride_c = (lx + 1) * (ly + 1);
+        let Window { k, mu, alpha, beta } = window;
+        if c == 0 {
+            self.kappa_layer(-1, &mut k[..stride_c], kappa_at);
+        } else {
+            // The layer just swept becomes the one before; the new layer's ghost row and column
+            // stay zero, as they were (they are never written).
+            k.copy_within(stride_c.., 0);
+            mu.copy_within(stride_c.., 0);
+        }
+        self.kappa_layer(c as isize, &mut k[stride_c..], kappa_at);
+        let (k, mu) = (&k[..], &mut mu[..]);
         let ax = &self.offsets[0];
-        let mut alpha = vec![0.0f32; lx];
-        let mut beta = vec![0.0f32; lx];
-        for c in 0..lz {
-            let az = self.offsets[2][c];
-            for b in 0..ly {
-                let ay = self.offsets[1][b];
-                let row = Self::row_start(self.lens, b, c);
-                // Neighbour rows, each as a window starting at the ghost column (x - 1).
-                let here = row - 1;
-                let below_b = here - stride_b;
-                let below_c = here - stride_c;
-                let below_bc = below_c - stride_b;
-                // Mean opacity does not flow across the star's plane: there the first row or
-                // layer keeps its own value (weight 0 on the ghost).
-                let mu_y_ok = !(b == 0 && self.across[1]);
-                let mu_z_ok = !(c == 0 && self.across[2]);
-                // The row splits where x becomes the dominant offset; before that y or z leads.
-                let lead = ay.max(az);
-                let split = ax.partition_point(|&x| x < lead);
-                let mut start = 0;
-                if split > 0 && lead >= 1.0 {
-                    // The first voxel may need the ghost column's special rule: do it alone.
-                    let first = self.voxel(&k, &mu, [0, b, c], kappa_star);
-                    mu[row] = first;
-                    start = 1;
-                    let rows = Rows { k: &k, here, below_b, below_c, below_bc };
-                    let (lo, hi) = (start, split);
-                    if ay >= az {
-                        lead_plane(&rows, &mut mu, ax, (lo, hi), ay, az, mu_z_ok, rows.below_b);
-                    } else {
-                        lead_plane(&rows, &mut mu, ax, (lo, hi), az, ay, mu_y_ok, rows.below_c);
-                    }
-                    start = split;
+        let az = self.offsets[2][c];
+        for b in 0..ly {
+            let ay = self.offsets[1][b];
+            let row = Self::window_row(self.lens, b);
+            // Neighbour rows, each as a window starting at the ghost column (x - 1).
+            let here = row - 1;
+            let below_b = here - stride_b;
+            let below_c = here - stride_c;
+            let below_bc = below_c - stride_b;
+            // Mean opacity does not flow across the star's plane: there the first row or
+            // layer keeps its own value (weight 0 on the ghost).
+            let mu_y_ok = !(b == 0 && self.across[1]);
+            let mu_z_ok = !(c == 0 && self.across[2]);
+            // The row splits where x becomes the dominant offset; before that y or z leads.
+            let lead = ay.max(az);
+            let split = ax.partition_point(|&x| x < lead);
+            let mut start = 0;
+            if split > 0 && lead >= 1.0 {
+                // The first voxel may need the ghost column's special rule: do it alone.
+                let first = self.voxel(k, mu, [0, b, c], kappa_star);
+                mu[row] = first;
+                start = 1;
+                let rows = Rows { k, here, below_b, below_c, below_bc };
+                let (lo, hi) = (start, split);
+                if ay >= az {
+                    lead_plane(&rows, mu, ax, (lo, hi), ay, az, mu_z_ok, rows.below_b);
+                } else {
+                    lead_plane(&rows, mu, ax, (lo, hi), az, ay, mu_y_ok, rows.below_c);
                 }
-                // Voxels that are their own special case: the first of the row, and any within
-                // one voxel of the star.
-                while start < lx && (start == 0 || ax[start] < 1.0) {
-                    mu[row + start] = self.voxel(&k, &mu, [start, b, c], kappa_star);
-                    start += 1;
-                }
-                if start < lx {
-                    lead_x(
-                        &Rows { k: &k, here, below_b, below_c, below_bc },
-                        &mut mu,
-                        ax,
-                        start,
-                        lx,
-                        [ay, az],
-                        [mu_y_ok, mu_z_ok],
-                        &mut alpha,
-                        &mut beta,
-                    );
-                }
+                start = split;
+            }
+            // Voxels that are their own special case: the first of the row, and any within
+            // one voxel of the star.
+            while start < lx && (start == 0 || ax[start] < 1.0) {
+                mu[row + start] = self.voxel(k, mu, [start, b, c], kappa_star);
+                start += 1;
+            }
+            if start < lx {
+                lead_x(
+                    &Rows { k, here, below_b, below_c, below_bc },
+                    mu,
+                    ax,
+                    start,
+                    lx,
+                    [ay, az],
+                    [mu_y_ok, mu_z_ok],
+                    alpha,
+                    beta,
+                );
             }
         }
-        Ok(mu)
+    }
+
+    /// Where voxel (0, b) of the layer being swept sits in a window, ghosts included.
+    fn window_row(lens: [usize; 3], b: usize) -> usize {
+        1 + (lens[0] + 1) * ((b + 1) + (lens[1] + 1))
+    }
+
+    /// The optical depths of layer `c`, just swept into `window`, folded into its slice of the
+    /// smallest scaled depths: x = mu r, r the distance to the star in cube units.
+    fn write_depths(&self, c: usize, window: &Window, star: Vec3, reach: f32, slice: &mut [f32]) {
+        let n = self.n;
+        let voxel = 2.0 / n as f32;
+        let dz = self.sides[2].index(c) as f32 - star.z;
+        for b in 0..self.lens[1] {
+            let y = self.sides[1].index(b);
+            let dy = y as f32 - star.y;
+            let rest = dy * dy + dz * dz;
+            let mean = &window.mu[Self::window_row(self.lens, b)..];
+            let out = &mut slice[n * y..n * (y + 1)];
+            for (a, &mu) in mean[..self.lens[0]].iter().enumerate() {
+                let g = self.sides[0].index(a);
+                let dx = g as f32 - star.x;
+                out[g] = super::combine(out[g], mu * ((dx * dx + rest).sqrt() * voxel), reach);
+            }
+        }
     }
 
     /// One voxel by the general rule: any dominant axis, ghosts and the star's neighbourhood.
     fn voxel(&self, k: &[f32], mu: &[f32], o: [usize; 3], kappa_star: f32) -> f32 {
         let d = [self.offsets[0][o[0]], self.offsets[1][o[1]], self.offsets[2][o[2]]];
+        // In the window, layer o[2] is the second and the one before it the first.
         let index = |u: [isize; 3]| {
-            (u[0] + 1) as usize
-                + (self.lens[0] + 1) * ((u[1] + 1) as usize + (self.lens[1] + 1) * (u[2] + 1) as usize)
+            let layer = (u[2] + 1 - o[2] as isize) as usize;
+            (u[0] + 1) as usize + (self.lens[0] + 1) * ((u[1] + 1) as usize + (self.lens[1] + 1) * layer)
         };
         let here = index(o.map(|v| v as isize));
         let m = dominant_axis(d);

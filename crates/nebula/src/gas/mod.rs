@@ -56,26 +56,11 @@ pub fn generate_at(params: &GasParams, level: Level, progress: &dyn Progress) ->
         .voxels_mut()
         .par_chunks_mut(n * n)
         .enumerate()
-        .map_init(
-            || (Scratch::default(), vec![0.0f32; n * n]),
-            |(scratch, plane), (z, slice)| {
-                for (c, grid) in grids.iter().enumerate() {
-                    grid.slice(z, plane, scratch, level);
-                    for (voxel, &v) in slice.iter_mut().zip(plane.iter()) {
-                        voxel[c] = v;
-                    }
-                }
-                let mut range = EMPTY_RANGE;
-                for voxel in slice.iter_mut() {
-                    *voxel = coupling.apply(*voxel);
-                    for c in 0..4 {
-                        range[c] = (range[c].0.min(voxel[c]), range[c].1.max(voxel[c]));
-                    }
-                }
-                progress.advance(1);
-                range
-            },
-        )
+        .map_init(SliceScratch::default, |scratch, (z, slice)| {
+            let range = raw_slice(&grids, coupling, z, slice, scratch, level);
+            progress.advance(1);
+            range
+        })
         .reduce(|| EMPTY_RANGE, merge_ranges);
     if params.warp > 0.0 {
         let displacement = warp_fields(params).map(|f| GridFbm::new(&f, n, params.base_frequency));
@@ -87,6 +72,146 @@ pub fn generate_at(params: &GasParams, level: Level, progress: &dyn Progress) ->
         return finish(warped, range, params, progress);
     }
     finish(volume, range, params, progress)
+}
+
+/// One thread's scratch for making slices: the octave sums' and one channel's plane.
+#[derive(Debug, Default)]
+pub struct SliceScratch {
+    sums: Scratch,
+    plane: Vec<f32>,
+}
+
+/// Slice z of the raw octave sums, coupled (the first pass of [`generate_at`]), into `slice`;
+/// returns its channel ranges, taken while the slice is in cache.
+fn raw_slice(
+    grids: &[GridFbm],
+    coupling: Coupling,
+    z: usize,
+    slice: &mut [[f32; 4]],
+    scratch: &mut SliceScratch,
+    level: Level,
+) -> Ranges {
+    scratch.plane.resize(slice.len(), 0.0);
+    for (c, grid) in grids.iter().enumerate() {
+        grid.slice(z, &mut scratch.plane, &mut scratch.sums, level);
+        for (voxel, &v) in slice.iter_mut().zip(scratch.plane.iter()) {
+            voxel[c] = v;
+        }
+    }
+    let mut range = EMPTY_RANGE;
+    for voxel in slice.iter_mut() {
+        *voxel = coupling.apply(*voxel);
+        for c in 0..4 {
+            range[c] = (range[c].0.min(voxel[c]), range[c].1.max(voxel[c]));
+        }
+    }
+    range
+}
+
+/// The gas made one z slice at a time, for volumes too large to hold whole: the same voxels, bit
+/// for bit, as [`generate_at`] makes (without a warp, which reads the raw sums at displaced
+/// points and so needs them whole). Making it takes one pass over the slices, for the channels'
+/// ranges; each [`DensitySlices::slice`] then evaluates the noise of its slice again.
+#[derive(Debug)]
+pub struct DensitySlices {
+    size: usize,
+    grids: Vec<GridFbm>,
+    coupling: Coupling,
+    level: Level,
+    finish: Finish,
+}
+
+impl DensitySlices {
+    /// The gas of `params` (whose warp must be 0) at the active SIMD level.
+    pub fn new(params: &GasParams, progress: &dyn Progress) -> Result<Self> {
+        Self::new_at(params, simd::active(), progress)
+    }
+
+    /// [`DensitySlices::new`] at a given SIMD level.
+    pub fn new_at(params: &GasParams, level: Level, progress: &dyn Progress) -> Result<Self> {
+        params.validate()?;
+        if params.warp > 0.0 {
+            return Err(crate::Error::invalid("warp", "0 to make the gas slice by slice", params.warp));
+        }
+        let n = params.size;
+        let grids: Vec<GridFbm> =
+            channel_fields(params).iter().map(|f| GridFbm::new(f, n, params.base_frequency)).collect();
+        let coupling = Coupling::new(params.coupling);
+        progress.start(Stage::Generate, n as u64);
+        let range = (0..n)
+            .into_par_iter()
+            .map_init(
+                || (SliceScratch::default(), vec![[0.0f32; 4]; n * n]),
+                |(scratch, slice), z| {
+                    let range = raw_slice(&grids, coupling, z, slice, scratch, level);
+                    progress.advance(1);
+                    range
+                },
+            )
+            .reduce(|| EMPTY_RANGE, merge_ranges);
+        progress.finish();
+        Ok(DensitySlices { size: n, grids, coupling, level, finish: Finish::new(range, params) })
+    }
+
+    /// Voxels per side.
+    pub fn size(&self) -> usize {
+        self.size
+    }
+
+    /// Slice z of the densities (n^2 voxels, x fastest) into `out`.
+    pub fn slice(&self, z: usize, out: &mut [[f32; 4]], scratch: &mut SliceScratch) {
+        raw_slice(&self.grids, self.coupling, z, out, scratch, self.level);
+        self.finish.slice(z, out);
+    }
+}
+
+/// From raw octave sums to densities, voxel by voxel: normalise, clip, fade, scale.
+#[derive(Debug)]
+struct Finish {
+    size: usize,
+    /// Per channel, the offset and the factor that map its range to [0, 1].
+    normalise: [(f32, f32); 4],
+    contrast: Contrast,
+    scale: [f32; 4],
+    fade_radius: f32,
+}
+
+impl Finish {
+    fn new(range: Ranges, params: &GasParams) -> Self {
+        let normalise: [(f32, f32); 4] = std::array::from_fn(|c| {
+            let (lo, hi) = range[c];
+            if c == channel::NEUTRAL {
+                // Clip first, then scale the surviving gas to a peak of 1.
+                (0.0, if hi > 0.0 { 1.0 / hi } else { 0.0 })
+            } else {
+                (lo, if hi > lo { 1.0 / (hi - lo) } else { 0.0 })
+            }
+        });
+        Finish {
+            size: params.size,
+            normalise,
+            contrast: Contrast::new(params.contrast),
+            scale: params.density_scale,
+            fade_radius: params.fade_radius,
+        }
+    }
+
+    /// Slice z, raw sums in, densities out.
+    fn slice(&self, z: usize, slice: &mut [[f32; 4]]) {
+        let n = self.size;
+        let pz = voxel_centre(z, n);
+        for (y, row) in slice.chunks_exact_mut(n).enumerate() {
+            let py = voxel_centre(y, n);
+            for (x, voxel) in row.iter_mut().enumerate() {
+                let px = voxel_centre(x, n);
+                let f = fade((px * px + py * py + pz * pz).sqrt(), self.fade_radius);
+                for c in 0..4 {
+                    let (offset, inv) = self.normalise[c];
+                    voxel[c] = self.contrast.apply(((voxel[c] - offset) * inv).max(0.0)) * f * self.scale[c];
+                }
+            }
+        }
+    }
 }
 
 /// How many passes over the slices generation makes: the octave sums, the warp if any, and the
@@ -198,30 +323,9 @@ fn channel_fields(params: &GasParams) -> [Fbm; 4] {
 /// From raw octave sums to densities: normalise, clip, fade, scale.
 fn finish(mut volume: Volume, range: Ranges, params: &GasParams, progress: &dyn Progress) -> Result<Density> {
     let n = params.size;
-    let normalise: [(f32, f32); 4] = std::array::from_fn(|c| {
-        let (lo, hi) = range[c];
-        if c == channel::NEUTRAL {
-            // Clip first, then scale the surviving gas to a peak of 1.
-            (0.0, if hi > 0.0 { 1.0 / hi } else { 0.0 })
-        } else {
-            (lo, if hi > lo { 1.0 / (hi - lo) } else { 0.0 })
-        }
-    });
-    let scale = params.density_scale;
-    let contrast = Contrast::new(params.contrast);
+    let finish = Finish::new(range, params);
     volume.voxels_mut().par_chunks_mut(n * n).enumerate().for_each(|(z, slice)| {
-        let pz = voxel_centre(z, n);
-        for (y, row) in slice.chunks_exact_mut(n).enumerate() {
-            let py = voxel_centre(y, n);
-            for (x, voxel) in row.iter_mut().enumerate() {
-                let px = voxel_centre(x, n);
-                let f = fade((px * px + py * py + pz * pz).sqrt(), params.fade_radius);
-                for c in 0..4 {
-                    let (offset, inv) = normalise[c];
-                    voxel[c] = contrast.apply(((voxel[c] - offset) * inv).max(0.0)) * f * scale[c];
-                }
-            }
-        }
+        finish.slice(z, slice);
         progress.advance(1);
     });
     progress.finish();

@@ -98,15 +98,20 @@ impl Volume {
         let Some((base, [fx, fy, fz])) = trilinear_corner(n, p) else {
             return Vec4::ZERO;
         };
-        let (sy, sz) = (n, n * n);
         // One bounds check for the whole 2x2x2 neighbourhood.
-        let cell = &self.voxels[base..base + sz + sy + 2];
-        let v = |k: usize| Vec4::from_array(cell[k]);
-        let x00 = v(0).lerp(v(1), fx);
-        let x10 = v(sy).lerp(v(sy + 1), fx);
-        let x01 = v(sz).lerp(v(sz + 1), fx);
-        let x11 = v(sy + sz).lerp(v(sy + sz + 1), fx);
-        x00.lerp(x10, fy).lerp(x01.lerp(x11, fy), fz)
+        sample_cell(&self.voxels[base..base + n * n + n + 2], n, [fx, fy, fz])
+    }
+
+    /// [`Volume::sample`] of a volume of side `n` held nowhere whole: `pair(z)` gives slices z and
+    /// z + 1 one after the other (2 n^2 voxels), of which the sample reads eight voxels.
+    pub fn sample_slices(n: usize, p: Vec3, pair: impl FnOnce(usize) -> Vec<[f32; 4]>) -> Vec4 {
+        let Some((base, fractions)) = trilinear_corner(n, p) else {
+            return Vec4::ZERO;
+        };
+        let z = base / (n * n);
+        let slices = pair(z);
+        let local = base - z * n * n;
+        sample_cell(&slices[local..local + n * n + n + 2], n, fractions)
     }
 
     /// Trilinear sample at world point `p` of a field of one value per voxel of this volume's
@@ -161,7 +166,19 @@ pub struct Density(pub Volume);
 #[derive(Debug, Clone, PartialEq)]
 pub struct Emission(pub Volume);
 
-/// Channel indices of a [`Density`] volume.
+/// The trilinear blend of the 2x2x2 neighbourhood that starts `cell` (a volume of side `n` from
+/// the lower corner on), with the fractions along x, y and z.
+#[inline]
+fn sample_cell(cell: &[[f32; 4]], n: usize, [fx, fy, fz]: [f32; 3]) -> Vec4 {
+    let (sy, sz) = (n, n * n);
+    let v = |k: usize| Vec4::from_array(cell[k]);
+    let x00 = v(0).lerp(v(1), fx);
+    let x10 = v(sy).lerp(v(sy + 1), fx);
+    let x01 = v(sz).lerp(v(sz + 1), fx);
+    let x11 = v(sy + sz).lerp(v(sy + sz + 1), fx);
+    x00.lerp(x10, fy).lerp(x01.lerp(x11, fy), fz)
+}
+
 /// The storage index of the lower corner of the trilinear sample at world point `p` in a cube of
 /// side `n`, and its fractions: clamped to the edge inside the cube, `None` outside.
 #[inline]
@@ -183,6 +200,7 @@ fn trilinear_corner(n: usize, p: Vec3) -> Option<(usize, [f32; 3])> {
     Some((x + n * y + n * n * z, [fx, fy, fz]))
 }
 
+/// Channel indices of a [`Density`] volume.
 pub mod channel {
     /// Hydrogen.
     pub const HYDROGEN: usize = 0;

@@ -3,9 +3,11 @@
 
 use rayon::prelude::*;
 
+use crate::bake::streamed::StreamedBake;
 use crate::error::{Error, Result};
 use crate::grid::{Density, Emission, Volume};
 use crate::render::fronts::{Bands, SampledBands, depth_cap, stored_depth_cap};
+use crate::sys::progress::Progress;
 
 /// Blocks are 2^BLOCK_SHIFT voxels on a side.
 pub(super) const BLOCK_SHIFT: usize = 3;
@@ -81,6 +83,26 @@ impl RenderVolume {
         let n = volume.size();
         let (stride_y, stride_z) = Self::strides(n);
         let (voxels, scale) = quantise(volume, stride_y, stride_z)?;
+        let blocks_per_axis = (n - 1).div_ceil(1 << BLOCK_SHIFT);
+        let empty = empty_blocks(n, stride_y, stride_z, blocks_per_axis, |i| voxels[i] != [0; 4]);
+        Ok(RenderVolume { size: n, stride_y, stride_z, voxels, scale, blocks_per_axis, empty, fronts: None })
+    }
+
+    /// Quantises an emission volume that a [`StreamedBake`] makes slice by slice, as
+    /// [`RenderVolume::new`] quantises the whole volume (the same bits): one pass for the
+    /// channels' maxima, and one that quantises each slice as the bake releases its depths.
+    pub fn from_streamed(bake: StreamedBake, progress: &dyn Progress) -> Result<Self> {
+        let n = bake.size();
+        let (stride_y, stride_z) = Self::strides(n);
+        let scale = steps(bake.channel_range(progress));
+        let inv = scale.map(|s| 1.0 / s);
+        // Pages are backed as the slices are written, while the bake's depths are released.
+        let mut voxels = crate::sys::alloc::zeroed(stride_z * n, "the render volume")?;
+        bake.drain(
+            voxels.par_chunks_mut(stride_z),
+            |out, slice| quantise_slice(out, slice, n, stride_y, inv),
+            progress,
+        );
         let blocks_per_axis = (n - 1).div_ceil(1 << BLOCK_SHIFT);
         let empty = empty_blocks(n, stride_y, stride_z, blocks_per_axis, |i| voxels[i] != [0; 4]);
         Ok(RenderVolume { size: n, stride_y, stride_z, voxels, scale, blocks_per_axis, empty, fronts: None })
@@ -178,20 +200,31 @@ impl RenderVolume {
 /// the value of one step per channel.
 fn quantise(volume: &Volume, stride_y: usize, stride_z: usize) -> Result<(Vec<[u16; 4]>, [f32; 4])> {
     let n = volume.size();
-    let range = volume.channel_range();
-    let scale = range.map(|(_, hi)| if hi > 0.0 { hi / 65535.0 } else { 1.0 });
+    let scale = steps(volume.channel_range());
     let inv = scale.map(|s| 1.0 / s);
     let mut voxels = crate::sys::alloc::filled(stride_z * n, [0u16; 4], "the render volume")?;
-    voxels.par_chunks_mut(stride_z).zip(volume.voxels().par_chunks(n * n)).for_each(|(out, slice)| {
-        for (out_row, row) in out.chunks_mut(stride_y).zip(slice.chunks_exact(n)) {
-            for (q, v) in out_row.iter_mut().zip(row) {
-                // Values are >= 0 and at most the channel's maximum: adding a half and truncating
-                // (saturating) rounds to nearest.
-                *q = std::array::from_fn(|c| (v[c] * inv[c] + 0.5) as u16);
-            }
-        }
-    });
+    voxels
+        .par_chunks_mut(stride_z)
+        .zip(volume.voxels().par_chunks(n * n))
+        .for_each(|(out, slice)| quantise_slice(out, slice, n, stride_y, inv));
     Ok((voxels, scale))
+}
+
+/// Per channel, the value of one quantisation step: 16 bits of the channel's maximum.
+fn steps(range: [(f32, f32); 4]) -> [f32; 4] {
+    range.map(|(_, hi)| if hi > 0.0 { hi / 65535.0 } else { 1.0 })
+}
+
+/// One slice of `n^2` values quantised into its place, rows `stride_y` apart, by the
+/// reciprocals `inv` of the channels' steps.
+fn quantise_slice(out: &mut [[u16; 4]], slice: &[[f32; 4]], n: usize, stride_y: usize, inv: [f32; 4]) {
+    for (out_row, row) in out.chunks_mut(stride_y).zip(slice.chunks_exact(n)) {
+        for (q, v) in out_row.iter_mut().zip(row) {
+            // Values are >= 0 and at most the channel's maximum: adding a half and truncating
+            // (saturating) rounds to nearest.
+            *q = std::array::from_fn(|c| (v[c] * inv[c] + 0.5) as u16);
+        }
+    }
 }
 
 /// The blocks none of whose samples reads a voxel for which `lit` (of its storage index) holds.
@@ -263,6 +296,21 @@ mod tests {
             });
             assert_eq!(v.empty[block], all_zero, "block {at:?}");
         }
+    }
+
+    #[test]
+    fn a_streamed_bake_gives_the_same_copy_as_the_whole_one() {
+        let gas = crate::GasParams { size: 21, seed: 6, ..crate::GasParams::default() };
+        let params = crate::EmissionParams::default();
+        let emission =
+            crate::bake(&crate::generate(&gas, &crate::Silent).unwrap(), &params, &crate::Silent).unwrap();
+        let whole = RenderVolume::new(&emission).unwrap();
+        let slices = crate::gas::DensitySlices::new(&gas, &crate::Silent).unwrap();
+        let bake = StreamedBake::new(slices, &params, &crate::Silent).unwrap();
+        let streamed = RenderVolume::from_streamed(bake, &crate::Silent).unwrap();
+        assert_eq!(streamed.scale, whole.scale);
+        assert!(streamed.voxels == whole.voxels);
+        assert_eq!(streamed.empty, whole.empty);
     }
 
     #[test]
