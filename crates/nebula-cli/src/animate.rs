@@ -94,13 +94,14 @@ pub fn run(args: AnimateArgs, given: &[String]) -> Result<(), Failure> {
     let fronts = scene.render.fronts > 0.0;
     let source = Source::Generate {
         gas: scene.gas.clone(),
-        bake: Bake { params: scene.emission.clone(), auto_stars },
+        bake: Bake { params: scene.emission.clone(), auto_stars, low_memory: false },
     };
     if animation.moves_stars() {
         let size = scene.gas.size;
         check_memory(size, &[Peak::Rebaking], Some((width, height)), || format!("--size {size}"))?;
     } else {
-        source.check_memory(Some((width, height)), fronts)?;
+        let streams = source.streams(fronts, framing.is_some(), args.gpu)?;
+        source.check_memory(Some((width, height)), fronts, streams)?;
     }
     let device = open_device(args.gpu, scene.emission.method)?;
     let scene_output = args.save_scene.as_deref().map(open_scene_output).transpose()?;
@@ -116,7 +117,8 @@ pub fn run(args: AnimateArgs, given: &[String]) -> Result<(), Failure> {
     // Prepared once, or (where keys move the stars) from a density kept for every frame's bake.
     let (mut prepared, kept) = if animation.moves_stars() {
         let density = report.stage("generate", || nebula::generate(&scene.gas, &report))?;
-        let bake = Bake { params: scene.emission.clone(), auto_stars }.place(&density, &report);
+        let bake =
+            Bake { params: scene.emission.clone(), auto_stars, low_memory: false }.place(&density, &report);
         (None, Some((density, bake)))
     } else {
         let read_back = framing.is_some();
@@ -176,7 +178,7 @@ pub fn run(args: AnimateArgs, given: &[String]) -> Result<(), Failure> {
                 drop(prepared.take());
                 let source = Source::Made {
                     density: Density(density.0.clone()),
-                    bake: Bake { params, auto_stars: 0 },
+                    bake: Bake { params, auto_stars: 0, low_memory: false },
                 };
                 let device = open_device(args.gpu, scene.emission.method)?;
                 prepared = Some(Prepared::new(device, source, fronts, (false, star_seed), &report)?);

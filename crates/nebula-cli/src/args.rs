@@ -167,6 +167,13 @@ pub struct SkyboxArgs {
     /// Generate, bake and render on the GPU.
     #[arg(long)]
     pub gpu: bool,
+    /// Make the gas slice by slice and keep neither it nor the emission whole: about 8 bytes a
+    /// voxel instead of 40, for the noise evaluated four times. The default where the volumes
+    /// held whole would pass 1 GiB (above about 320^3). The image is the same, bit for bit. Only
+    /// for what reads the gas slice by slice: no --warp, no --star auto, --fronts 0, a camera not
+    /// framed, the thesis model by the sweep, on the CPU (as under --preset thesis).
+    #[arg(long)]
+    pub low_memory: bool,
     /// Draw no stars: neither the background field nor the ionizing stars.
     #[arg(long, help_heading = "Camera and image")]
     pub no_stars: bool,
@@ -250,6 +257,13 @@ pub struct RenderArgs {
     /// Generate, bake and render on the GPU (Vulkan, Metal, DX12 or GL through wgpu).
     #[arg(long)]
     pub gpu: bool,
+    /// Make the gas slice by slice and keep neither it nor the emission whole: about 8 bytes a
+    /// voxel instead of 40, for the noise evaluated four times. The default where the volumes
+    /// held whole would pass 1 GiB (above about 320^3). The image is the same, bit for bit. Only
+    /// for what reads the gas slice by slice: no --warp, no --star auto, --fronts 0, a camera not
+    /// framed, the thesis model by the sweep, on the CPU (as under --preset thesis).
+    #[arg(long)]
+    pub low_memory: bool,
     /// Render the frame this many times and report the median frame time with --timings.
     #[arg(long, allow_hyphen_values = true, value_name = "N", default_value_t = 1, value_parser = parse_repeat, help_heading = "Reporting")]
     pub repeat: u32,

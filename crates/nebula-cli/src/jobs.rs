@@ -185,7 +185,7 @@ pub fn render(args: RenderArgs, given: &[String]) -> Result<(), Failure> {
                 },
             )?;
             let star_seed = (!args.no_stars).then_some(scene.gas.seed);
-            let bake = Bake { params: scene.emission, auto_stars };
+            let bake = Bake { params: scene.emission, auto_stars, low_memory: args.low_memory };
             let source = Source::Generate { gas: scene.gas, bake };
             (scene.camera, scene.render, scene.tone, None, star_seed, source)
         }
@@ -200,7 +200,8 @@ pub fn render(args: RenderArgs, given: &[String]) -> Result<(), Failure> {
                 args.view.look.preset,
                 args.density.as_deref(),
                 args.emission.as_deref(),
-            )?;
+            )?
+            .low_memory(args.low_memory);
             (camera, render, tone, framing, star_seed, source)
         }
     };
@@ -209,7 +210,8 @@ pub fn render(args: RenderArgs, given: &[String]) -> Result<(), Failure> {
         Source::Generate { gas, .. } => Some(gas.clone()),
         _ => None,
     };
-    source.check_memory(Some((render.width, render.height)), render.fronts > 0.0)?;
+    let streams = source.streams(render.fronts > 0.0, framing.is_some(), args.gpu)?;
+    source.check_memory(Some((render.width, render.height)), render.fronts > 0.0, streams)?;
     let device = open_device(args.gpu, args.bake.bake)?;
     let output = open_output(&args.output)?;
     let scene_output = args.save_scene.as_deref().map(open_scene_output).transpose()?;
@@ -307,7 +309,7 @@ pub fn export_emission(args: ExportEmissionArgs) -> Result<(), Failure> {
     let s = &args.source;
     let source = Source::new(&s.gas, &s.bake, s.preset, s.density.as_deref(), None)?;
     let format = VolumeFormat::of(&args.output)?;
-    source.check_memory(None, false)?;
+    source.check_memory(None, false, false)?;
     let output = open_output(&args.output)?;
 
     let report = Reporter::new(args.report.quiet, args.report.timings);
@@ -324,7 +326,7 @@ pub fn export_ionization(args: ExportIonizationArgs) -> Result<(), Failure> {
     let mut s = args.source;
     s.bake.physical.model = Model::Physical;
     let source = Source::new(&s.gas, &s.bake, s.preset, s.density.as_deref(), None)?;
-    source.check_memory(None, false)?;
+    source.check_memory(None, false, false)?;
     let output = open_output(&args.output)?;
 
     let report = Reporter::new(args.report.quiet, args.report.timings);

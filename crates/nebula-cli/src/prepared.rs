@@ -6,10 +6,10 @@ use std::path::{Path, PathBuf};
 
 use nebula::bake::photoionization::Ionization;
 use nebula::io::nrrd;
-use nebula::memory::Peak;
+use nebula::memory::{self, Peak};
 use nebula::params::colour::LineColours;
 use nebula::render::fast::{self, RenderVolume};
-use nebula::{Density, Emission, EmissionParams, GasParams, Model, Preset};
+use nebula::{BakeMethod, Density, Emission, EmissionParams, GasParams, Model, Preset};
 
 use crate::args::{BakeArgs, GasArgs};
 use crate::config;
@@ -24,11 +24,17 @@ pub(crate) fn frame(framing: impl FnOnce() -> nebula::Camera, report: &Reporter)
     framed
 }
 
+/// Volumes are streamed by slice where holding them whole would take more than this (1 GiB):
+/// above about 320^3. Below, holding them is faster (the noise is evaluated once, not four times).
+pub(crate) const STREAM_ABOVE: u64 = 1 << 30;
+
 /// How to bake: the parameters, and how many stars are still to be placed from the gas.
 #[derive(Debug, Clone)]
 pub(crate) struct Bake {
     pub params: EmissionParams,
     pub auto_stars: usize,
+    /// `--low-memory`: stream the volumes by slice even where they would fit whole.
+    pub low_memory: bool,
 }
 
 impl Bake {
@@ -93,7 +99,7 @@ impl Source {
             return Ok(Source::Emission { path: path.to_path_buf(), size });
         }
         let (params, auto_stars) = config::emission(bake, preset)?;
-        let bake = Bake { params, auto_stars };
+        let bake = Bake { params, auto_stars, low_memory: false };
         if let Some(path) = density {
             let size = nrrd::read_header(path).map_err(|e| input_error("--density", e))?.size;
             return Ok(Source::Density { path: path.to_path_buf(), size, bake });
@@ -101,8 +107,50 @@ impl Source {
         Ok(Source::Generate { gas: config::gas(gas, preset)?, bake })
     }
 
-    /// Refuses the job if its volumes (and image) would not fit in the memory available now.
-    pub fn check_memory(&self, image: Option<(u32, u32)>, fronts: bool) -> Result<(), Failure> {
+    /// `--low-memory` for this source.
+    pub fn low_memory(mut self, on: bool) -> Self {
+        if let Source::Generate { bake, .. } = &mut self {
+            bake.low_memory = on;
+        }
+        self
+    }
+
+    /// Whether a render of this source streams its volumes (`nebula::bake::streamed`): where
+    /// `--low-memory` asks or the volumes held whole would pass [`STREAM_ABOVE`], if the job reads
+    /// the gas slice by slice. `--low-memory` on a job that cannot is refused, naming why.
+    pub fn streams(&self, fronts: bool, framed: bool, gpu: bool) -> Result<bool, Failure> {
+        let (gas, bake) = match self {
+            Source::Generate { gas, bake } => (gas, bake),
+            _ => return Ok(false),
+        };
+        let params = &bake.params;
+        let needs_the_gas_whole = [
+            (gas.warp > 0.0, "--warp above 0"),
+            (bake.auto_stars > 0, "--star auto"),
+            (params.model == Model::Physical, "--model physical"),
+            (params.method == BakeMethod::Exact, "--bake exact"),
+            (fronts, "--fronts above 0"),
+            (framed, "a camera framed on the light (give --eye or --target)"),
+            (gpu, "--gpu"),
+        ];
+        match needs_the_gas_whole.iter().find(|(applies, _)| *applies) {
+            Some((_, why)) if bake.low_memory => Err(Failure(format!(
+                "--low-memory: the gas is needed whole for {why}; expected the thesis pipeline (as under --preset thesis)"
+            ))),
+            Some(_) => Ok(false),
+            None => Ok(bake.low_memory
+                || memory::job_bytes(gas.size, Peak::TwoVolumes, None).is_none_or(|b| b > STREAM_ABOVE)),
+        }
+    }
+
+    /// Refuses the job if its volumes (and image) would not fit in the memory available now;
+    /// `streams` as [`Source::streams`] says.
+    pub fn check_memory(
+        &self,
+        image: Option<(u32, u32)>,
+        fronts: bool,
+        streams: bool,
+    ) -> Result<(), Failure> {
         let fronts = fronts && !self.is_physical();
         let bake = match self.bake() {
             Some(bake) if bake.params.model == Model::Physical => {
@@ -111,6 +159,7 @@ impl Source {
             _ => Peak::TwoVolumes,
         };
         let phases: &[Peak] = match (self, image.is_some()) {
+            _ if streams => &[Peak::Streamed],
             (Source::Emission { .. }, true) => &[Peak::VolumeAndRenderCopy],
             (Source::Emission { .. }, false) => &[Peak::OneVolume],
             (_, true) if fronts => &[bake, Peak::DensityAndFrontsCopy],
@@ -345,7 +394,8 @@ pub(crate) struct Prepared {
 enum Caster {
     Cpu {
         volume: RenderVolume,
-        light: Light,
+        /// None where the volumes were streamed: the stars are then dimmed through `volume`.
+        light: Option<Light>,
     },
     #[cfg(feature = "gpu")]
     Gpu {
@@ -375,6 +425,9 @@ impl Prepared {
     ) -> Result<Self, Failure> {
         let fronts = fronts && !source.is_physical();
         match device {
+            None if source.streams(fronts, read_back, false)? => {
+                Prepared::streamed(source, star_seed, report)
+            }
             None => Prepared::cpu(source, fronts, star_seed, report),
             #[cfg(feature = "gpu")]
             Some(gpu) => Prepared::gpu(gpu, source, fronts, (read_back, star_seed), report),
@@ -389,7 +442,28 @@ impl Prepared {
         let colours = source.line_colours();
         let Lit { light, positions, bake } = source.light(report, fronts)?;
         let volume = report.stage("prepare", || light.render_volume())?;
-        Ok(Prepared { caster: Caster::Cpu { volume, light }, colours, star_seed, positions, bake })
+        Ok(Prepared {
+            caster: Caster::Cpu { volume, light: Some(light) },
+            colours,
+            star_seed,
+            positions,
+            bake,
+        })
+    }
+
+    /// Generates, bakes and makes the fast caster's copy slice by slice, holding neither the gas
+    /// nor the emission whole: the same copy, bit for bit, as [`Prepared::cpu`] makes.
+    fn streamed(source: Source, star_seed: Option<u64>, report: &Reporter) -> Result<Self, Failure> {
+        let colours = source.line_colours();
+        let Source::Generate { gas, bake } = source else { unreachable!("only generated gas streams") };
+        let slices = report.stage("generate", || nebula::gas::DensitySlices::new(&gas, report))?;
+        let params = bake.params;
+        let streamed =
+            report.stage("bake", || nebula::bake::streamed::StreamedBake::new(slices, &params, report))?;
+        let volume = report.stage("prepare", || RenderVolume::from_streamed(streamed, report))?;
+        let positions = positions(&params);
+        let caster = Caster::Cpu { volume, light: None };
+        Ok(Prepared { caster, colours, star_seed, positions, bake: Some(params) })
     }
 
     /// The whole pipeline on the GPU: files are read on the CPU and uploaded. `read_back` keeps a
@@ -464,7 +538,9 @@ impl Prepared {
     /// The camera moved to frame the light; the same camera from either caster.
     pub fn frame(&self, camera: &nebula::Camera, aspect: f32, report: &Reporter) -> nebula::Camera {
         match &self.caster {
-            Caster::Cpu { light, .. } => frame(|| light.frame(camera, aspect), report),
+            Caster::Cpu { light: Some(light), .. } => frame(|| light.frame(camera, aspect), report),
+            // Streamed volumes are never framed (`Source::streams`).
+            Caster::Cpu { light: None, .. } => camera.clone(),
             #[cfg(feature = "gpu")]
             Caster::Gpu { read_back, .. } => match read_back {
                 Some(light) => frame(|| nebula::render::framing::frame(light, camera, aspect), report),
@@ -505,8 +581,11 @@ impl Prepared {
         let stars = self.star_seed.map(|seed| {
             let positions: &[nebula::Vec3] = &self.positions;
             match &self.caster {
-                Caster::Cpu { light, .. } => {
+                Caster::Cpu { light: Some(light), .. } => {
                     Stars::measure(seed, positions, |p| light.opacity_at(p), camera, step)
+                }
+                Caster::Cpu { volume, light: None } => {
+                    Stars::measure(seed, positions, |p| volume.opacity_at(p), camera, step)
                 }
                 #[cfg(feature = "gpu")]
                 Caster::Gpu { read_back, .. } => match read_back {

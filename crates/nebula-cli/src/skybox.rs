@@ -48,7 +48,7 @@ pub fn run(args: SkyboxArgs, given: &[String]) -> Result<(), Failure> {
             let eye = if typed("eye") { nebula::Vec3::from(args.eye.0) } else { scene.camera.eye };
             let render = nebula::RenderParams { width: side, height: side, ..scene.render };
             let star_seed = (!args.no_stars).then_some(scene.gas.seed);
-            let bake = Bake { params: scene.emission, auto_stars };
+            let bake = Bake { params: scene.emission, auto_stars, low_memory: args.low_memory };
             let target = scene.camera.target;
             (eye, target, render, scene.tone, star_seed, Source::Generate { gas: scene.gas, bake })
         }
@@ -56,13 +56,14 @@ pub fn run(args: SkyboxArgs, given: &[String]) -> Result<(), Failure> {
             let (render, tone) = config::look(&args.look, (side, side))?;
             let preset = args.look.preset;
             let star_seed = (preset.stars() && !args.no_stars).then_some(args.gas.seed);
-            let source = Source::new(&args.gas, &args.bake, preset, None, None)?;
+            let source = Source::new(&args.gas, &args.bake, preset, None, None)?.low_memory(args.low_memory);
             (nebula::Vec3::from(args.eye.0), nebula::Vec3::ZERO, render, tone, star_seed, source)
         }
     };
     let faces = engine.faces();
     faces[0].frame.camera(eye, size, apron).0.validate()?;
-    check_memory(&source, layout, side, render.fronts > 0.0)?;
+    let streams = source.streams(render.fronts > 0.0, false, args.gpu)?;
+    check_memory(&source, layout, side, render.fronts > 0.0, streams)?;
     let device = open_device(args.gpu, args.bake.bake)?;
     let scene_output = args.save_scene.as_deref().map(open_scene_output).transpose()?;
     let gas = match &source {
@@ -147,7 +148,13 @@ fn face_path(output: &Path, name: &str, extension: &str) -> PathBuf {
 /// Refuses the job if its volumes and images would not fit: one face at a time for six files,
 /// every face encoded for a single image, every face in linear light and the panorama for
 /// equirect.
-fn check_memory(source: &Source, layout: Layout, side: u32, fronts: bool) -> Result<(), Failure> {
+fn check_memory(
+    source: &Source,
+    layout: Layout,
+    side: u32,
+    fronts: bool,
+    streams: bool,
+) -> Result<(), Failure> {
     let face = u64::from(side) * u64::from(side);
     // In pixels of linear light, 16 bytes each; an encoded pixel is at most 6 bytes.
     let pixels = match layout {
@@ -160,5 +167,5 @@ fn check_memory(source: &Source, layout: Layout, side: u32, fronts: bool) -> Res
     };
     // The estimate takes an image's pixels as one row; no layout here needs 2^32 of them.
     let row = u32::try_from(pixels).map_err(|_| Failure("--face-size: too large for any machine".into()))?;
-    source.check_memory(Some((row, 1)), fronts)
+    source.check_memory(Some((row, 1)), fronts, streams)
 }

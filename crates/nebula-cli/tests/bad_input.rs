@@ -88,6 +88,12 @@ use libc::{SIGHUP, SIGINT, SIGKILL, SIGTERM};
 const ROWS: &[Row] = &[
     // Flags: malformed, non-finite, out of range.
     row(&["render", "--size", "abc"], "--size"),
+    row(&["render", "--low-memory"], "--low-memory"),
+    row(&["render", "--preset", "thesis", "--low-memory", "--warp", "0.3"], "--low-memory"),
+    row(
+        &["skybox", "--low-memory", "--preset", "thesis", "--bake", "exact", "-o", "sky.png"],
+        "--low-memory",
+    ),
     row(&["render", "--size", "7"], "--size"),
     row(&["render", "--size=-3"], "--size"),
     row(&["render", "--size", "18446744073709551616"], "--size"),

@@ -434,6 +434,48 @@ fn output_is_identical_for_one_and_two_threads() {
 }
 
 #[test]
+fn low_memory_renders_the_same_bytes() {
+    // The streamed pipeline (the gas made slice by slice, neither it nor the emission held) against
+    // the whole-volume one: thesis at its defaults but small, a look with several stars off the
+    // centre and coupled gas, and a skybox.
+    let dir = tempfile::tempdir().unwrap();
+    let thesis: &[&str] =
+        &["render", "--preset", "thesis", "--size", "40", "--width", "96", "--height", "72"];
+    let look: &[&str] = &[
+        "render",
+        "--size",
+        "33",
+        "--width",
+        "64",
+        "--height",
+        "48",
+        "--star",
+        "0.3,-0.2,0.1",
+        "--star=-0.6,0.5,0.9,0.5",
+        "--fronts",
+        "0",
+        "--warp",
+        "0",
+        "--eye",
+        "0.4,2.5,1.5",
+        "--coupling",
+        "0.5",
+        "--no-stars",
+    ];
+    let skybox: &[&str] =
+        &["skybox", "--size", "24", "--face-size", "16", "--preset", "thesis", "--layout", "cross"];
+    for (k, args) in [thesis, look, skybox].into_iter().enumerate() {
+        let (whole, low) = (format!("whole{k}.png"), format!("low{k}.png"));
+        assert_ok(&nebula(dir.path(), &[args, &["-o", &whole]].concat()));
+        let out = nebula(dir.path(), &[args, &["--low-memory", "-o", &low, "--timings"]].concat());
+        assert_ok(&out);
+        assert!(stderr(&out).contains("generate") && stderr(&out).contains("prepare"), "{}", stderr(&out));
+        let (a, b) = (fs::read(dir.path().join(&whole)).unwrap(), fs::read(dir.path().join(&low)).unwrap());
+        assert!(a == b, "{args:?}: --low-memory changed the image");
+    }
+}
+
+#[test]
 fn exported_volumes_render_like_the_direct_path() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
