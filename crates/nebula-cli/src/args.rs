@@ -208,6 +208,10 @@ pub struct ViewerArgs {
     /// With --frames: save the window's image to this PNG before exiting.
     #[arg(long, value_name = "FILE.png", requires = "frames", help_heading = "Reporting")]
     pub screenshot: Option<PathBuf>,
+    /// With --frames: orbit the camera this many degrees after each frame, so that every timed
+    /// frame is a new view at full size (the fps while orbiting).
+    #[arg(long, allow_hyphen_values = true, value_name = "DEG", requires = "frames", value_parser = parse_finite, help_heading = "Reporting")]
+    pub orbit: Option<f32>,
 }
 
 #[derive(Debug, Subcommand)]
@@ -284,6 +288,10 @@ pub struct ExportDensityArgs {
     /// The file to write: NRRD (.nrrd) or OpenVDB (.vdb: float grids hydrogen, oxygen, sulfur, neutral).
     #[arg(short, long, value_name = "FILE.nrrd|FILE.vdb", default_value = "density.nrrd")]
     pub output: PathBuf,
+    /// Make and write the gas slice by slice, never holding it whole (the default where it would
+    /// pass 1 GiB held whole); for NRRD without --warp. The file is the same, bit for bit.
+    #[arg(long)]
+    pub low_memory: bool,
     #[command(flatten)]
     pub report: ReportArgs,
 }
@@ -314,6 +322,11 @@ pub struct ExportEmissionArgs {
     /// vec3s grid emission, the light).
     #[arg(short, long, value_name = "FILE.nrrd|FILE.vdb", default_value = "emission.nrrd")]
     pub output: PathBuf,
+    /// Bake and write slice by slice, holding neither the gas nor the emission whole (the default
+    /// where they would pass 1 GiB held whole); for NRRD, with the thesis pipeline's gas (no
+    /// --warp, no --star auto, --model thesis, --bake sweep). The file is the same, bit for bit.
+    #[arg(long)]
+    pub low_memory: bool,
     #[command(flatten)]
     pub report: ReportArgs,
 }

@@ -11,7 +11,7 @@ use nebula::{BakeMethod, Error, Model, human_bytes};
 
 use crate::args::{ExportDensityArgs, ExportEmissionArgs, ExportIonizationArgs, RenderArgs};
 use crate::config;
-use crate::prepared::{Bake, Device, Prepared, Source, placed_stars};
+use crate::prepared::{Bake, Device, Prepared, STREAM_ABOVE, Source, placed_stars};
 use crate::report::Reporter;
 use crate::sysmem;
 
@@ -201,7 +201,7 @@ pub fn render(args: RenderArgs, given: &[String]) -> Result<(), Failure> {
                 args.density.as_deref(),
                 args.emission.as_deref(),
             )?
-            .low_memory(args.low_memory);
+            .low_memory(args.low_memory)?;
             (camera, render, tone, framing, star_seed, source)
         }
     };
@@ -294,12 +294,25 @@ pub(crate) fn save_scene(
 pub fn export_density(args: ExportDensityArgs) -> Result<(), Failure> {
     let gas = config::gas(&args.gas, args.preset)?;
     let format = VolumeFormat::of(&args.output)?;
-    check_memory(gas.size, &[Peak::OneVolume], None, || format!("--size {}", gas.size))?;
+    let why_not = [(gas.warp > 0.0, "--warp above 0"), (format.is_vdb(), VDB_READS_WHOLE)];
+    let streams = streams_unless(&why_not, args.low_memory, || {
+        memory::job_bytes(gas.size, Peak::OneVolume, None).is_none_or(|b| b > STREAM_ABOVE)
+    })?;
+    // Streamed, a few slices at a time are held.
+    let peak = if streams { Peak::Streamed } else { Peak::OneVolume };
+    check_memory(gas.size, &[peak], None, || format!("--size {}", gas.size))?;
     let output = open_output(&args.output)?;
 
     let report = Reporter::new(args.report.quiet, args.report.timings);
-    let density = report.stage("generate", || nebula::generate(&gas, &report))?;
-    report.stage("write", || format.write(output, &density.0, nrrd::VolumeKind::Density, &report))?;
+    if streams {
+        let slices = report.stage("generate", || nebula::gas::DensitySlices::new(&gas, &report))?;
+        let make = |z, out: &mut [[f32; 4]], scratch: &mut _| slices.slice(z, out, scratch);
+        let (n, kind) = (gas.size, nrrd::VolumeKind::Density);
+        report.stage("write", || nrrd::write_slices_file(output, n, kind, make, &report))?;
+    } else {
+        let density = report.stage("generate", || nebula::generate(&gas, &report))?;
+        report.stage("write", || format.write(output, &density.0, nrrd::VolumeKind::Density, &report))?;
+    }
     report.print_timings();
     Ok(())
 }
@@ -307,14 +320,28 @@ pub fn export_density(args: ExportDensityArgs) -> Result<(), Failure> {
 /// `nebula export emission`.
 pub fn export_emission(args: ExportEmissionArgs) -> Result<(), Failure> {
     let s = &args.source;
-    let source = Source::new(&s.gas, &s.bake, s.preset, s.density.as_deref(), None)?;
+    let source =
+        Source::new(&s.gas, &s.bake, s.preset, s.density.as_deref(), None)?.low_memory(args.low_memory)?;
     let format = VolumeFormat::of(&args.output)?;
-    source.check_memory(None, false, false)?;
+    if format.is_vdb() && args.low_memory {
+        return Err(Failure(format!(
+            "--low-memory: cannot stream with {VDB_READS_WHOLE}; expected -o FILE.nrrd"
+        )));
+    }
+    let streams = !format.is_vdb() && source.streams(false, false, false)?;
+    source.check_memory(None, false, streams)?;
     let output = open_output(&args.output)?;
 
     let report = Reporter::new(args.report.quiet, args.report.timings);
-    let (emission, _) = source.emission(&report)?;
-    report.stage("write", || format.write(output, &emission.0, nrrd::VolumeKind::Emission, &report))?;
+    if streams {
+        let bake = source.streamed_bake(&report)?;
+        let make = |z, out: &mut [[f32; 4]], scratch: &mut _| bake.slice(z, out, scratch);
+        let (n, kind) = (bake.size(), nrrd::VolumeKind::Emission);
+        report.stage("write", || nrrd::write_slices_file(output, n, kind, make, &report))?;
+    } else {
+        let (emission, _) = source.emission(&report)?;
+        report.stage("write", || format.write(output, &emission.0, nrrd::VolumeKind::Emission, &report))?;
+    }
     report.print_timings();
     Ok(())
 }
@@ -347,7 +374,30 @@ enum VolumeFormat {
     Vdb,
 }
 
+/// Why a VDB export cannot stream.
+const VDB_READS_WHOLE: &str = "a .vdb output (the VDB writer reads the volume whole)";
+
+/// Whether a job streams: refused, naming why, where `--low-memory` asks but a reason in
+/// `why_not` applies; otherwise where it asks, or `large()`.
+pub(crate) fn streams_unless(
+    why_not: &[(bool, &str)],
+    low_memory: bool,
+    large: impl FnOnce() -> bool,
+) -> Result<bool, Failure> {
+    match why_not.iter().find(|(applies, _)| *applies) {
+        Some((_, why)) if low_memory => Err(Failure(format!(
+            "--low-memory: cannot stream with {why}; expected the thesis pipeline's generated gas (as under --preset thesis)"
+        ))),
+        Some(_) => Ok(false),
+        None => Ok(low_memory || large()),
+    }
+}
+
 impl VolumeFormat {
+    fn is_vdb(self) -> bool {
+        matches!(self, VolumeFormat::Vdb)
+    }
+
     fn of(path: &Path) -> Result<VolumeFormat, Failure> {
         let is = |extension: &str| path.extension().is_some_and(|e| e.eq_ignore_ascii_case(extension));
         if is("nrrd") {
@@ -459,6 +509,7 @@ pub fn view(args: crate::args::ViewerArgs, given: &[String]) -> Result<(), Failu
         window: (width + 270, height),
         frames: args.frames,
         screenshot: args.screenshot,
+        orbit_degrees: args.orbit,
         stars: args.view.look.preset.stars() && !args.no_stars,
     };
     nebula_viewer::run(options).map_err(Failure)

@@ -13,7 +13,7 @@ use nebula::{BakeMethod, Density, Emission, EmissionParams, GasParams, Model, Pr
 
 use crate::args::{BakeArgs, GasArgs};
 use crate::config;
-use crate::jobs::{Failure, check_memory, input_error};
+use crate::jobs::{Failure, check_memory, input_error, streams_unless};
 use crate::report::Reporter;
 
 /// The camera moved to frame the lit nebula, reported with the timings.
@@ -108,11 +108,17 @@ impl Source {
     }
 
     /// `--low-memory` for this source.
-    pub fn low_memory(mut self, on: bool) -> Self {
-        if let Source::Generate { bake, .. } = &mut self {
-            bake.low_memory = on;
+    pub fn low_memory(mut self, on: bool) -> Result<Self, Failure> {
+        match &mut self {
+            Source::Generate { bake, .. } | Source::Density { bake, .. } | Source::Made { bake, .. } => {
+                bake.low_memory = on;
+            }
+            Source::Emission { .. } if on => {
+                streams_unless(&[(true, "--emission (a volume read whole)")], on, || false)?;
+            }
+            Source::Emission { .. } => {}
         }
-        self
+        Ok(self)
     }
 
     /// Whether a render of this source streams its volumes (`nebula::bake::streamed`): where
@@ -121,7 +127,12 @@ impl Source {
     pub fn streams(&self, fronts: bool, framed: bool, gpu: bool) -> Result<bool, Failure> {
         let (gas, bake) = match self {
             Source::Generate { gas, bake } => (gas, bake),
-            _ => return Ok(false),
+            Source::Density { bake, .. } => {
+                return streams_unless(&[(true, "--density (a volume read whole)")], bake.low_memory, || {
+                    false
+                });
+            }
+            Source::Made { .. } | Source::Emission { .. } => return Ok(false),
         };
         let params = &bake.params;
         let needs_the_gas_whole = [
@@ -133,14 +144,17 @@ impl Source {
             (framed, "a camera framed on the light (give --eye or --target)"),
             (gpu, "--gpu"),
         ];
-        match needs_the_gas_whole.iter().find(|(applies, _)| *applies) {
-            Some((_, why)) if bake.low_memory => Err(Failure(format!(
-                "--low-memory: the gas is needed whole for {why}; expected the thesis pipeline (as under --preset thesis)"
-            ))),
-            Some(_) => Ok(false),
-            None => Ok(bake.low_memory
-                || memory::job_bytes(gas.size, Peak::TwoVolumes, None).is_none_or(|b| b > STREAM_ABOVE)),
-        }
+        streams_unless(&needs_the_gas_whole, bake.low_memory, || {
+            memory::job_bytes(gas.size, Peak::TwoVolumes, None).is_none_or(|b| b > STREAM_ABOVE)
+        })
+    }
+
+    /// The streamed bake of a source that [`Source::streams`].
+    pub fn streamed_bake(self, report: &Reporter) -> Result<nebula::bake::streamed::StreamedBake, Failure> {
+        let Source::Generate { gas, bake } = self else { unreachable!("only generated gas streams") };
+        let slices = report.stage("generate", || nebula::gas::DensitySlices::new(&gas, report))?;
+        let params = &bake.params;
+        Ok(report.stage("bake", || nebula::bake::streamed::StreamedBake::new(slices, params, report))?)
     }
 
     /// Refuses the job if its volumes (and image) would not fit in the memory available now;
@@ -455,11 +469,8 @@ impl Prepared {
     /// nor the emission whole: the same copy, bit for bit, as [`Prepared::cpu`] makes.
     fn streamed(source: Source, star_seed: Option<u64>, report: &Reporter) -> Result<Self, Failure> {
         let colours = source.line_colours();
-        let Source::Generate { gas, bake } = source else { unreachable!("only generated gas streams") };
-        let slices = report.stage("generate", || nebula::gas::DensitySlices::new(&gas, report))?;
-        let params = bake.params;
-        let streamed =
-            report.stage("bake", || nebula::bake::streamed::StreamedBake::new(slices, &params, report))?;
+        let streamed = source.streamed_bake(report)?;
+        let params = streamed.params().clone();
         let volume = report.stage("prepare", || RenderVolume::from_streamed(streamed, report))?;
         let positions = positions(&params);
         let caster = Caster::Cpu { volume, light: None };

@@ -56,7 +56,8 @@ pub fn run(args: SkyboxArgs, given: &[String]) -> Result<(), Failure> {
             let (render, tone) = config::look(&args.look, (side, side))?;
             let preset = args.look.preset;
             let star_seed = (preset.stars() && !args.no_stars).then_some(args.gas.seed);
-            let source = Source::new(&args.gas, &args.bake, preset, None, None)?.low_memory(args.low_memory);
+            let source =
+                Source::new(&args.gas, &args.bake, preset, None, None)?.low_memory(args.low_memory)?;
             (nebula::Vec3::from(args.eye.0), nebula::Vec3::ZERO, render, tone, star_seed, source)
         }
     };

@@ -476,6 +476,35 @@ fn low_memory_renders_the_same_bytes() {
 }
 
 #[test]
+fn low_memory_exports_the_same_bytes() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases: [&[&str]; 3] = [
+        &["export", "density", "--preset", "thesis", "--size", "37"],
+        &["export", "density", "--size", "20", "--warp", "0", "--coupling", "0.7"],
+        &[
+            "export",
+            "emission",
+            "--preset",
+            "thesis",
+            "--size",
+            "29",
+            "--star",
+            "0.2,0.3,-0.4",
+            "--star=-1.5,0.1,0.9,0.6",
+        ],
+    ];
+    for args in cases {
+        assert_ok(&nebula(dir.path(), &[args, &["-o", "whole.nrrd"]].concat()));
+        assert_ok(&nebula(dir.path(), &[args, &["--low-memory", "-o", "low.nrrd"]].concat()));
+        let (a, b) = (
+            fs::read(dir.path().join("whole.nrrd")).unwrap(),
+            fs::read(dir.path().join("low.nrrd")).unwrap(),
+        );
+        assert!(a == b, "{args:?}: --low-memory changed the file");
+    }
+}
+
+#[test]
 fn exported_volumes_render_like_the_direct_path() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();

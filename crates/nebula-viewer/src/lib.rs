@@ -40,6 +40,9 @@ pub struct ViewerOptions {
     pub frames: Option<u32>,
     /// With `frames`: save the window's image here before exiting.
     pub screenshot: Option<PathBuf>,
+    /// With `frames`: turn the camera this many degrees about its target after each frame, so
+    /// that every timed frame is a new view (fps while orbiting).
+    pub orbit_degrees: Option<f32>,
     /// Draw the background star field and the ionizing stars.
     pub stars: bool,
 }

@@ -73,6 +73,8 @@ pub struct ViewerApp {
     star_field: Option<(u64, Arc<Vec<nebula::render::stars::Star>>)>,
     ready: bool,
     frames: Option<u32>,
+    /// With --frames: degrees the camera orbits after each frame.
+    orbit_degrees: Option<f32>,
     screenshot: Option<PathBuf>,
     screenshot_requested: bool,
     screenshot_count: u32,
@@ -122,6 +124,7 @@ impl ViewerApp {
             star_field: None,
             ready: false,
             frames: options.frames,
+            orbit_degrees: options.orbit_degrees,
             screenshot: options.screenshot,
             screenshot_requested: false,
             screenshot_count: 0,
@@ -296,6 +299,11 @@ impl ViewerApp {
             // Only --frames runs are timed, and only the frames asked for: later ones overlap the screenshot.
             if self.frames.is_some_and(|n| self.frame_times.len() < n as usize) {
                 self.frame_times.push(took);
+                // Orbiting, the next frame is a new view.
+                if let Some(degrees) = self.orbit_degrees {
+                    rig::orbit(&mut self.scene.camera, degrees.to_radians(), 0.0);
+                    self.dirty.frame = true;
+                }
             }
             if !self.settled() {
                 self.scale = adapted_scale(self.scale, took);

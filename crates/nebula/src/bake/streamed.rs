@@ -82,6 +82,12 @@ impl StreamedBake {
         &self.params
     }
 
+    /// Slice z of the emission (n^2 voxels) into `out`.
+    pub fn slice(&self, z: usize, out: &mut [[f32; 4]], scratch: &mut SliceScratch) {
+        let area = self.size() * self.size();
+        self.emission_slice(&self.depths[z * area..(z + 1) * area], z, out, scratch);
+    }
+
     /// Slice z of the emission, made from slice z of the gas and its depths, into `out`.
     fn emission_slice(&self, depths: &[f32], z: usize, out: &mut [[f32; 4]], scratch: &mut SliceScratch) {
         self.density.slice(z, out, scratch);

@@ -69,10 +69,46 @@ pub fn write(
     let mut bytes = Vec::with_capacity(n * n * 16);
     progress.start(Stage::Write, n as u64);
     for slice in volume.voxels().chunks(n * n) {
-        bytes.clear();
-        bytes.extend(slice.iter().flatten().flat_map(|v| v.to_le_bytes()));
-        out.write_all(&bytes)?;
+        put_slice(out, &mut bytes, slice)?;
         progress.advance(1);
+    }
+    progress.finish();
+    Ok(())
+}
+
+/// One slice of voxels as raw little-endian data, through the reusable buffer `bytes`.
+fn put_slice(out: &mut impl Write, bytes: &mut Vec<u8>, slice: &[[f32; 4]]) -> std::io::Result<()> {
+    bytes.clear();
+    bytes.extend(slice.iter().flatten().flat_map(|v| v.to_le_bytes()));
+    out.write_all(bytes)
+}
+
+/// [`write`] for a volume of side `n` held nowhere whole: `make(z, slice, scratch)` fills slice z
+/// (n^2 voxels). Slices are made a few at a time in parallel, one scratch `S` per thread, and
+/// written in order, so the memory held is a few slices, whatever the volume's size.
+pub fn write_slices<S: Default + Send>(
+    out: &mut impl Write,
+    n: usize,
+    kind: VolumeKind,
+    make: impl Fn(usize, &mut [[f32; 4]], &mut S) + Sync,
+    progress: &dyn Progress,
+) -> std::io::Result<()> {
+    use rayon::prelude::*;
+    let channels = Channels { kind: kind.axis_kind(), labels: kind.labels() };
+    write_header(out, n, kind.name(), Some(channels))?;
+    let batch = 2 * rayon::current_num_threads();
+    let mut slices = vec![vec![[0.0f32; 4]; n * n]; batch.min(n)];
+    let mut bytes = Vec::with_capacity(n * n * 16);
+    progress.start(Stage::Write, n as u64);
+    for first in (0..n).step_by(batch) {
+        let here = &mut slices[..batch.min(n - first)];
+        here.par_iter_mut().enumerate().for_each_init(S::default, |scratch, (k, slice)| {
+            make(first + k, slice, scratch);
+        });
+        for slice in here.iter() {
+            put_slice(out, &mut bytes, slice)?;
+            progress.advance(1);
+        }
     }
     progress.finish();
     Ok(())
@@ -144,6 +180,17 @@ pub fn write_scalar(
     }
     progress.finish();
     Ok(())
+}
+
+/// [`write_slices`] into an already opened atomic file, committed once every slice is written.
+pub fn write_slices_file<S: Default + Send>(
+    file: AtomicFile,
+    n: usize,
+    kind: VolumeKind,
+    make: impl Fn(usize, &mut [[f32; 4]], &mut S) + Sync,
+    progress: &dyn Progress,
+) -> Result<()> {
+    file.write_with(|out| write_slices(out, n, kind, make, progress))
 }
 
 /// Writes a volume into an already opened atomic file and commits it.
@@ -476,6 +523,19 @@ mod tests {
         let path = dir.path().join("v.nrrd");
         std::fs::write(&path, bytes).unwrap();
         path
+    }
+
+    #[test]
+    fn slices_made_in_batches_are_written_like_the_volume() {
+        let gas = crate::GasParams { size: 13, seed: 5, ..crate::GasParams::default() };
+        let density = crate::generate(&gas, &crate::Silent).unwrap();
+        let mut whole = Vec::new();
+        write(&mut whole, &density.0, VolumeKind::Density, &crate::Silent).unwrap();
+        let slices = crate::gas::DensitySlices::new(&gas, &crate::Silent).unwrap();
+        let mut streamed = Vec::new();
+        let make = |z, out: &mut [[f32; 4]], scratch: &mut _| slices.slice(z, out, scratch);
+        write_slices(&mut streamed, 13, VolumeKind::Density, make, &crate::Silent).unwrap();
+        assert!(streamed == whole);
     }
 
     #[test]
