@@ -69,9 +69,15 @@ fn depth_sse(depths: &[u16], volume: &RenderVolume, base: usize, f: __m128) -> f
     }
 }
 
-/// The loop of `march_body`, vectorised, sampling with `fetch`.
+/// Samples fetched ahead of the blend, in a batch.
+const BATCH: usize = 4;
+
+/// The loop of `march_body`, vectorised, sampling with `fetch`. `SHADES` is `march.shades()`:
+/// a loop of its own without the shading keeps every value it carries in registers (with the
+/// shading's code in the loop, the compiler spilled the colour and the sample index to the stack,
+/// and each sample waited on them).
 #[inline(always)]
-fn march(
+fn march<const SHADES: bool>(
     march: &March,
     ray: RaySetup,
     fetch: impl Fn(&RenderVolume, usize, __m128) -> __m128,
@@ -92,40 +98,54 @@ fn march(
         let mut transmittance = 1.0f32;
         let mut k = 0u32;
         let mut evaluated = 0u32;
-        while k < samples {
-            let t = _mm_set1_ps(k as f32 + offset);
-            let p = _mm_min_ps(_mm_max_ps(_mm_add_ps(g0v, _mm_mul_ps(dgv, t)), _mm_setzero_ps()), maxv);
-            // Clamped coordinates are >= 0, so truncation is the floor.
-            let cell = _mm_min_epi32(_mm_cvttps_epi32(p), lastv);
-            let (ix, iy, iz) = (
-                _mm_cvtsi128_si32(cell) as usize,
-                _mm_extract_epi32::<1>(cell) as usize,
-                _mm_extract_epi32::<2>(cell) as usize,
-            );
-            let block = (ix >> BLOCK_SHIFT) + blocks * ((iy >> BLOCK_SHIFT) + blocks * (iz >> BLOCK_SHIFT));
-            if volume.empty[block] {
-                k = next_sample_after_block(volume, [ix, iy, iz], g0, dg, offset, k);
-                continue;
+        let mut fetched = [_mm_setzero_ps(); BATCH];
+        'march: while k < samples {
+            // Up to BATCH samples fetched (and shaded) first: each depends only on its index, so
+            // their loads and blends overlap; a sample in an empty block ends the batch.
+            let mut count = 0;
+            let mut resume = None;
+            while count < BATCH && k + (count as u32) < samples {
+                let at = k + count as u32;
+                let t = _mm_set1_ps(at as f32 + offset);
+                let p = _mm_min_ps(_mm_max_ps(_mm_add_ps(g0v, _mm_mul_ps(dgv, t)), _mm_setzero_ps()), maxv);
+                // Clamped coordinates are >= 0, so truncation is the floor.
+                let cell = _mm_min_epi32(_mm_cvttps_epi32(p), lastv);
+                let (ix, iy, iz) = (
+                    _mm_cvtsi128_si32(cell) as usize,
+                    _mm_extract_epi32::<1>(cell) as usize,
+                    _mm_extract_epi32::<2>(cell) as usize,
+                );
+                let block =
+                    (ix >> BLOCK_SHIFT) + blocks * ((iy >> BLOCK_SHIFT) + blocks * (iz >> BLOCK_SHIFT));
+                if volume.empty[block] {
+                    resume = Some(next_sample_after_block(volume, [ix, iy, iz], g0, dg, offset, at));
+                    break;
+                }
+                let f = _mm_sub_ps(p, _mm_cvtepi32_ps(cell));
+                let base = ix + sy * iy + sz * iz;
+                let mut v = fetch(volume, base, f);
+                if SHADES {
+                    let (mut g, mut raw) = ([0.0f32; 4], [0.0f32; 4]);
+                    _mm_storeu_ps(g.as_mut_ptr(), p);
+                    _mm_storeu_ps(raw.as_mut_ptr(), v);
+                    let depth = |depths: &[u16]| depth_sse(depths, volume, base, f);
+                    let shaded = march.shade(raw, depth, [g[0], g[1], g[2]]);
+                    v = _mm_setr_ps(shaded[0], shaded[1], shaded[2], shaded[3]);
+                }
+                fetched[count] = v;
+                count += 1;
             }
-            k += 1;
-            evaluated += 1;
-            let f = _mm_sub_ps(p, _mm_cvtepi32_ps(cell));
-            let base = ix + sy * iy + sz * iz;
-            let mut v = fetch(volume, base, f);
-            if march.shades() {
-                let (mut g, mut fetched) = ([0.0f32; 4], [0.0f32; 4]);
-                _mm_storeu_ps(g.as_mut_ptr(), p);
-                _mm_storeu_ps(fetched.as_mut_ptr(), v);
-                let depth = |depths: &[u16]| depth_sse(depths, volume, base, f);
-                let shaded = march.shade(fetched, depth, [g[0], g[1], g[2]]);
-                v = _mm_setr_ps(shaded[0], shaded[1], shaded[2], shaded[3]);
+            // Then blended front to back, in order, the one part carried from sample to sample.
+            for &v in &fetched[..count] {
+                evaluated += 1;
+                colour = _mm_add_ps(colour, _mm_mul_ps(_mm_set1_ps(transmittance), _mm_mul_ps(colour_factor, v)));
+                let a = (march.alpha * _mm_cvtss_f32(_mm_permute_ps::<0b11_11_11_11>(v))).min(1.0);
+                transmittance -= transmittance * a;
+                if transmittance < TERMINATION {
+                    break 'march;
+                }
             }
-            colour = _mm_add_ps(colour, _mm_mul_ps(_mm_set1_ps(transmittance), _mm_mul_ps(colour_factor, v)));
-            let a = (march.alpha * _mm_cvtss_f32(_mm_permute_ps::<0b11_11_11_11>(v))).min(1.0);
-            transmittance -= transmittance * a;
-            if transmittance < TERMINATION {
-                break;
-            }
+            k = resume.unwrap_or(k + count as u32);
         }
         let mut out = [0.0f32; 4];
         _mm_storeu_ps(out.as_mut_ptr(), colour);
@@ -136,12 +156,14 @@ fn march(
 
 #[target_feature(enable = "avx2,fma")]
 pub(super) fn march_avx2(m: &March, ray: RaySetup) -> ([f32; 4], u32) {
-    march(m, ray, |v, base, f| trilinear_avx2(v, base, f))
+    let fetch = |v: &RenderVolume, base, f| trilinear_avx2(v, base, f);
+    if m.shades() { march::<true>(m, ray, fetch) } else { march::<false>(m, ray, fetch) }
 }
 
 #[target_feature(enable = "avx512f,avx512dq,avx2,fma")]
 pub(super) fn march_avx512(m: &March, ray: RaySetup) -> ([f32; 4], u32) {
     // A 512-bit first stage (two rows per vector) measured no faster: the same kernel, with
     // AVX-512's encodings and registers.
-    march(m, ray, |v, base, f| trilinear_avx2(v, base, f))
+    let fetch = |v: &RenderVolume, base, f| trilinear_avx2(v, base, f);
+    if m.shades() { march::<true>(m, ray, fetch) } else { march::<false>(m, ray, fetch) }
 }
