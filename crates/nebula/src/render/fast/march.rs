@@ -81,16 +81,33 @@ impl March<'_> {
         })
     }
 
-    /// Marches one ray: its pixel and the samples it evaluated (for cycles per sample).
-    pub(super) fn ray(&self, level: Level, ray: RaySetup) -> ([f32; 4], u32) {
-        match level {
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: the level is supported by this CPU (checked).
-            Level::Avx512 if level.is_supported() => unsafe { super::x86::march_avx512(self, ray) },
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: as above.
-            Level::Avx2 if level.is_supported() => unsafe { super::x86::march_avx2(self, ray) },
-            _ => march_body(self, ray.g0, ray.dg, ray.offset, ray.samples, trilinear_scalar),
+    /// Marches a tile's rays (`None` for a ray that misses the cube): each pixel and the samples
+    /// it evaluated (for cycles per sample), into `out`. The vector levels march the tile's rays
+    /// together ([`super::x86::TileRay`]); each ray's result is what it would be alone.
+    pub(super) fn tile(&self, level: Level, rays: &[Option<RaySetup>], out: &mut [([f32; 4], u32)]) {
+        #[cfg(target_arch = "x86_64")]
+        if matches!(level, Level::Avx512 | Level::Avx2) && level.is_supported() {
+            let mut marching: Vec<super::x86::TileRay> =
+                rays.iter().flatten().map(|&ray| super::x86::TileRay::new(ray)).collect();
+            match level {
+                // SAFETY: the level is supported by this CPU (checked).
+                Level::Avx512 => unsafe { super::x86::march_avx512(self, &mut marching) },
+                // SAFETY: as above.
+                _ => unsafe { super::x86::march_avx2(self, &mut marching) },
+            }
+            let mut results = marching.iter().map(super::x86::TileRay::result);
+            for (ray, pixel) in rays.iter().zip(out.iter_mut()) {
+                *pixel = match ray {
+                    Some(_) => results.next().expect("one result a ray"),
+                    None => ([0.0; 4], 0),
+                };
+            }
+            return;
+        }
+        for (ray, pixel) in rays.iter().zip(out.iter_mut()) {
+            *pixel = ray.map_or(([0.0; 4], 0), |ray| {
+                march_body(self, ray.g0, ray.dg, ray.offset, ray.samples, trilinear_scalar)
+            });
         }
     }
 }

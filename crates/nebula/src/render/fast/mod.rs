@@ -91,14 +91,24 @@ pub fn render_counted(
         .map(|(band, rows)| {
             let rows_here = rows.len() / width;
             let mut samples = 0u64;
+            let (mut setups, mut results) =
+                (Vec::with_capacity(BAND * BAND), vec![([0.0; 4], 0); BAND * BAND]);
             // Tiles of 8x8 pixels keep neighbouring rays, which read the same voxels, together.
             for tile_x in (0..width).step_by(BAND) {
+                let columns = tile_x..(tile_x + BAND).min(width);
+                setups.clear();
                 for r in 0..rows_here {
                     let j = (band * BAND + r) as u32;
-                    for i in tile_x..(tile_x + BAND).min(width) {
+                    for i in columns.clone() {
                         let offset = if params.jitter { jitter_offset(i as u32, j) } else { 0.5 };
-                        let ray = march.setup(rays.eye(), rays.direction(i as u32, j), offset);
-                        let (pixel, evaluated) = ray.map_or(([0.0; 4], 0), |ray| march.ray(level, ray));
+                        setups.push(march.setup(rays.eye(), rays.direction(i as u32, j), offset));
+                    }
+                }
+                march.tile(level, &setups, &mut results);
+                let mut tile = results.iter();
+                for r in 0..rows_here {
+                    for i in columns.clone() {
+                        let &(pixel, evaluated) = tile.next().expect("one result a pixel");
                         rows[r * width + i] = pixel;
                         samples += u64::from(evaluated);
                     }

@@ -70,100 +70,149 @@ fn depth_sse(depths: &[u16], volume: &RenderVolume, base: usize, f: __m128) -> f
 }
 
 /// Samples fetched ahead of the blend, in a batch.
-const BATCH: usize = 4;
+const BATCH: usize = 8;
 
-/// The loop of `march_body`, vectorised, sampling with `fetch`. `SHADES` is `march.shades()`:
-/// a loop of its own without the shading keeps every value it carries in registers (with the
-/// shading's code in the loop, the compiler spilled the colour and the sample index to the stack,
-/// and each sample waited on them).
+/// One ray of a tile being marched: where its samples lie and what it has gathered so far.
+pub(super) struct TileRay {
+    g0: __m128,
+    dg: __m128,
+    setup: RaySetup,
+    /// The next sample's index.
+    k: u32,
+    evaluated: u32,
+    colour: __m128,
+    transmittance: f32,
+    done: bool,
+}
+
+impl TileRay {
+    pub(super) fn new(setup: RaySetup) -> Self {
+        let RaySetup { g0, dg, samples, .. } = setup;
+        // SAFETY: SSE is part of the x86-64 baseline.
+        unsafe {
+            TileRay {
+                g0: _mm_setr_ps(g0.x, g0.y, g0.z, 0.0),
+                dg: _mm_setr_ps(dg.x, dg.y, dg.z, 0.0),
+                setup,
+                k: 0,
+                evaluated: 0,
+                colour: _mm_setzero_ps(),
+                transmittance: 1.0,
+                done: samples == 0,
+            }
+        }
+    }
+
+    /// The pixel and the samples evaluated, once done.
+    pub(super) fn result(&self) -> ([f32; 4], u32) {
+        let mut out = [0.0f32; 4];
+        // SAFETY: SSE is part of the x86-64 baseline.
+        unsafe { _mm_storeu_ps(out.as_mut_ptr(), self.colour) };
+        out[3] = 1.0 - self.transmittance;
+        (out, self.evaluated)
+    }
+}
+
+/// The loop of `march_body`, vectorised, sampling with `fetch`, for a tile's rays at once: each
+/// ray in turn goes one batch further, so that the tile's rays read the same part of the volume
+/// while it is in cache, and the rays' independent work overlaps. Every ray computes what it
+/// would alone, in the same order. `SHADES` is `march.shades()`: a loop of its own without the
+/// shading keeps the values it carries in registers.
 #[inline(always)]
-fn march<const SHADES: bool>(
+fn march_tile<const SHADES: bool>(
     march: &March,
-    ray: RaySetup,
+    rays: &mut [TileRay],
     fetch: impl Fn(&RenderVolume, usize, __m128) -> __m128,
-) -> ([f32; 4], u32) {
+) {
+    let mut active = rays.iter().filter(|r| !r.done).count();
+    while active > 0 {
+        for ray in rays.iter_mut().filter(|r| !r.done) {
+            advance::<SHADES>(march, ray, &fetch);
+            active -= usize::from(ray.done);
+        }
+    }
+}
+
+/// One batch of a ray: up to [`BATCH`] samples fetched (and shaded) first, each depending only on
+/// its index, so that their loads and blends overlap (a sample in an empty block ends the
+/// batch); then blended front to back, in order, the one part carried from sample to sample.
+#[inline(always)]
+fn advance<const SHADES: bool>(
+    march: &March,
+    ray: &mut TileRay,
+    fetch: &impl Fn(&RenderVolume, usize, __m128) -> __m128,
+) {
     let volume = march.volume;
     let n = volume.size;
     let (sy, sz) = (volume.stride_y, volume.stride_z);
     let blocks = volume.blocks_per_axis;
-    let RaySetup { g0, dg, offset, samples } = ray;
+    let RaySetup { g0, dg, offset, samples } = ray.setup;
+    let k = ray.k;
     // SAFETY (all intrinsics below): SSE4.1 is part of every level this is compiled for.
     unsafe {
-        let g0v = _mm_setr_ps(g0.x, g0.y, g0.z, 0.0);
-        let dgv = _mm_setr_ps(dg.x, dg.y, dg.z, 0.0);
         let maxv = _mm_set1_ps((n - 1) as f32);
         let lastv = _mm_set1_epi32((n - 2) as i32);
-        let colour_factor = _mm_setr_ps(march.colour[0], march.colour[1], march.colour[2], 0.0);
-        let mut colour = _mm_setzero_ps();
-        let mut transmittance = 1.0f32;
-        let mut k = 0u32;
-        let mut evaluated = 0u32;
         let mut fetched = [_mm_setzero_ps(); BATCH];
-        'march: while k < samples {
-            // Up to BATCH samples fetched (and shaded) first: each depends only on its index, so
-            // their loads and blends overlap; a sample in an empty block ends the batch.
-            let mut count = 0;
-            let mut resume = None;
-            while count < BATCH && k + (count as u32) < samples {
-                let at = k + count as u32;
-                let t = _mm_set1_ps(at as f32 + offset);
-                let p = _mm_min_ps(_mm_max_ps(_mm_add_ps(g0v, _mm_mul_ps(dgv, t)), _mm_setzero_ps()), maxv);
-                // Clamped coordinates are >= 0, so truncation is the floor.
-                let cell = _mm_min_epi32(_mm_cvttps_epi32(p), lastv);
-                let (ix, iy, iz) = (
-                    _mm_cvtsi128_si32(cell) as usize,
-                    _mm_extract_epi32::<1>(cell) as usize,
-                    _mm_extract_epi32::<2>(cell) as usize,
-                );
-                let block =
-                    (ix >> BLOCK_SHIFT) + blocks * ((iy >> BLOCK_SHIFT) + blocks * (iz >> BLOCK_SHIFT));
-                if volume.empty[block] {
-                    resume = Some(next_sample_after_block(volume, [ix, iy, iz], g0, dg, offset, at));
-                    break;
-                }
-                let f = _mm_sub_ps(p, _mm_cvtepi32_ps(cell));
-                let base = ix + sy * iy + sz * iz;
-                let mut v = fetch(volume, base, f);
-                if SHADES {
-                    let (mut g, mut raw) = ([0.0f32; 4], [0.0f32; 4]);
-                    _mm_storeu_ps(g.as_mut_ptr(), p);
-                    _mm_storeu_ps(raw.as_mut_ptr(), v);
-                    let depth = |depths: &[u16]| depth_sse(depths, volume, base, f);
-                    let shaded = march.shade(raw, depth, [g[0], g[1], g[2]]);
-                    v = _mm_setr_ps(shaded[0], shaded[1], shaded[2], shaded[3]);
-                }
-                fetched[count] = v;
-                count += 1;
+        let mut count = 0;
+        let mut resume = None;
+        while count < BATCH && k + (count as u32) < samples {
+            let at = k + count as u32;
+            let t = _mm_set1_ps(at as f32 + offset);
+            let p = _mm_min_ps(_mm_max_ps(_mm_add_ps(ray.g0, _mm_mul_ps(ray.dg, t)), _mm_setzero_ps()), maxv);
+            // Clamped coordinates are >= 0, so truncation is the floor.
+            let cell = _mm_min_epi32(_mm_cvttps_epi32(p), lastv);
+            let (ix, iy, iz) = (
+                _mm_cvtsi128_si32(cell) as usize,
+                _mm_extract_epi32::<1>(cell) as usize,
+                _mm_extract_epi32::<2>(cell) as usize,
+            );
+            let block = (ix >> BLOCK_SHIFT) + blocks * ((iy >> BLOCK_SHIFT) + blocks * (iz >> BLOCK_SHIFT));
+            if volume.empty[block] {
+                resume = Some(next_sample_after_block(volume, [ix, iy, iz], g0, dg, offset, at));
+                break;
             }
-            // Then blended front to back, in order, the one part carried from sample to sample.
-            for &v in &fetched[..count] {
-                evaluated += 1;
-                colour = _mm_add_ps(colour, _mm_mul_ps(_mm_set1_ps(transmittance), _mm_mul_ps(colour_factor, v)));
-                let a = (march.alpha * _mm_cvtss_f32(_mm_permute_ps::<0b11_11_11_11>(v))).min(1.0);
-                transmittance -= transmittance * a;
-                if transmittance < TERMINATION {
-                    break 'march;
-                }
+            let f = _mm_sub_ps(p, _mm_cvtepi32_ps(cell));
+            let base = ix + sy * iy + sz * iz;
+            let mut v = fetch(volume, base, f);
+            if SHADES {
+                let (mut g, mut raw) = ([0.0f32; 4], [0.0f32; 4]);
+                _mm_storeu_ps(g.as_mut_ptr(), p);
+                _mm_storeu_ps(raw.as_mut_ptr(), v);
+                let depth = |depths: &[u16]| depth_sse(depths, volume, base, f);
+                let shaded = march.shade(raw, depth, [g[0], g[1], g[2]]);
+                v = _mm_setr_ps(shaded[0], shaded[1], shaded[2], shaded[3]);
             }
-            k = resume.unwrap_or(k + count as u32);
+            fetched[count] = v;
+            count += 1;
         }
-        let mut out = [0.0f32; 4];
-        _mm_storeu_ps(out.as_mut_ptr(), colour);
-        out[3] = 1.0 - transmittance;
-        (out, evaluated)
+        let colour_factor = _mm_setr_ps(march.colour[0], march.colour[1], march.colour[2], 0.0);
+        let (mut colour, mut transmittance) = (ray.colour, ray.transmittance);
+        for &v in &fetched[..count] {
+            ray.evaluated += 1;
+            colour = _mm_add_ps(colour, _mm_mul_ps(_mm_set1_ps(transmittance), _mm_mul_ps(colour_factor, v)));
+            let a = (march.alpha * _mm_cvtss_f32(_mm_permute_ps::<0b11_11_11_11>(v))).min(1.0);
+            transmittance -= transmittance * a;
+            if transmittance < TERMINATION {
+                ray.done = true;
+                break;
+            }
+        }
+        (ray.colour, ray.transmittance) = (colour, transmittance);
+        ray.k = resume.unwrap_or(k + count as u32);
+        ray.done |= ray.k >= samples;
     }
 }
 
 #[target_feature(enable = "avx2,fma")]
-pub(super) fn march_avx2(m: &March, ray: RaySetup) -> ([f32; 4], u32) {
+pub(super) fn march_avx2(m: &March, rays: &mut [TileRay]) {
     let fetch = |v: &RenderVolume, base, f| trilinear_avx2(v, base, f);
-    if m.shades() { march::<true>(m, ray, fetch) } else { march::<false>(m, ray, fetch) }
+    if m.shades() { march_tile::<true>(m, rays, fetch) } else { march_tile::<false>(m, rays, fetch) }
 }
 
 #[target_feature(enable = "avx512f,avx512dq,avx2,fma")]
-pub(super) fn march_avx512(m: &March, ray: RaySetup) -> ([f32; 4], u32) {
+pub(super) fn march_avx512(m: &March, rays: &mut [TileRay]) {
     // A 512-bit first stage (two rows per vector) measured no faster: the same kernel, with
     // AVX-512's encodings and registers.
     let fetch = |v: &RenderVolume, base, f| trilinear_avx2(v, base, f);
-    if m.shades() { march::<true>(m, ray, fetch) } else { march::<false>(m, ray, fetch) }
+    if m.shades() { march_tile::<true>(m, rays, fetch) } else { march_tile::<false>(m, rays, fetch) }
 }
