@@ -26,21 +26,63 @@ fn rows(volume: &RenderVolume, base: usize) -> [__m128i; 4] {
     }
 }
 
-/// Trilinear blend with 256-bit vectors; `f` holds (fx, fy, fz, _).
+/// Trilinear blend with 256-bit vectors, with the fractions (fx, fy, fz).
 #[inline]
 #[target_feature(enable = "avx2")]
-fn trilinear_avx2(volume: &RenderVolume, base: usize, f: __m128) -> __m128 {
+fn trilinear_avx2(volume: &RenderVolume, base: usize, [fx, fy, fz]: [f32; 3]) -> __m128 {
     let [a, b, c, d] = rows(volume, base);
     let widen = |raw| _mm256_cvtepi32_ps(_mm256_cvtepu16_epi32(raw));
     let (r00, r10, r01, r11) = (widen(a), widen(b), widen(c), widen(d));
-    let fz = _mm256_broadcastss_ps(_mm_permute_ps::<0b10_10_10_10>(f));
-    let fy = _mm256_broadcastss_ps(_mm_permute_ps::<0b01_01_01_01>(f));
+    let (fz, fy) = (_mm256_set1_ps(fz), _mm256_set1_ps(fy));
     let y0 = _mm256_add_ps(r00, _mm256_mul_ps(fz, _mm256_sub_ps(r01, r00)));
     let y1 = _mm256_add_ps(r10, _mm256_mul_ps(fz, _mm256_sub_ps(r11, r10)));
     let x = _mm256_add_ps(y0, _mm256_mul_ps(fy, _mm256_sub_ps(y1, y0)));
     let (lo, hi) = (_mm256_castps256_ps128(x), _mm256_extractf128_ps::<1>(x));
-    let fx = _mm_permute_ps::<0>(f);
-    _mm_add_ps(lo, _mm_mul_ps(fx, _mm_sub_ps(hi, lo)))
+    _mm_add_ps(lo, _mm_mul_ps(_mm_set1_ps(fx), _mm_sub_ps(hi, lo)))
+}
+
+/// The addressing of a batch of [`BATCH`] samples, in lanes: per sample its grid position, its
+/// cell, its fractions and its empty-block index. The same operations, lane by lane, as one
+/// sample's position, clamp and truncation in a 128-bit vector.
+struct Addresses {
+    p: [[f32; BATCH]; 3],
+    cell: [[i32; BATCH]; 3],
+    f: [[f32; BATCH]; 3],
+    block: [i32; BATCH],
+}
+
+/// [`Addresses`] of samples k..k + BATCH of a ray at g0 + (k + offset) dg.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn addresses(g0: [f32; 3], dg: [f32; 3], k: u32, offset: f32, n: usize, blocks: usize) -> Addresses {
+    let lanes = _mm256_add_epi32(_mm256_set1_epi32(k as i32), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
+    let t = _mm256_add_ps(_mm256_cvtepi32_ps(lanes), _mm256_set1_ps(offset));
+    let (max, last) = (_mm256_set1_ps((n - 1) as f32), _mm256_set1_epi32((n - 2) as i32));
+    let mut out =
+        Addresses { p: [[0.0; BATCH]; 3], cell: [[0; BATCH]; 3], f: [[0.0; BATCH]; 3], block: [0; BATCH] };
+    let mut cells = [_mm256_setzero_si256(); 3];
+    for a in 0..3 {
+        let along = _mm256_add_ps(_mm256_set1_ps(g0[a]), _mm256_mul_ps(_mm256_set1_ps(dg[a]), t));
+        let p = _mm256_min_ps(_mm256_max_ps(along, _mm256_setzero_ps()), max);
+        // Clamped coordinates are >= 0, so truncation is the floor.
+        let cell = _mm256_min_epi32(_mm256_cvttps_epi32(p), last);
+        let f = _mm256_sub_ps(p, _mm256_cvtepi32_ps(cell));
+        // SAFETY: each store writes BATCH (eight) lanes into an array of BATCH.
+        unsafe {
+            _mm256_storeu_ps(out.p[a].as_mut_ptr(), p);
+            _mm256_storeu_si256(out.cell[a].as_mut_ptr().cast(), cell);
+            _mm256_storeu_ps(out.f[a].as_mut_ptr(), f);
+        }
+        cells[a] = _mm256_srli_epi32::<{ BLOCK_SHIFT as i32 }>(cell);
+    }
+    let b = _mm256_set1_epi32(blocks as i32);
+    let block = _mm256_add_epi32(
+        cells[0],
+        _mm256_mullo_epi32(b, _mm256_add_epi32(cells[1], _mm256_mullo_epi32(b, cells[2]))),
+    );
+    // SAFETY: as above.
+    unsafe { _mm256_storeu_si256(out.block.as_mut_ptr().cast(), block) };
+    out
 }
 
 /// `march::depth_scalar` in one vector: the eight corners' depths as four pairs of neighbours
@@ -74,8 +116,6 @@ const BATCH: usize = 8;
 
 /// One ray of a tile being marched: where its samples lie and what it has gathered so far.
 pub(super) struct TileRay {
-    g0: __m128,
-    dg: __m128,
     setup: RaySetup,
     /// The next sample's index.
     k: u32,
@@ -87,18 +127,15 @@ pub(super) struct TileRay {
 
 impl TileRay {
     pub(super) fn new(setup: RaySetup) -> Self {
-        let RaySetup { g0, dg, samples, .. } = setup;
         // SAFETY: SSE is part of the x86-64 baseline.
         unsafe {
             TileRay {
-                g0: _mm_setr_ps(g0.x, g0.y, g0.z, 0.0),
-                dg: _mm_setr_ps(dg.x, dg.y, dg.z, 0.0),
                 setup,
                 k: 0,
                 evaluated: 0,
                 colour: _mm_setzero_ps(),
                 transmittance: 1.0,
-                done: samples == 0,
+                done: setup.samples == 0,
             }
         }
     }
@@ -122,7 +159,7 @@ impl TileRay {
 fn march_tile<const SHADES: bool>(
     march: &March,
     rays: &mut [TileRay],
-    fetch: impl Fn(&RenderVolume, usize, __m128) -> __m128,
+    fetch: impl Fn(&RenderVolume, usize, [f32; 3]) -> __m128,
 ) {
     let mut active = rays.iter().filter(|r| !r.done).count();
     while active > 0 {
@@ -140,7 +177,7 @@ fn march_tile<const SHADES: bool>(
 fn advance<const SHADES: bool>(
     march: &March,
     ray: &mut TileRay,
-    fetch: &impl Fn(&RenderVolume, usize, __m128) -> __m128,
+    fetch: &impl Fn(&RenderVolume, usize, [f32; 3]) -> __m128,
 ) {
     let volume = march.volume;
     let n = volume.size;
@@ -148,38 +185,29 @@ fn advance<const SHADES: bool>(
     let blocks = volume.blocks_per_axis;
     let RaySetup { g0, dg, offset, samples } = ray.setup;
     let k = ray.k;
-    // SAFETY (all intrinsics below): SSE4.1 is part of every level this is compiled for.
+    // SAFETY (all intrinsics below): AVX2 is part of every level this is compiled for.
     unsafe {
-        let maxv = _mm_set1_ps((n - 1) as f32);
-        let lastv = _mm_set1_epi32((n - 2) as i32);
+        let at = addresses(g0.to_array(), dg.to_array(), k, offset, n, blocks);
         let mut fetched = [_mm_setzero_ps(); BATCH];
         let mut count = 0;
         let mut resume = None;
-        while count < BATCH && k + (count as u32) < samples {
-            let at = k + count as u32;
-            let t = _mm_set1_ps(at as f32 + offset);
-            let p = _mm_min_ps(_mm_max_ps(_mm_add_ps(ray.g0, _mm_mul_ps(ray.dg, t)), _mm_setzero_ps()), maxv);
-            // Clamped coordinates are >= 0, so truncation is the floor.
-            let cell = _mm_min_epi32(_mm_cvttps_epi32(p), lastv);
-            let (ix, iy, iz) = (
-                _mm_cvtsi128_si32(cell) as usize,
-                _mm_extract_epi32::<1>(cell) as usize,
-                _mm_extract_epi32::<2>(cell) as usize,
-            );
-            let block = (ix >> BLOCK_SHIFT) + blocks * ((iy >> BLOCK_SHIFT) + blocks * (iz >> BLOCK_SHIFT));
-            if volume.empty[block] {
-                resume = Some(next_sample_after_block(volume, [ix, iy, iz], g0, dg, offset, at));
+        let todo = (samples - k).min(BATCH as u32) as usize;
+        while count < todo {
+            let i = count;
+            let [ix, iy, iz] = [0, 1, 2].map(|a| at.cell[a][i] as usize);
+            if volume.empty[at.block[i] as usize] {
+                resume = Some(next_sample_after_block(volume, [ix, iy, iz], g0, dg, offset, k + i as u32));
                 break;
             }
-            let f = _mm_sub_ps(p, _mm_cvtepi32_ps(cell));
+            let f = [at.f[0][i], at.f[1][i], at.f[2][i]];
             let base = ix + sy * iy + sz * iz;
             let mut v = fetch(volume, base, f);
             if SHADES {
-                let (mut g, mut raw) = ([0.0f32; 4], [0.0f32; 4]);
-                _mm_storeu_ps(g.as_mut_ptr(), p);
+                let mut raw = [0.0f32; 4];
                 _mm_storeu_ps(raw.as_mut_ptr(), v);
+                let f = _mm_setr_ps(f[0], f[1], f[2], 0.0);
                 let depth = |depths: &[u16]| depth_sse(depths, volume, base, f);
-                let shaded = march.shade(raw, depth, [g[0], g[1], g[2]]);
+                let shaded = march.shade(raw, depth, [at.p[0][i], at.p[1][i], at.p[2][i]]);
                 v = _mm_setr_ps(shaded[0], shaded[1], shaded[2], shaded[3]);
             }
             fetched[count] = v;
