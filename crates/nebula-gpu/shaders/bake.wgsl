@@ -161,7 +161,7 @@ fn voxel_index(g: vec3<i32>) -> u32 {
     return u32(g.x) + u.size * (u32(g.y) + u.size * u32(g.z));
 }
 
-// `nebula::bake::sweep::MeanOpacity::depth_row` and `nebula::bake::combine`: this star's optical
+// `nebula::bake::sweep::Octant::write_depths` and `nebula::bake::combine`: this star's optical
 // depth over its reach, folded into the smallest so far.
 @compute @workgroup_size(4, 4, 4)
 fn combine(@builtin(global_invocation_id) id: vec3<u32>) {

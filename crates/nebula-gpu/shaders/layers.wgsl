@@ -94,7 +94,7 @@ fn layer_voxel(len: vec3<i32>, shift: vec3<i32>, l: i32, phase: u32, t_in: i32) 
 }
 
 
-// `nebula::bake::sweep::Octant::sweep` (in bake.wgsl) or `nebula::bake::photoionization::Octant::sweep`
+// `nebula::bake::sweep::Octant::sweep_layer` (in bake.wgsl) or `nebula::bake::photoionization::Octant::sweep`
 // (in photoionization.wgsl), one phase of one layer of every octant at a time, in the order of
 // `nebula::bake::schedule::layer_voxel`.
 @compute @workgroup_size(64)

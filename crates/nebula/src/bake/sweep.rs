@@ -152,7 +152,7 @@ pub(crate) fn fold_depths(
                 .for_each(|(octant, window)| octant.sweep_layer(c, window, kappa_at, kappa_star));
             let z = z_side.index(c);
             for (octant, window) in &octants {
-                octant.write_depths(c, window, grid_star, reach, &mut out[z - first]);
+                octant.write_depths(c, window, grid_star, reach, out[z - first]);
             }
             progress.advance(1);
         }

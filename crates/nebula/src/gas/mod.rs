@@ -205,9 +205,8 @@ impl Finish {
             for (x, voxel) in row.iter_mut().enumerate() {
                 let px = voxel_centre(x, n);
                 let f = fade((px * px + py * py + pz * pz).sqrt(), self.fade_radius);
-                for c in 0..4 {
-                    let (offset, inv) = self.normalise[c];
-                    voxel[c] = self.contrast.apply(((voxel[c] - offset) * inv).max(0.0)) * f * self.scale[c];
+                for ((v, (offset, inv)), scale) in voxel.iter_mut().zip(self.normalise).zip(self.scale) {
+                    *v = self.contrast.apply(((*v - offset) * inv).max(0.0)) * f * scale;
                 }
             }
         }
