@@ -2,7 +2,11 @@
 # Frame time of `nebula render --preset thesis` against VTK's vtkFixedPointVolumeRayCastMapper on
 # the same exported emission volume, image size, camera and sample distance, in one run.
 #
-#   bench/vtk_compare.sh [SIZE] [FRAMES]        (defaults: 256, 5)
+#   bench/vtk_compare.sh [SIZE] [FRAMES] [dense]        (defaults: 256, 5)
+#
+# With `dense`, the volume is the issue's dense peer instead of the baked emission: RGB = 2 x the
+# H, O, S densities and A = H + O + S (the exported density, converted by bench/dense_volume.py),
+# so that nearly every sample in the gas is evaluated.
 #
 # Makes its own Python virtual environment under bench/.venv (pip install vtk numpy) and builds
 # nebula in release mode. Prints both median frame times and their ratio.
@@ -23,6 +27,10 @@ cargo build --release --quiet
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 target/release/nebula export emission --size "$size" --quiet -o "$work/emission.nrrd"
+if [ "${3:-}" = dense ]; then
+  target/release/nebula export density --size "$size" --quiet -o "$work/density.nrrd"
+  bench/.venv/bin/python bench/dense_volume.py "$work/density.nrrd" "$work/emission.nrrd"
+fi
 
 ours=$(target/release/nebula render --emission "$work/emission.nrrd" --preset thesis \
   --width "$width" --height "$height" --eye "$eye" --fov "$fov" --repeat "$frames" --timings --quiet \
@@ -30,7 +38,7 @@ ours=$(target/release/nebula render --emission "$work/emission.nrrd" --preset th
 vtk_line=$(bench/.venv/bin/python bench/vtk_render.py "$work/emission.nrrd" "$width" "$height" "$frames" "$eye" "$fov" 2>/dev/null | grep '^vtk ')
 theirs=$(echo "$vtk_line" | awk '{ print $2 }')
 
-echo "volume ${size}^3, image ${width}x${height}, step 2/200, $(nproc) cores, median of $frames frames"
+echo "volume ${size}^3${3:+ ($3)}, image ${width}x${height}, step 2/200, $(nproc) cores, median of $frames frames"
 echo "nebula (fast ray caster): ${ours} s/frame"
 echo "VTK fixed-point ray cast: ${theirs} s/frame ($(echo "$vtk_line" | awk '{ print $4 }'))"
 awk -v a="$theirs" -v b="$ours" 'BEGIN { printf "ratio VTK / nebula: %.1fx\n", a / b }'
