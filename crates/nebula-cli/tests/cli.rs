@@ -893,6 +893,29 @@ fn the_viewer_opens_a_window_and_shows_the_nebula() {
 }
 
 #[test]
+fn the_viewer_orbits_between_timed_frames() {
+    // `--orbit` turns the camera after each timed frame: the frames are new views, reported as
+    // usual, and the last one differs from the unmoved view's.
+    let dir = tempfile::tempdir().unwrap();
+    let Some(still) =
+        view_under_xvfb(dir.path(), &["--cpu", "--preset", "thesis", "--screenshot", "still.png"])
+    else {
+        return;
+    };
+    assert_ok(&still);
+    let orbit = ["--cpu", "--preset", "thesis", "--orbit", "60", "--screenshot", "orbit.png"];
+    let out = view_under_xvfb(dir.path(), &orbit).expect("xvfb-run was found above");
+    assert_ok(&out);
+    assert!(stderr(&out).contains("frames: 3 on the CPU"), "{}", stderr(&out));
+    let (_, _, a) = decode(&dir.path().join("still.png"));
+    let (_, _, b) = decode(&dir.path().join("orbit.png"));
+    let changed = a.chunks(3).zip(b.chunks(3)).filter(|(p, q)| p != q).count();
+    assert!(changed > a.len() / 3 / 20, "the orbit did not move the view: {changed} pixels changed");
+    let refused = nebula(dir.path(), &["view", "--orbit", "5"]);
+    assert_eq!(refused.status.code(), Some(2), "--orbit without --frames: {}", stderr(&refused));
+}
+
+#[test]
 fn the_viewer_survives_resizing_hiding_and_input() {
     if !have_tool("xvfb-run") || !have_tool("xdotool") {
         return;
