@@ -169,9 +169,10 @@ pub struct SkyboxArgs {
     pub gpu: bool,
     /// Make the gas slice by slice and keep neither it nor the emission whole: about 8 bytes a
     /// voxel instead of 40, for the noise evaluated four times. The default where the volumes
-    /// held whole would pass 1 GiB (above about 320^3). The image is the same, bit for bit. Only
-    /// for what reads the gas slice by slice: no --warp, no --star auto, --fronts 0, a camera not
-    /// framed, the thesis model by the sweep, on the CPU (as under --preset thesis).
+    /// held whole would pass 1 GiB (above about 320^3). The gas and its light are the same, bit
+    /// for bit (drawn ionizing stars are dimmed through the caster's 16-bit copy). Only for what
+    /// reads the gas slice by slice: no --warp, no --star auto, --fronts 0, a camera not framed,
+    /// the thesis model by the sweep, on the CPU (as under --preset thesis).
     #[arg(long)]
     pub low_memory: bool,
     /// Draw no stars: neither the background field nor the ionizing stars.
@@ -263,9 +264,10 @@ pub struct RenderArgs {
     pub gpu: bool,
     /// Make the gas slice by slice and keep neither it nor the emission whole: about 8 bytes a
     /// voxel instead of 40, for the noise evaluated four times. The default where the volumes
-    /// held whole would pass 1 GiB (above about 320^3). The image is the same, bit for bit. Only
-    /// for what reads the gas slice by slice: no --warp, no --star auto, --fronts 0, a camera not
-    /// framed, the thesis model by the sweep, on the CPU (as under --preset thesis).
+    /// held whole would pass 1 GiB (above about 320^3). The gas and its light are the same, bit
+    /// for bit (drawn ionizing stars are dimmed through the caster's 16-bit copy). Only for what
+    /// reads the gas slice by slice: no --warp, no --star auto, --fronts 0, a camera not framed,
+    /// the thesis model by the sweep, on the CPU (as under --preset thesis).
     #[arg(long)]
     pub low_memory: bool,
     /// Render the frame this many times and report the median frame time with --timings.

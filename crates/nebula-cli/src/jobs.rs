@@ -294,12 +294,15 @@ pub(crate) fn save_scene(
 pub fn export_density(args: ExportDensityArgs) -> Result<(), Failure> {
     let gas = config::gas(&args.gas, args.preset)?;
     let format = VolumeFormat::of(&args.output)?;
-    let why_not = [(gas.warp > 0.0, "--warp above 0"), (format.is_vdb(), VDB_READS_WHOLE)];
+    let why_not = [
+        (gas.warp > 0.0, "--warp above 0", "--warp 0"),
+        (format.is_vdb(), VDB_READS_WHOLE.1, VDB_READS_WHOLE.2),
+    ];
     let streams = streams_unless(&why_not, args.low_memory, || {
         memory::job_bytes(gas.size, Peak::OneVolume, None).is_none_or(|b| b > STREAM_ABOVE)
     })?;
     // Streamed, a few slices at a time are held.
-    let peak = if streams { Peak::Streamed } else { Peak::OneVolume };
+    let peak = if streams { Peak::Slices } else { Peak::OneVolume };
     check_memory(gas.size, &[peak], None, || format!("--size {}", gas.size))?;
     let output = open_output(&args.output)?;
 
@@ -323,10 +326,8 @@ pub fn export_emission(args: ExportEmissionArgs) -> Result<(), Failure> {
     let source =
         Source::new(&s.gas, &s.bake, s.preset, s.density.as_deref(), None)?.low_memory(args.low_memory)?;
     let format = VolumeFormat::of(&args.output)?;
-    if format.is_vdb() && args.low_memory {
-        return Err(Failure(format!(
-            "--low-memory: cannot stream with {VDB_READS_WHOLE}; expected -o FILE.nrrd"
-        )));
+    if format.is_vdb() {
+        streams_unless(&[VDB_READS_WHOLE], args.low_memory, || false)?;
     }
     let streams = !format.is_vdb() && source.streams(false, false, false)?;
     source.check_memory(None, false, streams)?;
@@ -374,20 +375,24 @@ enum VolumeFormat {
     Vdb,
 }
 
-/// Why a VDB export cannot stream.
-const VDB_READS_WHOLE: &str = "a .vdb output (the VDB writer reads the volume whole)";
+/// Why a VDB export cannot stream, and what can.
+const VDB_READS_WHOLE: Unstreamable =
+    (true, "a .vdb output (the VDB writer reads the volume whole)", "-o FILE.nrrd");
+
+/// Whether a reason to hold the volumes whole applies, the reason, and what would stream.
+pub(crate) type Unstreamable = (bool, &'static str, &'static str);
 
 /// Whether a job streams: refused, naming why, where `--low-memory` asks but a reason in
 /// `why_not` applies; otherwise where it asks, or `large()`.
 pub(crate) fn streams_unless(
-    why_not: &[(bool, &str)],
+    why_not: &[Unstreamable],
     low_memory: bool,
     large: impl FnOnce() -> bool,
 ) -> Result<bool, Failure> {
-    match why_not.iter().find(|(applies, _)| *applies) {
-        Some((_, why)) if low_memory => Err(Failure(format!(
-            "--low-memory: cannot stream with {why}; expected the thesis pipeline's generated gas (as under --preset thesis)"
-        ))),
+    match why_not.iter().find(|(applies, _, _)| *applies) {
+        Some((_, why, instead)) if low_memory => {
+            Err(Failure(format!("--low-memory: cannot stream with {why}; expected {instead}")))
+        }
         Some(_) => Ok(false),
         None => Ok(low_memory || large()),
     }

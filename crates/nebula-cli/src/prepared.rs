@@ -114,7 +114,7 @@ impl Source {
                 bake.low_memory = on;
             }
             Source::Emission { .. } if on => {
-                streams_unless(&[(true, "--emission (a volume read whole)")], on, || false)?;
+                streams_unless(&[(true, "--emission (a volume read whole)", "generated gas")], on, || false)?;
             }
             Source::Emission { .. } => {}
         }
@@ -128,21 +128,20 @@ impl Source {
         let (gas, bake) = match self {
             Source::Generate { gas, bake } => (gas, bake),
             Source::Density { bake, .. } => {
-                return streams_unless(&[(true, "--density (a volume read whole)")], bake.low_memory, || {
-                    false
-                });
+                let why = (true, "--density (a volume read whole)", "generated gas");
+                return streams_unless(&[why], bake.low_memory, || false);
             }
             Source::Made { .. } | Source::Emission { .. } => return Ok(false),
         };
         let params = &bake.params;
         let needs_the_gas_whole = [
-            (gas.warp > 0.0, "--warp above 0"),
-            (bake.auto_stars > 0, "--star auto"),
-            (params.model == Model::Physical, "--model physical"),
-            (params.method == BakeMethod::Exact, "--bake exact"),
-            (fronts, "--fronts above 0"),
-            (framed, "a camera framed on the light (give --eye or --target)"),
-            (gpu, "--gpu"),
+            (gas.warp > 0.0, "--warp above 0", "--warp 0 (as under --preset thesis)"),
+            (bake.auto_stars > 0, "--star auto", "stars at X,Y,Z (as under --preset thesis)"),
+            (params.model == Model::Physical, "--model physical", "--model thesis"),
+            (params.method == BakeMethod::Exact, "--bake exact", "--bake sweep"),
+            (fronts, "--fronts above 0", "--fronts 0 (as under --preset thesis)"),
+            (framed, "a camera framed on the light", "--eye or --target (as under --preset thesis)"),
+            (gpu, "--gpu", "the CPU caster"),
         ];
         streams_unless(&needs_the_gas_whole, bake.low_memory, || {
             memory::job_bytes(gas.size, Peak::TwoVolumes, None).is_none_or(|b| b > STREAM_ABOVE)

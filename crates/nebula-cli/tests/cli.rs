@@ -473,6 +473,15 @@ fn low_memory_renders_the_same_bytes() {
         let (a, b) = (fs::read(dir.path().join(&whole)).unwrap(), fs::read(dir.path().join(&low)).unwrap());
         assert!(a == b, "{args:?}: --low-memory changed the image");
     }
+    // Ionizing stars drawn over a streamed render are dimmed through the caster's 16-bit copy:
+    // at most a level apart.
+    let starry = &look[..look.len() - 1];
+    assert_ok(&nebula(dir.path(), &[starry, &["-o", "stars.png"]].concat()));
+    assert_ok(&nebula(dir.path(), &[starry, &["--low-memory", "-o", "stars-low.png"]].concat()));
+    let (_, _, a) = decode(&dir.path().join("stars.png"));
+    let (_, _, b) = decode(&dir.path().join("stars-low.png"));
+    let worst = a.iter().zip(&b).map(|(&p, &q)| p.abs_diff(q)).max().unwrap();
+    assert!(worst <= 1, "ionizing stars differ by {worst} levels");
 }
 
 #[test]

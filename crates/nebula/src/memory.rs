@@ -21,9 +21,11 @@ pub enum Peak {
     /// going through the bake and [`Peak::DensityAndFrontsCopy`] or [`Peak::VolumeAndRenderCopy`].
     Rebaking,
     /// The volumes streamed by slice (`bake::streamed`): each voxel's opacity and depth while the
-    /// stars are swept, then the depths released as the fast caster's copy fills; and the slices
-    /// in flight, two per thread.
+    /// stars are swept, then the depths released as the fast caster's copy fills (held beside it
+    /// where pages cannot be released); and the slices in flight, two per thread.
     Streamed,
+    /// Only slices in flight, two per thread (the gas made and written slice by slice).
+    Slices,
     /// A density going through the physical model's bake for this many stars
     /// (`bake::photoionization`): its per-voxel fields and one star's octant boxes.
     Ionizing(usize),
@@ -49,9 +51,13 @@ pub fn job_bytes(size: usize, peak: Peak, image: Option<(u32, u32)>) -> Option<u
         Peak::Streamed => {
             let n = u64::try_from(size).ok()?;
             let sweeping = n.checked_pow(3)?.checked_mul(8)?;
-            let slices = n.checked_mul(n)?.checked_mul(32 * rayon::current_num_threads() as u64)?;
-            sweeping.max(RenderVolume::bytes(size)?).checked_add(slices)?
+            let copy = RenderVolume::bytes(size)?;
+            // Without madvise the released depths stay resident until the bake ends.
+            let filling =
+                if cfg!(target_os = "linux") { copy } else { copy.checked_add(n.checked_pow(3)? * 4)? };
+            sweeping.max(filling).checked_add(slices_bytes(size)?)?
         }
+        Peak::Slices => slices_bytes(size)?,
         Peak::Rebaking => {
             let baking = (volume.checked_mul(2)?.checked_add(sweep_bytes(size)?)?).max(fronts_copy(size)?);
             volume.checked_add(baking)?.checked_add(RenderVolume::bytes(size)?)?
@@ -62,6 +68,12 @@ pub fn job_bytes(size: usize, peak: Peak, image: Option<(u32, u32)>) -> Option<u
         None => 0,
     };
     volumes.checked_add(image)
+}
+
+/// Slices in flight, two per thread, 16 bytes a voxel each.
+fn slices_bytes(size: usize) -> Option<u64> {
+    let n = u64::try_from(size).ok()?;
+    n.checked_mul(n)?.checked_mul(32 * rayon::current_num_threads() as u64)
 }
 
 /// The physical bake's buffers beside the density: per voxel the hydrogen density, four neutral
@@ -111,7 +123,9 @@ mod tests {
         let streamed = job_bytes(1024, Peak::Streamed, None).unwrap();
         let copy = RenderVolume::bytes(1024).unwrap();
         let threads = rayon::current_num_threads() as u64;
+        #[cfg(target_os = "linux")]
         assert_eq!(streamed, copy + 32 * threads * 1024 * 1024);
+        assert_eq!(job_bytes(1024, Peak::Slices, None), Some(32 * threads * 1024 * 1024));
         assert!(
             job_bytes(512, Peak::Streamed, None).unwrap() * 4
                 < job_bytes(512, Peak::TwoVolumes, None).unwrap()

@@ -41,6 +41,13 @@ pub fn emit(rho: [f32; 4], x: f32, params: &EmissionParams) -> [f32; 4] {
     [r, g, b, rho[channel::NEUTRAL]]
 }
 
+/// A slice of densities turned into emission in place, each voxel by [`emit`] at its depth.
+pub(crate) fn emit_slice(slice: &mut [[f32; 4]], depths: &[f32], params: &EmissionParams) {
+    for (voxel, &x) in slice.iter_mut().zip(depths) {
+        *voxel = emit(*voxel, x, params);
+    }
+}
+
 /// What turns density and optical depth into light: the elements' bands, their sharpness and
 /// their colours. The bake applies it per voxel; render-time fronts (`render::fronts`) per sample.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -106,9 +113,8 @@ pub fn bake_keeping_depths(
         .zip(volume.voxels().par_chunks(n * n))
         .zip(depths.par_chunks(n * n))
         .for_each(|((slice, rho), depth)| {
-            for ((voxel, &rho), &x) in slice.iter_mut().zip(rho).zip(depth) {
-                *voxel = emit(rho, x, params);
-            }
+            slice.copy_from_slice(rho);
+            emit_slice(slice, depth, params);
         });
     Ok((Emission(out), depths))
 }

@@ -1,16 +1,16 @@
 //! The bake for volumes too large to hold whole. The gas is made slice by slice
-//! ([`DensitySlices`]) and never kept: the bake holds each voxel's opacity while the stars are
-//! swept, then only its smallest scaled depth (4 bytes a voxel each), and makes the emission
-//! slice by slice when asked, from the gas made again. Bit for bit what [`super::bake`] makes
-//! from [`crate::generate`]'s density, in a quarter of the memory of one density volume.
+//! ([`DensitySlices`]) and never kept: the bake holds each voxel's opacity and its smallest
+//! scaled depth while the stars are swept (8 bytes a voxel, half a density volume), then the
+//! depth alone (4 bytes), and makes the emission slice by slice when asked, from the gas made
+//! again. Bit for bit what [`super::bake`] makes from [`crate::generate`]'s density.
 
 use rayon::prelude::*;
 
 use super::opacity::kappa;
-use super::{check_star, emit, sweep};
+use super::{check_star, sweep};
 use crate::error::{Error, Result};
 use crate::gas::{DensitySlices, SliceScratch};
-use crate::grid::Volume;
+use crate::grid::{EMPTY_RANGES, Ranges, Volume, merge_ranges, slice_ranges};
 use crate::params::{BakeMethod, EmissionParams, Model};
 use crate::sys::alloc;
 use crate::sys::progress::{Progress, Stage};
@@ -91,19 +91,15 @@ impl StreamedBake {
     /// Slice z of the emission, made from slice z of the gas and its depths, into `out`.
     fn emission_slice(&self, depths: &[f32], z: usize, out: &mut [[f32; 4]], scratch: &mut SliceScratch) {
         self.density.slice(z, out, scratch);
-        for (voxel, &x) in out.iter_mut().zip(depths) {
-            *voxel = emit(*voxel, x, &self.params);
-        }
+        super::emit_slice(out, depths, &self.params);
     }
 
     /// Per-channel minimum and maximum of the emission, as [`Volume::channel_range`] gives them
     /// for the baked volume (min and max are exact in any order).
-    pub fn channel_range(&self, progress: &dyn Progress) -> [(f32, f32); 4] {
-        const EMPTY: [(f32, f32); 4] = [(f32::INFINITY, f32::NEG_INFINITY); 4];
+    pub fn channel_range(&self, progress: &dyn Progress) -> Ranges {
         let area = self.size() * self.size();
-        progress.start(Stage::Bake, self.size() as u64);
-        let range = self
-            .depths
+        progress.start(Stage::Prepare, 2 * self.size() as u64);
+        self.depths
             .par_chunks(area)
             .enumerate()
             .map_init(
@@ -111,30 +107,16 @@ impl StreamedBake {
                 |(scratch, slice), (z, depths)| {
                     self.emission_slice(depths, z, slice, scratch);
                     progress.advance(1);
-                    slice.iter().fold(EMPTY, |mut r, v| {
-                        for c in 0..4 {
-                            r[c] = (r[c].0.min(v[c]), r[c].1.max(v[c]));
-                        }
-                        r
-                    })
+                    slice_ranges(slice)
                 },
             )
-            .reduce(
-                || EMPTY,
-                |mut a, b| {
-                    for (x, y) in a.iter_mut().zip(b) {
-                        *x = (x.0.min(y.0), x.1.max(y.1));
-                    }
-                    a
-                },
-            );
-        progress.finish();
-        range
+            .reduce(|| EMPTY_RANGES, merge_ranges)
     }
 
     /// Makes every slice of the emission once more, in parallel, and hands slice z to
     /// `write(outputs[z], slice)`; each slice's depths are released once it is made, so the
-    /// bake's memory falls as the outputs fill.
+    /// bake's memory falls as the outputs fill. Progress goes on from [`StreamedBake::channel_range`]'s
+    /// (the two are the caster's copy being prepared).
     pub fn drain<T: Send>(
         mut self,
         outputs: impl IndexedParallelIterator<Item = T>,
@@ -143,7 +125,6 @@ impl StreamedBake {
     ) {
         let n = self.size();
         let area = n * n;
-        progress.start(Stage::Bake, n as u64);
         let mut depths = std::mem::take(&mut self.depths);
         outputs.zip(depths.par_chunks_mut(area)).enumerate().for_each_init(
             || (SliceScratch::default(), vec![[0.0f32; 4]; area]),

@@ -11,7 +11,7 @@ use crate::error::Result;
 pub mod grid_fbm;
 pub mod noise;
 
-use crate::grid::{Density, Volume, channel, voxel_centre};
+use crate::grid::{Density, EMPTY_RANGES, Ranges, Volume, channel, merge_ranges, slice_ranges, voxel_centre};
 use crate::params::GasParams;
 use crate::sys::progress::{Progress, Stage};
 use crate::sys::simd::{self, Level};
@@ -61,7 +61,7 @@ pub fn generate_at(params: &GasParams, level: Level, progress: &dyn Progress) ->
             progress.advance(1);
             range
         })
-        .reduce(|| EMPTY_RANGE, merge_ranges);
+        .reduce(|| EMPTY_RANGES, merge_ranges);
     if params.warp > 0.0 {
         let displacement = warp_fields(params).map(|f| GridFbm::new(&f, n, params.base_frequency));
         let (warped, range) = warp(&volume, params.warp, progress, |z, planes, scratch| {
@@ -98,14 +98,10 @@ fn raw_slice(
             voxel[c] = v;
         }
     }
-    let mut range = EMPTY_RANGE;
     for voxel in slice.iter_mut() {
         *voxel = coupling.apply(*voxel);
-        for c in 0..4 {
-            range[c] = (range[c].0.min(voxel[c]), range[c].1.max(voxel[c]));
-        }
     }
-    range
+    slice_ranges(slice)
 }
 
 /// The gas made one z slice at a time, for volumes too large to hold whole: the same voxels, bit
@@ -148,7 +144,7 @@ impl DensitySlices {
                     range
                 },
             )
-            .reduce(|| EMPTY_RANGE, merge_ranges);
+            .reduce(|| EMPTY_RANGES, merge_ranges);
         progress.finish();
         Ok(DensitySlices { size: n, grids, coupling, level, finish: Finish::new(range, params) })
     }
@@ -255,20 +251,16 @@ fn warp(
             || (Scratch::default(), std::array::from_fn(|_| vec![0.0f32; n * n])),
             |(scratch, planes), (z, slice)| {
                 displacement(z, planes, scratch);
-                let mut range = EMPTY_RANGE;
                 for (i, voxel) in slice.iter_mut().enumerate() {
                     let p = raw.centre(i % n, i / n, z);
                     let d = glam::Vec3::new(planes[0][i], planes[1][i], planes[2][i]);
                     *voxel = raw.sample(warp_target(p, d, amount)).to_array();
-                    for c in 0..4 {
-                        range[c] = (range[c].0.min(voxel[c]), range[c].1.max(voxel[c]));
-                    }
                 }
                 progress.advance(1);
-                range
+                slice_ranges(slice)
             },
         )
-        .reduce(|| EMPTY_RANGE, merge_ranges);
+        .reduce(|| EMPTY_RANGES, merge_ranges);
     Ok((warped, range))
 }
 
@@ -375,16 +367,6 @@ impl Coupling {
         // This form is exact at both ends: m = 1 gives the shared value itself.
         std::array::from_fn(|c| v[c] * (1.0 - self.m) + shared * self.m)
     }
-}
-
-type Ranges = [(f32, f32); 4];
-const EMPTY_RANGE: Ranges = [(f32::INFINITY, f32::NEG_INFINITY); 4];
-
-fn merge_ranges(mut a: Ranges, b: Ranges) -> Ranges {
-    for (x, y) in a.iter_mut().zip(b) {
-        *x = (x.0.min(y.0), x.1.max(y.1));
-    }
-    a
 }
 
 #[cfg(test)]

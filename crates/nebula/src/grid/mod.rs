@@ -5,4 +5,5 @@ mod geometry;
 mod volume;
 
 pub use geometry::{intersect_cube, voxel_centre};
-pub use volume::{Density, Emission, MIN_SIZE, VOXEL_BYTES, Volume, channel, volume_bytes};
+pub use volume::{Density, Emission, MIN_SIZE, Ranges, VOXEL_BYTES, Volume, channel, volume_bytes};
+pub(crate) use volume::{EMPTY_RANGES, merge_ranges, slice_ranges};

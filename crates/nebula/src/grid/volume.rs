@@ -134,26 +134,9 @@ impl Volume {
 
     /// Per-channel minimum and maximum over all voxels, in parallel (min and max are exact in any
     /// order, so the result does not depend on the thread count).
-    pub fn channel_range(&self) -> [(f32, f32); 4] {
+    pub fn channel_range(&self) -> Ranges {
         use rayon::prelude::*;
-        const EMPTY: [(f32, f32); 4] = [(f32::INFINITY, f32::NEG_INFINITY); 4];
-        let merge = |mut a: [(f32, f32); 4], b: [(f32, f32); 4]| {
-            for (x, y) in a.iter_mut().zip(b) {
-                *x = (x.0.min(y.0), x.1.max(y.1));
-            }
-            a
-        };
-        self.voxels
-            .par_chunks(self.size * self.size)
-            .map(|slice| {
-                slice.iter().fold(EMPTY, |mut r, v| {
-                    for c in 0..4 {
-                        r[c] = (r[c].0.min(v[c]), r[c].1.max(v[c]));
-                    }
-                    r
-                })
-            })
-            .reduce(|| EMPTY, merge)
+        self.voxels.par_chunks(self.size * self.size).map(slice_ranges).reduce(|| EMPTY_RANGES, merge_ranges)
     }
 }
 
@@ -165,6 +148,30 @@ pub struct Density(pub Volume);
 /// which becomes the opacity).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Emission(pub Volume);
+
+/// Per channel, a minimum and a maximum.
+pub type Ranges = [(f32, f32); 4];
+
+/// The ranges of nothing, which any value widens.
+pub(crate) const EMPTY_RANGES: Ranges = [(f32::INFINITY, f32::NEG_INFINITY); 4];
+
+/// The ranges of `voxels`.
+pub(crate) fn slice_ranges(voxels: &[[f32; 4]]) -> Ranges {
+    voxels.iter().fold(EMPTY_RANGES, |mut r, v| {
+        for (range, &value) in r.iter_mut().zip(v) {
+            *range = (range.0.min(value), range.1.max(value));
+        }
+        r
+    })
+}
+
+/// The ranges of two sets together.
+pub(crate) fn merge_ranges(mut a: Ranges, b: Ranges) -> Ranges {
+    for (x, y) in a.iter_mut().zip(b) {
+        *x = (x.0.min(y.0), x.1.max(y.1));
+    }
+    a
+}
 
 /// The trilinear blend of the 2x2x2 neighbourhood that starts `cell` (a volume of side `n` from
 /// the lower corner on), with the fractions along x, y and z.

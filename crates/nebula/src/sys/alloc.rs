@@ -30,7 +30,7 @@ pub fn filled<T: Copy + Send + Sync>(len: usize, value: T, what: &'static str) -
 /// A vector of `len` zeroed values whose pages are only backed as they are first written, or an
 /// out-of-memory error naming `what`: for a buffer filled slice by slice while another is
 /// released ([`release`]), so that the two need not be resident at once.
-pub fn zeroed<T: Zeroable>(len: usize, what: &'static str) -> Result<Vec<T>> {
+pub(crate) fn zeroed<T: Zeroable>(len: usize, what: &'static str) -> Result<Vec<T>> {
     let refuse = || Error::OutOfMemory {
         what,
         bytes: len.checked_mul(std::mem::size_of::<T>()).map_or(u64::MAX, |b| b as u64),
@@ -56,7 +56,7 @@ pub fn zeroed<T: Zeroable>(len: usize, what: &'static str) -> Result<Vec<T>> {
 ///
 /// # Safety
 /// Every bit pattern of zeros must be a valid value of the type.
-pub unsafe trait Zeroable: Copy {}
+pub(crate) unsafe trait Zeroable: Copy {}
 // SAFETY: zero bytes are 0 (integers) and +0.0 (floats); arrays of them are zeros throughout.
 unsafe impl Zeroable for f32 {}
 unsafe impl Zeroable for u16 {}
@@ -64,7 +64,7 @@ unsafe impl<T: Zeroable, const N: usize> Zeroable for [T; N] {}
 
 /// Gives the pages wholly inside `buf` back to the kernel, for a buffer that has been read for
 /// the last time: what it held reads as zero afterwards, and its memory is no longer resident.
-pub fn release<T: Zeroable>(buf: &mut [T]) {
+pub(crate) fn release<T: Zeroable>(buf: &mut [T]) {
     const PAGE: usize = 4096;
     let start = (buf.as_mut_ptr() as usize).next_multiple_of(PAGE);
     let end = (buf.as_mut_ptr() as usize + std::mem::size_of_val(buf)) / PAGE * PAGE;

@@ -8,6 +8,8 @@ pub enum Stage {
     Generate,
     /// Baking the emission volume.
     Bake,
+    /// Making the caster's copy of the light (slice by slice, where the volumes stream).
+    Prepare,
     /// Ray casting the image.
     Render,
     /// Reading a volume file.
@@ -22,6 +24,7 @@ impl Stage {
         match self {
             Stage::Generate => "generating gas",
             Stage::Bake => "baking emission",
+            Stage::Prepare => "preparing the caster's copy",
             Stage::Render => "rendering",
             Stage::Read => "reading",
             Stage::Write => "writing",

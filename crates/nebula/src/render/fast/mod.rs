@@ -12,8 +12,12 @@
 //!   with emission under 1, a fifth of an 8-bit level at exposure 1.
 //! - **Sampling.** The eight corners are fetched as four pairs of neighbours along x and blended z,
 //!   y, x with 256-bit vector instructions (AVX2, also used at the AVX-512 level: a 512-bit first
-//!   stage measured no faster); position, cell and fractions are one 128-bit vector. The scalar
-//!   version does the same operations in the same order, so every level gives the same image.
+//!   stage measured no faster); positions, cells and fractions are computed for a batch of eight
+//!   samples in 256-bit lanes. The scalar version does the same operations in the same order, so
+//!   every level gives the same image.
+//! - **Tiles.** The vector levels march a tile's 64 rays together, each a batch of samples
+//!   further in turn: the rays read the same part of the volume while it is in cache, and their
+//!   independent work overlaps, where one ray's samples alone wait on each other's loads.
 
 mod march;
 mod storage;

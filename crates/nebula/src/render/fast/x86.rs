@@ -1,6 +1,7 @@
-//! The march loop with its per-sample arithmetic in vector registers: position, clamp, cell
-//! and fractions in one 128-bit vector, the trilinear blend in 256- or 512-bit vectors, the
-//! colour in a 128-bit accumulator. Same operations, same order as `march_body`.
+//! The march loop in vector registers, for a tile's rays together: each ray a batch of samples
+//! further in turn, the batch's positions, clamps, cells, fractions and block indices in 256-bit
+//! lanes (one sample a lane), each sample's trilinear blend in 256-bit vectors, the colour in a
+//! 128-bit accumulator. Same operations, same order as `march_body`, ray by ray.
 
 use std::arch::x86_64::*;
 
@@ -42,8 +43,8 @@ fn trilinear_avx2(volume: &RenderVolume, base: usize, [fx, fy, fz]: [f32; 3]) ->
 }
 
 /// The addressing of a batch of [`BATCH`] samples, in lanes: per sample its grid position, its
-/// cell, its fractions and its empty-block index. The same operations, lane by lane, as one
-/// sample's position, clamp and truncation in a 128-bit vector.
+/// cell, its fractions and its empty-block index. The same operations, lane by lane, as
+/// `march_body`'s position, clamp and truncation of one sample.
 struct Addresses {
     p: [[f32; BATCH]; 3],
     cell: [[i32; BATCH]; 3],
