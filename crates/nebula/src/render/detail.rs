@@ -34,7 +34,7 @@ const OCTAVES: [usize; 4] = [4, 8, 16, 32];
 /// octave still carries weight after the line of sight averages it.
 const OCTAVE_GAIN: f32 = 0.85;
 /// Four tiles, in texels: [`DetailField::sample`] floors by truncation above minus this.
-const WRAP_FLOOR: f32 = 4.0 * TEXELS as f32;
+pub(crate) const WRAP_FLOOR: f32 = 4.0 * TEXELS as f32;
 /// The seed of the texture's noise; fixed, so the texture is the same in every run and caster.
 const SEED: u64 = 0x6e65_6275_6c61_0001;
 
@@ -195,7 +195,13 @@ impl Modulation {
     /// The light and opacity factors at `q`, in texels.
     #[inline]
     pub fn factors(&self, q: [f32; 3]) -> (f32, f32) {
-        let u = (self.amount * DetailField::shared().sample(q)).exp();
+        self.factors_of(DetailField::shared().sample(q))
+    }
+
+    /// The light and opacity factors of the detail value `d` (a [`DetailField::sample`]).
+    #[inline]
+    pub fn factors_of(&self, d: f32) -> (f32, f32) {
+        let u = (self.amount * d).exp();
         (u * self.light_norm, u * u * self.opacity_norm)
     }
 

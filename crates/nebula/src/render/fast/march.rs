@@ -45,7 +45,18 @@ impl March<'_> {
     /// bits.
     #[inline(always)]
     pub(super) fn shade(&self, v: [f32; 4], depth: impl FnOnce(&[u16]) -> f32, g: [f32; 3]) -> [f32; 4] {
-        let detail = self.detail_factors(g);
+        self.shade_with(v, depth, self.detail_factors(g))
+    }
+
+    /// [`March::shade`] with the detail's factors already found (by [`March::detail_factors`] or
+    /// its lanes' twin in `x86`).
+    #[inline(always)]
+    pub(super) fn shade_with(
+        &self,
+        v: [f32; 4],
+        depth: impl FnOnce(&[u16]) -> f32,
+        detail: Option<(f32, f32)>,
+    ) -> [f32; 4] {
         match &self.volume.fronts {
             None => match detail {
                 Some((light, opacity)) => [v[0] * light, v[1] * light, v[2] * light, v[3] * opacity],

@@ -52,6 +52,53 @@ struct Addresses {
     block: [i32; BATCH],
 }
 
+/// `DetailField::sample` of the batch's samples at grid positions `p`, lane by lane with the same
+/// operations: q = (p + 1/2) texels per voxel, the corners wrapped, blended along z, y, x. The
+/// eight corners are gathered.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn detail_lanes(p: &[[f32; BATCH]; 3], texels_per_voxel: f32) -> [f32; BATCH] {
+    use crate::render::detail::{DetailField, TEXELS, WRAP_FLOOR};
+    let texels = DetailField::shared().texels();
+    assert_eq!(texels.len(), TEXELS.pow(3), "the texture holds TEXELS^3 texels");
+    let mask = _mm256_set1_epi32(TEXELS as i32 - 1);
+    let mut corner = [[_mm256_setzero_si256(); 2]; 3];
+    let mut fraction = [_mm256_setzero_ps(); 3];
+    for a in 0..3 {
+        // SAFETY: the load reads BATCH (eight) lanes of an array of BATCH.
+        let pa = unsafe { _mm256_loadu_ps(p[a].as_ptr()) };
+        let q = _mm256_mul_ps(_mm256_add_ps(pa, _mm256_set1_ps(0.5)), _mm256_set1_ps(texels_per_voxel));
+        let g = _mm256_max_ps(
+            _mm256_add_ps(_mm256_sub_ps(q, _mm256_set1_ps(0.5)), _mm256_set1_ps(WRAP_FLOOR)),
+            _mm256_setzero_ps(),
+        );
+        let floor = _mm256_cvttps_epi32(g);
+        fraction[a] = _mm256_sub_ps(g, _mm256_cvtepi32_ps(floor));
+        let c0 = _mm256_and_si256(floor, mask);
+        corner[a] = [c0, _mm256_and_si256(_mm256_add_epi32(c0, _mm256_set1_epi32(1)), mask)];
+    }
+    let at = |x: usize, y: usize, z: usize| {
+        let index = _mm256_add_epi32(
+            corner[0][x],
+            _mm256_add_epi32(_mm256_slli_epi32::<6>(corner[1][y]), _mm256_slli_epi32::<12>(corner[2][z])),
+        );
+        // SAFETY: every index is x + 64 (y + 64 z) with x, y and z masked to 0..64, inside the
+        // TEXELS^3 texels (asserted above).
+        unsafe { _mm256_i32gather_ps::<4>(texels.as_ptr(), index) }
+    };
+    let lerp = |a: __m256, b: __m256, f: __m256| _mm256_add_ps(a, _mm256_mul_ps(f, _mm256_sub_ps(b, a)));
+    let [fx, fy, fz] = fraction;
+    let r00 = lerp(at(0, 0, 0), at(0, 0, 1), fz);
+    let r10 = lerp(at(1, 0, 0), at(1, 0, 1), fz);
+    let r01 = lerp(at(0, 1, 0), at(0, 1, 1), fz);
+    let r11 = lerp(at(1, 1, 0), at(1, 1, 1), fz);
+    let d = lerp(lerp(r00, r01, fy), lerp(r10, r11, fy), fx);
+    let mut out = [0.0f32; BATCH];
+    // SAFETY: the store writes BATCH lanes into an array of BATCH.
+    unsafe { _mm256_storeu_ps(out.as_mut_ptr(), d) };
+    out
+}
+
 /// [`Addresses`] of samples k..k + BATCH of a ray at g0 + (k + offset) dg.
 #[inline]
 #[target_feature(enable = "avx2")]
@@ -189,6 +236,11 @@ fn advance<const SHADES: bool>(
     // SAFETY (all intrinsics below): AVX2 is part of every level this is compiled for.
     unsafe {
         let at = addresses(g0.to_array(), dg.to_array(), k, offset, n, blocks);
+        // The detail values of the batch's samples, in lanes, where the look has detail.
+        let detail = match march.detail {
+            Some((_, texels_per_voxel)) if SHADES => detail_lanes(&at.p, texels_per_voxel),
+            _ => [0.0; BATCH],
+        };
         let mut fetched = [_mm_setzero_ps(); BATCH];
         let mut count = 0;
         let mut resume = None;
@@ -208,7 +260,8 @@ fn advance<const SHADES: bool>(
                 _mm_storeu_ps(raw.as_mut_ptr(), v);
                 let f = _mm_setr_ps(f[0], f[1], f[2], 0.0);
                 let depth = |depths: &[u16]| depth_sse(depths, volume, base, f);
-                let shaded = march.shade(raw, depth, [at.p[0][i], at.p[1][i], at.p[2][i]]);
+                let factors = march.detail.map(|(m, _)| m.factors_of(detail[i]));
+                let shaded = march.shade_with(raw, depth, factors);
                 v = _mm_setr_ps(shaded[0], shaded[1], shaded[2], shaded[3]);
             }
             fetched[count] = v;
