@@ -12,10 +12,10 @@ use nebula::{Progress, Stage};
 const SHOW_AFTER: Duration = Duration::from_secs(1);
 
 /// What one core of the CPU caster takes per sample of [`most_samples`], at the default look's
-/// pace (detail and fronts shaded at every sample): its 1024×768 frame at 256³ casts in 6.7 s on
-/// two cores, for 2.7e8 such samples (BENCHMARKS.md, cycles per sample). The thesis's look is
-/// ten times faster, so for it the note is generous.
-const SECONDS_PER_SAMPLE: f64 = 50e-9;
+/// pace (detail and fronts shaded at every sample): its 1024×768 frame at 256³ casts in 2.7 s on
+/// two cores, for 2.7e8 such samples (BENCHMARKS.md, issue 12). The thesis's look is seven times
+/// faster, so for it the note is generous.
+const SECONDS_PER_SAMPLE: f64 = 20e-9;
 
 /// A cast expected to take longer than this is announced with its estimate.
 const ANNOUNCE_AFTER_S: f64 = 60.0;
@@ -201,10 +201,10 @@ mod tests {
     fn long_casts_are_announced_and_short_ones_are_not() {
         // The default 1024×768 still at step 0.01: a few seconds, no note.
         assert_eq!(long_cast_note(most_samples(1024 * 768, 0.01), 2), None);
-        // 16384² at the same step: 9.3e10 samples, 341 default frames of 6.7 s: 38 minutes.
+        // 16384² at the same step: 9.3e10 samples, 341 default frames of 2.7 s: 15 minutes.
         let note = long_cast_note(most_samples(16384 * 16384, 0.01), 2).unwrap();
         assert!(note.starts_with("note: up to 9.3e10 samples"), "{note}");
-        assert!(note.contains("about 39 minutes on 2 cores"), "{note}");
+        assert!(note.contains("about 16 minutes on 2 cores"), "{note}");
         let days = long_cast_note(1e15, 1).unwrap();
         assert!(days.contains("hours on 1 core"), "{days}");
     }
