@@ -169,7 +169,7 @@ pub struct SkyboxArgs {
     pub gpu: bool,
     /// Make the gas slice by slice and keep neither it nor the emission whole: about 8 bytes a
     /// voxel instead of 40, for the noise evaluated four times. The default where the volumes
-    /// held whole would pass 1 GiB (above about 320^3). The gas and its light are the same, bit
+    /// held whole would pass 1 GiB (above about 310^3). The gas and its light are the same, bit
     /// for bit (drawn ionizing stars are dimmed through the caster's 16-bit copy). Only for what
     /// reads the gas slice by slice: no --warp, no --star auto, --fronts 0, a camera not framed,
     /// the thesis model by the sweep, on the CPU (as under --preset thesis).
@@ -264,7 +264,7 @@ pub struct RenderArgs {
     pub gpu: bool,
     /// Make the gas slice by slice and keep neither it nor the emission whole: about 8 bytes a
     /// voxel instead of 40, for the noise evaluated four times. The default where the volumes
-    /// held whole would pass 1 GiB (above about 320^3). The gas and its light are the same, bit
+    /// held whole would pass 1 GiB (above about 310^3). The gas and its light are the same, bit
     /// for bit (drawn ionizing stars are dimmed through the caster's 16-bit copy). Only for what
     /// reads the gas slice by slice: no --warp, no --star auto, --fronts 0, a camera not framed,
     /// the thesis model by the sweep, on the CPU (as under --preset thesis).

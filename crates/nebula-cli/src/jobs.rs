@@ -308,6 +308,7 @@ pub fn export_density(args: ExportDensityArgs) -> Result<(), Failure> {
 
     let report = Reporter::new(args.report.quiet, args.report.timings);
     if streams {
+        report.note("volumes", "streamed slice by slice".into());
         let slices = report.stage("generate", || nebula::gas::DensitySlices::new(&gas, &report))?;
         let make = |z, out: &mut [[f32; 4]], scratch: &mut _| slices.slice(z, out, scratch);
         let (n, kind) = (gas.size, nrrd::VolumeKind::Density);

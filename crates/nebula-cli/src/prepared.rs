@@ -25,7 +25,7 @@ pub(crate) fn frame(framing: impl FnOnce() -> nebula::Camera, report: &Reporter)
 }
 
 /// Volumes are streamed by slice where holding them whole would take more than this (1 GiB):
-/// above about 320^3. Below, holding them is faster (the noise is evaluated once, not four times).
+/// above about 310^3. Below, holding them is faster (the noise is evaluated once, not four times).
 pub(crate) const STREAM_ABOVE: u64 = 1 << 30;
 
 /// How to bake: the parameters, and how many stars are still to be placed from the gas.
@@ -151,6 +151,7 @@ impl Source {
     /// The streamed bake of a source that [`Source::streams`].
     pub fn streamed_bake(self, report: &Reporter) -> Result<nebula::bake::streamed::StreamedBake, Failure> {
         let Source::Generate { gas, bake } = self else { unreachable!("only generated gas streams") };
+        report.note("volumes", "streamed slice by slice".into());
         let slices = report.stage("generate", || nebula::gas::DensitySlices::new(&gas, report))?;
         let params = &bake.params;
         Ok(report.stage("bake", || nebula::bake::streamed::StreamedBake::new(slices, params, report))?)
@@ -617,5 +618,39 @@ impl Prepared {
         let mut image = self.cast(camera, params, report)?;
         self.finish(&mut image, camera, params.step, report)?;
         Ok(image)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn thesis(size: usize, low_memory: bool) -> Source {
+        let gas = GasParams { size, ..Preset::Thesis.gas() };
+        let bake = Bake { params: Preset::Thesis.emission_params(), auto_stars: 0, low_memory };
+        Source::Generate { gas, bake }
+    }
+
+    #[test]
+    fn volumes_stream_above_a_gibibyte_held_whole_or_when_asked() {
+        // Two volumes of 16 bytes a voxel and the depths (36 bytes a voxel) pass 1 GiB between
+        // 309^3 and 310^3.
+        assert!(!thesis(309, false).streams(false, false, false).unwrap());
+        assert!(thesis(310, false).streams(false, false, false).unwrap());
+        assert!(thesis(64, true).streams(false, false, false).unwrap());
+        // What needs the gas whole holds it, and --low-memory is then refused by name.
+        for (fronts, framed, gpu) in [(true, false, false), (false, true, false), (false, false, true)] {
+            assert!(!thesis(1024, false).streams(fronts, framed, gpu).unwrap());
+            let refused = thesis(64, true).streams(fronts, framed, gpu).unwrap_err().0;
+            assert!(
+                refused.starts_with("--low-memory: cannot stream with ") && !refused.contains('\n'),
+                "{refused}"
+            );
+        }
+        let mut auto = thesis(1024, false);
+        if let Source::Generate { bake, .. } = &mut auto {
+            bake.auto_stars = 1;
+        }
+        assert!(!auto.streams(false, false, false).unwrap());
     }
 }

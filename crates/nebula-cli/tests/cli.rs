@@ -469,7 +469,13 @@ fn low_memory_renders_the_same_bytes() {
         assert_ok(&nebula(dir.path(), &[args, &["-o", &whole]].concat()));
         let out = nebula(dir.path(), &[args, &["--low-memory", "-o", &low, "--timings"]].concat());
         assert_ok(&out);
-        assert!(stderr(&out).contains("generate") && stderr(&out).contains("prepare"), "{}", stderr(&out));
+        assert!(
+            stderr(&out).contains("streamed slice by slice"),
+            "{args:?} did not stream: {}",
+            stderr(&out)
+        );
+        let unasked = nebula(dir.path(), &[args, &["-o", "again.png", "--timings"]].concat());
+        assert!(!stderr(&unasked).contains("streamed"), "{args:?} streamed unasked: {}", stderr(&unasked));
         let (a, b) = (fs::read(dir.path().join(&whole)).unwrap(), fs::read(dir.path().join(&low)).unwrap());
         assert!(a == b, "{args:?}: --low-memory changed the image");
     }
@@ -504,7 +510,13 @@ fn low_memory_exports_the_same_bytes() {
     ];
     for args in cases {
         assert_ok(&nebula(dir.path(), &[args, &["-o", "whole.nrrd"]].concat()));
-        assert_ok(&nebula(dir.path(), &[args, &["--low-memory", "-o", "low.nrrd"]].concat()));
+        let out = nebula(dir.path(), &[args, &["--low-memory", "-o", "low.nrrd", "--timings"]].concat());
+        assert_ok(&out);
+        assert!(
+            stderr(&out).contains("streamed slice by slice"),
+            "{args:?} did not stream: {}",
+            stderr(&out)
+        );
         let (a, b) = (
             fs::read(dir.path().join("whole.nrrd")).unwrap(),
             fs::read(dir.path().join("low.nrrd")).unwrap(),
