@@ -291,7 +291,8 @@ pub struct ExportDensityArgs {
     #[arg(short, long, value_name = "FILE.nrrd|FILE.vdb", default_value = "density.nrrd")]
     pub output: PathBuf,
     /// Make and write the gas slice by slice, never holding it whole (the default where it would
-    /// pass 1 GiB held whole); for NRRD without --warp. The file is the same, bit for bit.
+    /// pass 1 GiB held whole); without --warp. The file is the same, bit for bit (OpenVDB's is
+    /// written in two passes, each slab of slices made twice).
     #[arg(long)]
     pub low_memory: bool,
     #[command(flatten)]
@@ -325,8 +326,8 @@ pub struct ExportEmissionArgs {
     #[arg(short, long, value_name = "FILE.nrrd|FILE.vdb", default_value = "emission.nrrd")]
     pub output: PathBuf,
     /// Bake and write slice by slice, holding neither the gas nor the emission whole (the default
-    /// where they would pass 1 GiB held whole); for NRRD, with the thesis pipeline's gas (no
-    /// --warp, no --star auto, --model thesis, --bake sweep). The file is the same, bit for bit.
+    /// where they would pass 1 GiB held whole), with the thesis pipeline's gas (no --warp, no
+    /// --star auto, --model thesis, --bake sweep). The file is the same, bit for bit.
     #[arg(long)]
     pub low_memory: bool,
     #[command(flatten)]

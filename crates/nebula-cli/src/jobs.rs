@@ -294,15 +294,16 @@ pub(crate) fn save_scene(
 pub fn export_density(args: ExportDensityArgs) -> Result<(), Failure> {
     let gas = config::gas(&args.gas, args.preset)?;
     let format = VolumeFormat::of(&args.output)?;
-    let why_not = [
-        (gas.warp > 0.0, "--warp above 0", "--warp 0"),
-        (format.is_vdb(), VDB_READS_WHOLE.1, VDB_READS_WHOLE.2),
-    ];
+    let why_not = [(gas.warp > 0.0, "--warp above 0", "--warp 0")];
     let streams = streams_unless(&why_not, args.low_memory, || {
         memory::job_bytes(gas.size, Peak::OneVolume, None).is_none_or(|b| b > STREAM_ABOVE)
     })?;
-    // Streamed, a few slices at a time are held.
-    let peak = if streams { Peak::Slices } else { Peak::OneVolume };
+    // Streamed, a few slices at a time are held (slabs of them, and the leaves, for OpenVDB).
+    let peak = match (streams, format) {
+        (false, _) => Peak::OneVolume,
+        (true, VolumeFormat::Nrrd) => Peak::Slices,
+        (true, VolumeFormat::Vdb) => Peak::VdbSlabs(nrrd::VolumeKind::Density),
+    };
     check_memory(gas.size, &[peak], None, || format!("--size {}", gas.size))?;
     let output = open_output(&args.output)?;
 
@@ -312,7 +313,7 @@ pub fn export_density(args: ExportDensityArgs) -> Result<(), Failure> {
         let slices = report.stage("generate", || nebula::gas::DensitySlices::new(&gas, &report))?;
         let make = |z, out: &mut [[f32; 4]], scratch: &mut _| slices.slice(z, out, scratch);
         let (n, kind) = (gas.size, nrrd::VolumeKind::Density);
-        report.stage("write", || nrrd::write_slices_file(output, n, kind, make, &report))?;
+        report.stage("write", || format.write_slices(output, n, kind, make, &report))?;
     } else {
         let density = report.stage("generate", || nebula::generate(&gas, &report))?;
         report.stage("write", || format.write(output, &density.0, nrrd::VolumeKind::Density, &report))?;
@@ -327,10 +328,9 @@ pub fn export_emission(args: ExportEmissionArgs) -> Result<(), Failure> {
     let source =
         Source::new(&s.gas, &s.bake, s.preset, s.density.as_deref(), None)?.low_memory(args.low_memory)?;
     let format = VolumeFormat::of(&args.output)?;
-    if format.is_vdb() {
-        streams_unless(&[VDB_READS_WHOLE], args.low_memory, || false)?;
-    }
-    let streams = !format.is_vdb() && source.streams(false, false, false)?;
+    let streams = source.streams(false, false, false)?;
+    // Streamed, the sweep's 8 bytes a voxel are the peak, above the depths' 4 and the slabs and
+    // leaves of OpenVDB's writer (`memory` tests it).
     source.check_memory(None, false, streams)?;
     let output = open_output(&args.output)?;
 
@@ -339,7 +339,7 @@ pub fn export_emission(args: ExportEmissionArgs) -> Result<(), Failure> {
         let bake = source.streamed_bake(&report)?;
         let make = |z, out: &mut [[f32; 4]], scratch: &mut _| bake.slice(z, out, scratch);
         let (n, kind) = (bake.size(), nrrd::VolumeKind::Emission);
-        report.stage("write", || nrrd::write_slices_file(output, n, kind, make, &report))?;
+        report.stage("write", || format.write_slices(output, n, kind, make, &report))?;
     } else {
         let (emission, _) = source.emission(&report)?;
         report.stage("write", || format.write(output, &emission.0, nrrd::VolumeKind::Emission, &report))?;
@@ -376,10 +376,6 @@ enum VolumeFormat {
     Vdb,
 }
 
-/// Why a VDB export cannot stream, and what can.
-const VDB_READS_WHOLE: Unstreamable =
-    (true, "a .vdb output (the VDB writer reads the volume whole)", "-o FILE.nrrd");
-
 /// Whether a reason to hold the volumes whole applies, the reason, and what would stream.
 pub(crate) type Unstreamable = (bool, &'static str, &'static str);
 
@@ -400,10 +396,6 @@ pub(crate) fn streams_unless(
 }
 
 impl VolumeFormat {
-    fn is_vdb(self) -> bool {
-        matches!(self, VolumeFormat::Vdb)
-    }
-
     fn of(path: &Path) -> Result<VolumeFormat, Failure> {
         let is = |extension: &str| path.extension().is_some_and(|e| e.eq_ignore_ascii_case(extension));
         if is("nrrd") {
@@ -425,6 +417,21 @@ impl VolumeFormat {
         match self {
             VolumeFormat::Nrrd => nrrd::write_file(output, volume, kind, report),
             VolumeFormat::Vdb => nebula::io::vdb::write_file(output, volume, kind, report),
+        }
+    }
+
+    /// [`VolumeFormat::write`] of a volume that `make(z, slice, scratch)` makes slice by slice.
+    fn write_slices<S: Default + Send>(
+        self,
+        output: AtomicFile,
+        n: usize,
+        kind: nrrd::VolumeKind,
+        make: impl Fn(usize, &mut [[f32; 4]], &mut S) + Sync,
+        report: &Reporter,
+    ) -> nebula::Result<()> {
+        match self {
+            VolumeFormat::Nrrd => nrrd::write_slices_file(output, n, kind, make, report),
+            VolumeFormat::Vdb => nebula::io::vdb::write_slices_file(output, n, kind, make, report),
         }
     }
 }

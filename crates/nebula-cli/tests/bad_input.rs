@@ -89,8 +89,11 @@ const ROWS: &[Row] = &[
     // Flags: malformed, non-finite, out of range.
     row(&["render", "--size", "abc"], "--size"),
     row(&["render", "--low-memory"], "--low-memory"),
-    row(&["export", "density", "--low-memory", "-o", "gas.vdb"], "--low-memory"),
-    row(&["export", "emission", "--preset", "thesis", "--low-memory", "-o", "light.vdb"], "--low-memory"),
+    row(&["export", "density", "--low-memory", "--warp", "0.2", "-o", "gas.vdb"], "--low-memory"),
+    row(
+        &["export", "emission", "--preset", "thesis", "--low-memory", "--star", "auto", "-o", "light.vdb"],
+        "--low-memory",
+    ),
     row(&["render", "--preset", "thesis", "--low-memory", "--warp", "0.3"], "--low-memory"),
     row(
         &["skybox", "--low-memory", "--preset", "thesis", "--bake", "exact", "-o", "sky.png"],

@@ -508,20 +508,20 @@ fn low_memory_exports_the_same_bytes() {
             "--star=-1.5,0.1,0.9,0.6",
         ],
     ];
-    for args in cases {
-        assert_ok(&nebula(dir.path(), &[args, &["-o", "whole.nrrd"]].concat()));
-        let out = nebula(dir.path(), &[args, &["--low-memory", "-o", "low.nrrd", "--timings"]].concat());
+    // OpenVDB's streamed writer puts each leaf's buffer at its offset, in two passes.
+    for (args, extension) in cases.iter().flat_map(|args| [(args, "nrrd"), (args, "vdb")]) {
+        let (whole, low) = (format!("whole.{extension}"), format!("low.{extension}"));
+        assert_ok(&nebula(dir.path(), &[args, &["-o", whole.as_str()][..]].concat()));
+        let out =
+            nebula(dir.path(), &[args, &["--low-memory", "-o", low.as_str(), "--timings"][..]].concat());
         assert_ok(&out);
         assert!(
             stderr(&out).contains("streamed slice by slice"),
             "{args:?} did not stream: {}",
             stderr(&out)
         );
-        let (a, b) = (
-            fs::read(dir.path().join("whole.nrrd")).unwrap(),
-            fs::read(dir.path().join("low.nrrd")).unwrap(),
-        );
-        assert!(a == b, "{args:?}: --low-memory changed the file");
+        let (a, b) = (fs::read(dir.path().join(&whole)).unwrap(), fs::read(dir.path().join(&low)).unwrap());
+        assert!(a == b, "{args:?}: --low-memory changed the .{extension} file");
     }
 }
 

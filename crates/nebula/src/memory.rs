@@ -1,6 +1,7 @@
 //! How much memory a job needs, so that a front end can refuse it before allocating anything.
 
 use crate::grid::volume_bytes;
+use crate::io::nrrd::VolumeKind;
 use crate::render::fast::RenderVolume;
 use crate::render::image_bytes;
 
@@ -26,6 +27,9 @@ pub enum Peak {
     Streamed,
     /// Only slices in flight, two per thread (the gas made and written slice by slice).
     Slices,
+    /// A volume of this kind written slab by slab to OpenVDB (`io::vdb::write_slices`): a slab
+    /// of eight slices per thread and every grid's leaves.
+    VdbSlabs(VolumeKind),
     /// A density going through the physical model's bake for this many stars
     /// (`bake::photoionization`): its per-voxel fields and one star's octant boxes.
     Ionizing(usize),
@@ -58,6 +62,7 @@ pub fn job_bytes(size: usize, peak: Peak, image: Option<(u32, u32)>) -> Option<u
             sweeping.max(filling).checked_add(slices_bytes(size)?)?
         }
         Peak::Slices => slices_bytes(size)?,
+        Peak::VdbSlabs(kind) => crate::io::vdb::slices_bytes(size, kind)?,
         Peak::Rebaking => {
             let baking = (volume.checked_mul(2)?.checked_add(sweep_bytes(size)?)?).max(fronts_copy(size)?);
             volume.checked_add(baking)?.checked_add(RenderVolume::bytes(size)?)?
@@ -130,5 +135,16 @@ mod tests {
             job_bytes(512, Peak::Streamed, None).unwrap() * 4
                 < job_bytes(512, Peak::TwoVolumes, None).unwrap()
         );
+        // OpenVDB's slabs: eight slices per thread, and at most one leaf per 512 voxels per grid,
+        // its mask and origin (80 bytes) twice and its offset (24): under 1.5 bytes a voxel for
+        // the four grids of a density.
+        let vdb = job_bytes(1024, Peak::VdbSlabs(VolumeKind::Density), None).unwrap();
+        assert_eq!(vdb, 128 * threads * 1024 * 1024 + 128u64.pow(3) * 4 * (2 * 80 + 24));
+        assert!(vdb < 1024u64.pow(3) * 3 / 2 + 128 * threads * 1024 * 1024);
+        // An emission volume streamed to OpenVDB holds its depths (4 bytes a voxel) and the
+        // writer's slabs and leaves while it writes: less than the sweep's peak before it.
+        let writing =
+            1024u64.pow(3) * 4 + job_bytes(1024, Peak::VdbSlabs(VolumeKind::Emission), None).unwrap();
+        assert!(writing < streamed, "{writing} against {streamed}");
     }
 }

@@ -28,9 +28,15 @@
 //!
 //! The file is streamed: one pass over the volume finds each grid's non-empty leaves and their
 //! masks (64 bytes each), from which every offset follows; a second writes them leaf by leaf.
-//! Nothing of the size of the volume is held besides it.
+//! Nothing of the size of the volume is held besides it. A volume made slice by slice
+//! ([`write_slices`]) is never held at all: both passes go slab by slab (eight slices, one leaf
+//! deep), and as buffers follow OpenVDB's tree order (x slowest) rather than the slabs' (z
+//! slowest), the second pass writes each leaf's buffer at its offset, known from the first. The
+//! bytes are those [`write`] writes.
 
-use std::io::{self, Write};
+use std::fs::File;
+use std::io::{self, BufWriter, Seek, SeekFrom, Write};
+use std::os::unix::fs::FileExt;
 
 use rayon::prelude::*;
 
@@ -255,12 +261,131 @@ pub fn write(
     let slabs = n.div_ceil(1 << LEAF_LOG2) as u64;
     // One unit per slab of leaves in the scan, and as many again per grid written.
     progress.start(Stage::Write, slabs * (1 + specs.len() as u64));
-    let (plans, hash) = scan(volume, specs, progress);
+    let slab_of = |kz: usize| {
+        let (z0, z1) = (kz << LEAF_LOG2, ((kz + 1) << LEAF_LOG2).min(n));
+        &volume.voxels()[volume.index(0, 0, z0)..volume.index(0, 0, z1 - 1) + n * n]
+    };
+    let slabs_found: Vec<_> = (0..n.div_ceil(1 << LEAF_LOG2))
+        .into_par_iter()
+        .map(|kz| {
+            let found = scan_slab(n, specs, kz, slab_of(kz));
+            progress.advance(1);
+            found
+        })
+        .collect();
+    let (plans, hash) = plan(specs, slabs_found);
     let uuid = uuid(hash, n, kind);
     let value_at = |x: usize, y: usize, z: usize| volume.voxel(x, y, z);
-    write_grids(out, n, &plans, &uuid, &value_at, progress, slabs)?;
+    let buffers = |sink: &mut Sink<_>, plan: &GridPlan| write_buffers(sink, plan, &value_at, progress, slabs);
+    write_grids(out, n, &plans, &uuid, buffers)?;
     progress.finish();
     Ok(())
+}
+
+/// Bytes [`write_slices`] holds at most for a volume of side `n`: a slab of eight slices per
+/// thread, and per grid and leaf (counting every leaf, as if none were empty) its mask and
+/// origin, twice while they are gathered and sorted, and where its buffer goes.
+pub fn slices_bytes(n: usize, kind: VolumeKind) -> Option<u64> {
+    let n = u64::try_from(n).ok()?;
+    let slabs = n.checked_mul(n)?.checked_mul(8 * 16 * rayon::current_num_threads() as u64)?;
+    let per_leaf = 2 * std::mem::size_of::<Leaf>() + std::mem::size_of::<(usize, usize, u64)>();
+    let leaves = n.div_ceil(1 << LEAF_LOG2).checked_pow(3)?.checked_mul(grid_specs(kind).len() as u64)?;
+    slabs.checked_add(leaves.checked_mul(per_leaf as u64)?)
+}
+
+/// Writes a volume made slice by slice as [`write`] writes it whole (the same bytes), holding a
+/// slab of eight slices per thread and each grid's leaf masks: `make(z, slice, scratch)` fills
+/// slice z (x fastest), and is called twice per slice. `out` must be a fresh, empty file: the
+/// leaf buffers are written at their offsets.
+pub fn write_slices<S: Default + Send>(
+    out: &mut BufWriter<File>,
+    n: usize,
+    kind: VolumeKind,
+    make: impl Fn(usize, &mut [[f32; 4]], &mut S) + Sync,
+    progress: &dyn Progress,
+) -> io::Result<()> {
+    if i32::try_from(n).is_err() {
+        return Err(io::Error::new(
+            io::ErrorKind::InvalidInput,
+            format!("a volume of side {n} has coordinates beyond OpenVDB's 32-bit range"),
+        ));
+    }
+    if out.stream_position()? != 0 {
+        return Err(io::Error::other("internal error: a streamed VDB starts at the file's first byte"));
+    }
+    let specs = grid_specs(kind);
+    let side = n.div_ceil(1 << LEAF_LOG2);
+    // One unit per slab in each pass.
+    progress.start(Stage::Write, 2 * side as u64);
+    let fill = |kz: usize, slab: &mut Vec<[f32; 4]>, scratch: &mut S| {
+        let (z0, z1) = (kz << LEAF_LOG2, ((kz + 1) << LEAF_LOG2).min(n));
+        slab.resize((z1 - z0) * n * n, [0.0; 4]);
+        for (z, slice) in (z0..z1).zip(slab.chunks_exact_mut(n * n)) {
+            make(z, slice, scratch);
+        }
+    };
+    let slabs_found: Vec<_> = (0..side)
+        .into_par_iter()
+        .map_init(
+            || (Vec::new(), S::default()),
+            |(slab, scratch), kz| {
+                fill(kz, slab, scratch);
+                let found = scan_slab(n, specs, kz, slab);
+                progress.advance(1);
+                found
+            },
+        )
+        .collect();
+    let (plans, hash) = plan(specs, slabs_found);
+    let uuid = uuid(hash, n, kind);
+    // Everything but the buffers, in order, with room left for them.
+    let mut regions = Vec::with_capacity(plans.len());
+    write_grids(out, n, &plans, &uuid, |sink: &mut Sink<_>, plan: &GridPlan| {
+        regions.push(sink.position);
+        sink.skip(plan.buffer_bytes())
+    })?;
+    out.flush()?;
+    let end = out.stream_position()?;
+    let file = out.get_ref();
+    file.set_len(end)?;
+    // Each slab's leaves, with where their buffers go.
+    let mut by_slab: Vec<Vec<(usize, usize, u64)>> = vec![Vec::new(); side];
+    for (g, (plan, &start)) in plans.iter().zip(&regions).enumerate() {
+        let mut at = start;
+        for (i, leaf) in plan.leaves.iter().enumerate() {
+            by_slab[leaf.origin[2] as usize >> LEAF_LOG2].push((g, i, at));
+            at += LEAF_MASK_BYTES + 1 + leaf.active() * plan.spec.value.bytes();
+        }
+    }
+    (0..side).into_par_iter().try_for_each_init(
+        || (Vec::new(), S::default(), Vec::new()),
+        |(slab, scratch, bytes), kz| {
+            fill(kz, slab, scratch);
+            let z0 = kz << LEAF_LOG2;
+            let value_at = |x: usize, y: usize, z: usize| slab[((z - z0) * n + y) * n + x];
+            for &(g, i, at) in &by_slab[kz] {
+                bytes.clear();
+                encode_leaf(&plans[g].leaves[i], plans[g].spec.value, &value_at, bytes);
+                file.write_all_at(bytes, at)?;
+            }
+            progress.advance(1);
+            Ok::<_, io::Error>(())
+        },
+    )?;
+    progress.finish();
+    Ok(())
+}
+
+/// Writes a volume made slice by slice ([`write_slices`]) into an already opened atomic file and
+/// commits it.
+pub fn write_slices_file<S: Default + Send>(
+    file: AtomicFile,
+    n: usize,
+    kind: VolumeKind,
+    make: impl Fn(usize, &mut [[f32; 4]], &mut S) + Sync,
+    progress: &dyn Progress,
+) -> Result<()> {
+    file.write_with(|out| write_slices(out, n, kind, make, progress))
 }
 
 /// Writes a volume into an already opened atomic file and commits it.
@@ -273,26 +398,15 @@ pub fn write_file(
     file.write_with(|out| write(out, volume, kind, progress))
 }
 
-/// The first pass: every grid's non-empty leaves in tree order, and a hash of the voxels.
-fn scan(volume: &Volume, specs: &[GridSpec], progress: &dyn Progress) -> (Vec<GridPlan>, [u64; 4]) {
-    let n = volume.size();
-    let side = n.div_ceil(1 << LEAF_LOG2);
-    // Slabs of one leaf in z are contiguous in storage and independent of each other.
-    let slabs: Vec<(Vec<Vec<Leaf>>, [u64; 4])> = (0..side)
-        .into_par_iter()
-        .map(|kz| {
-            let slab = scan_slab(volume, specs, kz);
-            progress.advance(1);
-            slab
-        })
-        .collect();
+/// The first pass's result, slab by slab in order: every grid's non-empty leaves in tree order,
+/// and a hash of the voxels (in slab order, so that it does not depend on the thread count).
+fn plan(specs: &[GridSpec], slabs: Vec<(Vec<Vec<Leaf>>, [u64; 4])>) -> (Vec<GridPlan>, [u64; 4]) {
     let mut leaves = vec![Vec::new(); specs.len()];
     let mut hash = [0xcbf2_9ce4_8422_2325; 4];
     for (slab_leaves, slab_hash) in slabs {
         for (all, found) in leaves.iter_mut().zip(slab_leaves) {
             all.extend(found);
         }
-        // In slab order, so the hash does not depend on the thread count.
         for (h, s) in hash.iter_mut().zip(slab_hash) {
             *h = mix(*h ^ s);
         }
@@ -308,19 +422,18 @@ fn scan(volume: &Volume, specs: &[GridSpec], progress: &dyn Progress) -> (Vec<Gr
     (plans, hash)
 }
 
-/// The non-empty leaves of slab `kz` for each grid, and the slab's hash.
-fn scan_slab(volume: &Volume, specs: &[GridSpec], kz: usize) -> (Vec<Vec<Leaf>>, [u64; 4]) {
-    let n = volume.size();
+/// The non-empty leaves of slab `kz` (the voxels of its slices, x fastest, then y, then z) for
+/// each grid, and the slab's hash.
+fn scan_slab(n: usize, specs: &[GridSpec], kz: usize, slab: &[[f32; 4]]) -> (Vec<Vec<Leaf>>, [u64; 4]) {
     let side = n.div_ceil(1 << LEAF_LOG2);
     let per_grid = side * side;
     let mut masks = vec![[0u64; 8]; specs.len() * per_grid];
     // FNV-1a on each channel's bits, four lanes at once.
     let mut lanes = [0xcbf2_9ce4_8422_2325u64; 4];
     let z0 = kz << LEAF_LOG2;
-    for z in z0..(z0 + 8).min(n) {
-        for y in 0..n {
-            let start = volume.index(0, y, z);
-            let row = &volume.voxels()[start..start + n];
+    for (dz, slice) in slab.chunks_exact(n * n).enumerate() {
+        let z = z0 + dz;
+        for (y, row) in slice.chunks_exact(n).enumerate() {
             let bit = 1u64 << ((y & 7) << 3 | (z & 7));
             let leaf_row = (y >> LEAF_LOG2) * side;
             for (x, voxel) in row.iter().enumerate() {
@@ -418,6 +531,18 @@ impl<'a, W: Write> Sink<'a, W> {
         Ok(())
     }
 
+    /// Leaves `len` bytes to be written later, at their offsets.
+    fn skip(&mut self, len: u64) -> io::Result<()>
+    where
+        W: Seek,
+    {
+        self.flush()?;
+        let len = i64::try_from(len).map_err(io::Error::other)?;
+        self.out.seek(SeekFrom::Current(len))?;
+        self.position += len as u64;
+        Ok(())
+    }
+
     /// Fails where the bytes written disagree with the offsets announced before them.
     fn expect_at(&self, position: u64, what: &str) -> io::Result<()> {
         if self.position == position {
@@ -487,15 +612,13 @@ fn transform(n: usize) -> Vec<u8> {
 }
 
 /// Writes every grid: descriptor and offsets, compression, metadata, transform, topology and
-/// buffers. `value_at(x, y, z)` gives the voxel behind each active bit of the plans' masks.
-fn write_grids<W: Write, F: Fn(usize, usize, usize) -> [f32; 4] + Sync>(
+/// buffers, which `buffers(sink, plan)` writes (or leaves room for) where each grid's belong.
+fn write_grids<W: Write>(
     out: &mut W,
     n: usize,
     plans: &[GridPlan],
     uuid: &[u8; 36],
-    value_at: &F,
-    progress: &dyn Progress,
-    units_per_grid: u64,
+    mut buffers: impl FnMut(&mut Sink<W>, &GridPlan) -> io::Result<()>,
 ) -> io::Result<()> {
     let mut sink = Sink::new(out);
     let mut header = Vec::new();
@@ -531,7 +654,7 @@ fn write_grids<W: Write, F: Fn(usize, usize, usize) -> [f32; 4] + Sync>(
         sink.put(&transform)?;
         write_topology(&mut sink, plan)?;
         sink.expect_at(block_pos, "the topology")?;
-        write_buffers(&mut sink, plan, value_at, progress, units_per_grid)?;
+        buffers(&mut sink, plan)?;
         sink.expect_at(end_pos, "the leaf buffers")?;
     }
     sink.flush()
@@ -874,6 +997,62 @@ mod tests {
         assert_eq!(recorder.finished.load(Ordering::Relaxed), 1);
     }
 
+    /// [`write_slices`] of `volume`'s slices, read back.
+    fn streamed_bytes(volume: &Volume, kind: VolumeKind, progress: &dyn Progress) -> Vec<u8> {
+        let n = volume.size();
+        let file = tempfile::tempfile().unwrap();
+        let mut out = BufWriter::new(file);
+        let made = AtomicU64::new(0);
+        let make = |z: usize, slice: &mut [[f32; 4]], _: &mut ()| {
+            made.fetch_add(1, Ordering::Relaxed);
+            slice.copy_from_slice(&volume.voxels()[volume.index(0, 0, z)..][..n * n]);
+        };
+        write_slices(&mut out, n, kind, make, progress).unwrap();
+        // Each slice is made once per pass, and nothing else is asked for.
+        assert_eq!(made.load(Ordering::Relaxed), 2 * n as u64);
+        let mut file = out.into_inner().unwrap();
+        let mut bytes = Vec::new();
+        file.seek(SeekFrom::Start(0)).unwrap();
+        io::Read::read_to_end(&mut file, &mut bytes).unwrap();
+        bytes
+    }
+
+    #[test]
+    fn slices_are_written_as_the_whole_volume() {
+        // One slab and a partial one, five with the last partial, and leaves under two lower
+        // nodes (past 128 voxels), whose buffers interleave the slabs' most.
+        for n in [9, 33, 136] {
+            let volume = pattern(n);
+            let kinds: &[VolumeKind] =
+                if n > 100 { &[VolumeKind::Density] } else { &[VolumeKind::Density, VolumeKind::Emission] };
+            for &kind in kinds {
+                let whole = to_bytes(&volume, kind);
+                assert_eq!(streamed_bytes(&volume, kind, &Silent), whole, "side {n}, {kind:?}");
+            }
+        }
+        // An empty volume has empty grids, streamed or not.
+        let empty = Volume::try_zeroed(12).unwrap();
+        assert_eq!(
+            streamed_bytes(&empty, VolumeKind::Emission, &Silent),
+            to_bytes(&empty, VolumeKind::Emission)
+        );
+        // Two passes of three slabs.
+        let recorder = Recorder::default();
+        streamed_bytes(&pattern(20), VolumeKind::Density, &recorder);
+        assert_eq!(recorder.total.load(Ordering::Relaxed), 2 * 3);
+        assert_eq!(recorder.advanced.load(Ordering::Relaxed), 2 * 3);
+        assert_eq!(recorder.finished.load(Ordering::Relaxed), 1);
+    }
+
+    #[test]
+    fn a_streamed_file_must_start_empty() {
+        let mut out = BufWriter::new(tempfile::tempfile().unwrap());
+        out.write_all(b"x").unwrap();
+        let make = |_: usize, _: &mut [[f32; 4]], _: &mut ()| {};
+        let error = write_slices(&mut out, 8, VolumeKind::Density, make, &Silent).unwrap_err();
+        assert!(error.to_string().contains("first byte"), "{error}");
+    }
+
     struct Failing;
 
     impl Write for Failing {
@@ -1174,16 +1353,8 @@ for i, g in enumerate(grids):
             GridPlan { spec: GridSpec { name: "wide", value: Value::Vec3 }, leaves: leaves.clone() },
         ];
         let mut bytes = Vec::new();
-        write_grids(
-            &mut bytes,
-            8,
-            &plans,
-            &uuid([1, 2, 3, 4], 8, VolumeKind::Density),
-            &value_at,
-            &Silent,
-            1,
-        )
-        .unwrap();
+        let buffers = |sink: &mut Sink<_>, plan: &GridPlan| write_buffers(sink, plan, &value_at, &Silent, 1);
+        write_grids(&mut bytes, 8, &plans, &uuid([1, 2, 3, 4], 8, VolumeKind::Density), buffers).unwrap();
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("far.vdb");
         std::fs::write(&path, &bytes).unwrap();
