@@ -9,15 +9,20 @@ use super::march::{March, RaySetup, TERMINATION, next_sample_after_block};
 use super::storage::{BLOCK_SHIFT, RenderVolume};
 
 /// The four 16-byte rows (voxels x and x + 1) of a sample's 2x2x2 neighbourhood, at offsets
-/// 0, sy, sz and sy + sz from `base`; one bounds check for all.
+/// 0, sy, sz and sy + sz from `base`. Unchecked: a bounds check a sample was 7 % of the
+/// caster's instructions (valgrind), and [`addresses`] already keeps every cell inside.
+///
+/// # Safety
+/// `base` is the storage index of a cell whose coordinates are all at most `size - 2`, as
+/// [`addresses`] clamps them: its farthest row, at `base + sy + sz`, then ends inside the volume.
 #[inline(always)]
-fn rows(volume: &RenderVolume, base: usize) -> [__m128i; 4] {
+unsafe fn rows(volume: &RenderVolume, base: usize) -> [__m128i; 4] {
     let (sy, sz) = (volume.stride_y, volume.stride_z);
-    let cell = &volume.voxels[base..base + sz + sy + 2];
-    let p = cell.as_ptr();
-    // SAFETY: each row is two [u16; 4] (16 bytes) at an offset whose pair lies inside
-    // `cell`, checked by the slice above; unaligned loads.
+    debug_assert!(base + sz + sy + 2 <= volume.voxels.len(), "a sample's corners lie inside the volume");
+    // SAFETY: each row is two [u16; 4] (16 bytes) at an offset from `base` of at most sy + sz,
+    // inside the volume (the caller's promise); unaligned loads.
     unsafe {
+        let p = volume.voxels.as_ptr().add(base);
         [
             _mm_loadu_si128(p.cast()),
             _mm_loadu_si128(p.add(sy).cast()),
@@ -28,10 +33,14 @@ fn rows(volume: &RenderVolume, base: usize) -> [__m128i; 4] {
 }
 
 /// Trilinear blend with 256-bit vectors, with the fractions (fx, fy, fz).
+///
+/// # Safety
+/// As [`rows`]: `base` is a cell's whose coordinates are all at most `size - 2`.
 #[inline]
 #[target_feature(enable = "avx2")]
-fn trilinear_avx2(volume: &RenderVolume, base: usize, [fx, fy, fz]: [f32; 3]) -> __m128 {
-    let [a, b, c, d] = rows(volume, base);
+unsafe fn trilinear_avx2(volume: &RenderVolume, base: usize, [fx, fy, fz]: [f32; 3]) -> __m128 {
+    // SAFETY: the caller's promise.
+    let [a, b, c, d] = unsafe { rows(volume, base) };
     let widen = |raw| _mm256_cvtepi32_ps(_mm256_cvtepu16_epi32(raw));
     let (r00, r10, r01, r11) = (widen(a), widen(b), widen(c), widen(d));
     let (fz, fy) = (_mm256_set1_ps(fz), _mm256_set1_ps(fy));
@@ -45,6 +54,10 @@ fn trilinear_avx2(volume: &RenderVolume, base: usize, [fx, fy, fz]: [f32; 3]) ->
 /// The addressing of a batch of [`BATCH`] samples, in lanes: per sample its grid position, its
 /// cell, its fractions and its empty-block index. The same operations, lane by lane, as
 /// `march_body`'s position, clamp and truncation of one sample.
+///
+/// Every cell coordinate is in 0..=size - 2 (volumes have at least two voxels a side), whatever
+/// the ray: positions clamp to [0, size - 1], a NaN to 0 (`max_ps` returns its second operand),
+/// and cells to size - 2. The unchecked reads of the rows and the empty map rely on it.
 struct Addresses {
     p: [[f32; BATCH]; 3],
     cell: [[i32; BATCH]; 3],
@@ -198,21 +211,17 @@ impl TileRay {
     }
 }
 
-/// The loop of `march_body`, vectorised, sampling with `fetch`, for a tile's rays at once: each
+/// The loop of `march_body`, vectorised, for a tile's rays at once: each
 /// ray in turn goes one batch further, so that the tile's rays read the same part of the volume
 /// while it is in cache, and the rays' independent work overlaps. Every ray computes what it
 /// would alone, in the same order. `SHADES` is `march.shades()`: a loop of its own without the
 /// shading keeps the values it carries in registers.
 #[inline(always)]
-fn march_tile<const SHADES: bool>(
-    march: &March,
-    rays: &mut [TileRay],
-    fetch: impl Fn(&RenderVolume, usize, [f32; 3]) -> __m128,
-) {
+fn march_tile<const SHADES: bool>(march: &March, rays: &mut [TileRay]) {
     let mut active = rays.iter().filter(|r| !r.done).count();
     while active > 0 {
         for ray in rays.iter_mut().filter(|r| !r.done) {
-            advance::<SHADES>(march, ray, &fetch);
+            advance::<SHADES>(march, ray);
             active -= usize::from(ray.done);
         }
     }
@@ -222,11 +231,7 @@ fn march_tile<const SHADES: bool>(
 /// its index, so that their loads and blends overlap (a sample in an empty block ends the
 /// batch); then blended front to back, in order, the one part carried from sample to sample.
 #[inline(always)]
-fn advance<const SHADES: bool>(
-    march: &March,
-    ray: &mut TileRay,
-    fetch: &impl Fn(&RenderVolume, usize, [f32; 3]) -> __m128,
-) {
+fn advance<const SHADES: bool>(march: &March, ray: &mut TileRay) {
     let volume = march.volume;
     let n = volume.size;
     let (sy, sz) = (volume.stride_y, volume.stride_z);
@@ -248,13 +253,17 @@ fn advance<const SHADES: bool>(
         while count < todo {
             let i = count;
             let [ix, iy, iz] = [0, 1, 2].map(|a| at.cell[a][i] as usize);
-            if volume.empty[at.block[i] as usize] {
+            debug_assert_eq!(volume.empty.len(), blocks.pow(3), "one flag a block");
+            // SAFETY: `addresses` clamps every cell coordinate to 0..=size - 2, so the block is
+            // one of the map's, and the cell's rows lie inside the volume (`rows`).
+            if *volume.empty.get_unchecked(at.block[i] as usize) {
                 resume = Some(next_sample_after_block(volume, [ix, iy, iz], g0, dg, offset, k + i as u32));
                 break;
             }
             let f = [at.f[0][i], at.f[1][i], at.f[2][i]];
             let base = ix + sy * iy + sz * iz;
-            let mut v = fetch(volume, base, f);
+            // SAFETY: as above, the cell's coordinates are at most size - 2.
+            let mut v = trilinear_avx2(volume, base, f);
             if SHADES {
                 let mut raw = [0.0f32; 4];
                 _mm_storeu_ps(raw.as_mut_ptr(), v);
@@ -287,14 +296,12 @@ fn advance<const SHADES: bool>(
 
 #[target_feature(enable = "avx2,fma")]
 pub(super) fn march_avx2(m: &March, rays: &mut [TileRay]) {
-    let fetch = |v: &RenderVolume, base, f| trilinear_avx2(v, base, f);
-    if m.shades() { march_tile::<true>(m, rays, fetch) } else { march_tile::<false>(m, rays, fetch) }
+    if m.shades() { march_tile::<true>(m, rays) } else { march_tile::<false>(m, rays) }
 }
 
 #[target_feature(enable = "avx512f,avx512dq,avx2,fma")]
 pub(super) fn march_avx512(m: &March, rays: &mut [TileRay]) {
     // A 512-bit first stage (two rows per vector) measured no faster: the same kernel, with
     // AVX-512's encodings and registers.
-    let fetch = |v: &RenderVolume, base, f| trilinear_avx2(v, base, f);
-    if m.shades() { march_tile::<true>(m, rays, fetch) } else { march_tile::<false>(m, rays, fetch) }
+    if m.shades() { march_tile::<true>(m, rays) } else { march_tile::<false>(m, rays) }
 }
