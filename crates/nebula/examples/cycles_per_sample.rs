@@ -55,8 +55,12 @@ fn measure(volume: &RenderVolume, params: &RenderParams, runs: usize) -> (f64, u
 }
 
 fn main() {
-    let sizes: Vec<usize> = std::env::args().skip(1).map(|s| s.parse().expect("sizes")).collect();
+    // `--quick`: one 256x192 frame a volume, for counting instructions under valgrind.
+    let quick = std::env::args().any(|a| a == "--quick");
+    let sizes: Vec<usize> =
+        std::env::args().skip(1).filter(|a| a != "--quick").map(|s| s.parse().expect("sizes")).collect();
     let sizes = if sizes.is_empty() { vec![32, 256] } else { sizes };
+    let ((width, height), runs) = if quick { ((256, 192), 1) } else { ((1024, 768), 3) };
     let hz = clock_hz();
     let threads = rayon::current_num_threads();
     println!("clock {:.2} GHz, {threads} threads, SIMD {}", hz / 1e9, simd::active().name());
@@ -64,7 +68,7 @@ fn main() {
         "{:>6} {:>8} {:>12} {:>10} {:>12} {:>14}",
         "size", "volume", "samples", "frame ms", "ns/sample", "cycles/sample"
     );
-    let params = RenderParams { width: 1024, height: 768, ..Preset::Thesis.render_params() };
+    let params = RenderParams { width, height, ..Preset::Thesis.render_params() };
     for &size in &sizes {
         let gas = generate(&GasParams { size, ..Preset::Thesis.gas() }, &Silent).unwrap();
         let emission = bake(&gas, &Preset::Thesis.emission_params(), &Silent).unwrap();
@@ -78,7 +82,7 @@ fn main() {
         drop(gas);
         for (name, light) in [("nebula", &emission), ("dense", &dense)] {
             let volume = RenderVolume::new(light).unwrap();
-            let (seconds, samples) = measure(&volume, &params, 3);
+            let (seconds, samples) = measure(&volume, &params, runs);
             let ns = seconds * 1e9 * threads as f64 / samples as f64;
             println!(
                 "{size:>6} {name:>8} {samples:>12} {:>10.1} {ns:>12.2} {:>14.1}",
