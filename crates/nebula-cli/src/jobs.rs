@@ -420,7 +420,8 @@ impl VolumeFormat {
         }
     }
 
-    /// [`VolumeFormat::write`] of a volume that `make(z, slice, scratch)` makes slice by slice.
+    /// [`VolumeFormat::write`] of a volume that `make(z, slice, scratch)` makes slice by slice,
+    /// committed once every slice is written.
     fn write_slices<S: Default + Send>(
         self,
         output: AtomicFile,
@@ -429,10 +430,10 @@ impl VolumeFormat {
         make: impl Fn(usize, &mut [[f32; 4]], &mut S) + Sync,
         report: &Reporter,
     ) -> nebula::Result<()> {
-        match self {
-            VolumeFormat::Nrrd => nrrd::write_slices_file(output, n, kind, make, report),
-            VolumeFormat::Vdb => nebula::io::vdb::write_slices_file(output, n, kind, make, report),
-        }
+        output.write_with(|out| match self {
+            VolumeFormat::Nrrd => nrrd::write_slices(out, n, kind, make, report),
+            VolumeFormat::Vdb => nebula::io::vdb::write_slices(out, n, kind, make, report),
+        })
     }
 }
 

@@ -376,18 +376,6 @@ pub fn write_slices<S: Default + Send>(
     Ok(())
 }
 
-/// Writes a volume made slice by slice ([`write_slices`]) into an already opened atomic file and
-/// commits it.
-pub fn write_slices_file<S: Default + Send>(
-    file: AtomicFile,
-    n: usize,
-    kind: VolumeKind,
-    make: impl Fn(usize, &mut [[f32; 4]], &mut S) + Sync,
-    progress: &dyn Progress,
-) -> Result<()> {
-    file.write_with(|out| write_slices(out, n, kind, make, progress))
-}
-
 /// Writes a volume into an already opened atomic file and commits it.
 pub fn write_file(
     file: AtomicFile,
