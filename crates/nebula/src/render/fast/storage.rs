@@ -83,9 +83,7 @@ impl RenderVolume {
         let n = volume.size();
         let (stride_y, stride_z) = Self::strides(n);
         let (voxels, scale) = quantise(volume, stride_y, stride_z)?;
-        let blocks_per_axis = (n - 1).div_ceil(1 << BLOCK_SHIFT);
-        let empty = empty_blocks(n, stride_y, stride_z, blocks_per_axis, |i| voxels[i] != [0; 4]);
-        Ok(RenderVolume { size: n, stride_y, stride_z, voxels, scale, blocks_per_axis, empty, fronts: None })
+        Ok(Self::from_quantised(n, voxels, scale))
     }
 
     /// Quantises an emission volume that a [`StreamedBake`] makes slice by slice, as
@@ -103,9 +101,16 @@ impl RenderVolume {
             |out, slice| quantise_slice(out, slice, n, stride_y, inv),
             progress,
         );
+        Ok(Self::from_quantised(n, voxels, scale))
+    }
+
+    /// A volume of quantised emission (voxels with [`RenderVolume::strides`]) and its map of
+    /// empty blocks.
+    fn from_quantised(n: usize, voxels: Vec<[u16; 4]>, scale: [f32; 4]) -> Self {
+        let (stride_y, stride_z) = Self::strides(n);
         let blocks_per_axis = (n - 1).div_ceil(1 << BLOCK_SHIFT);
         let empty = empty_blocks(n, stride_y, stride_z, blocks_per_axis, |i| voxels[i] != [0; 4]);
-        Ok(RenderVolume { size: n, stride_y, stride_z, voxels, scale, blocks_per_axis, empty, fronts: None })
+        RenderVolume { size: n, stride_y, stride_z, voxels, scale, blocks_per_axis, empty, fronts: None }
     }
 
     /// A volume for render-time fronts: the density quantised as [`RenderVolume::new`] quantises
