@@ -14,7 +14,7 @@ use nebula::{Camera, Density, Scene, Vec3};
 
 use crate::args::AnimateArgs;
 use crate::config;
-use crate::jobs::{Failure, Still, check_memory, open_device, open_scene_output, save_scene};
+use crate::jobs::{Failure, Still, check_memory, open_device, open_scene_output, save_scene, streams_unless};
 use crate::prepared::{Bake, Prepared, Source};
 use crate::report::Reporter;
 
@@ -92,11 +92,15 @@ pub fn run(args: AnimateArgs, given: &[String]) -> Result<(), Failure> {
 
     // Memory: the light and one image; with moving stars the density is kept for each frame's bake.
     let fronts = scene.render.fronts > 0.0;
+    let low_memory = args.memory.low_memory;
     let source = Source::Generate {
         gas: scene.gas.clone(),
-        bake: Bake { params: scene.emission.clone(), auto_stars, low_memory: false },
+        bake: Bake { params: scene.emission.clone(), auto_stars, low_memory },
     };
     if animation.moves_stars() {
+        let why =
+            (true, "keys that move the stars (each frame is baked from the gas held whole)", "fixed stars");
+        streams_unless(&[why], low_memory, || false)?;
         let size = scene.gas.size;
         check_memory(size, &[Peak::Rebaking], Some((width, height)), || format!("--size {size}"))?;
     } else {

@@ -98,11 +98,27 @@ pub struct AnimateArgs {
     /// Generate, bake and render on the GPU.
     #[arg(long)]
     pub gpu: bool,
+    #[command(flatten)]
+    pub memory: MemoryArgs,
     /// Draw no stars: neither the background field nor the ionizing stars.
     #[arg(long, help_heading = "Camera and image")]
     pub no_stars: bool,
     #[command(flatten)]
     pub report: ReportArgs,
+}
+
+/// How the pictures' volumes are held: `render`, `skybox` and `animate`.
+#[derive(Debug, Args)]
+pub struct MemoryArgs {
+    /// Make the gas slice by slice and keep neither it nor the emission whole: about 8 bytes a
+    /// voxel instead of 40, for the noise evaluated four times. The default where the volumes
+    /// held whole would pass 1 GiB (above about 310^3). The gas and its light are the same, bit
+    /// for bit (drawn ionizing stars are dimmed through the caster's 16-bit copy). Only for what
+    /// reads the gas slice by slice: no --warp, no --star auto, --fronts 0, a camera not framed,
+    /// the thesis model by the sweep, on the CPU (as under --preset thesis), and for animations
+    /// stars that keys do not move.
+    #[arg(long)]
+    pub low_memory: bool,
 }
 
 /// Frames `start` to `end - 1`.
@@ -167,14 +183,8 @@ pub struct SkyboxArgs {
     /// Generate, bake and render on the GPU.
     #[arg(long)]
     pub gpu: bool,
-    /// Make the gas slice by slice and keep neither it nor the emission whole: about 8 bytes a
-    /// voxel instead of 40, for the noise evaluated four times. The default where the volumes
-    /// held whole would pass 1 GiB (above about 310^3). The gas and its light are the same, bit
-    /// for bit (drawn ionizing stars are dimmed through the caster's 16-bit copy). Only for what
-    /// reads the gas slice by slice: no --warp, no --star auto, --fronts 0, a camera not framed,
-    /// the thesis model by the sweep, on the CPU (as under --preset thesis).
-    #[arg(long)]
-    pub low_memory: bool,
+    #[command(flatten)]
+    pub memory: MemoryArgs,
     /// Draw no stars: neither the background field nor the ionizing stars.
     #[arg(long, help_heading = "Camera and image")]
     pub no_stars: bool,
@@ -262,14 +272,8 @@ pub struct RenderArgs {
     /// Generate, bake and render on the GPU (Vulkan, Metal, DX12 or GL through wgpu).
     #[arg(long)]
     pub gpu: bool,
-    /// Make the gas slice by slice and keep neither it nor the emission whole: about 8 bytes a
-    /// voxel instead of 40, for the noise evaluated four times. The default where the volumes
-    /// held whole would pass 1 GiB (above about 310^3). The gas and its light are the same, bit
-    /// for bit (drawn ionizing stars are dimmed through the caster's 16-bit copy). Only for what
-    /// reads the gas slice by slice: no --warp, no --star auto, --fronts 0, a camera not framed,
-    /// the thesis model by the sweep, on the CPU (as under --preset thesis).
-    #[arg(long)]
-    pub low_memory: bool,
+    #[command(flatten)]
+    pub memory: MemoryArgs,
     /// Render the frame this many times and report the median frame time with --timings.
     #[arg(long, allow_hyphen_values = true, value_name = "N", default_value_t = 1, value_parser = parse_repeat, help_heading = "Reporting")]
     pub repeat: u32,

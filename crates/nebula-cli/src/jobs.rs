@@ -185,7 +185,7 @@ pub fn render(args: RenderArgs, given: &[String]) -> Result<(), Failure> {
                 },
             )?;
             let star_seed = (!args.no_stars).then_some(scene.gas.seed);
-            let bake = Bake { params: scene.emission, auto_stars, low_memory: args.low_memory };
+            let bake = Bake { params: scene.emission, auto_stars, low_memory: args.memory.low_memory };
             let source = Source::Generate { gas: scene.gas, bake };
             (scene.camera, scene.render, scene.tone, None, star_seed, source)
         }
@@ -201,7 +201,7 @@ pub fn render(args: RenderArgs, given: &[String]) -> Result<(), Failure> {
                 args.density.as_deref(),
                 args.emission.as_deref(),
             )?
-            .low_memory(args.low_memory)?;
+            .low_memory(args.memory.low_memory)?;
             (camera, render, tone, framing, star_seed, source)
         }
     };

@@ -48,7 +48,7 @@ pub fn run(args: SkyboxArgs, given: &[String]) -> Result<(), Failure> {
             let eye = if typed("eye") { nebula::Vec3::from(args.eye.0) } else { scene.camera.eye };
             let render = nebula::RenderParams { width: side, height: side, ..scene.render };
             let star_seed = (!args.no_stars).then_some(scene.gas.seed);
-            let bake = Bake { params: scene.emission, auto_stars, low_memory: args.low_memory };
+            let bake = Bake { params: scene.emission, auto_stars, low_memory: args.memory.low_memory };
             let target = scene.camera.target;
             (eye, target, render, scene.tone, star_seed, Source::Generate { gas: scene.gas, bake })
         }
@@ -57,7 +57,7 @@ pub fn run(args: SkyboxArgs, given: &[String]) -> Result<(), Failure> {
             let preset = args.look.preset;
             let star_seed = (preset.stars() && !args.no_stars).then_some(args.gas.seed);
             let source =
-                Source::new(&args.gas, &args.bake, preset, None, None)?.low_memory(args.low_memory)?;
+                Source::new(&args.gas, &args.bake, preset, None, None)?.low_memory(args.memory.low_memory)?;
             (nebula::Vec3::from(args.eye.0), nebula::Vec3::ZERO, render, tone, star_seed, source)
         }
     };

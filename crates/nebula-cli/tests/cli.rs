@@ -488,6 +488,35 @@ fn low_memory_renders_the_same_bytes() {
     let (_, _, b) = decode(&dir.path().join("stars-low.png"));
     let worst = a.iter().zip(&b).map(|(&p, &q)| p.abs_diff(q)).max().unwrap();
     assert!(worst <= 1, "ionizing stars differ by {worst} levels");
+    // An orbit's frames, streamed once and rendered from the one copy.
+    let orbit: &[&str] = &[
+        "animate",
+        "--preset",
+        "thesis",
+        "--size",
+        "24",
+        "--width",
+        "32",
+        "--height",
+        "24",
+        "--orbit",
+        "0.5",
+        "--duration",
+        "0.5",
+        "--fps",
+        "6",
+    ];
+    assert_ok(&nebula(dir.path(), &[orbit, &["-o", "whole-%d.png"]].concat()));
+    let out = nebula(dir.path(), &[orbit, &["--low-memory", "-o", "low-%d.png", "--timings"]].concat());
+    assert_ok(&out);
+    assert!(stderr(&out).contains("streamed slice by slice"), "the orbit did not stream: {}", stderr(&out));
+    for k in 0..3 {
+        let (a, b) = (
+            fs::read(dir.path().join(format!("whole-{k}.png"))).unwrap(),
+            fs::read(dir.path().join(format!("low-{k}.png"))).unwrap(),
+        );
+        assert!(a == b, "--low-memory changed frame {k} of the orbit");
+    }
 }
 
 #[test]

@@ -411,6 +411,15 @@ fn keys_in_a_scene_move_the_camera_exposure_and_stars_through_them() {
     assert_ok(&nebula(d, &["animate", "-q", "--scene", "fixed.toml", "-o", "fixed-%d.png"]));
     assert_eq!(fs::read(d.join("fixed-0.png")).unwrap(), fs::read(d.join("f-0.png")).unwrap());
     assert_ne!(decode(&d.join("fixed-3.png")).2, frame(3), "the star keys changed nothing");
+    // Moving stars bake each frame from the gas held whole: --low-memory is refused, naming them.
+    let out = nebula(d, &["animate", "-q", "--scene", "keys.toml", "--low-memory", "-o", "low-%d.png"]);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("--low-memory: cannot stream with keys that move the stars"),
+        "{}",
+        stderr(&out)
+    );
+    assert!(!d.join("low-0.png").exists(), "nothing is written");
     // A scene whose keys are out of order is refused, naming the key.
     fs::write(d.join("bad.toml"), KEYED.replace("time = 0.5", "time = 1.5")).unwrap();
     let out = nebula(d, &["animate", "-q", "--scene", "bad.toml", "-o", "bad-%d.png"]);
