@@ -329,8 +329,8 @@ pub fn export_emission(args: ExportEmissionArgs) -> Result<(), Failure> {
         Source::new(&s.gas, &s.bake, s.preset, s.density.as_deref(), None)?.low_memory(args.low_memory)?;
     let format = VolumeFormat::of(&args.output)?;
     let streams = source.streams(false, false, false)?;
-    // Streamed, the sweep's 8 bytes a voxel are the peak, above the depths' 4 and the slabs and
-    // leaves of OpenVDB's writer (`memory` tests it).
+    // Streamed, `Peak::Streamed` also counts OpenVDB's writer: its slabs and leaves beside the
+    // depths, which many threads can make the peak.
     source.check_memory(None, false, streams)?;
     let output = open_output(&args.output)?;
 

@@ -23,7 +23,8 @@ pub enum Peak {
     Rebaking,
     /// The volumes streamed by slice (`bake::streamed`): each voxel's opacity and depth while the
     /// stars are swept, then the depths released as the fast caster's copy fills (held beside it
-    /// where pages cannot be released); and the slices in flight, two per thread.
+    /// where pages cannot be released), and the slices in flight, two per thread; or, exporting
+    /// the light to OpenVDB, the depths beside the writer's slabs and leaves.
     Streamed,
     /// Only slices in flight, two per thread (the gas made and written slice by slice).
     Slices,
@@ -59,7 +60,11 @@ pub fn job_bytes(size: usize, peak: Peak, image: Option<(u32, u32)>) -> Option<u
             // Without madvise the released depths stay resident until the bake ends.
             let filling =
                 if cfg!(target_os = "linux") { copy } else { copy.checked_add(n.checked_pow(3)? * 4)? };
-            sweeping.max(filling).checked_add(slices_bytes(size)?)?
+            let writing_vdb = n
+                .checked_pow(3)?
+                .checked_mul(4)?
+                .checked_add(crate::io::vdb::slices_bytes(size, VolumeKind::Emission)?)?;
+            sweeping.max(filling).checked_add(slices_bytes(size)?)?.max(writing_vdb)
         }
         Peak::Slices => slices_bytes(size)?,
         Peak::VdbSlabs(kind) => crate::io::vdb::slices_bytes(size, kind)?,
@@ -128,23 +133,27 @@ mod tests {
         let streamed = job_bytes(1024, Peak::Streamed, None).unwrap();
         let copy = RenderVolume::bytes(1024).unwrap();
         let threads = rayon::current_num_threads() as u64;
-        #[cfg(target_os = "linux")]
-        assert_eq!(streamed, copy + 32 * threads * 1024 * 1024);
-        assert_eq!(job_bytes(1024, Peak::Slices, None), Some(32 * threads * 1024 * 1024));
-        assert!(
-            job_bytes(512, Peak::Streamed, None).unwrap() * 4
-                < job_bytes(512, Peak::TwoVolumes, None).unwrap()
-        );
-        // OpenVDB's slabs: eight slices per thread, and at most one leaf per 512 voxels per grid,
-        // its mask and origin (80 bytes) twice and its offset (24): under 1.5 bytes a voxel for
-        // the four grids of a density.
-        let vdb = job_bytes(1024, Peak::VdbSlabs(VolumeKind::Density), None).unwrap();
-        assert_eq!(vdb, 128 * threads * 1024 * 1024 + 128u64.pow(3) * 4 * (2 * 80 + 24));
-        assert!(vdb < 1024u64.pow(3) * 3 / 2 + 128 * threads * 1024 * 1024);
-        // An emission volume streamed to OpenVDB holds its depths (4 bytes a voxel) and the
-        // writer's slabs and leaves while it writes: less than the sweep's peak before it.
-        let writing =
+        // Exporting to OpenVDB, the depths beside the writer's slabs and leaves, which only many
+        // threads make the larger.
+        let vdb_writing =
             1024u64.pow(3) * 4 + job_bytes(1024, Peak::VdbSlabs(VolumeKind::Emission), None).unwrap();
-        assert!(writing < streamed, "{writing} against {streamed}");
+        #[cfg(target_os = "linux")]
+        assert_eq!(streamed, (copy + 32 * threads * 1024 * 1024).max(vdb_writing));
+        assert_eq!(job_bytes(1024, Peak::Slices, None), Some(32 * threads * 1024 * 1024));
+        // With the few threads of a desktop, whose slices are small beside the volumes.
+        if threads <= 16 {
+            assert!(
+                job_bytes(512, Peak::Streamed, None).unwrap() * 4
+                    < job_bytes(512, Peak::TwoVolumes, None).unwrap()
+            );
+        }
+        // OpenVDB's slabs: per thread eight slices, a noise plane and the slab's four grids' leaf
+        // masks; and at most one leaf per 512 voxels per grid, its mask and origin (80 bytes)
+        // twice and its offset (24): under 1.5 bytes a voxel for the four grids of a density.
+        let vdb = job_bytes(1024, Peak::VdbSlabs(VolumeKind::Density), None).unwrap();
+        let per_thread = 132 * 1024 * 1024 + 128 * 128 * 4 * 64;
+        assert_eq!(vdb, per_thread * threads + 128u64.pow(3) * 4 * (2 * 80 + 24));
+        assert!(vdb < 1024u64.pow(3) * 3 / 2 + per_thread * threads);
+        assert!(vdb_writing > 1024u64.pow(3) * 4);
     }
 }

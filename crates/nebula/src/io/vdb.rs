@@ -282,14 +282,19 @@ pub fn write(
     Ok(())
 }
 
-/// Bytes [`write_slices`] holds at most for a volume of side `n`: a slab of eight slices per
-/// thread, and per grid and leaf (counting every leaf, as if none were empty) its mask and
-/// origin, twice while they are gathered and sorted, and where its buffer goes.
+/// Bytes [`write_slices`] holds at most for a volume of side `n`: per thread a slab of eight
+/// slices, a slice's noise plane and the slab's leaf masks; and per grid and leaf (counting
+/// every leaf, as if none were empty) its mask and origin, twice while they are gathered and
+/// sorted, and where its buffer goes.
 pub fn slices_bytes(n: usize, kind: VolumeKind) -> Option<u64> {
+    let grids = grid_specs(kind).len() as u64;
     let n = u64::try_from(n).ok()?;
-    let slabs = n.checked_mul(n)?.checked_mul(8 * 16 * rayon::current_num_threads() as u64)?;
+    let side = n.div_ceil(1 << LEAF_LOG2);
+    let per_thread =
+        n.checked_mul(n)?.checked_mul(8 * 16 + 4)?.checked_add(side * side * grids * LEAF_MASK_BYTES)?;
+    let slabs = per_thread.checked_mul(rayon::current_num_threads() as u64)?;
     let per_leaf = 2 * std::mem::size_of::<Leaf>() + std::mem::size_of::<(usize, usize, u64)>();
-    let leaves = n.div_ceil(1 << LEAF_LOG2).checked_pow(3)?.checked_mul(grid_specs(kind).len() as u64)?;
+    let leaves = side.checked_pow(3)?.checked_mul(grids)?;
     slabs.checked_add(leaves.checked_mul(per_leaf as u64)?)
 }
 
