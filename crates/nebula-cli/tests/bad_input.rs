@@ -198,6 +198,23 @@ const ROWS: &[Row] = &[
     ),
     with(Fault::FullDisk, &["export", "density", "-q", "--size", "32", "-o", "{out}/x.nrrd"], "x.nrrd"),
     with(Fault::FullDisk, &["export", "emission", "-q", "--size", "32", "-o", "{out}/x.vdb"], "x.vdb"),
+    // Streamed, OpenVDB's leaf buffers are written at their offsets into a file sized first.
+    with(
+        Fault::FullDisk,
+        &[
+            "export",
+            "density",
+            "-q",
+            "--preset",
+            "thesis",
+            "--size",
+            "32",
+            "--low-memory",
+            "-o",
+            "{out}/x.vdb",
+        ],
+        "x.vdb",
+    ),
     // Signals while each stage runs.
     with(Fault::Signal(SIGINT, Stage::Generate), &[], "interrupted"),
     with(Fault::Signal(SIGTERM, Stage::Generate), &[], "terminated"),
