@@ -149,6 +149,11 @@ impl Leaf {
         self.mask.iter().map(|w| u64::from(w.count_ones())).sum()
     }
 
+    /// Bytes of the leaf's buffer ([`encode_leaf`]): its mask, the flag and its active values.
+    fn buffer_bytes(&self, value: Value) -> u64 {
+        LEAF_MASK_BYTES + 1 + self.active() * value.bytes()
+    }
+
     /// The origin of the upper internal node (the root's child) that holds this leaf.
     fn upper(&self) -> [u32; 3] {
         self.origin.map(|c| c >> UPPER_LOG2 << UPPER_LOG2)
@@ -238,7 +243,7 @@ impl GridPlan {
 
     /// Bytes of the leaf buffers: per leaf its mask, the flag and the active values.
     fn buffer_bytes(&self) -> u64 {
-        self.leaves.len() as u64 * (LEAF_MASK_BYTES + 1) + self.active() * self.spec.value.bytes()
+        self.leaves.iter().map(|leaf| leaf.buffer_bytes(self.spec.value)).sum()
     }
 }
 
@@ -251,21 +256,17 @@ pub fn write(
     progress: &dyn Progress,
 ) -> io::Result<()> {
     let n = volume.size();
-    if i32::try_from(n).is_err() {
-        return Err(io::Error::new(
-            io::ErrorKind::InvalidInput,
-            format!("a volume of side {n} has coordinates beyond OpenVDB's 32-bit range"),
-        ));
-    }
+    check_side(n)?;
     let specs = grid_specs(kind);
-    let slabs = n.div_ceil(1 << LEAF_LOG2) as u64;
+    let side = n.div_ceil(1 << LEAF_LOG2);
+    let slabs = side as u64;
     // One unit per slab of leaves in the scan, and as many again per grid written.
     progress.start(Stage::Write, slabs * (1 + specs.len() as u64));
     let slab_of = |kz: usize| {
         let (z0, z1) = (kz << LEAF_LOG2, ((kz + 1) << LEAF_LOG2).min(n));
         &volume.voxels()[volume.index(0, 0, z0)..volume.index(0, 0, z1 - 1) + n * n]
     };
-    let slabs_found: Vec<_> = (0..n.div_ceil(1 << LEAF_LOG2))
+    let slabs_found: Vec<_> = (0..side)
         .into_par_iter()
         .map(|kz| {
             let found = scan_slab(n, specs, kz, slab_of(kz));
@@ -279,6 +280,17 @@ pub fn write(
     let buffers = |sink: &mut Sink<_>, plan: &GridPlan| write_buffers(sink, plan, &value_at, progress, slabs);
     write_grids(out, n, &plans, &uuid, buffers)?;
     progress.finish();
+    Ok(())
+}
+
+/// Refuses a side whose coordinates OpenVDB's 32-bit indices cannot hold.
+fn check_side(n: usize) -> io::Result<()> {
+    if i32::try_from(n).is_err() {
+        return Err(io::Error::new(
+            io::ErrorKind::InvalidInput,
+            format!("a volume of side {n} has coordinates beyond OpenVDB's 32-bit range"),
+        ));
+    }
     Ok(())
 }
 
@@ -309,12 +321,7 @@ pub fn write_slices<S: Default + Send>(
     make: impl Fn(usize, &mut [[f32; 4]], &mut S) + Sync,
     progress: &dyn Progress,
 ) -> io::Result<()> {
-    if i32::try_from(n).is_err() {
-        return Err(io::Error::new(
-            io::ErrorKind::InvalidInput,
-            format!("a volume of side {n} has coordinates beyond OpenVDB's 32-bit range"),
-        ));
-    }
+    check_side(n)?;
     if out.stream_position()? != 0 {
         return Err(io::Error::other("internal error: a streamed VDB starts at the file's first byte"));
     }
@@ -359,7 +366,7 @@ pub fn write_slices<S: Default + Send>(
         let mut at = start;
         for (i, leaf) in plan.leaves.iter().enumerate() {
             by_slab[leaf.origin[2] as usize >> LEAF_LOG2].push((g, i, at));
-            at += LEAF_MASK_BYTES + 1 + leaf.active() * plan.spec.value.bytes();
+            at += leaf.buffer_bytes(plan.spec.value);
         }
     }
     (0..side).into_par_iter().try_for_each_init(
@@ -756,7 +763,7 @@ fn encode_leaf<F: Fn(usize, usize, usize) -> [f32; 4]>(
     value_at: &F,
     out: &mut Vec<u8>,
 ) {
-    out.reserve((LEAF_MASK_BYTES + 1 + leaf.active() * value.bytes()) as usize);
+    out.reserve(leaf.buffer_bytes(value) as usize);
     for word in leaf.mask {
         out.extend_from_slice(&word.to_le_bytes());
     }
