@@ -9,8 +9,9 @@ use super::march::{March, RaySetup, TERMINATION, next_sample_after_block};
 use super::storage::{BLOCK_SHIFT, RenderVolume};
 
 /// The four 16-byte rows (voxels x and x + 1) of a sample's 2x2x2 neighbourhood, at offsets
-/// 0, sy, sz and sy + sz from `base`. Unchecked: a bounds check a sample was 7 % of the
-/// caster's instructions (valgrind), and [`addresses`] already keeps every cell inside.
+/// 0, sy, sz and sy + sz from `base`. Unchecked: with the empty map's, these bounds checks were
+/// 15 % of the caster's instructions (callgrind), and [`addresses`] already keeps every cell
+/// inside.
 ///
 /// # Safety
 /// `base` is the storage index of a cell whose coordinates are all at most `size - 2`, as
@@ -236,6 +237,7 @@ fn advance<const SHADES: bool>(march: &March, ray: &mut TileRay) {
     let n = volume.size;
     let (sy, sz) = (volume.stride_y, volume.stride_z);
     let blocks = volume.blocks_per_axis;
+    debug_assert_eq!(volume.empty.len(), blocks.pow(3), "one flag a block");
     let RaySetup { g0, dg, offset, samples } = ray.setup;
     let k = ray.k;
     // SAFETY (all intrinsics below): AVX2 is part of every level this is compiled for.
@@ -253,7 +255,6 @@ fn advance<const SHADES: bool>(march: &March, ray: &mut TileRay) {
         while count < todo {
             let i = count;
             let [ix, iy, iz] = [0, 1, 2].map(|a| at.cell[a][i] as usize);
-            debug_assert_eq!(volume.empty.len(), blocks.pow(3), "one flag a block");
             // SAFETY: `addresses` clamps every cell coordinate to 0..=size - 2, so the block is
             // one of the map's, and the cell's rows lie inside the volume (`rows`).
             if *volume.empty.get_unchecked(at.block[i] as usize) {
