@@ -107,7 +107,7 @@ pub fn run(args: AnimateArgs, given: &[String]) -> Result<(), Failure> {
         let streams = source.streams(fronts, framing.is_some(), args.gpu)?;
         source.check_memory(Some((width, height)), fronts, streams)?;
     }
-    let device = open_device(args.gpu, scene.emission.method)?;
+    let device = open_device(args.gpu, scene.emission.method, scene.render.caster)?;
     let scene_output = args.save_scene.as_deref().map(open_scene_output).transpose()?;
     if let Some(frames) = &frames {
         frames.make_folder()?;
@@ -184,7 +184,7 @@ pub fn run(args: AnimateArgs, given: &[String]) -> Result<(), Failure> {
                     density: Density(density.0.clone()),
                     bake: Bake { params, auto_stars: 0, low_memory: false },
                 };
-                let device = open_device(args.gpu, scene.emission.method)?;
+                let device = open_device(args.gpu, scene.emission.method, scene.render.caster)?;
                 prepared = Some(Prepared::new(device, source, fronts, (false, star_seed), &report)?);
                 last_stars = Some(positions);
             }

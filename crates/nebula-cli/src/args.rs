@@ -11,7 +11,8 @@ use clap::{Args, Parser, Subcommand};
 use nebula::io::exr::Precision;
 use nebula::skybox::{Engine, Layout};
 use nebula::{
-    BakeMethod, Camera, EmissionParams, GasParams, Model, Palette, Preset, RenderParams, Star, ToneMap, Vec3,
+    BakeMethod, Camera, Caster, EmissionParams, GasParams, Model, Palette, Preset, RenderParams, Star,
+    ToneMap, Vec3,
 };
 
 #[derive(Debug, Parser)]
@@ -529,6 +530,11 @@ pub struct LookArgs {
     /// volume always renders so [default: from the preset: 2, or 0 under thesis].
     #[arg(long, allow_hyphen_values = true, value_name = "AMOUNT", value_parser = parse_finite)]
     pub fronts: Option<f32>,
+    /// How the CPU casts: rays (ray by ray, the thesis's exact pixels) or slices (plane by plane
+    /// across each ray's dominant axis, shear-warp: several times faster, within 45 dB of rays,
+    /// baked emission only, so with --detail 0 --fronts 0; --step and --jitter do not apply) [default: rays].
+    #[arg(long, value_name = "CASTER", value_parser = named(&Caster::ALL, Caster::name))]
+    pub caster: Option<Caster>,
     /// Pixel encoding: srgb (what displays expect) or linear (the thesis) [default: from the preset].
     #[arg(long, value_name = "ENCODING", value_parser = PossibleValuesParser::new(["srgb", "linear"]).map(|s| s == "srgb"))]
     pub encoding: Option<bool>,

@@ -205,6 +205,7 @@ pub fn scene_with_flags(mut s: Scene, flags: SceneFlags) -> nebula::Result<(Scen
     }
     set(&mut s.render.step, look.step);
     s.render.jitter = look.jitter.unwrap_or(s.render.jitter);
+    s.render.caster = look.caster.unwrap_or(s.render.caster);
     set(&mut s.render.detail, look.detail);
     set(&mut s.render.fronts, look.fronts);
     set(&mut s.tone.exposure, look.exposure);
@@ -251,6 +252,7 @@ pub fn look(args: &LookArgs, (width, height): (u32, u32)) -> nebula::Result<(Ren
         jitter: args.jitter.unwrap_or(preset_render.jitter),
         detail: args.detail.unwrap_or(preset_render.detail),
         fronts: args.fronts.unwrap_or(preset_render.fronts),
+        caster: args.caster.unwrap_or(preset_render.caster),
     };
     render.validate()?;
     let preset_tone = args.preset.tone_params();

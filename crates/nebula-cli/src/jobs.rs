@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use nebula::io::exr::Precision;
 use nebula::io::{AtomicFile, nrrd, png};
 use nebula::memory::{self, Peak};
-use nebula::{BakeMethod, Error, Model, human_bytes};
+use nebula::{BakeMethod, Caster, Error, Model, human_bytes};
 
 use crate::args::{ExportDensityArgs, ExportEmissionArgs, ExportIonizationArgs, RenderArgs};
 use crate::config;
@@ -212,7 +212,7 @@ pub fn render(args: RenderArgs, given: &[String]) -> Result<(), Failure> {
     };
     let streams = source.streams(render.fronts > 0.0, framing.is_some(), args.gpu)?;
     source.check_memory(Some((render.width, render.height)), render.fronts > 0.0, streams)?;
-    let device = open_device(args.gpu, args.bake.bake)?;
+    let device = open_device(args.gpu, args.bake.bake, render.caster)?;
     let output = open_output(&args.output)?;
     let scene_output = args.save_scene.as_deref().map(open_scene_output).transpose()?;
 
@@ -247,9 +247,14 @@ pub fn render(args: RenderArgs, given: &[String]) -> Result<(), Failure> {
 }
 
 /// The GPU where `--gpu` asks for one (which bakes with the sweep only).
-pub(crate) fn open_device(gpu: bool, bake: BakeMethod) -> Result<Option<Device>, Failure> {
+pub(crate) fn open_device(gpu: bool, bake: BakeMethod, caster: Caster) -> Result<Option<Device>, Failure> {
     if !gpu {
         return Ok(None);
+    }
+    if caster == Caster::Slices {
+        return Err(Failure(
+            "--caster slices: the GPU casts rays (in hardware, faster still); drop --gpu to cast slices on the CPU".into(),
+        ));
     }
     if bake != BakeMethod::Sweep {
         return Err(Failure(format!(

@@ -65,7 +65,7 @@ pub fn run(args: SkyboxArgs, given: &[String]) -> Result<(), Failure> {
     faces[0].frame.camera(eye, size, apron).0.validate()?;
     let streams = source.streams(render.fronts > 0.0, false, args.gpu)?;
     check_memory(&source, layout, side, render.fronts > 0.0, streams)?;
-    let device = open_device(args.gpu, args.bake.bake)?;
+    let device = open_device(args.gpu, args.bake.bake, render.caster)?;
     let scene_output = args.save_scene.as_deref().map(open_scene_output).transpose()?;
     let gas = match &source {
         Source::Generate { gas, .. } => Some(gas.clone()),

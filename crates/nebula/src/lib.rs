@@ -45,7 +45,7 @@ pub use gas::generate;
 pub use glam::{Vec3, Vec4};
 pub use grid::{Density, Emission, Volume};
 pub use params::{
-    BakeMethod, Camera, EmissionParams, GasParams, Model, Palette, PhysicalParams, Preset, Ramp,
+    BakeMethod, Camera, Caster, EmissionParams, GasParams, Model, Palette, PhysicalParams, Preset, Ramp,
     RenderParams, Scene, Star, StarPlacement, ToneMap, ToneParams,
 };
 pub use render::Image;

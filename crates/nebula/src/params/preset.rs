@@ -2,7 +2,9 @@
 
 use glam::Vec3;
 
-use super::{EmissionParams, GasParams, Ramp, RenderParams, StarPlacement, THESIS_STEP, ToneMap, ToneParams};
+use super::{
+    Caster, EmissionParams, GasParams, Ramp, RenderParams, StarPlacement, THESIS_STEP, ToneMap, ToneParams,
+};
 
 /// The default preset's octave gain (see [`GasParams::gain`]).
 const DEFAULT_GAIN: f32 = 0.6;
@@ -69,6 +71,7 @@ impl Preset {
                 jitter: true,
                 detail: DEFAULT_DETAIL,
                 fronts: DEFAULT_FRONTS,
+                caster: Caster::Rays,
             },
             Preset::Thesis => RenderParams {
                 width: 1024,
@@ -77,6 +80,7 @@ impl Preset {
                 jitter: false,
                 detail: 0.0,
                 fronts: 0.0,
+                caster: Caster::Rays,
             },
         }
     }

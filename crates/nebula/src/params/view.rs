@@ -88,6 +88,36 @@ pub struct RenderParams {
     /// interpolated depth, shifted where the detail thickens or thins the gas by this many times
     /// [`crate::render::fronts::FRONT_LENGTH`]. In [0, 4]. Default the default preset's, 2.
     pub fronts: f32,
+    /// How the CPU casts: [`Caster::Rays`] (the default, the thesis's bits) or
+    /// [`Caster::Slices`] (plane by plane, faster, within the fidelity bound).
+    pub caster: Caster,
+}
+
+/// How the CPU caster walks the volume.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize), serde(rename_all = "lowercase"))]
+pub enum Caster {
+    /// Ray by ray, samples every `step` from where each ray enters: the `thesis` preset's
+    /// exact pixels.
+    #[default]
+    Rays,
+    /// Plane by plane (shear-warp, `render::fast::slices`): samples where rays cross the voxel
+    /// planes across their dominant axis, so `step` and `jitter` do not apply. Several times
+    /// faster, within 45 dB of the rays; baked emission only (no render-time detail or fronts).
+    Slices,
+}
+
+impl Caster {
+    /// Every caster, in the order the help lists them.
+    pub const ALL: [Caster; 2] = [Caster::Rays, Caster::Slices];
+
+    /// The command line's name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Caster::Rays => "rays",
+            Caster::Slices => "slices",
+        }
+    }
 }
 
 impl Default for RenderParams {
@@ -115,7 +145,16 @@ impl RenderParams {
             ));
         }
         Self::check_detail(self.detail)?;
-        Self::check_fronts(self.fronts)
+        Self::check_fronts(self.fronts)?;
+        if self.caster == Caster::Slices && (self.detail > 0.0 || self.fronts > 0.0) {
+            return Err(Error::invalid(
+                "caster",
+                "rays where detail or fronts are rendered (slices casts baked emission only: \
+                 add --detail 0 --fronts 0)",
+                "slices",
+            ));
+        }
+        Ok(())
     }
 
     /// The largest fronts amount: beyond it the shift saturates at

@@ -164,7 +164,15 @@ mod tests {
     }
 
     fn thesis(width: u32, height: u32) -> RenderParams {
-        RenderParams { width, height, step: THESIS_STEP, jitter: false, detail: 0.0, fronts: 0.0 }
+        RenderParams {
+            width,
+            height,
+            step: THESIS_STEP,
+            jitter: false,
+            detail: 0.0,
+            fronts: 0.0,
+            caster: Default::default(),
+        }
     }
 
     #[test]

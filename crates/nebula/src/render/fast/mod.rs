@@ -20,6 +20,7 @@
 //!   independent work overlaps, where one ray's samples alone wait on each other's loads.
 
 mod march;
+mod slices;
 mod storage;
 #[cfg(target_arch = "x86_64")]
 mod x86;
@@ -27,7 +28,7 @@ mod x86;
 use rayon::prelude::*;
 
 use crate::error::Result;
-use crate::params::{Camera, RenderParams};
+use crate::params::{Camera, Caster, RenderParams};
 use crate::render::camera::RayGenerator;
 use crate::render::detail::Modulation;
 use crate::render::{Blend, Image, jitter_offset};
@@ -69,6 +70,9 @@ pub fn render_counted(
 ) -> Result<(Image, u64)> {
     params.validate()?;
     let rays = RayGenerator::new(camera, params.width, params.height)?;
+    if params.caster == Caster::Slices {
+        return slices::render(volume, &rays, params, level, progress);
+    }
     let (width, height) = (params.width as usize, params.height as usize);
     let mut pixels = crate::sys::alloc::filled(width * height, [0.0f32; 4], "the image")?;
     let blend = Blend::for_step(params.step);

@@ -1,0 +1,787 @@
+//! The slice-ordered caster (`Caster::Slices`): the shear-warp factorisation of Lacroute and Levoy
+//! (1994, "Fast volume rendering using a shear-warp factorization of the viewing
+//! transformation", SIGGRAPH), with its intermediate image in slope space so that the eye may be
+//! inside the cube. Not the `thesis` bits: it is within the fidelity bound of
+//! [`crate::render::reference::render`] instead (tested from outside and inside the cloud).
+//!
+//! - **Regions.** Each pixel's ray belongs to the region of its dominant axis w and its sign;
+//!   the other two axes (u, v) span the voxel planes across w. A ray crosses the plane at voxel
+//!   centre k where `u = e_u + (k - e_w) g_u` with the slopes `g = d_u / d_w`, `d_v / d_w` in
+//!   [-1, 1]. So the samples of every ray lie on the voxel planes, where the trilinear sample is
+//!   bilinear, and they are one voxel apart along w: `h sqrt(1 + g_u^2 + g_v^2)` along the ray,
+//!   whose blending factors ([`Blend::for_step`]) each intermediate pixel keeps.
+//! - **The intermediate image** is a grid in slope space, as fine as the screen's pixels on the
+//!   plane at distance 1. Each plane maps onto it by a scale and a shift, the same for every
+//!   pixel of a row, so a plane is resampled row by row: each voxel row once along u (the
+//!   gather), then each intermediate row as the blend of two such rows with one weight, and
+//!   blended front to back into the row's pixels in order, with sequential reads.
+//! - **Skipped work.** Rows whose 8^3 blocks are empty ([`RenderVolume`]'s map) are not read,
+//!   and a row stops at pixels whose transmittance is below [`TERMINATION`] at its ends.
+//! - **The warp.** Each screen pixel reads its region's intermediate image bilinearly at its own
+//!   slopes.
+//!
+//! Bands of intermediate rows are independent, so they run over all cores; every band computes
+//! its planes' tables itself, so the image does not depend on the thread count, and the kernels
+//! are plain lane-wise arithmetic (no fused multiply-adds), the same at every SIMD level.
+
+use glam::Vec3;
+use rayon::prelude::*;
+
+use super::march::TERMINATION;
+use super::storage::{BLOCK_SHIFT, RenderVolume};
+use crate::error::{Error, Result};
+use crate::params::{RenderParams, THESIS_STEP};
+use crate::render::camera::RayGenerator;
+use crate::render::{ALPHA_PER_STEP, COLOUR_PER_STEP, Image};
+use crate::sys::progress::{Progress, Stage};
+use crate::sys::simd::{Level, kernel};
+
+/// Intermediate rows a task blends through every plane.
+const BAND_ROWS: usize = 32;
+
+/// The in-plane axes (u, v) across each dominant axis w, u the one with the smaller stride.
+const IN_PLANE: [(usize, usize); 3] = [(1, 2), (0, 2), (0, 1)];
+
+/// The region of a pixel whose ray misses the cube.
+const MISSES: u8 = u8::MAX;
+
+/// The rays of one image, as [`RayGenerator::direction`] makes them (not normalised: only their
+/// ratios matter here).
+#[derive(Debug, Clone, Copy)]
+struct Rays {
+    eye: [f32; 3],
+    forward: [f32; 3],
+    right: [f32; 3],
+    up: [f32; 3],
+    width: usize,
+    height: usize,
+}
+
+kernel!(fn classify_row => classify_row_body(rays: &Rays, j: usize, regions: &mut [u8], slopes: &mut [[f32; 2]]));
+
+/// Where the ray of each pixel of row `j` falls: its region (`2 w + 1` where it runs toward -w;
+/// [`MISSES`] where it does not meet the cube) and its slopes (g_u, g_v). Branch-free, so that it
+/// runs in vector lanes across the row.
+#[inline(always)]
+fn classify_row_body(rays: &Rays, j: usize, regions: &mut [u8], slopes: &mut [[f32; 2]]) {
+    let Rays { eye, forward, right, up, width, height } = *rays;
+    let sy = 1.0 - (j as f32 + 0.5) / height as f32 * 2.0;
+    for (i, (region, slope)) in regions.iter_mut().zip(slopes.iter_mut()).enumerate().take(width) {
+        let sx = (i as f32 + 0.5) / width as f32 * 2.0 - 1.0;
+        let d: [f32; 3] = std::array::from_fn(|c| forward[c] + right[c] * sx + up[c] * sy);
+        // The slab test of `intersect_cube`: the stretch of the ray inside each pair of faces.
+        let (mut near, mut far) = (f32::NEG_INFINITY, f32::INFINITY);
+        for c in 0..3 {
+            let (a, b) = ((-1.0 - eye[c]) / d[c], (1.0 - eye[c]) / d[c]);
+            near = near.max(a.min(b));
+            far = far.min(a.max(b));
+        }
+        let hit = near.max(0.0) < far && far.is_finite();
+        let [ax, ay, az] = d.map(f32::abs);
+        let x_major = ax >= ay && ax >= az;
+        let y_major = !x_major && ay >= az;
+        // Along w, and across it along u and v (`IN_PLANE`).
+        let dw = if x_major {
+            d[0]
+        } else if y_major {
+            d[1]
+        } else {
+            d[2]
+        };
+        let du = if x_major { d[1] } else { d[0] };
+        let dv = if x_major || y_major { d[2] } else { d[1] };
+        let w = if x_major {
+            0
+        } else if y_major {
+            2
+        } else {
+            4
+        };
+        *region = if hit { w + u8::from(dw < 0.0) } else { MISSES };
+        *slope = [du / dw, dv / dw];
+    }
+}
+
+/// One region's intermediate image: slopes `origin + (a, b) spacing` for a in 0..width and b in
+/// 0..height.
+#[derive(Debug, Clone, Copy)]
+struct Plan {
+    axis: usize,
+    toward_negative: bool,
+    origin: [f32; 2],
+    spacing: f32,
+    width: usize,
+    height: usize,
+}
+
+impl Plan {
+    /// The plan covering slopes in [low, high] with a pixel's margin, for `region`.
+    fn new(region: usize, low: [f32; 2], high: [f32; 2], spacing: f32) -> Self {
+        let origin = low.map(|l| l - spacing);
+        let count = |i: usize| ((high[i] - origin[i]) / spacing).ceil() as usize + 2;
+        Plan {
+            axis: region / 2,
+            toward_negative: region % 2 == 1,
+            origin,
+            spacing,
+            width: count(0),
+            height: count(1),
+        }
+    }
+
+    /// The intermediate image (rows of four channel planes) read bilinearly at slopes `g`.
+    #[inline]
+    fn read(&self, image: &[f32], g: [f32; 2]) -> [f32; 4] {
+        let at = |i: usize, count: usize| {
+            let x = ((g[i] - self.origin[i]) / self.spacing).clamp(0.0, (count - 1) as f32);
+            let cell = (x as usize).min(count - 2);
+            (cell, x - cell as f32)
+        };
+        let ((a, fa), (b, fb)) = (at(0, self.width), at(1, self.height));
+        let rows = &image[4 * self.width * b..][..8 * self.width];
+        std::array::from_fn(|c| {
+            let (near, far) = (&rows[c * self.width + a..][..2], &rows[(4 + c) * self.width + a..][..2]);
+            let (lower, upper) = (near[0] + fa * (near[1] - near[0]), far[0] + fa * (far[1] - far[0]));
+            lower + fb * (upper - lower)
+        })
+    }
+}
+
+/// Renders like [`crate::render::reference::render`] by slices; also counts the samples blended.
+pub(super) fn render(
+    volume: &RenderVolume,
+    rays: &RayGenerator,
+    params: &RenderParams,
+    level: Level,
+    progress: &dyn Progress,
+) -> Result<(Image, u64)> {
+    if volume.has_fronts() {
+        return Err(Error::invalid(
+            "caster",
+            "rays for fronts at render time (slices renders baked emission only)",
+            "slices",
+        ));
+    }
+    let (width, height) = (params.width as usize, params.height as usize);
+    let eye = rays.eye();
+    let (forward, right, up) = rays.basis();
+    let rays = Rays {
+        eye: eye.to_array(),
+        forward: forward.to_array(),
+        right: right.to_array(),
+        up: up.to_array(),
+        width,
+        height,
+    };
+    // Each region's slopes over the pixels whose rays meet the cube.
+    let empty_bounds = [([f32::MAX; 2], [f32::MIN; 2]); 6];
+    let bounds = (0..height)
+        .into_par_iter()
+        .map_init(
+            || (vec![MISSES; width], vec![[0.0f32; 2]; width]),
+            |(regions, slopes), j| {
+                classify_row(level, &rays, j, regions, slopes);
+                let mut bounds = empty_bounds;
+                for (&region, g) in regions.iter().zip(slopes.iter()) {
+                    if let Some((low, high)) = bounds.get_mut(usize::from(region)) {
+                        for c in 0..2 {
+                            low[c] = low[c].min(g[c]);
+                            high[c] = high[c].max(g[c]);
+                        }
+                    }
+                }
+                bounds
+            },
+        )
+        .reduce(
+            || empty_bounds,
+            |mut a, b| {
+                for (x, y) in a.iter_mut().zip(b) {
+                    for c in 0..2 {
+                        x.0[c] = x.0[c].min(y.0[c]);
+                        x.1[c] = x.1[c].max(y.1[c]);
+                    }
+                }
+                a
+            },
+        );
+    // The screen's pixel pitch on the image plane at distance 1, where slopes are positions; but
+    // no finer than a voxel at the farthest plane in front, where the volume holds no more.
+    let pitch = 2.0 * up.length() / height as f32;
+    let n = volume.size as f32;
+    let eye_voxels = eye.to_array().map(|p| (p + 1.0) * 0.5 * n - 0.5);
+    let spacing = |region: usize| {
+        let e = eye_voxels[region / 2];
+        let farthest = if region % 2 == 1 { e } else { n - 1.0 - e };
+        pitch.max(1.0 / farthest.max(1.0))
+    };
+    let plans: Vec<Option<Plan>> = bounds
+        .iter()
+        .enumerate()
+        .map(|(region, &(low, high))| {
+            (low[0] <= high[0]).then(|| Plan::new(region, low, high, spacing(region)))
+        })
+        .collect();
+    let bands: u64 = plans.iter().flatten().map(|p| p.height.div_ceil(BAND_ROWS) as u64).sum();
+    progress.start(Stage::Render, bands + 1);
+    let mut samples = 0;
+    let mut images = Vec::with_capacity(6);
+    for plan in &plans {
+        images.push(match plan {
+            Some(plan) => {
+                let (image, counted) = render_region(volume, plan, eye, level, progress)?;
+                samples += counted;
+                Some(image)
+            }
+            None => None,
+        });
+    }
+    // The warp: each pixel reads its region's image at its own slopes.
+    let mut pixels = crate::sys::alloc::filled(width * height, [0.0f32; 4], "the image")?;
+    pixels.par_chunks_mut(width).enumerate().for_each_init(
+        || (vec![MISSES; width], vec![[0.0f32; 2]; width]),
+        |(regions, slopes), (j, row)| {
+            classify_row(level, &rays, j, regions, slopes);
+            for ((pixel, &region), &g) in row.iter_mut().zip(regions.iter()).zip(slopes.iter()) {
+                let (Some(Some(plan)), Some(Some(image))) =
+                    (plans.get(usize::from(region)), images.get(usize::from(region)))
+                else {
+                    continue;
+                };
+                *pixel = plan.read(image, g);
+            }
+        },
+    );
+    progress.advance(1);
+    progress.finish();
+    Ok((Image { width: params.width, height: params.height, pixels }, samples))
+}
+
+/// For each block row across u (indexed by its v and w blocks), the cells along u its non-empty
+/// blocks cover: `[first, end)`, empty where `first == end`.
+fn block_row_spans(volume: &RenderVolume, axis: usize) -> Vec<(usize, usize)> {
+    let blocks = volume.blocks_per_axis;
+    let (u, v) = IN_PLANE[axis];
+    let mut spans = vec![(0, 0); blocks * blocks];
+    for bw in 0..blocks {
+        for bv in 0..blocks {
+            let lit = |bu: usize| {
+                let mut cell = [0; 3];
+                (cell[u], cell[v], cell[axis]) = (bu << BLOCK_SHIFT, bv << BLOCK_SHIFT, bw << BLOCK_SHIFT);
+                !volume.block_empty(cell)
+            };
+            if let (Some(first), Some(last)) =
+                ((0..blocks).find(|&b| lit(b)), (0..blocks).rev().find(|&b| lit(b)))
+            {
+                spans[bv + blocks * bw] = (first << BLOCK_SHIFT, (last + 1) << BLOCK_SHIFT);
+            }
+        }
+    }
+    spans
+}
+
+/// What every band of one region reads: the volume along the region's axes.
+struct Region<'a> {
+    volume: &'a RenderVolume,
+    plan: &'a Plan,
+    /// The eye in voxel coordinates (voxel centres at integers), as (u, v, w).
+    eye: [f32; 3],
+    /// Storage strides along u, v and w.
+    strides: [usize; 3],
+    spans: Vec<(usize, usize)>,
+    /// Quantised units to blending factors at the thesis's step: colour, colour, colour, opacity.
+    factors: [f32; 4],
+}
+
+fn render_region(
+    volume: &RenderVolume,
+    plan: &Plan,
+    eye: Vec3,
+    level: Level,
+    progress: &dyn Progress,
+) -> Result<(Vec<f32>, u64)> {
+    let n = volume.size;
+    let (u, v) = IN_PLANE[plan.axis];
+    let voxel = |p: f32| (p + 1.0) * 0.5 * n as f32 - 0.5;
+    let strides_xyz = [1, volume.stride_y, volume.stride_z];
+    let factors =
+        std::array::from_fn(|c| volume.scale[c] * if c < 3 { COLOUR_PER_STEP } else { ALPHA_PER_STEP });
+    let region = Region {
+        volume,
+        plan,
+        eye: [voxel(eye[u]), voxel(eye[v]), voxel(eye[plan.axis])],
+        strides: [strides_xyz[u], strides_xyz[v], strides_xyz[plan.axis]],
+        spans: block_row_spans(volume, plan.axis),
+        factors,
+    };
+    let mut image = crate::sys::alloc::filled(
+        4 * plan.width * plan.height,
+        0.0f32,
+        "the slice caster's intermediate image",
+    )?;
+    let samples = image
+        .par_chunks_mut(4 * plan.width * BAND_ROWS)
+        .enumerate()
+        .map(|(band, rows)| {
+            let avx2 = cfg!(target_arch = "x86_64") && level >= Level::Avx2 && level.is_supported();
+            let counted = blend_band(level, &region, band * BAND_ROWS, rows, avx2);
+            progress.advance(1);
+            counted
+        })
+        .sum();
+    Ok((image, samples))
+}
+
+/// The `a` in 0..count where `origin + a step` lies in [low, high], computed as the tables are.
+fn span(origin: f32, step: f32, low: f32, high: f32, count: usize) -> (usize, usize) {
+    let inside = |a: usize| (low..=high).contains(&(origin + a as f32 * step));
+    if step == 0.0 {
+        return if inside(0) { (0, count) } else { (0, 0) };
+    }
+    // The real interval of a, then each end moved by the exact test past rounding: a step or two.
+    let (from, to) = if step > 0.0 { (low, high) } else { (high, low) };
+    let (from, to) = ((from - origin) / step, (to - origin) / step);
+    let (mut first, mut end) =
+        (from.ceil().clamp(0.0, count as f32) as usize, (to.floor() + 1.0).clamp(0.0, count as f32) as usize);
+    end = end.max(first);
+    while first > 0 && inside(first - 1) {
+        first -= 1;
+    }
+    while first < end && !inside(first) {
+        first += 1;
+    }
+    while end < count && inside(end) {
+        end += 1;
+    }
+    while end > first && !inside(end - 1) {
+        end -= 1;
+    }
+    (first, end)
+}
+
+/// A position along an axis of `n` voxels, clamped to the voxel centres, as its cell (at most
+/// n - 2) and the fraction toward the next voxel.
+#[inline(always)]
+fn cell(p: f32, n: usize) -> (usize, f32) {
+    let p = p.clamp(0.0, (n - 1) as f32);
+    let c = (p as usize).min(n - 2);
+    (c, p - c as f32)
+}
+
+/// An intermediate row's four channels, each `width` pixels.
+fn channel_rows(row: &mut [f32], width: usize) -> [&mut [f32]; 4] {
+    let (red, rest) = row.split_at_mut(width);
+    let (green, rest) = rest.split_at_mut(width);
+    let (blue, alpha) = rest.split_at_mut(width);
+    [red, green, blue, alpha]
+}
+
+/// One voxel row, from storage index `base` with voxels `stride` apart, resampled at `cells`
+/// (each a cell and the fraction toward the next voxel) into `out`'s four channel planes.
+#[inline(always)]
+fn resample_row(voxels: &[[u16; 4]], base: usize, stride: usize, cells: &[(usize, f32)], out: &mut [f32]) {
+    let width = cells.len();
+    let [red, green, blue, alpha] = channel_rows(out, width);
+    let mut put = |i: usize, p: [u16; 4], q: [u16; 4], f: f32| {
+        let x: [f32; 8] = std::array::from_fn(|i| f32::from(if i < 4 { p[i] } else { q[i - 4] }));
+        let at = |c: usize| x[c] + f * (x[c + 4] - x[c]);
+        (red[i], green[i], blue[i], alpha[i]) = (at(0), at(1), at(2), at(3));
+    };
+    if stride == 1 {
+        // The two voxels side by side: one 16-byte load.
+        for (i, &(cu, fu)) in cells.iter().enumerate() {
+            let pair: &[[u16; 4]; 2] = voxels[base + cu..base + cu + 2].try_into().expect("two voxels");
+            put(i, pair[0], pair[1], fu);
+        }
+    } else {
+        for (i, &(cu, fu)) in cells.iter().enumerate() {
+            put(i, voxels[base + cu * stride], voxels[base + (cu + 1) * stride], fu);
+        }
+    }
+}
+
+/// [`resample_row`] in 128-bit vectors, four voxels' results turned into the four channel
+/// planes at a time: the same operations in the same order, so the same bits.
+///
+/// # Safety
+/// The CPU has AVX2 (the caller's level says so).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn resample_row_avx2(
+    voxels: &[[u16; 4]],
+    base: usize,
+    stride: usize,
+    cells: &[(usize, f32)],
+    out: &mut [f32],
+) {
+    use std::arch::x86_64::*;
+    let width = cells.len();
+    let [red, green, blue, alpha] = channel_rows(out, width);
+    // SAFETY: AVX2 is present (the caller's promise); every load reads a checked slice of two
+    // voxels (16 bytes, or 8 twice), every store a checked slice of four floats.
+    unsafe {
+        let lerp = |i: usize| {
+            let (cu, fu) = cells[i];
+            let pair = if stride == 1 {
+                _mm_loadu_si128(voxels[base + cu..base + cu + 2].as_ptr().cast())
+            } else {
+                let p = _mm_loadl_epi64(voxels[base + cu * stride..][..1].as_ptr().cast());
+                let q = _mm_loadl_epi64(voxels[base + (cu + 1) * stride..][..1].as_ptr().cast());
+                _mm_unpacklo_epi64(p, q)
+            };
+            let wide = _mm256_cvtepi32_ps(_mm256_cvtepu16_epi32(pair));
+            let (p, q) = (_mm256_castps256_ps128(wide), _mm256_extractf128_ps::<1>(wide));
+            _mm_add_ps(p, _mm_mul_ps(_mm_set1_ps(fu), _mm_sub_ps(q, p)))
+        };
+        let mut i = 0;
+        while i + 4 <= width {
+            let (a, b, c, d) = (lerp(i), lerp(i + 1), lerp(i + 2), lerp(i + 3));
+            // Four voxels' (r, g, b, alpha) into four channels' four voxels.
+            let (ab_low, ab_high) = (_mm_unpacklo_ps(a, b), _mm_unpackhi_ps(a, b));
+            let (cd_low, cd_high) = (_mm_unpacklo_ps(c, d), _mm_unpackhi_ps(c, d));
+            _mm_storeu_ps(red[i..i + 4].as_mut_ptr(), _mm_movelh_ps(ab_low, cd_low));
+            _mm_storeu_ps(green[i..i + 4].as_mut_ptr(), _mm_movehl_ps(cd_low, ab_low));
+            _mm_storeu_ps(blue[i..i + 4].as_mut_ptr(), _mm_movelh_ps(ab_high, cd_high));
+            _mm_storeu_ps(alpha[i..i + 4].as_mut_ptr(), _mm_movehl_ps(cd_high, ab_high));
+            i += 4;
+        }
+        for i in i..width {
+            let mut x = [0.0f32; 4];
+            _mm_storeu_ps(x.as_mut_ptr(), lerp(i));
+            (red[i], green[i], blue[i], alpha[i]) = (x[0], x[1], x[2], x[3]);
+        }
+    }
+}
+
+kernel!(fn blend_band => blend_band_body(region: &Region, first_row: usize, rows: &mut [f32], in_vectors: bool) -> u64);
+
+/// Blends every plane, front to back, into the intermediate rows from `first_row` on.
+#[inline(always)]
+fn blend_band_body(region: &Region, first_row: usize, rows: &mut [f32], in_vectors: bool) -> u64 {
+    let Region { volume, plan, eye, strides, .. } = *region;
+    let n = volume.size;
+    let width = plan.width;
+    let row_count = rows.len() / (4 * width);
+    let edge = (-0.5, n as f32 - 0.5);
+    // Per row: the slope g_v, the length factor of each pixel's step, and the pixels still open.
+    let g_v: Vec<f32> =
+        (0..row_count).map(|r| plan.origin[1] + (first_row + r) as f32 * plan.spacing).collect();
+    let lengths: Vec<f32> = g_v
+        .iter()
+        .flat_map(|&gv| {
+            (0..width).map(move |a| {
+                let gu = plan.origin[0] + a as f32 * plan.spacing;
+                // One voxel along w, in cube units, against the thesis's step.
+                2.0 / n as f32 * (1.0 + gu * gu + gv * gv).sqrt() / THESIS_STEP
+            })
+        })
+        .collect();
+    let mut open: Vec<(usize, usize)> = vec![(0, width); row_count];
+    // Planes in front of the eye, nearest first.
+    let planes: Box<dyn Iterator<Item = usize>> = if plan.toward_negative {
+        let last = (eye[2].ceil() - 1.0).min(n as f32 - 1.0);
+        Box::new((0..if last >= 0.0 { last as usize + 1 } else { 0 }).rev())
+    } else {
+        let first = (eye[2].floor() + 1.0).max(0.0);
+        Box::new(if first < n as f32 { first as usize..n } else { n..n })
+    };
+    let mut cells: Vec<(usize, f32)> = Vec::with_capacity(width);
+    let mut resampled: Vec<f32> = Vec::new();
+    let mut needed: Vec<bool> = Vec::new();
+    let mut row_plan: Vec<Option<(usize, f32, usize, usize)>> = vec![None; row_count];
+    let mut samples = 0u64;
+    for (step, k) in planes.enumerate() {
+        let depth = k as f32 - eye[2];
+        // Each plane stands for the voxel of ray around it, the nearest only for the part in
+        // front of an eye less than half a voxel before it.
+        let share = if step == 0 { depth.abs().min(0.5) + 0.5 } else { 1.0 };
+        let f = region.factors.map(|x| x * share);
+        let du = depth * plan.spacing;
+        let u0 = eye[0] + depth * plan.origin[0];
+        let v0 = eye[1] + depth * plan.origin[1];
+        let bw = k.min(n - 2) >> BLOCK_SHIFT;
+        let blocks = volume.blocks_per_axis;
+        // Each row's cell across v, its weight, and the pixels it blends.
+        let (mut low_cell, mut high_cell, mut first_a, mut end_a) = (usize::MAX, 0, width, 0);
+        for (r, slot) in row_plan.iter_mut().enumerate() {
+            *slot = None;
+            let p = v0 + (first_row + r) as f32 * du;
+            if !(edge.0..=edge.1).contains(&p) || open[r].0 >= open[r].1 {
+                continue;
+            }
+            let (cv, fv) = cell(p, n);
+            let (lo, hi) = region.spans[(cv >> BLOCK_SHIFT) + blocks * bw];
+            if lo == hi {
+                continue;
+            }
+            // Cells lo..hi across u hold all the light: at most the cube's edge beyond them.
+            let low = if lo == 0 { edge.0 } else { lo as f32 };
+            let high = if hi >= n - 1 { edge.1 } else { hi as f32 };
+            let (a0, a1) = span(u0, du, low.max(edge.0), high.min(edge.1), width);
+            let (a0, a1) = (a0.max(open[r].0), a1.min(open[r].1));
+            if a0 >= a1 {
+                continue;
+            }
+            *slot = Some((cv, fv, a0, a1));
+            (low_cell, high_cell) = (low_cell.min(cv), high_cell.max(cv + 1));
+            (first_a, end_a) = (first_a.min(a0), end_a.max(a1));
+        }
+        if first_a >= end_a {
+            continue;
+        }
+        // Each voxel row the rows read, resampled along u at the pixels' positions, channel by
+        // channel (so that the rows' blends below run in vector lanes across pixels).
+        cells.clear();
+        cells.extend((first_a..end_a).map(|a| cell(u0 + a as f32 * du, n)));
+        let span_width = end_a - first_a;
+        let voxel_rows = high_cell + 1 - low_cell;
+        needed.clear();
+        needed.resize(voxel_rows, false);
+        for &(cv, ..) in row_plan.iter().flatten() {
+            needed[cv - low_cell] = true;
+            needed[cv + 1 - low_cell] = true;
+        }
+        // Rows not needed are neither written nor read: the buffer only grows.
+        if resampled.len() < voxel_rows * 4 * span_width {
+            resampled.resize(voxel_rows * 4 * span_width, 0.0);
+        }
+        let plane = k * strides[2];
+        for (row, out) in resampled.chunks_exact_mut(4 * span_width).take(voxel_rows).enumerate() {
+            if needed[row] {
+                let base = plane + (low_cell + row) * strides[1];
+                #[cfg(target_arch = "x86_64")]
+                if in_vectors {
+                    // SAFETY: `in_vectors` holds only where the level, which the CPU supports, has it.
+                    unsafe { resample_row_avx2(&volume.voxels, base, strides[0], &cells, out) };
+                    continue;
+                }
+                resample_row(&volume.voxels, base, strides[0], &cells, out);
+            }
+        }
+        // Each row: the blend of its two voxel rows, blended front to back into its pixels.
+        for (r, slot) in row_plan.iter().enumerate() {
+            let Some((cv, fv, a0, a1)) = *slot else { continue };
+            let channels = |voxel_row: usize| -> [&[f32]; 4] {
+                let row = &resampled[(voxel_row - low_cell) * 4 * span_width..][..4 * span_width];
+                std::array::from_fn(|c| &row[c * span_width..][a0 - first_a..a1 - first_a])
+            };
+            let count = a1 - a0;
+            // Every slice cut to `count` first, so that the loop below runs unchecked, in lanes.
+            let (lower, upper) = (channels(cv).map(|c| &c[..count]), channels(cv + 1).map(|c| &c[..count]));
+            let [red, green, blue, alpha] = channel_rows(&mut rows[r * 4 * width..][..4 * width], width);
+            let (red, green, blue, alpha) = (
+                &mut red[a0..a1][..count],
+                &mut green[a0..a1][..count],
+                &mut blue[a0..a1][..count],
+                &mut alpha[a0..a1][..count],
+            );
+            let lengths = &lengths[r * width..][a0..a1][..count];
+            for i in 0..count {
+                let at = |c: usize| lower[c][i] + fv * (upper[c][i] - lower[c][i]);
+                let transmittance = 1.0 - alpha[i];
+                let length = lengths[i];
+                red[i] += transmittance * (f[0] * length) * at(0);
+                green[i] += transmittance * (f[1] * length) * at(1);
+                blue[i] += transmittance * (f[2] * length) * at(2);
+                let opacity = (f[3] * length) * at(3);
+                alpha[i] += transmittance * if opacity < 1.0 { opacity } else { 1.0 };
+            }
+            samples += (a1 - a0) as u64;
+        }
+        // Every eighth plane, each row's open pixels shrink past those now opaque at its ends.
+        if step % 8 == 7 {
+            for (r, open) in open.iter_mut().enumerate() {
+                let alpha = &rows[(r * 4 + 3) * width..][..width];
+                let done = |a: usize| 1.0 - alpha[a] < TERMINATION;
+                while open.0 < open.1 && done(open.0) {
+                    open.0 += 1;
+                }
+                while open.1 > open.0 && done(open.1 - 1) {
+                    open.1 -= 1;
+                }
+            }
+        }
+    }
+    samples
+}
+
+#[cfg(test)]
+mod tests {
+    use glam::Vec3;
+    use proptest::prelude::*;
+
+    use super::*;
+    use crate::grid::{Emission, Volume};
+    use crate::params::{Camera, Caster, Preset};
+    use crate::render::fast::{render, render_at, render_counted};
+    use crate::sys::compare::psnr_u8;
+    use crate::sys::progress::Silent;
+
+    /// The preset's gas at `size`, baked with its stars (the default's placed from the gas).
+    fn scene(size: usize, preset: Preset) -> Emission {
+        let gas = crate::generate(&crate::GasParams { size, ..preset.gas() }, &Silent).unwrap();
+        let mut params = preset.emission_params();
+        if preset == Preset::Default {
+            params = params.with_star(crate::bake::placement::auto_star(&gas));
+        }
+        crate::bake(&gas, &params, &Silent).unwrap()
+    }
+
+    fn slices(preset: Preset, width: u32, height: u32) -> RenderParams {
+        RenderParams {
+            width,
+            height,
+            detail: 0.0,
+            fronts: 0.0,
+            caster: Caster::Slices,
+            ..preset.render_params()
+        }
+    }
+
+    const OUTSIDE: Vec3 = Vec3::new(1.3, 0.75, 2.2);
+    const INSIDE: Vec3 = Vec3::new(0.1, 0.05, 0.2);
+    /// Looking down a diagonal from a corner, where the view splits between three regions.
+    const CORNER: Vec3 = Vec3::new(2.0, 1.9, 2.1);
+
+    #[test]
+    fn slices_stay_within_the_fidelity_bound_of_the_reference() {
+        // At 96^3 and up. Coarser volumes seen from inside differ more (41 dB at 48^3 and 64^3 for
+        // the default gas): a plane a voxel apart misses more of a ray's way through the voxels.
+        for preset in Preset::ALL {
+            let emission = scene(96, preset);
+            let volume = RenderVolume::new(&emission).unwrap();
+            let params = slices(preset, 128, 96);
+            let reference_params = RenderParams { caster: Caster::Rays, ..params.clone() };
+            for eye in [OUTSIDE, INSIDE, CORNER] {
+                let camera = Camera { eye, ..Camera::default() };
+                let reference =
+                    crate::render::reference::render(&emission, &camera, &reference_params, &Silent).unwrap();
+                let (image, samples) =
+                    render_counted(&volume, &camera, &params, crate::sys::simd::active(), &Silent).unwrap();
+                assert!(samples > 10_000, "{preset:?} from {eye}: {samples} samples");
+                let to8 = |image: &Image| crate::tonemap::to_rgb8(image, &preset.tone_params()).unwrap();
+                let psnr = psnr_u8(&to8(&reference), &to8(&image));
+                assert!(psnr >= 45.0, "{preset:?} from {eye}: {psnr:.1} dB");
+            }
+        }
+    }
+
+    #[test]
+    fn slices_give_the_same_image_at_every_level_and_thread_count() {
+        let volume = RenderVolume::new(&scene(32, Preset::Thesis)).unwrap();
+        // A width that is not a multiple of any vector's lanes.
+        let params = slices(Preset::Thesis, 61, 45);
+        for eye in [OUTSIDE, INSIDE, CORNER] {
+            let camera = Camera { eye, ..Camera::default() };
+            let scalar = crate::sys::same_on_one_thread_and_three(|| {
+                render_counted(&volume, &camera, &params, Level::Scalar, &Silent).unwrap()
+            });
+            for level in crate::sys::simd::levels_under_test("slices_give_the_same_image_at_every_level") {
+                let image = render_counted(&volume, &camera, &params, level, &Silent).unwrap();
+                assert_eq!(image, scalar, "{level:?} from {eye}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_uniform_cube_seen_along_an_axis_follows_the_closed_form() {
+        // Every plane adds the same sample: after K planes of opacity factor q, the opacity is
+        // 1 - (1 - q)^K and the light c f (1 - (1 - q)^K) / q, where f and q are the thesis's
+        // factors scaled to a voxel's length (the ray runs along z, so its slopes are 0).
+        let n = 16;
+        let voxel = [0.5, 0.25, 0.125, 0.4];
+        let volume =
+            RenderVolume::new(&Emission(Volume::from_voxels(n, vec![voxel; n * n * n]).unwrap())).unwrap();
+        let camera = Camera { eye: Vec3::new(0.0, 0.0, 40.0), fov_y_degrees: 0.5, ..Camera::default() };
+        let image =
+            render_at(&volume, &camera, &slices(Preset::Thesis, 9, 9), Level::Scalar, &Silent).unwrap();
+        let ratio = 2.0 / n as f64 / f64::from(THESIS_STEP);
+        let q = f64::from(ALPHA_PER_STEP) * ratio * f64::from(voxel[3]);
+        let opacity = 1.0 - (1.0 - q).powi(n as i32);
+        let centre = image.pixels[4 * 9 + 4];
+        assert!((f64::from(centre[3]) - opacity).abs() < 1e-5, "{} against {opacity}", centre[3]);
+        for c in 0..3 {
+            let light = f64::from(voxel[c]) * f64::from(COLOUR_PER_STEP) * ratio * opacity / q;
+            assert!(
+                (f64::from(centre[c]) - light).abs() < 1e-5 * light.max(1.0),
+                "channel {c}: {} against {light}",
+                centre[c]
+            );
+        }
+    }
+
+    #[test]
+    fn slices_refuse_what_they_cannot_cast() {
+        // Render-time detail or fronts: the parameters say so, naming the caster.
+        let params = RenderParams { caster: Caster::Slices, ..Preset::Default.render_params() };
+        let error = params.validate().unwrap_err().to_string();
+        assert!(error.starts_with("caster") && error.contains("--detail 0 --fronts 0"), "{error}");
+        // A volume made for fronts at render time.
+        let density = crate::Density(Volume::from_voxels(8, vec![[0.5, 0.1, 0.1, 0.1]; 512]).unwrap());
+        let depths = vec![0.5; 512];
+        let bands = crate::render::fronts::Bands::of(&Preset::Default.emission_params());
+        let fronts = RenderVolume::with_fronts(&density, &depths, bands).unwrap();
+        let error = render(&fronts, &Camera::default(), &slices(Preset::Thesis, 8, 8), &Silent).unwrap_err();
+        assert!(error.to_string().starts_with("caster"), "{error}");
+    }
+
+    #[test]
+    fn a_view_from_inside_falls_into_several_regions() {
+        // From inside, with a wide view, rays run along every axis; each of their regions gets
+        // an intermediate image, and the pixels still follow the reference.
+        let emission = scene(32, Preset::Thesis);
+        let volume = RenderVolume::new(&emission).unwrap();
+        let camera = Camera {
+            eye: Vec3::ZERO,
+            target: Vec3::new(1.0, 1.0, 1.0),
+            fov_y_degrees: 120.0,
+            ..Camera::default()
+        };
+        let params = slices(Preset::Thesis, 64, 48);
+        let rays = RayGenerator::new(&camera, 64, 48).unwrap();
+        let (forward, right, up) = rays.basis();
+        let rays = Rays {
+            eye: [0.0; 3],
+            forward: forward.into(),
+            right: right.into(),
+            up: up.into(),
+            width: 64,
+            height: 48,
+        };
+        let mut seen = [false; 6];
+        for j in 0..48 {
+            let (mut regions, mut slopes) = (vec![MISSES; 64], vec![[0.0; 2]; 64]);
+            classify_row(Level::Scalar, &rays, j, &mut regions, &mut slopes);
+            for (&r, g) in regions.iter().zip(&slopes) {
+                assert!(g.iter().all(|s| s.abs() <= 1.0), "slopes {g:?}");
+                seen[usize::from(r)] = true;
+            }
+        }
+        assert_eq!(seen, [true, false, true, false, true, false], "the three axes, all toward +");
+        let reference_params = RenderParams { caster: Caster::Rays, ..params.clone() };
+        let reference =
+            crate::render::reference::render(&emission, &camera, &reference_params, &Silent).unwrap();
+        let image = render(&volume, &camera, &params, &Silent).unwrap();
+        let to8 = |image: &Image| crate::tonemap::to_rgb8(image, &Preset::Thesis.tone_params()).unwrap();
+        let psnr = psnr_u8(&to8(&reference), &to8(&image));
+        assert!(psnr >= 45.0, "{psnr:.1} dB");
+    }
+
+    proptest! {
+        #[test]
+        fn spans_are_exactly_the_positions_inside(
+            origin in -300.0f32..300.0,
+            step in prop_oneof![-2.0f32..-1e-3, 1e-3f32..2.0, Just(0.0f32)],
+            low in -10.0f32..200.0,
+            width in 0.0f32..200.0,
+            count in 0usize..600,
+        ) {
+            let high = low + width;
+            let (first, end) = span(origin, step, low, high, count);
+            let inside = |a: usize| (low..=high).contains(&(origin + a as f32 * step));
+            let expected: Vec<usize> = (0..count).filter(|&a| inside(a)).collect();
+            let got: Vec<usize> = (first..end).collect();
+            prop_assert_eq!(got, expected);
+        }
+    }
+}
