@@ -9,7 +9,8 @@
 # so that nearly every sample in the gas is evaluated.
 #
 # Makes its own Python virtual environment under bench/.venv (pip install vtk numpy) and builds
-# nebula in release mode. Prints both median frame times and their ratio.
+# nebula in release mode. Prints the median frame times of both CPU casters (rays, the thesis's
+# bits, and slices, `--caster slices`) and of VTK, and VTK's time over each.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 size=${1:-256}
@@ -32,13 +33,19 @@ if [ "${3:-}" = dense ]; then
   bench/.venv/bin/python bench/dense_volume.py "$work/density.nrrd" "$work/emission.nrrd"
 fi
 
-ours=$(target/release/nebula render --emission "$work/emission.nrrd" --preset thesis \
-  --width "$width" --height "$height" --eye "$eye" --fov "$fov" --repeat "$frames" --timings --quiet \
-  -o "$work/nebula.png" 2>&1 | awk '$1 == "render" { print $2 }')
+frame_time() {
+  target/release/nebula render --emission "$work/emission.nrrd" --preset thesis --caster "$1" \
+    --width "$width" --height "$height" --eye "$eye" --fov "$fov" --repeat "$frames" --timings --quiet \
+    -o "$work/nebula-$1.png" 2>&1 | awk '$1 == "render" { print $2 }'
+}
+ours=$(frame_time rays)
+slices=$(frame_time slices)
 vtk_line=$(bench/.venv/bin/python bench/vtk_render.py "$work/emission.nrrd" "$width" "$height" "$frames" "$eye" "$fov" 2>/dev/null | grep '^vtk ')
 theirs=$(echo "$vtk_line" | awk '{ print $2 }')
 
 echo "volume ${size}^3${3:+ ($3)}, image ${width}x${height}, step 2/200, $(nproc) cores, median of $frames frames"
 echo "nebula (fast ray caster): ${ours} s/frame"
+echo "nebula (slice caster): ${slices} s/frame"
 echo "VTK fixed-point ray cast: ${theirs} s/frame ($(echo "$vtk_line" | awk '{ print $4 }'))"
-awk -v a="$theirs" -v b="$ours" 'BEGIN { printf "ratio VTK / nebula: %.1fx\n", a / b }'
+awk -v a="$theirs" -v b="$ours" 'BEGIN { printf "ratio VTK / nebula rays: %.1fx\n", a / b }'
+awk -v a="$theirs" -v b="$slices" 'BEGIN { printf "ratio VTK / nebula slices: %.1fx\n", a / b }'

@@ -434,6 +434,32 @@ fn output_is_identical_for_one_and_two_threads() {
 }
 
 #[test]
+fn the_slice_caster_renders_the_rays_picture_faster_and_the_same_on_any_thread_count() {
+    // `--caster slices` on the thesis's volume: within the fidelity bound of the rays (in 8-bit
+    // levels), not their bits, and the same bytes on one thread and two.
+    let dir = tempfile::tempdir().unwrap();
+    let args = |caster: &'static str, name: &'static str| {
+        vec![
+            "render", "--preset", "thesis", "--size", "96", "--width", "160", "--height", "120", "--caster",
+            caster, "-o", name,
+        ]
+    };
+    assert_ok(&nebula(dir.path(), &args("rays", "rays.png")));
+    for (threads, name) in [("1", "one.png"), ("2", "two.png")] {
+        assert_ok(&nebula_with_threads(dir.path(), threads, &args("slices", name)));
+    }
+    let (one, two) =
+        (fs::read(dir.path().join("one.png")).unwrap(), fs::read(dir.path().join("two.png")).unwrap());
+    assert_eq!(one, two, "the slice caster's image depends on the thread count");
+    let (_, _, rays) = decode(&dir.path().join("rays.png"));
+    let (_, _, slices) = decode(&dir.path().join("one.png"));
+    assert_ne!(rays, slices, "slices are not the rays' bits");
+    let squared: f64 = rays.iter().zip(&slices).map(|(&a, &b)| (f64::from(a) - f64::from(b)).powi(2)).sum();
+    let psnr = 10.0 * (255.0f64.powi(2) / (squared / rays.len() as f64)).log10();
+    assert!(psnr >= 45.0, "slices against rays: {psnr:.1} dB");
+}
+
+#[test]
 fn low_memory_renders_the_same_bytes() {
     // The streamed pipeline (the gas made slice by slice, neither it nor the emission held) against
     // the whole-volume one: thesis at its defaults but small, a look with several stars off the
@@ -963,6 +989,14 @@ fn the_viewer_orbits_between_timed_frames() {
     assert!(changed > a.len() / 3 / 20, "the orbit did not move the view: {changed} pixels changed");
     let refused = nebula(dir.path(), &["view", "--orbit", "5"]);
     assert_eq!(refused.status.code(), Some(2), "--orbit without --frames: {}", stderr(&refused));
+    // The CPU fallback casts slices when asked, and shows the same nebula.
+    let slices = ["--cpu", "--preset", "thesis", "--caster", "slices", "--screenshot", "slices.png"];
+    assert_ok(&view_under_xvfb(dir.path(), &slices).expect("xvfb-run was found above"));
+    assert_shows_the_nebula(&dir.path().join("slices.png"));
+    let (_, _, c) = decode(&dir.path().join("slices.png"));
+    // The panel's caster buttons differ too, so the bound is on the mean difference.
+    let mean = a.iter().zip(&c).map(|(&p, &q)| f64::from(p.abs_diff(q))).sum::<f64>() / a.len() as f64;
+    assert!(a != c && mean < 0.5, "slices against rays in the viewer: mean difference {mean:.2} levels");
 }
 
 #[test]

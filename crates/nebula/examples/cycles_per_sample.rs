@@ -3,6 +3,9 @@
 //!
 //! `cargo run --release -p nebula --example cycles_per_sample -- 32 256 512`
 //!
+//! Each volume is cast by both CPU casters: `rays` (the thesis's bits) and `slices` (plane by
+//! plane, `--caster slices`), whose samples are the intermediate pixels blended on each plane.
+//!
 //! The clock is measured, not read: a chain of dependent integer additions runs at one a cycle.
 //! The dense volume is the peer test: RGB = 2 × (H, O, S), alpha = H + O + S, so that
 //! nearly every sample along a ray through the gas is evaluated.
@@ -65,10 +68,9 @@ fn main() {
     let threads = rayon::current_num_threads();
     println!("clock {:.2} GHz, {threads} threads, SIMD {}", hz / 1e9, simd::active().name());
     println!(
-        "{:>6} {:>8} {:>12} {:>10} {:>12} {:>14}",
-        "size", "volume", "samples", "frame ms", "ns/sample", "cycles/sample"
+        "{:>6} {:>8} {:>7} {:>12} {:>10} {:>12} {:>14}",
+        "size", "volume", "caster", "samples", "frame ms", "ns/sample", "cycles/sample"
     );
-    let params = RenderParams { width, height, ..Preset::Thesis.render_params() };
     for &size in &sizes {
         let gas = generate(&GasParams { size, ..Preset::Thesis.gas() }, &Silent).unwrap();
         let emission = bake(&gas, &Preset::Thesis.emission_params(), &Silent).unwrap();
@@ -82,13 +84,17 @@ fn main() {
         drop(gas);
         for (name, light) in [("nebula", &emission), ("dense", &dense)] {
             let volume = RenderVolume::new(light).unwrap();
-            let (seconds, samples) = measure(&volume, &params, runs);
-            let ns = seconds * 1e9 * threads as f64 / samples as f64;
-            println!(
-                "{size:>6} {name:>8} {samples:>12} {:>10.1} {ns:>12.2} {:>14.1}",
-                seconds * 1e3,
-                ns * hz / 1e9
-            );
+            for caster in Caster::ALL {
+                let params = RenderParams { width, height, caster, ..Preset::Thesis.render_params() };
+                let (seconds, samples) = measure(&volume, &params, runs);
+                let ns = seconds * 1e9 * threads as f64 / samples as f64;
+                println!(
+                    "{size:>6} {name:>8} {:>7} {samples:>12} {:>10.1} {ns:>12.2} {:>14.1}",
+                    caster.name(),
+                    seconds * 1e3,
+                    ns * hz / 1e9
+                );
+            }
         }
     }
 }

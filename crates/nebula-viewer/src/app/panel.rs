@@ -209,11 +209,30 @@ impl ViewerApp {
                 self.dirty.frame = true;
             }
             ui.end_row();
+            // The slice caster casts baked emission only: no detail or fronts at render time.
+            ui.label("CPU caster");
+            ui.horizontal(|ui| {
+                for caster in nebula::Caster::ALL {
+                    if ui.selectable_value(&mut s.render.caster, caster, caster.name()).changed()
+                        && caster == nebula::Caster::Slices
+                    {
+                        (s.render.detail, s.render.fronts) = (0.0, 0.0);
+                    }
+                }
+            });
+            ui.end_row();
+            let rays = s.render.caster == nebula::Caster::Rays;
             ui.label("detail");
-            ui.add(egui::Slider::new(&mut s.render.detail, 0.0..=nebula::RenderParams::MAX_DETAIL));
+            ui.add_enabled(
+                rays,
+                egui::Slider::new(&mut s.render.detail, 0.0..=nebula::RenderParams::MAX_DETAIL),
+            );
             ui.end_row();
             ui.label("fronts");
-            ui.add(egui::Slider::new(&mut s.render.fronts, 0.0..=nebula::RenderParams::MAX_FRONTS));
+            ui.add_enabled(
+                rays,
+                egui::Slider::new(&mut s.render.fronts, 0.0..=nebula::RenderParams::MAX_FRONTS),
+            );
             ui.end_row();
             ui.label("field of view");
             ui.add(
