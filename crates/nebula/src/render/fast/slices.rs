@@ -130,7 +130,7 @@ impl Plan {
     }
 
     /// The intermediate image (rows of four channel planes) read bilinearly at slopes `g`.
-    #[inline]
+    #[inline(always)]
     fn read(&self, image: &[f32], g: [f32; 2]) -> [f32; 4] {
         let at = |i: usize, count: usize| {
             let x = ((g[i] - self.origin[i]) / self.spacing).clamp(0.0, (count - 1) as f32);
@@ -139,11 +139,33 @@ impl Plan {
         };
         let ((a, fa), (b, fb)) = (at(0, self.width), at(1, self.height));
         let rows = &image[4 * self.width * b..][..8 * self.width];
-        std::array::from_fn(|c| {
+        let mut pixel = [0.0; 4];
+        for (c, out) in pixel.iter_mut().enumerate() {
             let (near, far) = (&rows[c * self.width + a..][..2], &rows[(4 + c) * self.width + a..][..2]);
             let (lower, upper) = (near[0] + fa * (near[1] - near[0]), far[0] + fa * (far[1] - far[0]));
-            lower + fb * (upper - lower)
-        })
+            *out = lower + fb * (upper - lower);
+        }
+        pixel
+    }
+}
+
+kernel!(fn warp_row => warp_row_body(rays: &Rays, j: usize, images: &[Option<(Plan, Vec<f32>)>], row: &mut [[f32; 4]], regions: &mut [u8], slopes: &mut [[f32; 2]]));
+
+/// Row `j` of the screen, each pixel read from its region's intermediate image at its slopes.
+#[inline(always)]
+fn warp_row_body(
+    rays: &Rays,
+    j: usize,
+    images: &[Option<(Plan, Vec<f32>)>],
+    row: &mut [[f32; 4]],
+    regions: &mut [u8],
+    slopes: &mut [[f32; 2]],
+) {
+    classify_row_body(rays, j, regions, slopes);
+    for ((pixel, &region), &g) in row.iter_mut().zip(regions.iter()).zip(slopes.iter()) {
+        if let Some(Some((plan, image))) = images.get(usize::from(region)) {
+            *pixel = plan.read(image, g);
+        }
     }
 }
 
@@ -226,12 +248,12 @@ pub(super) fn render(
     progress.start(Stage::Render, bands + 1);
     let mut samples = 0;
     let mut images = Vec::with_capacity(6);
-    for plan in &plans {
+    for plan in plans {
         images.push(match plan {
             Some(plan) => {
-                let (image, counted) = render_region(volume, plan, eye, level, progress)?;
+                let (image, counted) = render_region(volume, &plan, eye, level, progress)?;
                 samples += counted;
-                Some(image)
+                Some((plan, image))
             }
             None => None,
         });
@@ -240,17 +262,7 @@ pub(super) fn render(
     let mut pixels = crate::sys::alloc::filled(width * height, [0.0f32; 4], "the image")?;
     pixels.par_chunks_mut(width).enumerate().for_each_init(
         || (vec![MISSES; width], vec![[0.0f32; 2]; width]),
-        |(regions, slopes), (j, row)| {
-            classify_row(level, &rays, j, regions, slopes);
-            for ((pixel, &region), &g) in row.iter_mut().zip(regions.iter()).zip(slopes.iter()) {
-                let (Some(Some(plan)), Some(Some(image))) =
-                    (plans.get(usize::from(region)), images.get(usize::from(region)))
-                else {
-                    continue;
-                };
-                *pixel = plan.read(image, g);
-            }
-        },
+        |(regions, slopes), (j, row)| warp_row(level, &rays, j, &images, row, regions, slopes),
     );
     progress.advance(1);
     progress.finish();
@@ -322,9 +334,9 @@ fn render_region(
     let samples = image
         .par_chunks_mut(4 * plan.width * BAND_ROWS)
         .enumerate()
-        .map(|(band, rows)| {
+        .map_init(Scratch::default, |scratch, (band, rows)| {
             let avx2 = cfg!(target_arch = "x86_64") && level >= Level::Avx2 && level.is_supported();
-            let counted = blend_band(level, &region, band * BAND_ROWS, rows, avx2);
+            let counted = blend_band(level, &region, band * BAND_ROWS, rows, scratch, avx2);
             progress.advance(1);
             counted
         })
@@ -453,30 +465,47 @@ unsafe fn resample_row_avx2(
     }
 }
 
-kernel!(fn blend_band => blend_band_body(region: &Region, first_row: usize, rows: &mut [f32], in_vectors: bool) -> u64);
+/// A task's working buffers, kept from band to band (fresh ones would each be pages the kernel
+/// zeroes: a fifth of a frame's time, `perf`).
+#[derive(Default)]
+struct Scratch {
+    lengths: Vec<f32>,
+    open: Vec<(usize, usize)>,
+    cells: Vec<(usize, f32)>,
+    resampled: Vec<f32>,
+    needed: Vec<bool>,
+    row_plan: Vec<Option<(usize, f32, usize, usize)>>,
+}
+
+kernel!(fn blend_band => blend_band_body(region: &Region, first_row: usize, rows: &mut [f32], scratch: &mut Scratch, in_vectors: bool) -> u64);
 
 /// Blends every plane, front to back, into the intermediate rows from `first_row` on.
 #[inline(always)]
-fn blend_band_body(region: &Region, first_row: usize, rows: &mut [f32], in_vectors: bool) -> u64 {
+fn blend_band_body(
+    region: &Region,
+    first_row: usize,
+    rows: &mut [f32],
+    scratch: &mut Scratch,
+    in_vectors: bool,
+) -> u64 {
     let Region { volume, plan, eye, strides, .. } = *region;
     let n = volume.size;
     let width = plan.width;
     let row_count = rows.len() / (4 * width);
     let edge = (-0.5, n as f32 - 0.5);
-    // Per row: the slope g_v, the length factor of each pixel's step, and the pixels still open.
-    let g_v: Vec<f32> =
-        (0..row_count).map(|r| plan.origin[1] + (first_row + r) as f32 * plan.spacing).collect();
-    let lengths: Vec<f32> = g_v
-        .iter()
-        .flat_map(|&gv| {
-            (0..width).map(move |a| {
-                let gu = plan.origin[0] + a as f32 * plan.spacing;
-                // One voxel along w, in cube units, against the thesis's step.
-                2.0 / n as f32 * (1.0 + gu * gu + gv * gv).sqrt() / THESIS_STEP
-            })
+    let Scratch { lengths, open, cells, resampled, needed, row_plan } = scratch;
+    // Per row: the length factor of each pixel's step, and the pixels still open.
+    lengths.clear();
+    lengths.extend((0..row_count).flat_map(|r| {
+        let gv = plan.origin[1] + (first_row + r) as f32 * plan.spacing;
+        (0..width).map(move |a| {
+            let gu = plan.origin[0] + a as f32 * plan.spacing;
+            // One voxel along w, in cube units, against the thesis's step.
+            2.0 / n as f32 * (1.0 + gu * gu + gv * gv).sqrt() / THESIS_STEP
         })
-        .collect();
-    let mut open: Vec<(usize, usize)> = vec![(0, width); row_count];
+    }));
+    open.clear();
+    open.resize(row_count, (0, width));
     // Planes in front of the eye, nearest first.
     let planes: Box<dyn Iterator<Item = usize>> = if plan.toward_negative {
         let last = (eye[2].ceil() - 1.0).min(n as f32 - 1.0);
@@ -485,10 +514,8 @@ fn blend_band_body(region: &Region, first_row: usize, rows: &mut [f32], in_vecto
         let first = (eye[2].floor() + 1.0).max(0.0);
         Box::new(if first < n as f32 { first as usize..n } else { n..n })
     };
-    let mut cells: Vec<(usize, f32)> = Vec::with_capacity(width);
-    let mut resampled: Vec<f32> = Vec::new();
-    let mut needed: Vec<bool> = Vec::new();
-    let mut row_plan: Vec<Option<(usize, f32, usize, usize)>> = vec![None; row_count];
+    row_plan.clear();
+    row_plan.resize(row_count, None);
     let mut samples = 0u64;
     for (step, k) in planes.enumerate() {
         let depth = k as f32 - eye[2];
@@ -552,10 +579,10 @@ fn blend_band_body(region: &Region, first_row: usize, rows: &mut [f32], in_vecto
                 #[cfg(target_arch = "x86_64")]
                 if in_vectors {
                     // SAFETY: `in_vectors` holds only where the level, which the CPU supports, has it.
-                    unsafe { resample_row_avx2(&volume.voxels, base, strides[0], &cells, out) };
+                    unsafe { resample_row_avx2(&volume.voxels, base, strides[0], cells, out) };
                     continue;
                 }
-                resample_row(&volume.voxels, base, strides[0], &cells, out);
+                resample_row(&volume.voxels, base, strides[0], cells, out);
             }
         }
         // Each row: the blend of its two voxel rows, blended front to back into its pixels.
