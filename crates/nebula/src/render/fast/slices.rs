@@ -246,18 +246,41 @@ pub(super) fn render(
         .collect();
     let bands: u64 = plans.iter().flatten().map(|p| p.height.div_ceil(BAND_ROWS) as u64).sum();
     progress.start(Stage::Render, bands + 1);
-    let mut samples = 0;
-    let mut images = Vec::with_capacity(6);
+    // Every region's bands in one pool of tasks, so that a small region does not leave cores
+    // idle at its end.
+    let regions: Vec<Option<Region>> =
+        plans.iter().map(|plan| plan.map(|plan| Region::new(volume, plan, eye))).collect();
+    let mut images: Vec<Option<(Plan, Vec<f32>)>> = Vec::with_capacity(6);
     for plan in plans {
         images.push(match plan {
-            Some(plan) => {
-                let (image, counted) = render_region(volume, &plan, eye, level, progress)?;
-                samples += counted;
-                Some((plan, image))
-            }
+            Some(plan) => Some((
+                plan,
+                crate::sys::alloc::filled(
+                    4 * plan.width * plan.height,
+                    0.0f32,
+                    "the slice caster's intermediate image",
+                )?,
+            )),
             None => None,
         });
     }
+    let mut tasks: Vec<(&Region, usize, &mut [f32])> = Vec::new();
+    for (region, image) in regions.iter().zip(images.iter_mut()) {
+        if let (Some(region), Some((plan, image))) = (region, image) {
+            for (band, rows) in image.chunks_mut(4 * plan.width * BAND_ROWS).enumerate() {
+                tasks.push((region, band * BAND_ROWS, rows));
+            }
+        }
+    }
+    let avx2 = cfg!(target_arch = "x86_64") && level >= Level::Avx2 && level.is_supported();
+    let samples: u64 = tasks
+        .into_par_iter()
+        .map_init(Scratch::default, |scratch, (region, first_row, rows)| {
+            let counted = blend_band(level, region, first_row, rows, scratch, avx2);
+            progress.advance(1);
+            counted
+        })
+        .sum();
     // The warp: each pixel reads its region's image at its own slopes.
     let mut pixels = crate::sys::alloc::filled(width * height, [0.0f32; 4], "the image")?;
     pixels.par_chunks_mut(width).enumerate().for_each_init(
@@ -295,7 +318,7 @@ fn block_row_spans(volume: &RenderVolume, axis: usize) -> Vec<(usize, usize)> {
 /// What every band of one region reads: the volume along the region's axes.
 struct Region<'a> {
     volume: &'a RenderVolume,
-    plan: &'a Plan,
+    plan: Plan,
     /// The eye in voxel coordinates (voxel centres at integers), as (u, v, w).
     eye: [f32; 3],
     /// Storage strides along u, v and w.
@@ -305,43 +328,23 @@ struct Region<'a> {
     factors: [f32; 4],
 }
 
-fn render_region(
-    volume: &RenderVolume,
-    plan: &Plan,
-    eye: Vec3,
-    level: Level,
-    progress: &dyn Progress,
-) -> Result<(Vec<f32>, u64)> {
-    let n = volume.size;
-    let (u, v) = IN_PLANE[plan.axis];
-    let voxel = |p: f32| (p + 1.0) * 0.5 * n as f32 - 0.5;
-    let strides_xyz = [1, volume.stride_y, volume.stride_z];
-    let factors =
-        std::array::from_fn(|c| volume.scale[c] * if c < 3 { COLOUR_PER_STEP } else { ALPHA_PER_STEP });
-    let region = Region {
-        volume,
-        plan,
-        eye: [voxel(eye[u]), voxel(eye[v]), voxel(eye[plan.axis])],
-        strides: [strides_xyz[u], strides_xyz[v], strides_xyz[plan.axis]],
-        spans: block_row_spans(volume, plan.axis),
-        factors,
-    };
-    let mut image = crate::sys::alloc::filled(
-        4 * plan.width * plan.height,
-        0.0f32,
-        "the slice caster's intermediate image",
-    )?;
-    let samples = image
-        .par_chunks_mut(4 * plan.width * BAND_ROWS)
-        .enumerate()
-        .map_init(Scratch::default, |scratch, (band, rows)| {
-            let avx2 = cfg!(target_arch = "x86_64") && level >= Level::Avx2 && level.is_supported();
-            let counted = blend_band(level, &region, band * BAND_ROWS, rows, scratch, avx2);
-            progress.advance(1);
-            counted
-        })
-        .sum();
-    Ok((image, samples))
+impl Region<'_> {
+    fn new(volume: &RenderVolume, plan: Plan, eye: Vec3) -> Region<'_> {
+        let n = volume.size;
+        let (u, v) = IN_PLANE[plan.axis];
+        let voxel = |p: f32| (p + 1.0) * 0.5 * n as f32 - 0.5;
+        let strides_xyz = [1, volume.stride_y, volume.stride_z];
+        let factors =
+            std::array::from_fn(|c| volume.scale[c] * if c < 3 { COLOUR_PER_STEP } else { ALPHA_PER_STEP });
+        Region {
+            volume,
+            plan,
+            eye: [voxel(eye[u]), voxel(eye[v]), voxel(eye[plan.axis])],
+            strides: [strides_xyz[u], strides_xyz[v], strides_xyz[plan.axis]],
+            spans: block_row_spans(volume, plan.axis),
+            factors,
+        }
+    }
 }
 
 /// The `a` in 0..count where `origin + a step` lies in [low, high], computed as the tables are.
