@@ -993,10 +993,20 @@ fn the_viewer_orbits_between_timed_frames() {
     let slices = ["--cpu", "--preset", "thesis", "--caster", "slices", "--screenshot", "slices.png"];
     assert_ok(&view_under_xvfb(dir.path(), &slices).expect("xvfb-run was found above"));
     assert_shows_the_nebula(&dir.path().join("slices.png"));
-    let (_, _, c) = decode(&dir.path().join("slices.png"));
-    // The panel's caster buttons differ too, so the bound is on the mean difference.
-    let mean = a.iter().zip(&c).map(|(&p, &q)| f64::from(p.abs_diff(q))).sum::<f64>() / a.len() as f64;
-    assert!(a != c && mean < 0.5, "slices against rays in the viewer: mean difference {mean:.2} levels");
+    let (width, _, c) = decode(&dir.path().join("slices.png"));
+    // The right half of the window, all view: the panel on the left shows the caster chosen and
+    // the frame times, which differ.
+    let view = |image: &[u8]| -> Vec<u8> {
+        let row = 3 * width as usize;
+        image.chunks(row).flat_map(|r| r[row / 2..].to_vec()).collect()
+    };
+    let (rays, slices) = (view(&a), view(&c));
+    let mean =
+        rays.iter().zip(&slices).map(|(&p, &q)| f64::from(p.abs_diff(q))).sum::<f64>() / rays.len() as f64;
+    assert!(
+        rays != slices && mean < 1.0,
+        "slices against rays in the viewer: mean difference {mean:.2} levels"
+    );
 }
 
 #[test]
