@@ -27,6 +27,8 @@ impl ViewerApp {
         }
         ui.separator();
 
+        // Only the CPU back end has a choice of casters; the GPU casts rays.
+        let on_the_cpu = matches!(self.engine, super::backends::Engine::Cpu(_));
         let s = &mut self.scene;
         egui::Grid::new("scene").num_columns(2).show(ui, |ui| {
             ui.label("seed");
@@ -210,18 +212,20 @@ impl ViewerApp {
             }
             ui.end_row();
             // The slice caster casts baked emission only: no detail or fronts at render time.
-            ui.label("CPU caster");
-            ui.horizontal(|ui| {
-                for caster in nebula::Caster::ALL {
-                    if ui.selectable_value(&mut s.render.caster, caster, caster.name()).changed()
-                        && caster == nebula::Caster::Slices
-                    {
-                        (s.render.detail, s.render.fronts) = (0.0, 0.0);
+            if on_the_cpu {
+                ui.label("CPU caster");
+                ui.horizontal(|ui| {
+                    for caster in nebula::Caster::ALL {
+                        if ui.selectable_value(&mut s.render.caster, caster, caster.name()).changed()
+                            && caster == nebula::Caster::Slices
+                        {
+                            (s.render.detail, s.render.fronts) = (0.0, 0.0);
+                        }
                     }
-                }
-            });
-            ui.end_row();
-            let rays = s.render.caster == nebula::Caster::Rays;
+                });
+                ui.end_row();
+            }
+            let rays = !on_the_cpu || s.render.caster == nebula::Caster::Rays;
             ui.label("detail");
             ui.add_enabled(
                 rays,

@@ -103,7 +103,8 @@ pub enum Caster {
     Rays,
     /// Plane by plane (shear-warp, `render::fast::slices`): samples where rays cross the voxel
     /// planes across their dominant axis, so `step` and `jitter` do not apply. Several times
-    /// faster, within 45 dB of the rays; baked emission only (no render-time detail or fronts).
+    /// faster, within 45 dB of the reference renderer from 96^3 up; baked emission only (no
+    /// render-time detail or fronts).
     Slices,
 }
 

@@ -11,7 +11,8 @@
 //!   bilinear, and they are one voxel apart along w: `h sqrt(1 + g_u^2 + g_v^2)` along the ray,
 //!   whose blending factors ([`Blend::for_step`]) each intermediate pixel keeps.
 //! - **The intermediate image** is a grid in slope space, as fine as the screen's pixels on the
-//!   plane at distance 1. Each plane maps onto it by a scale and a shift, the same for every
+//!   image plane at distance 1 (so coarser than them toward the edges of a wide view, where slope
+//!   space stretches), but no finer than a voxel at the farthest plane. Each plane maps onto it by a scale and a shift, the same for every
 //!   pixel of a row, so a plane is resampled row by row: each voxel row once along u (the
 //!   gather), then each intermediate row as the blend of two such rows with one weight, and
 //!   blended front to back into the row's pixels in order, with sequential reads.
@@ -522,9 +523,15 @@ fn blend_band_body(
     let mut samples = 0u64;
     for (step, k) in planes.enumerate() {
         let depth = k as f32 - eye[2];
-        // Each plane stands for the voxel of ray around it, the nearest only for the part in
-        // front of an eye less than half a voxel before it.
-        let share = if step == 0 { depth.abs().min(0.5) + 0.5 } else { 1.0 };
+        // Each plane stands for the voxel of ray around it, [k - 1/2, k + 1/2] along w; the
+        // nearest also for the stretch from the eye (or from the cube's face, if nearer) to
+        // there, which belongs to a plane behind the eye: its share is that stretch plus a half.
+        let share = if step == 0 {
+            let to_face = if plan.toward_negative { n as f32 - 0.5 - k as f32 } else { k as f32 + 0.5 };
+            depth.abs().min(to_face) + 0.5
+        } else {
+            1.0
+        };
         let f = region.factors.map(|x| x * share);
         let du = depth * plan.spacing;
         let u0 = eye[0] + depth * plan.origin[0];
@@ -670,6 +677,9 @@ mod tests {
 
     const OUTSIDE: Vec3 = Vec3::new(1.3, 0.75, 2.2);
     const INSIDE: Vec3 = Vec3::new(0.1, 0.05, 0.2);
+    /// Outside and inside on the negative sides, so that rays run toward +w.
+    const OUTSIDE_BELOW: Vec3 = Vec3::new(-2.1, -0.9, -1.6);
+    const INSIDE_BELOW: Vec3 = Vec3::new(-0.15, -0.1, -0.2);
     /// Looking down a diagonal from a corner, where the view splits between three regions.
     const CORNER: Vec3 = Vec3::new(2.0, 1.9, 2.1);
 
@@ -682,7 +692,7 @@ mod tests {
             let volume = RenderVolume::new(&emission).unwrap();
             let params = slices(preset, 128, 96);
             let reference_params = RenderParams { caster: Caster::Rays, ..params.clone() };
-            for eye in [OUTSIDE, INSIDE, CORNER] {
+            for eye in [OUTSIDE, INSIDE, CORNER, OUTSIDE_BELOW, INSIDE_BELOW] {
                 let camera = Camera { eye, ..Camera::default() };
                 let reference =
                     crate::render::reference::render(&emission, &camera, &reference_params, &Silent).unwrap();
@@ -737,6 +747,39 @@ mod tests {
                 "channel {c}: {} against {light}",
                 centre[c]
             );
+        }
+    }
+
+    #[test]
+    fn an_eye_inside_blends_the_gas_in_front_of_it_and_no_more() {
+        // From inside a uniform cube, looking along +z: the ray's way to the far face is
+        // L = n - 1/2 - e voxels (e the eye's voxel coordinate), and the first plane in front
+        // stands for the stretch from the eye, so the opacity is 1 - (1 - s q) (1 - q)^(K - 1)
+        // over the K planes in front, s = L - (K - 1). Continuous in e: no jump of half a voxel
+        // as the eye crosses a plane or the middle between two.
+        let n = 16;
+        let voxel = [0.5, 0.25, 0.125, 0.4];
+        let volume =
+            RenderVolume::new(&Emission(Volume::from_voxels(n, vec![voxel; n * n * n]).unwrap())).unwrap();
+        let q = f64::from(ALPHA_PER_STEP) * (2.0 / n as f64 / f64::from(THESIS_STEP)) * f64::from(voxel[3]);
+        for e in [7.0f32, 7.25, 7.45, 7.5, 7.55, 7.75, 8.0] {
+            let z = (e + 0.5) / n as f32 * 2.0 - 1.0;
+            let camera = Camera {
+                eye: Vec3::new(0.0, 0.0, z),
+                target: Vec3::new(0.0, 0.0, 1.0),
+                fov_y_degrees: 1.0,
+                ..Camera::default()
+            };
+            let image =
+                render_at(&volume, &camera, &slices(Preset::Thesis, 9, 9), Level::Scalar, &Silent).unwrap();
+            let length = n as f64 - 0.5 - f64::from(e);
+            let planes = (n - 1) as f64 - f64::from(e).floor();
+            let first = length - (planes - 1.0);
+            let opacity = 1.0 - (1.0 - first * q) * (1.0 - q).powf(planes - 1.0);
+            let got = f64::from(image.pixels[4 * 9 + 4][3]);
+            // Within 2e-3: the pixel reads intermediate pixels a little off the axis, whose steps
+            // are longer by up to 0.2 % here; half a voxel's gas lost would be 2.4e-2.
+            assert!((got - opacity).abs() < 2e-3, "eye at {e}: {got} against {opacity}");
         }
     }
 
