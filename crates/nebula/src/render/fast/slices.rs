@@ -723,20 +723,25 @@ mod tests {
         }
     }
 
+    /// The side, voxel and volume of a uniform cube, and its opacity factor q a voxel along an axis.
+    fn uniform_cube() -> (usize, [f32; 4], RenderVolume, f64) {
+        let (n, voxel) = (16, [0.5, 0.25, 0.125, 0.4]);
+        let volume =
+            RenderVolume::new(&Emission(Volume::from_voxels(n, vec![voxel; n * n * n]).unwrap())).unwrap();
+        let q = f64::from(ALPHA_PER_STEP) * (2.0 / n as f64 / f64::from(THESIS_STEP)) * f64::from(voxel[3]);
+        (n, voxel, volume, q)
+    }
+
     #[test]
     fn a_uniform_cube_seen_along_an_axis_follows_the_closed_form() {
         // Every plane adds the same sample: after K planes of opacity factor q, the opacity is
         // 1 - (1 - q)^K and the light c f (1 - (1 - q)^K) / q, where f and q are the thesis's
         // factors scaled to a voxel's length (the ray runs along z, so its slopes are 0).
-        let n = 16;
-        let voxel = [0.5, 0.25, 0.125, 0.4];
-        let volume =
-            RenderVolume::new(&Emission(Volume::from_voxels(n, vec![voxel; n * n * n]).unwrap())).unwrap();
+        let (n, voxel, volume, q) = uniform_cube();
         let camera = Camera { eye: Vec3::new(0.0, 0.0, 40.0), fov_y_degrees: 0.5, ..Camera::default() };
         let image =
             render_at(&volume, &camera, &slices(Preset::Thesis, 9, 9), Level::Scalar, &Silent).unwrap();
         let ratio = 2.0 / n as f64 / f64::from(THESIS_STEP);
-        let q = f64::from(ALPHA_PER_STEP) * ratio * f64::from(voxel[3]);
         let opacity = 1.0 - (1.0 - q).powi(n as i32);
         let centre = image.pixels[4 * 9 + 4];
         assert!((f64::from(centre[3]) - opacity).abs() < 1e-5, "{} against {opacity}", centre[3]);
@@ -757,11 +762,7 @@ mod tests {
         // stands for the stretch from the eye, so the opacity is 1 - (1 - s q) (1 - q)^(K - 1)
         // over the K planes in front, s = L - (K - 1). Continuous in e: no jump of half a voxel
         // as the eye crosses a plane or the middle between two.
-        let n = 16;
-        let voxel = [0.5, 0.25, 0.125, 0.4];
-        let volume =
-            RenderVolume::new(&Emission(Volume::from_voxels(n, vec![voxel; n * n * n]).unwrap())).unwrap();
-        let q = f64::from(ALPHA_PER_STEP) * (2.0 / n as f64 / f64::from(THESIS_STEP)) * f64::from(voxel[3]);
+        let (n, _, volume, q) = uniform_cube();
         for e in [7.0f32, 7.25, 7.45, 7.5, 7.55, 7.75, 8.0] {
             let z = (e + 0.5) / n as f32 * 2.0 - 1.0;
             let camera = Camera {
