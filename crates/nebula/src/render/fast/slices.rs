@@ -392,66 +392,62 @@ fn channel_rows(row: &mut [f32], width: usize) -> [&mut [f32]; 4] {
     [red, green, blue, alpha]
 }
 
-/// One voxel row, from storage index `base` with voxels `stride` apart, resampled at `cells`
-/// (each a cell and the fraction toward the next voxel) into `out`'s four channel planes.
+/// Voxels `0..count` of the row from storage index `base`, `stride` apart, as four channel
+/// planes of `plane_len` floats each in `out` (each plane's tail beyond `count` left as it is).
 #[inline(always)]
-fn resample_row(voxels: &[[u16; 4]], base: usize, stride: usize, cells: &[(usize, f32)], out: &mut [f32]) {
-    let width = cells.len();
-    let [red, green, blue, alpha] = channel_rows(out, width);
-    let mut put = |i: usize, p: [u16; 4], q: [u16; 4], f: f32| {
-        let x: [f32; 8] = std::array::from_fn(|i| f32::from(if i < 4 { p[i] } else { q[i - 4] }));
-        let at = |c: usize| x[c] + f * (x[c + 4] - x[c]);
-        (red[i], green[i], blue[i], alpha[i]) = (at(0), at(1), at(2), at(3));
-    };
-    if stride == 1 {
-        // The two voxels side by side: one 16-byte load.
-        for (i, &(cu, fu)) in cells.iter().enumerate() {
-            let pair: &[[u16; 4]; 2] = voxels[base + cu..base + cu + 2].try_into().expect("two voxels");
-            put(i, pair[0], pair[1], fu);
-        }
-    } else {
-        for (i, &(cu, fu)) in cells.iter().enumerate() {
-            put(i, voxels[base + cu * stride], voxels[base + (cu + 1) * stride], fu);
-        }
+fn convert_row(
+    voxels: &[[u16; 4]],
+    base: usize,
+    stride: usize,
+    count: usize,
+    plane_len: usize,
+    out: &mut [f32],
+) {
+    let [red, green, blue, alpha] = channel_rows(&mut out[..4 * plane_len], plane_len);
+    for i in 0..count {
+        let voxel = voxels[base + i * stride].map(f32::from);
+        (red[i], green[i], blue[i], alpha[i]) = (voxel[0], voxel[1], voxel[2], voxel[3]);
     }
 }
 
-/// [`resample_row`] in 128-bit vectors, four voxels' results turned into the four channel
-/// planes at a time: the same operations in the same order, so the same bits.
+/// [`convert_row`] in 128-bit vectors, four voxels turned into the four channel planes at a time.
 ///
 /// # Safety
 /// The CPU has AVX2 (the caller's level says so).
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
-unsafe fn resample_row_avx2(
+unsafe fn convert_row_avx2(
     voxels: &[[u16; 4]],
     base: usize,
     stride: usize,
-    cells: &[(usize, f32)],
+    count: usize,
+    plane_len: usize,
     out: &mut [f32],
 ) {
     use std::arch::x86_64::*;
-    let width = cells.len();
-    let [red, green, blue, alpha] = channel_rows(out, width);
+    let [red, green, blue, alpha] = channel_rows(&mut out[..4 * plane_len], plane_len);
     // SAFETY: AVX2 is present (the caller's promise); every load reads a checked slice of two
     // voxels (16 bytes, or 8 twice), every store a checked slice of four floats.
     unsafe {
-        let lerp = |i: usize| {
-            let (cu, fu) = cells[i];
-            let pair = if stride == 1 {
-                _mm_loadu_si128(voxels[base + cu..base + cu + 2].as_ptr().cast())
-            } else {
-                let p = _mm_loadl_epi64(voxels[base + cu * stride..][..1].as_ptr().cast());
-                let q = _mm_loadl_epi64(voxels[base + (cu + 1) * stride..][..1].as_ptr().cast());
-                _mm_unpacklo_epi64(p, q)
-            };
-            let wide = _mm256_cvtepi32_ps(_mm256_cvtepu16_epi32(pair));
-            let (p, q) = (_mm256_castps256_ps128(wide), _mm256_extractf128_ps::<1>(wide));
-            _mm_add_ps(p, _mm_mul_ps(_mm_set1_ps(fu), _mm_sub_ps(q, p)))
-        };
         let mut i = 0;
-        while i + 4 <= width {
-            let (a, b, c, d) = (lerp(i), lerp(i + 1), lerp(i + 2), lerp(i + 3));
+        while i + 4 <= count {
+            // Voxels i, i + 1 and i + 2, i + 3, each pair widened into eight floats. (A macro, not
+            // a closure: a closure would not inherit the kernel's target features.)
+            macro_rules! pair {
+                ($i:expr) => {{
+                    let pair = if stride == 1 {
+                        _mm_loadu_si128(voxels[base + $i..base + $i + 2].as_ptr().cast())
+                    } else {
+                        let p = _mm_loadl_epi64(voxels[base + $i * stride..][..1].as_ptr().cast());
+                        let q = _mm_loadl_epi64(voxels[base + ($i + 1) * stride..][..1].as_ptr().cast());
+                        _mm_unpacklo_epi64(p, q)
+                    };
+                    _mm256_cvtepi32_ps(_mm256_cvtepu16_epi32(pair))
+                }};
+            }
+            let (low, high) = (pair!(i), pair!(i + 2));
+            let (a, b) = (_mm256_castps256_ps128(low), _mm256_extractf128_ps::<1>(low));
+            let (c, d) = (_mm256_castps256_ps128(high), _mm256_extractf128_ps::<1>(high));
             // Four voxels' (r, g, b, alpha) into four channels' four voxels.
             let (ab_low, ab_high) = (_mm_unpacklo_ps(a, b), _mm_unpackhi_ps(a, b));
             let (cd_low, cd_high) = (_mm_unpacklo_ps(c, d), _mm_unpackhi_ps(c, d));
@@ -461,12 +457,100 @@ unsafe fn resample_row_avx2(
             _mm_storeu_ps(alpha[i..i + 4].as_mut_ptr(), _mm_movehl_ps(cd_high, ab_high));
             i += 4;
         }
-        for i in i..width {
-            let mut x = [0.0f32; 4];
-            _mm_storeu_ps(x.as_mut_ptr(), lerp(i));
-            (red[i], green[i], blue[i], alpha[i]) = (x[0], x[1], x[2], x[3]);
+        for i in i..count {
+            let voxel = voxels[base + i * stride].map(f32::from);
+            (red[i], green[i], blue[i], alpha[i]) = (voxel[0], voxel[1], voxel[2], voxel[3]);
         }
     }
+}
+
+/// Pixels `range` of a row resampled from its converted voxels (channel planes of `plane_len`):
+/// pixel a lies `fractions[a]` of the way from voxel `cells[a]` to the next.
+#[inline(always)]
+fn resample_pixels(
+    converted: &[f32],
+    plane_len: usize,
+    cells: &[u32],
+    fractions: &[f32],
+    range: std::ops::Range<usize>,
+    out: &mut [f32],
+) {
+    let width = cells.len();
+    for c in 0..4 {
+        let plane = &converted[c * plane_len..][..plane_len];
+        let out = &mut out[c * width..][..width];
+        for a in range.clone() {
+            let (p, q) = (plane[cells[a] as usize], plane[cells[a] as usize + 1]);
+            out[a] = p + fractions[a] * (q - p);
+        }
+    }
+}
+
+/// [`resample_pixels`] for the whole row, eight pixels at a time where their voxels lie within
+/// eight of each other: each channel's two neighbours picked from two loads by one permutation
+/// each. The same operations in the same order, so the same bits.
+///
+/// # Safety
+/// The CPU has AVX2 (the caller's level says so).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn resample_row_avx2(
+    converted: &[f32],
+    plane_len: usize,
+    cells: &[u32],
+    fractions: &[f32],
+    out: &mut [f32],
+) {
+    use std::arch::x86_64::*;
+    let width = cells.len();
+    let mut a = 0;
+    // SAFETY: AVX2 is present (the caller's promise); every load and store is of a checked
+    // slice of eight lanes.
+    unsafe {
+        let seven = _mm256_set1_epi32(7);
+        while a + 8 <= width {
+            let index = _mm256_loadu_si256(cells[a..a + 8].as_ptr().cast());
+            let lowest = cells[a].min(cells[a + 7]) as usize;
+            let offsets = _mm256_sub_epi32(index, _mm256_set1_epi32(lowest as i32));
+            // Every offset in 0..8 (unsigned, so that a negative one fails too)?
+            let within = _mm256_cmpeq_epi32(_mm256_min_epu32(offsets, seven), offsets);
+            if _mm256_movemask_ps(_mm256_castsi256_ps(within)) != 0xff {
+                resample_pixels(converted, plane_len, cells, fractions, a..a + 8, out);
+                a += 8;
+                continue;
+            }
+            let f = _mm256_loadu_ps(fractions[a..a + 8].as_ptr());
+            for c in 0..4 {
+                let near = &converted[c * plane_len + lowest..][..9];
+                let p = _mm256_permutevar8x32_ps(_mm256_loadu_ps(near[..8].as_ptr()), offsets);
+                let q = _mm256_permutevar8x32_ps(_mm256_loadu_ps(near[1..].as_ptr()), offsets);
+                let lerp = _mm256_add_ps(p, _mm256_mul_ps(f, _mm256_sub_ps(q, p)));
+                _mm256_storeu_ps(out[c * width + a..][..8].as_mut_ptr(), lerp);
+            }
+            a += 8;
+        }
+    }
+    resample_pixels(converted, plane_len, cells, fractions, a..width, out);
+}
+
+/// Asks the cache for the voxels `first..=last` of the row from storage index `base` with voxels
+/// `stride` apart: a hint only, which changes no result.
+#[inline(always)]
+fn prefetch_row(voxels: &[[u16; 4]], base: usize, stride: usize, first: usize, last: usize) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+        // Eight voxels to a cache line; the last may begin a line of its own.
+        let step = if stride == 1 { 8 } else { 1 };
+        for cell in (first..=last).step_by(step).chain((stride == 1).then_some(last)) {
+            if let Some(voxel) = voxels.get(base + cell * stride) {
+                // SAFETY: SSE is part of x86_64, and the pointer is to a voxel of the slice.
+                unsafe { _mm_prefetch::<_MM_HINT_T0>(std::ptr::from_ref(voxel).cast()) };
+            }
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (voxels, base, stride, first, last);
 }
 
 /// A task's working buffers, kept from band to band (fresh ones would each be pages the kernel
@@ -475,7 +559,9 @@ unsafe fn resample_row_avx2(
 struct Scratch {
     lengths: Vec<f32>,
     open: Vec<(usize, usize)>,
-    cells: Vec<(usize, f32)>,
+    cells: Vec<u32>,
+    fractions: Vec<f32>,
+    converted: Vec<f32>,
     resampled: Vec<f32>,
     needed: Vec<bool>,
     row_plan: Vec<Option<(usize, f32, usize, usize)>>,
@@ -497,7 +583,7 @@ fn blend_band_body(
     let width = plan.width;
     let row_count = rows.len() / (4 * width);
     let edge = (-0.5, n as f32 - 0.5);
-    let Scratch { lengths, open, cells, resampled, needed, row_plan } = scratch;
+    let Scratch { lengths, open, cells, fractions, converted, resampled, needed, row_plan } = scratch;
     // Per row: the length factor of each pixel's step, and the pixels still open.
     lengths.clear();
     lengths.extend((0..row_count).flat_map(|r| {
@@ -568,9 +654,23 @@ fn blend_band_body(
         }
         // Each voxel row the rows read, resampled along u at the pixels' positions, channel by
         // channel (so that the rows' blends below run in vector lanes across pixels).
-        cells.clear();
-        cells.extend((first_a..end_a).map(|a| cell(u0 + a as f32 * du, n)));
         let span_width = end_a - first_a;
+        let ends = [first_a, end_a - 1].map(|a| cell(u0 + a as f32 * du, n).0);
+        // The voxels the pixels read along u (as positions are monotonic, the ends' cells bound
+        // them), each row converted once into channel planes padded for eight-lane loads.
+        let (first_cell, last_cell) = (ends[0].min(ends[1]), ends[0].max(ends[1]) + 1);
+        let converted_count = last_cell + 1 - first_cell;
+        let plane_len = converted_count + 8;
+        cells.clear();
+        fractions.clear();
+        for a in first_a..end_a {
+            let (cu, fu) = cell(u0 + a as f32 * du, n);
+            cells.push((cu - first_cell) as u32);
+            fractions.push(fu);
+        }
+        if converted.len() < 4 * plane_len {
+            converted.resize(4 * plane_len, 0.0);
+        }
         let voxel_rows = high_cell + 1 - low_cell;
         needed.clear();
         needed.resize(voxel_rows, false);
@@ -583,16 +683,47 @@ fn blend_band_body(
             resampled.resize(voxel_rows * 4 * span_width, 0.0);
         }
         let plane = k * strides[2];
+        // The next plane's rows are about these: fetched now, they arrive while this one blends.
+        let next_plane =
+            if plan.toward_negative { plane.checked_sub(strides[2]) } else { Some(plane + strides[2]) };
         for (row, out) in resampled.chunks_exact_mut(4 * span_width).take(voxel_rows).enumerate() {
             if needed[row] {
                 let base = plane + (low_cell + row) * strides[1];
+                if let Some(next) = next_plane {
+                    prefetch_row(
+                        &volume.voxels,
+                        next + (low_cell + row) * strides[1],
+                        strides[0],
+                        first_cell,
+                        last_cell,
+                    );
+                }
                 #[cfg(target_arch = "x86_64")]
                 if in_vectors {
                     // SAFETY: `in_vectors` holds only where the level, which the CPU supports, has it.
-                    unsafe { resample_row_avx2(&volume.voxels, base, strides[0], cells, out) };
+                    unsafe {
+                        let start = base + first_cell * strides[0];
+                        convert_row_avx2(
+                            &volume.voxels,
+                            start,
+                            strides[0],
+                            converted_count,
+                            plane_len,
+                            converted,
+                        );
+                        resample_row_avx2(converted, plane_len, cells, fractions, out);
+                    }
                     continue;
                 }
-                resample_row(&volume.voxels, base, strides[0], cells, out);
+                convert_row(
+                    &volume.voxels,
+                    base + first_cell * strides[0],
+                    strides[0],
+                    converted_count,
+                    plane_len,
+                    converted,
+                );
+                resample_pixels(converted, plane_len, cells, fractions, 0..span_width, out);
             }
         }
         // Each row: the blend of its two voxel rows, blended front to back into its pixels.
@@ -709,16 +840,20 @@ mod tests {
     #[test]
     fn slices_give_the_same_image_at_every_level_and_thread_count() {
         let volume = RenderVolume::new(&scene(32, Preset::Thesis)).unwrap();
-        // A width that is not a multiple of any vector's lanes.
-        let params = slices(Preset::Thesis, 61, 45);
-        for eye in [OUTSIDE, INSIDE, CORNER] {
+        // Widths that are not a multiple of any vector's lanes; on the smaller screen neighbouring
+        // pixels lie more than a voxel apart on the far planes, so eight pixels span more than
+        // eight voxels (the permutation's fallback).
+        for (eye, (width, height)) in
+            [OUTSIDE, INSIDE, CORNER].into_iter().flat_map(|e| [(e, (61, 45)), (e, (23, 9))])
+        {
+            let params = slices(Preset::Thesis, width, height);
             let camera = Camera { eye, ..Camera::default() };
             let scalar = crate::sys::same_on_one_thread_and_three(|| {
                 render_counted(&volume, &camera, &params, Level::Scalar, &Silent).unwrap()
             });
             for level in crate::sys::simd::levels_under_test("slices_give_the_same_image_at_every_level") {
                 let image = render_counted(&volume, &camera, &params, level, &Silent).unwrap();
-                assert_eq!(image, scalar, "{level:?} from {eye}");
+                assert_eq!(image, scalar, "{level:?} from {eye} at {width}x{height}");
             }
         }
     }
@@ -841,7 +976,60 @@ mod tests {
         assert!(psnr >= 45.0, "{psnr:.1} dB");
     }
 
+    /// Positions along a row of `count` voxels, `step` apart from `origin`, as the caster makes
+    /// them: each pixel's cell relative to the lowest one's, and its fraction.
+    fn row_cells(origin: f32, step: f32, pixels: usize, count: usize) -> (usize, Vec<u32>, Vec<f32>) {
+        let cells: Vec<(usize, f32)> = (0..pixels).map(|a| cell(origin + a as f32 * step, count)).collect();
+        let lowest = cells.iter().map(|c| c.0).min().unwrap_or(0);
+        (lowest, cells.iter().map(|c| (c.0 - lowest) as u32).collect(), cells.iter().map(|c| c.1).collect())
+    }
+
     proptest! {
+        #[test]
+        fn rows_convert_and_resample_to_the_same_bits_in_vectors(
+            voxels in proptest::collection::vec(any::<[u16; 4]>(), 40..300),
+            stride in 1usize..4,
+            origin in -20.0f32..80.0,
+            step in prop_oneof![-3.0f32..3.0, Just(0.0f32), Just(1.0f32)],
+            pixels in 1usize..90,
+        ) {
+            #[cfg(target_arch = "x86_64")]
+            {
+                if !Level::Avx2.is_supported() {
+                    nebula_testkit::skip("rows_convert_and_resample", "this CPU has no AVX2", nebula_testkit::REQUIRE_SIMD);
+                    return Ok(());
+                }
+                let count = voxels.len() / stride;
+                let (lowest, cells, fractions) = row_cells(origin, step, pixels, count);
+                let highest = lowest + *cells.iter().max().unwrap() as usize + 1;
+                let converted_count = highest + 1 - lowest;
+                let plane_len = converted_count + 8;
+                let (mut scalar, mut vector) = (vec![0.0f32; 4 * plane_len], vec![f32::NAN; 4 * plane_len]);
+                convert_row(&voxels, lowest * stride, stride, converted_count, plane_len, &mut scalar);
+                // SAFETY: the CPU has AVX2 (checked above).
+                unsafe { convert_row_avx2(&voxels, lowest * stride, stride, converted_count, plane_len, &mut vector) };
+                for c in 0..4 {
+                    let (s, v) = (&scalar[c * plane_len..][..converted_count], &vector[c * plane_len..][..converted_count]);
+                    prop_assert_eq!(s, v);
+                }
+                let (mut expected, mut got) = (vec![0.0f32; 4 * pixels], vec![0.0f32; 4 * pixels]);
+                resample_pixels(&scalar, plane_len, &cells, &fractions, 0..pixels, &mut expected);
+                // SAFETY: as above; the tails beyond `converted_count` hold NaN, which no lane may read.
+                unsafe { resample_row_avx2(&vector, plane_len, &cells, &fractions, &mut got) };
+                prop_assert_eq!(expected.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), got.iter().map(|x| x.to_bits()).collect::<Vec<_>>());
+                // And each pixel is the lerp of its own two voxels.
+                for a in 0..pixels {
+                    let cu = lowest + cells[a] as usize;
+                    for c in 0..4 {
+                        let (p, q) = (f32::from(voxels[cu * stride][c]), f32::from(voxels[(cu + 1) * stride][c]));
+                        prop_assert_eq!(got[c * pixels + a], p + fractions[a] * (q - p));
+                    }
+                }
+            }
+            #[cfg(not(target_arch = "x86_64"))]
+            let _ = (voxels, stride, origin, step, pixels);
+        }
+
         #[test]
         fn spans_are_exactly_the_positions_inside(
             origin in -300.0f32..300.0,
