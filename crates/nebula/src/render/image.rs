@@ -1,7 +1,7 @@
 //! The rendered image: linear light and accumulated opacity per pixel.
 
 /// A rendered image: linear light in rgb and accumulated opacity in alpha, rows top to bottom.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct Image {
     /// Pixels per row.
     pub width: u32,

@@ -68,13 +68,54 @@ pub fn render_counted(
     level: Level,
     progress: &dyn Progress,
 ) -> Result<(Image, u64)> {
+    let mut canvas = Canvas::default();
+    let samples = render_into(volume, camera, params, level, progress, &mut canvas)?;
+    Ok((canvas.image, samples))
+}
+
+/// A frame's buffers, for a caller that casts frame after frame (the viewer, a benchmark):
+/// [`render_into`] reuses them while the frames keep their size, so that such frames touch no
+/// fresh pages, which the kernel would zero first (a sixth of a 256^3 slice frame, `perf`).
+/// It holds at most one frame's memory: the image, and the slice caster's intermediate images.
+#[derive(Debug, Default)]
+pub struct Canvas {
+    /// The last frame cast.
+    pub image: Image,
+    /// Spare buffers for the slice caster's intermediate images.
+    intermediate: Vec<Vec<f32>>,
+}
+
+impl Canvas {
+    /// The image's pixels for a `width` x `height` frame: the last frame's, if it had that size
+    /// (their values are left for the caster to overwrite), otherwise fresh ones.
+    fn pixels(&mut self, width: u32, height: u32) -> Result<&mut [[f32; 4]]> {
+        let len = width as usize * height as usize;
+        if self.image.pixels.len() != len {
+            // The old frame goes first, so that the two are never held at once.
+            self.image.pixels = Vec::new();
+            self.image.pixels = crate::sys::alloc::filled(len, [0.0f32; 4], "the image")?;
+        }
+        (self.image.width, self.image.height) = (width, height);
+        Ok(&mut self.image.pixels)
+    }
+}
+
+/// [`render_counted`] into `canvas`, whose buffers it reuses: its image is the frame after.
+pub fn render_into(
+    volume: &RenderVolume,
+    camera: &Camera,
+    params: &RenderParams,
+    level: Level,
+    progress: &dyn Progress,
+    canvas: &mut Canvas,
+) -> Result<u64> {
     params.validate()?;
     let rays = RayGenerator::new(camera, params.width, params.height)?;
     if params.caster == Caster::Slices {
-        return slices::render(volume, &rays, params, level, progress);
+        return slices::render(volume, &rays, params, level, progress, canvas);
     }
     let (width, height) = (params.width as usize, params.height as usize);
-    let mut pixels = crate::sys::alloc::filled(width * height, [0.0f32; 4], "the image")?;
+    let pixels = canvas.pixels(params.width, params.height)?;
     let blend = Blend::for_step(params.step);
     // With fronts the shaded samples are in the density's units; otherwise in quantised units,
     // whose scales fold into the blending factors.
@@ -127,7 +168,7 @@ pub fn render_counted(
         })
         .sum();
     progress.finish();
-    Ok((Image { width: params.width, height: params.height, pixels }, samples))
+    Ok(samples)
 }
 
 #[cfg(test)]
@@ -337,6 +378,32 @@ mod tests {
         for (a, b) in reference.pixels.iter().zip(&fast.pixels) {
             for c in 0..4 {
                 assert!((a[c] - b[c]).abs() < 1e-3, "{a:?} vs {b:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_reused_canvas_gives_the_fresh_frames_bytes() {
+        let volume = RenderVolume::new(&scene(32)).unwrap();
+        let inside = Camera { eye: Vec3::new(0.1, -0.2, 0.3), ..Camera::default() };
+        for caster in Caster::ALL {
+            let base = RenderParams { caster, detail: 0.0, fronts: 0.0, ..Preset::Thesis.render_params() };
+            let mut canvas = Canvas::default();
+            // Views that fall into different regions, and sizes that grow and shrink, so that a
+            // stale pixel or buffer would show.
+            for (camera, (width, height)) in [
+                (Camera::default(), (40, 30)),
+                (inside.clone(), (40, 30)),
+                (Camera::default(), (40, 30)),
+                (Camera::default(), (64, 20)),
+                (inside.clone(), (17, 9)),
+            ] {
+                let params = RenderParams { width, height, ..base.clone() };
+                let (fresh, samples) =
+                    render_counted(&volume, &camera, &params, Level::Scalar, &Silent).unwrap();
+                let reused =
+                    render_into(&volume, &camera, &params, Level::Scalar, &Silent, &mut canvas).unwrap();
+                assert_eq!((&canvas.image, reused), (&fresh, samples), "{caster:?} at {width}x{height}");
             }
         }
     }

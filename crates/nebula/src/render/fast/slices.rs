@@ -28,12 +28,13 @@
 use glam::Vec3;
 use rayon::prelude::*;
 
+use super::Canvas;
 use super::march::TERMINATION;
 use super::storage::{BLOCK_SHIFT, RenderVolume};
 use crate::error::{Error, Result};
 use crate::params::{RenderParams, THESIS_STEP};
 use crate::render::camera::RayGenerator;
-use crate::render::{ALPHA_PER_STEP, COLOUR_PER_STEP, Image};
+use crate::render::{ALPHA_PER_STEP, COLOUR_PER_STEP};
 use crate::sys::progress::{Progress, Stage};
 use crate::sys::simd::{Level, kernel};
 
@@ -130,23 +131,31 @@ impl Plan {
         }
     }
 
-    /// The intermediate image (rows of four channel planes) read bilinearly at slopes `g`.
+    /// The intermediate image (rows of pixels, each four channels) read bilinearly at slopes `g`.
     #[inline(always)]
     fn read(&self, image: &[f32], g: [f32; 2]) -> [f32; 4] {
-        let at = |i: usize, count: usize| {
-            let x = ((g[i] - self.origin[i]) / self.spacing).clamp(0.0, (count - 1) as f32);
-            let cell = (x as usize).min(count - 2);
-            (cell, x - cell as f32)
-        };
-        let ((a, fa), (b, fb)) = (at(0, self.width), at(1, self.height));
-        let rows = &image[4 * self.width * b..][..8 * self.width];
+        let (a, fa) = self.cell(g[0], 0, self.width);
+        let (b, fb) = self.cell(g[1], 1, self.height);
+        let near = &image[4 * (self.width * b + a)..][..8];
+        let far = &image[4 * (self.width * (b + 1) + a)..][..8];
+        // Loops, not closures: a closure is not inlined into the kernels (it lacks their target
+        // features), and a call per channel was most of the warp's time (`perf`).
         let mut pixel = [0.0; 4];
         for (c, out) in pixel.iter_mut().enumerate() {
-            let (near, far) = (&rows[c * self.width + a..][..2], &rows[(4 + c) * self.width + a..][..2]);
-            let (lower, upper) = (near[0] + fa * (near[1] - near[0]), far[0] + fa * (far[1] - far[0]));
+            let (lower, upper) =
+                (near[c] + fa * (near[4 + c] - near[c]), far[c] + fa * (far[4 + c] - far[c]));
             *out = lower + fb * (upper - lower);
         }
         pixel
+    }
+
+    /// Slope `g` along image axis `i` of `count` pixels, clamped to the image, as its cell (at most
+    /// count - 2) and the fraction toward the next pixel.
+    #[inline(always)]
+    fn cell(&self, g: f32, i: usize, count: usize) -> (usize, f32) {
+        let x = ((g - self.origin[i]) / self.spacing).clamp(0.0, (count - 1) as f32);
+        let cell = (x as usize).min(count - 2);
+        (cell, x - cell as f32)
     }
 }
 
@@ -164,9 +173,11 @@ fn warp_row_body(
 ) {
     classify_row_body(rays, j, regions, slopes);
     for ((pixel, &region), &g) in row.iter_mut().zip(regions.iter()).zip(slopes.iter()) {
-        if let Some(Some((plan, image))) = images.get(usize::from(region)) {
-            *pixel = plan.read(image, g);
-        }
+        *pixel = match images.get(usize::from(region)) {
+            Some(Some((plan, image))) => plan.read(image, g),
+            // A ray that misses the cube, or (in a reused canvas) one of no region.
+            _ => [0.0; 4],
+        };
     }
 }
 
@@ -177,7 +188,8 @@ pub(super) fn render(
     params: &RenderParams,
     level: Level,
     progress: &dyn Progress,
-) -> Result<(Image, u64)> {
+    canvas: &mut Canvas,
+) -> Result<u64> {
     if volume.has_fronts() {
         return Err(Error::invalid(
             "caster",
@@ -254,14 +266,9 @@ pub(super) fn render(
     let mut images: Vec<Option<(Plan, Vec<f32>)>> = Vec::with_capacity(6);
     for plan in plans {
         images.push(match plan {
-            Some(plan) => Some((
-                plan,
-                crate::sys::alloc::filled(
-                    4 * plan.width * plan.height,
-                    0.0f32,
-                    "the slice caster's intermediate image",
-                )?,
-            )),
+            Some(plan) => {
+                Some((plan, intermediate_image(&mut canvas.intermediate, 4 * plan.width * plan.height)?))
+            }
             None => None,
         });
     }
@@ -283,14 +290,34 @@ pub(super) fn render(
         })
         .sum();
     // The warp: each pixel reads its region's image at its own slopes.
-    let mut pixels = crate::sys::alloc::filled(width * height, [0.0f32; 4], "the image")?;
+    let pixels = canvas.pixels(params.width, params.height)?;
     pixels.par_chunks_mut(width).enumerate().for_each_init(
         || (vec![MISSES; width], vec![[0.0f32; 2]; width]),
         |(regions, slopes), (j, row)| warp_row(level, &rays, j, &images, row, regions, slopes),
     );
+    canvas.intermediate.extend(images.into_iter().flatten().map(|(_, image)| image));
     progress.advance(1);
     progress.finish();
-    Ok((Image { width: params.width, height: params.height, pixels }, samples))
+    Ok(samples)
+}
+
+/// A zeroed intermediate image of `len` floats: a spare buffer of the canvas's if one is large
+/// enough, otherwise a fresh one.
+fn intermediate_image(spares: &mut Vec<Vec<f32>>, len: usize) -> Result<Vec<f32>> {
+    const WHAT: &str = "the slice caster's intermediate image";
+    match spares.iter().position(|spare| spare.capacity() >= len) {
+        Some(at) => {
+            let mut image = spares.swap_remove(at);
+            image.clear();
+            image.resize(len, 0.0);
+            Ok(image)
+        }
+        None => {
+            // Spares too small for this frame are given back first.
+            spares.clear();
+            crate::sys::alloc::filled(len, 0.0f32, WHAT)
+        }
+    }
 }
 
 /// For each block row across u (indexed by its v and w blocks), the cells along u its non-empty
@@ -565,6 +592,7 @@ struct Scratch {
     resampled: Vec<f32>,
     needed: Vec<bool>,
     row_plan: Vec<Option<(usize, f32, usize, usize)>>,
+    planar: Vec<f32>,
 }
 
 kernel!(fn blend_band => blend_band_body(region: &Region, first_row: usize, rows: &mut [f32], scratch: &mut Scratch, in_vectors: bool) -> u64);
@@ -583,7 +611,7 @@ fn blend_band_body(
     let width = plan.width;
     let row_count = rows.len() / (4 * width);
     let edge = (-0.5, n as f32 - 0.5);
-    let Scratch { lengths, open, cells, fractions, converted, resampled, needed, row_plan } = scratch;
+    let Scratch { lengths, open, cells, fractions, converted, resampled, needed, row_plan, planar } = scratch;
     // Per row: the length factor of each pixel's step, and the pixels still open.
     lengths.clear();
     lengths.extend((0..row_count).flat_map(|r| {
@@ -770,6 +798,16 @@ fn blend_band_body(
             }
         }
     }
+    // The band's rows, blended, turned from channel planes into pixels for the warp, whose
+    // reads of two neighbouring pixels are then one contiguous run.
+    for row in rows.chunks_exact_mut(4 * width) {
+        planar.clear();
+        planar.extend_from_slice(row);
+        let [red, green, blue, alpha] = [0, 1, 2, 3].map(|c| &planar[c * width..][..width]);
+        for (a, pixel) in row.chunks_exact_mut(4).enumerate() {
+            pixel.copy_from_slice(&[red[a], green[a], blue[a], alpha[a]]);
+        }
+    }
     samples
 }
 
@@ -781,6 +819,7 @@ mod tests {
     use super::*;
     use crate::grid::{Emission, Volume};
     use crate::params::{Camera, Caster, Preset};
+    use crate::render::Image;
     use crate::render::fast::{render, render_at, render_counted};
     use crate::sys::compare::psnr_u8;
     use crate::sys::progress::Silent;
