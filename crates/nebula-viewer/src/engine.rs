@@ -253,25 +253,36 @@ impl FrameWorker {
         thread::Builder::new()
             .name("nebula frames".into())
             .spawn(move || {
+                // Kept from frame to frame, so that a frame of the same size touches no fresh pages.
+                let mut canvas = nebula::render::fast::Canvas::default();
                 loop {
                     let job = jobs_w.take();
                     let start = Instant::now();
-                    let frame =
-                        nebula::render::fast::render(&job.volume, &job.camera, &job.params, &nebula::Silent)
-                            .and_then(|mut image| {
-                                let took = start.elapsed();
-                                if let Some(colours) = &job.colours {
-                                    nebula::tonemap::true_colour(&mut image, colours);
-                                }
-                                if let Some(stars) = &job.stars {
-                                    draw_stars(&mut image, stars, &job.volume, &job)?;
-                                }
-                                let rgb = nebula::tonemap::to_rgb8(&image, &job.tone)?;
-                                let rgba =
-                                    rgb.chunks_exact(3).flat_map(|p| [p[0], p[1], p[2], 255]).collect();
-                                Ok(Frame { size: [image.width as usize, image.height as usize], rgba, took })
-                            })
-                            .map_err(|e| e.to_string());
+                    let frame = nebula::render::fast::render_into(
+                        &job.volume,
+                        &job.camera,
+                        &job.params,
+                        nebula::sys::simd::active(),
+                        &nebula::Silent,
+                        &mut canvas,
+                    )
+                    .and_then(|_| {
+                        let image = &mut canvas.image;
+                        let took = start.elapsed();
+                        if let Some(colours) = &job.colours {
+                            nebula::tonemap::true_colour(image, colours);
+                        }
+                        if let Some(stars) = &job.stars {
+                            draw_stars(image, stars, &job.volume, &job)?;
+                        }
+                        let rgb = nebula::tonemap::to_rgb8(image, &job.tone)?;
+                        let mut rgba = Vec::with_capacity(rgb.len() / 3 * 4);
+                        for p in rgb.chunks_exact(3) {
+                            rgba.extend_from_slice(&[p[0], p[1], p[2], 255]);
+                        }
+                        Ok(Frame { size: [image.width as usize, image.height as usize], rgba, took })
+                    })
+                    .map_err(|e| e.to_string());
                     if send.send(frame).is_err() {
                         return;
                     }

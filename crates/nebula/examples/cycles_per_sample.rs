@@ -12,7 +12,7 @@
 
 use std::time::Instant;
 
-use nebula::render::fast::{RenderVolume, render_counted};
+use nebula::render::fast::{Canvas, RenderVolume, render_into};
 use nebula::sys::simd;
 use nebula::*;
 
@@ -42,13 +42,17 @@ fn clock_hz() -> f64 {
     f64::NAN
 }
 
-/// The best of `runs` frames: (seconds, samples).
+/// The best of `runs` frames after a first one, into one canvas as a viewer casts them: (seconds,
+/// samples).
 fn measure(volume: &RenderVolume, params: &RenderParams, runs: usize) -> (f64, u64) {
     let mut best = (f64::MAX, 0);
+    let mut canvas = Canvas::default();
+    let mut cast =
+        || render_into(volume, &Camera::default(), params, simd::active(), &Silent, &mut canvas).unwrap();
+    cast();
     for _ in 0..runs {
         let start = Instant::now();
-        let (_, samples) =
-            render_counted(volume, &Camera::default(), params, simd::active(), &Silent).unwrap();
+        let samples = cast();
         let seconds = start.elapsed().as_secs_f64();
         if seconds < best.0 {
             best = (seconds, samples);
