@@ -12,10 +12,12 @@
 //!   whose blending factors ([`Blend::for_step`]) each intermediate pixel keeps.
 //! - **The intermediate image** is a grid in slope space, as fine as the screen's pixels on the
 //!   image plane at distance 1 (so coarser than them toward the edges of a wide view, where slope
-//!   space stretches), but no finer than a voxel at the farthest plane. Each plane maps onto it by a scale and a shift, the same for every
-//!   pixel of a row, so a plane is resampled row by row: each voxel row once along u (the
-//!   gather), then each intermediate row as the blend of two such rows with one weight, and
-//!   blended front to back into the row's pixels in order, with sequential reads.
+//!   space stretches), but no finer than a voxel at the farthest plane. Each plane maps onto it
+//!   by a scale and a shift, the same for every pixel of a row, so a plane is resampled row by
+//!   row: each voxel row converted once into channel planes and resampled along u (eight pixels
+//!   pick their neighbours by one permutation a channel), then each intermediate row as the
+//!   blend of two such rows with one weight, blended front to back into the row's pixels in
+//!   vector lanes. A band's rows end as pixels, so that the warp reads neighbours in one run.
 //! - **Skipped work.** Rows whose 8^3 blocks are empty ([`RenderVolume`]'s map) are not read,
 //!   and a row stops at pixels whose transmittance is below [`TERMINATION`] at its ends.
 //! - **The warp.** Each screen pixel reads its region's intermediate image bilinearly at its own
