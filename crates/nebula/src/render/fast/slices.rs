@@ -421,22 +421,31 @@ fn channel_rows(row: &mut [f32], width: usize) -> [&mut [f32]; 4] {
     [red, green, blue, alpha]
 }
 
-/// Voxels `0..count` of the row from storage index `base`, `stride` apart, as four channel
-/// planes of `plane_len` floats each in `out` (each plane's tail beyond `count` left as it is).
-#[inline(always)]
-fn convert_row(
-    voxels: &[[u16; 4]],
+/// `count` voxels of storage from index `base`, `stride` apart.
+#[derive(Debug, Clone, Copy)]
+struct VoxelRow<'a> {
+    voxels: &'a [[u16; 4]],
     base: usize,
     stride: usize,
     count: usize,
-    plane_len: usize,
-    out: &mut [f32],
-) {
-    let [red, green, blue, alpha] = channel_rows(&mut out[..4 * plane_len], plane_len);
-    for i in 0..count {
-        let voxel = voxels[base + i * stride].map(f32::from);
-        (red[i], green[i], blue[i], alpha[i]) = (voxel[0], voxel[1], voxel[2], voxel[3]);
+}
+
+impl VoxelRow<'_> {
+    /// Voxels `from..count` into four channel planes.
+    #[inline(always)]
+    fn convert_from(&self, from: usize, [red, green, blue, alpha]: [&mut [f32]; 4]) {
+        for i in from..self.count {
+            let voxel = self.voxels[self.base + i * self.stride].map(f32::from);
+            (red[i], green[i], blue[i], alpha[i]) = (voxel[0], voxel[1], voxel[2], voxel[3]);
+        }
     }
+}
+
+/// The row's voxels as four channel planes of `plane_len` floats each in `out` (each plane's
+/// tail beyond the row left as it is).
+#[inline(always)]
+fn convert_row(row: VoxelRow, plane_len: usize, out: &mut [f32]) {
+    row.convert_from(0, channel_rows(&mut out[..4 * plane_len], plane_len));
 }
 
 /// [`convert_row`] in 128-bit vectors, four voxels turned into the four channel planes at a time.
@@ -445,15 +454,9 @@ fn convert_row(
 /// The CPU has AVX2 (the caller's level says so).
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
-unsafe fn convert_row_avx2(
-    voxels: &[[u16; 4]],
-    base: usize,
-    stride: usize,
-    count: usize,
-    plane_len: usize,
-    out: &mut [f32],
-) {
+unsafe fn convert_row_avx2(row: VoxelRow, plane_len: usize, out: &mut [f32]) {
     use std::arch::x86_64::*;
+    let VoxelRow { voxels, base, stride, count } = row;
     let [red, green, blue, alpha] = channel_rows(&mut out[..4 * plane_len], plane_len);
     // SAFETY: AVX2 is present (the caller's promise); every load reads a checked slice of two
     // voxels (16 bytes, or 8 twice), every store a checked slice of four floats.
@@ -486,10 +489,7 @@ unsafe fn convert_row_avx2(
             _mm_storeu_ps(alpha[i..i + 4].as_mut_ptr(), _mm_movehl_ps(cd_high, ab_high));
             i += 4;
         }
-        for i in i..count {
-            let voxel = voxels[base + i * stride].map(f32::from);
-            (red[i], green[i], blue[i], alpha[i]) = (voxel[0], voxel[1], voxel[2], voxel[3]);
-        }
+        row.convert_from(i, [red, green, blue, alpha]);
     }
 }
 
@@ -728,31 +728,22 @@ fn blend_band_body(
                         last_cell,
                     );
                 }
+                let voxel_row = VoxelRow {
+                    voxels: &volume.voxels,
+                    base: base + first_cell * strides[0],
+                    stride: strides[0],
+                    count: converted_count,
+                };
                 #[cfg(target_arch = "x86_64")]
                 if in_vectors {
                     // SAFETY: `in_vectors` holds only where the level, which the CPU supports, has it.
                     unsafe {
-                        let start = base + first_cell * strides[0];
-                        convert_row_avx2(
-                            &volume.voxels,
-                            start,
-                            strides[0],
-                            converted_count,
-                            plane_len,
-                            converted,
-                        );
+                        convert_row_avx2(voxel_row, plane_len, converted);
                         resample_row_avx2(converted, plane_len, cells, fractions, out);
                     }
                     continue;
                 }
-                convert_row(
-                    &volume.voxels,
-                    base + first_cell * strides[0],
-                    strides[0],
-                    converted_count,
-                    plane_len,
-                    converted,
-                );
+                convert_row(voxel_row, plane_len, converted);
                 resample_pixels(converted, plane_len, cells, fractions, 0..span_width, out);
             }
         }
@@ -1046,9 +1037,10 @@ mod tests {
                 let converted_count = highest + 1 - lowest;
                 let plane_len = converted_count + 8;
                 let (mut scalar, mut vector) = (vec![0.0f32; 4 * plane_len], vec![f32::NAN; 4 * plane_len]);
-                convert_row(&voxels, lowest * stride, stride, converted_count, plane_len, &mut scalar);
+                let row = VoxelRow { voxels: &voxels, base: lowest * stride, stride, count: converted_count };
+                convert_row(row, plane_len, &mut scalar);
                 // SAFETY: the CPU has AVX2 (checked above).
-                unsafe { convert_row_avx2(&voxels, lowest * stride, stride, converted_count, plane_len, &mut vector) };
+                unsafe { convert_row_avx2(row, plane_len, &mut vector) };
                 for c in 0..4 {
                     let (s, v) = (&scalar[c * plane_len..][..converted_count], &vector[c * plane_len..][..converted_count]);
                     prop_assert_eq!(s, v);
