@@ -310,9 +310,14 @@ impl ViewerApp {
             }
         }
         let painter = ui.painter_at(rect);
-        painter.rect_filled(rect, 0.0, Color32::BLACK);
-        if let Some(id) = outcome.texture {
-            painter.image(id, rect, Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0)), Color32::WHITE);
+        // The picture covers the whole rectangle: black beneath it would be painted for nothing.
+        match outcome.texture {
+            Some(id) => {
+                painter.image(id, rect, Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0)), Color32::WHITE);
+            }
+            None => {
+                painter.rect_filled(rect, 0.0, Color32::BLACK);
+            }
         }
         // A marker per star, the one being dragged brighter.
         for (k, star) in self.scene.emission.stars.iter().enumerate() {
@@ -369,15 +374,21 @@ impl eframe::App for ViewerApp {
         if self.drive_unattended(ui.ctx()) {
             return;
         }
-        // Keep frames coming while anything is in flight or the picture is not final.
-        let busy = self.scenes.progress.status().is_some()
-            || !self.full_size_shown
-            || self.frames.is_some()
-            || matches!(&self.engine, Engine::Cpu(c) if c.pending);
-        if busy {
+        // Paint only when there is something new: a pass under a software rasteriser costs
+        // about 170 ms of CPU for a 1294x768 window (llvmpipe, `perf`), taken from the cast.
+        let cpu_casting = matches!(&self.engine, Engine::Cpu(c) if c.pending);
+        if self.scenes.progress.status().is_some() {
+            // The progress bar, ten times a second; the scene worker wakes the window when done.
+            ui.ctx().request_repaint_after(Duration::from_millis(100));
+        } else if cpu_casting {
+            // The frame worker wakes the window when its frame is done.
+            ui.ctx().request_repaint_after(Duration::from_secs(1));
+        } else if !self.full_size_shown || self.frames.is_some() {
+            // A frame to ask for (or, on the GPU, to draw) before the picture is final.
             ui.ctx().request_repaint();
         } else {
-            ui.ctx().request_repaint_after(Duration::from_millis(200));
+            // Input repaints by itself; this only keeps the panel's figures fresh.
+            ui.ctx().request_repaint_after(Duration::from_secs(1));
         }
     }
 }
