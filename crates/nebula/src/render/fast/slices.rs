@@ -458,20 +458,25 @@ unsafe fn convert_row_avx2(row: VoxelRow, plane_len: usize, out: &mut [f32]) {
     use std::arch::x86_64::*;
     let VoxelRow { voxels, base, stride, count } = row;
     let [red, green, blue, alpha] = channel_rows(&mut out[..4 * plane_len], plane_len);
-    // SAFETY: AVX2 is present (the caller's promise); every load reads a checked slice of two
-    // voxels (16 bytes, or 8 twice), every store a checked slice of four floats.
+    // Checked once a row, so that the loop's loads and stores need no checks of their own.
+    assert!(count <= plane_len && (count == 0 || base + (count - 1) * stride < voxels.len()));
+    let (source, planes) =
+        (voxels.as_ptr(), [red.as_mut_ptr(), green.as_mut_ptr(), blue.as_mut_ptr(), alpha.as_mut_ptr()]);
+    // SAFETY: AVX2 is present (the caller's promise). With i + 4 <= count, the voxels read are
+    // base + j stride for j < count, all in `voxels` (asserted), and each store writes floats
+    // i..i + 4 of a plane of `plane_len` >= count.
+    let mut i = 0;
     unsafe {
-        let mut i = 0;
         while i + 4 <= count {
             // Voxels i, i + 1 and i + 2, i + 3, each pair widened into eight floats. (A macro, not
             // a closure: a closure would not inherit the kernel's target features.)
             macro_rules! pair {
                 ($i:expr) => {{
                     let pair = if stride == 1 {
-                        _mm_loadu_si128(voxels[base + $i..base + $i + 2].as_ptr().cast())
+                        _mm_loadu_si128(source.add(base + $i).cast())
                     } else {
-                        let p = _mm_loadl_epi64(voxels[base + $i * stride..][..1].as_ptr().cast());
-                        let q = _mm_loadl_epi64(voxels[base + ($i + 1) * stride..][..1].as_ptr().cast());
+                        let p = _mm_loadl_epi64(source.add(base + $i * stride).cast());
+                        let q = _mm_loadl_epi64(source.add(base + ($i + 1) * stride).cast());
                         _mm_unpacklo_epi64(p, q)
                     };
                     _mm256_cvtepi32_ps(_mm256_cvtepu16_epi32(pair))
@@ -483,14 +488,14 @@ unsafe fn convert_row_avx2(row: VoxelRow, plane_len: usize, out: &mut [f32]) {
             // Four voxels' (r, g, b, alpha) into four channels' four voxels.
             let (ab_low, ab_high) = (_mm_unpacklo_ps(a, b), _mm_unpackhi_ps(a, b));
             let (cd_low, cd_high) = (_mm_unpacklo_ps(c, d), _mm_unpackhi_ps(c, d));
-            _mm_storeu_ps(red[i..i + 4].as_mut_ptr(), _mm_movelh_ps(ab_low, cd_low));
-            _mm_storeu_ps(green[i..i + 4].as_mut_ptr(), _mm_movehl_ps(cd_low, ab_low));
-            _mm_storeu_ps(blue[i..i + 4].as_mut_ptr(), _mm_movelh_ps(ab_high, cd_high));
-            _mm_storeu_ps(alpha[i..i + 4].as_mut_ptr(), _mm_movehl_ps(cd_high, ab_high));
+            _mm_storeu_ps(planes[0].add(i), _mm_movelh_ps(ab_low, cd_low));
+            _mm_storeu_ps(planes[1].add(i), _mm_movehl_ps(cd_low, ab_low));
+            _mm_storeu_ps(planes[2].add(i), _mm_movelh_ps(ab_high, cd_high));
+            _mm_storeu_ps(planes[3].add(i), _mm_movehl_ps(cd_high, ab_high));
             i += 4;
         }
-        row.convert_from(i, [red, green, blue, alpha]);
     }
+    row.convert_from(i, channel_rows(&mut out[..4 * plane_len], plane_len));
 }
 
 /// Pixels `range` of a row resampled from its converted voxels (channel planes of `plane_len`):
@@ -532,29 +537,34 @@ unsafe fn resample_row_avx2(
 ) {
     use std::arch::x86_64::*;
     let width = cells.len();
+    // Checked once a row, so that the loop's loads and stores need no checks of their own.
+    assert!(fractions.len() == width && converted.len() >= 4 * plane_len && out.len() >= 4 * width);
+    let (source, dest) = (converted.as_ptr(), out.as_mut_ptr());
     let mut a = 0;
-    // SAFETY: AVX2 is present (the caller's promise); every load and store is of a checked
-    // slice of eight lanes.
+    // SAFETY: AVX2 is present (the caller's promise). With a + 8 <= width, the loads of cells
+    // and fractions read lanes a..a + 8 of slices of `width`, and each store writes lanes
+    // a..a + 8 of channel c's `width` in `out`; with lowest + 9 <= plane_len, each channel's two
+    // loads read floats lowest..lowest + 9 of its plane of `plane_len` in `converted`.
     unsafe {
         let seven = _mm256_set1_epi32(7);
         while a + 8 <= width {
-            let index = _mm256_loadu_si256(cells[a..a + 8].as_ptr().cast());
-            let lowest = cells[a].min(cells[a + 7]) as usize;
+            let index = _mm256_loadu_si256(cells.as_ptr().add(a).cast());
+            let lowest = (*cells.get_unchecked(a)).min(*cells.get_unchecked(a + 7)) as usize;
             let offsets = _mm256_sub_epi32(index, _mm256_set1_epi32(lowest as i32));
             // Every offset in 0..8 (unsigned, so that a negative one fails too)?
             let within = _mm256_cmpeq_epi32(_mm256_min_epu32(offsets, seven), offsets);
-            if _mm256_movemask_ps(_mm256_castsi256_ps(within)) != 0xff {
+            if _mm256_movemask_ps(_mm256_castsi256_ps(within)) != 0xff || lowest + 9 > plane_len {
                 resample_pixels(converted, plane_len, cells, fractions, a..a + 8, out);
                 a += 8;
                 continue;
             }
-            let f = _mm256_loadu_ps(fractions[a..a + 8].as_ptr());
+            let f = _mm256_loadu_ps(fractions.as_ptr().add(a));
             for c in 0..4 {
-                let near = &converted[c * plane_len + lowest..][..9];
-                let p = _mm256_permutevar8x32_ps(_mm256_loadu_ps(near[..8].as_ptr()), offsets);
-                let q = _mm256_permutevar8x32_ps(_mm256_loadu_ps(near[1..].as_ptr()), offsets);
+                let near = source.add(c * plane_len + lowest);
+                let p = _mm256_permutevar8x32_ps(_mm256_loadu_ps(near), offsets);
+                let q = _mm256_permutevar8x32_ps(_mm256_loadu_ps(near.add(1)), offsets);
                 let lerp = _mm256_add_ps(p, _mm256_mul_ps(f, _mm256_sub_ps(q, p)));
-                _mm256_storeu_ps(out[c * width + a..][..8].as_mut_ptr(), lerp);
+                _mm256_storeu_ps(dest.add(c * width + a), lerp);
             }
             a += 8;
         }
@@ -656,6 +666,7 @@ fn blend_band_body(
         let blocks = volume.blocks_per_axis;
         // Each row's cell across v, its weight, and the pixels it blends.
         let (mut low_cell, mut high_cell, mut first_a, mut end_a) = (usize::MAX, 0, width, 0);
+        let mut last_span = ((usize::MAX, usize::MAX), (0, 0));
         for (r, slot) in row_plan.iter_mut().enumerate() {
             *slot = None;
             let p = v0 + (first_row + r) as f32 * du;
@@ -668,9 +679,13 @@ fn blend_band_body(
                 continue;
             }
             // Cells lo..hi across u hold all the light: at most the cube's edge beyond them.
-            let low = if lo == 0 { edge.0 } else { lo as f32 };
-            let high = if hi >= n - 1 { edge.1 } else { hi as f32 };
-            let (a0, a1) = span(u0, du, low.max(edge.0), high.min(edge.1), width);
+            // Rows in the same block row share it (the plane's positions are the same for all).
+            if last_span.0 != (lo, hi) {
+                let low = if lo == 0 { edge.0 } else { lo as f32 };
+                let high = if hi >= n - 1 { edge.1 } else { hi as f32 };
+                last_span = ((lo, hi), span(u0, du, low.max(edge.0), high.min(edge.1), width));
+            }
+            let (a0, a1) = last_span.1;
             let (a0, a1) = (a0.max(open[r].0), a1.min(open[r].1));
             if a0 >= a1 {
                 continue;
