@@ -383,8 +383,9 @@ impl eframe::App for ViewerApp {
         } else if cpu_casting {
             // The frame worker wakes the window when its frame is done.
             ui.ctx().request_repaint_after(Duration::from_secs(1));
-        } else if !self.full_size_shown || self.frames.is_some() {
-            // A frame to ask for (or, on the GPU, to draw) before the picture is final.
+        } else if (!self.full_size_shown && self.error.is_none()) || self.frames.is_some() {
+            // A frame to ask for (or, on the GPU, to draw) before the picture is final; after an
+            // error, none will be until the user changes something, which repaints by itself.
             ui.ctx().request_repaint();
         } else {
             // Input repaints by itself; this only keeps the panel's figures fresh.

@@ -75,7 +75,7 @@ pub fn render_counted(
 
 /// A frame's buffers, for a caller that casts frame after frame (the viewer, a benchmark):
 /// [`render_into`] reuses them while the frames keep their size, so that such frames touch no
-/// fresh pages, which the kernel would zero first (a sixth of a 256^3 slice frame, `perf`).
+/// fresh pages, which the kernel would zero first (about a tenth of a 256^3 slice frame, `perf`).
 /// It holds at most one frame's memory: the image, and the slice caster's intermediate images.
 #[derive(Debug, Default)]
 pub struct Canvas {
@@ -391,19 +391,26 @@ mod tests {
             let mut canvas = Canvas::default();
             // Views that fall into different regions, and sizes that grow and shrink, so that a
             // stale pixel or buffer would show.
-            for (camera, (width, height)) in [
+            let views = [
                 (Camera::default(), (40, 30)),
                 (inside.clone(), (40, 30)),
                 (Camera::default(), (40, 30)),
                 (Camera::default(), (64, 20)),
                 (inside.clone(), (17, 9)),
-            ] {
+                (Camera::default(), (64, 20)),
+            ];
+            // Each view at the scalar level and at the CPU's, one after the other into the canvas.
+            for ((camera, (width, height)), level) in
+                views.into_iter().flat_map(|view| [(view.clone(), Level::Scalar), (view, simd::active())])
+            {
                 let params = RenderParams { width, height, ..base.clone() };
-                let (fresh, samples) =
-                    render_counted(&volume, &camera, &params, Level::Scalar, &Silent).unwrap();
-                let reused =
-                    render_into(&volume, &camera, &params, Level::Scalar, &Silent, &mut canvas).unwrap();
-                assert_eq!((&canvas.image, reused), (&fresh, samples), "{caster:?} at {width}x{height}");
+                let (fresh, samples) = render_counted(&volume, &camera, &params, level, &Silent).unwrap();
+                let reused = render_into(&volume, &camera, &params, level, &Silent, &mut canvas).unwrap();
+                // Not assert_eq: a failure would print every pixel.
+                assert!(
+                    canvas.image == fresh && reused == samples,
+                    "{caster:?} at {width}x{height}, {level:?}"
+                );
             }
         }
     }

@@ -140,8 +140,8 @@ impl Plan {
         let (b, fb) = self.cell(g[1], 1, self.height);
         let near = &image[4 * (self.width * b + a)..][..8];
         let far = &image[4 * (self.width * (b + 1) + a)..][..8];
-        // Loops, not closures: a closure is not inlined into the kernels (it lacks their target
-        // features), and a call per channel was most of the warp's time (`perf`).
+        // A loop, not `std::array::from_fn`: the compiler left that one's closure machinery out
+        // of line, and a call per channel was most of the warp's time (`perf`).
         let mut pixel = [0.0; 4];
         for (c, out) in pixel.iter_mut().enumerate() {
             let (lower, upper) =
@@ -297,7 +297,9 @@ pub(super) fn render(
         || (vec![MISSES; width], vec![[0.0f32; 2]; width]),
         |(regions, slopes), (j, row)| warp_row(level, &rays, j, &images, row, regions, slopes),
     );
-    canvas.intermediate.extend(images.into_iter().flatten().map(|(_, image)| image));
+    // This frame's images are the spares for the next; others left over are given back, so
+    // that the canvas holds at most one frame's.
+    canvas.intermediate = images.into_iter().flatten().map(|(_, image)| image).collect();
     progress.advance(1);
     progress.finish();
     Ok(samples)
@@ -307,18 +309,16 @@ pub(super) fn render(
 /// enough, otherwise a fresh one.
 fn intermediate_image(spares: &mut Vec<Vec<f32>>, len: usize) -> Result<Vec<f32>> {
     const WHAT: &str = "the slice caster's intermediate image";
-    match spares.iter().position(|spare| spare.capacity() >= len) {
+    // The smallest that is large enough, so that regions whose sizes trade places keep theirs.
+    let fits = spares.iter().enumerate().filter(|(_, spare)| spare.capacity() >= len);
+    match fits.min_by_key(|(_, spare)| spare.capacity()).map(|(at, _)| at) {
         Some(at) => {
             let mut image = spares.swap_remove(at);
             image.clear();
             image.resize(len, 0.0);
             Ok(image)
         }
-        None => {
-            // Spares too small for this frame are given back first.
-            spares.clear();
-            crate::sys::alloc::filled(len, 0.0f32, WHAT)
-        }
+        None => crate::sys::alloc::filled(len, 0.0f32, WHAT),
     }
 }
 
@@ -459,7 +459,8 @@ unsafe fn convert_row_avx2(row: VoxelRow, plane_len: usize, out: &mut [f32]) {
     let VoxelRow { voxels, base, stride, count } = row;
     let [red, green, blue, alpha] = channel_rows(&mut out[..4 * plane_len], plane_len);
     // Checked once a row, so that the loop's loads and stores need no checks of their own.
-    assert!(count <= plane_len && (count == 0 || base + (count - 1) * stride < voxels.len()));
+    let last = count.checked_sub(1).map(|k| k.checked_mul(stride).and_then(|o| o.checked_add(base)));
+    assert!(count <= plane_len && last.is_none_or(|last| last.is_some_and(|last| last < voxels.len())));
     let (source, planes) =
         (voxels.as_ptr(), [red.as_mut_ptr(), green.as_mut_ptr(), blue.as_mut_ptr(), alpha.as_mut_ptr()]);
     // SAFETY: AVX2 is present (the caller's promise). With i + 4 <= count, the voxels read are
@@ -469,7 +470,8 @@ unsafe fn convert_row_avx2(row: VoxelRow, plane_len: usize, out: &mut [f32]) {
     unsafe {
         while i + 4 <= count {
             // Voxels i, i + 1 and i + 2, i + 3, each pair widened into eight floats. (A macro, not
-            // a closure: a closure would not inherit the kernel's target features.)
+            // a closure: a closure does not inherit the kernel's target features, so the
+            // intrinsics in it were calls, `perf`.)
             macro_rules! pair {
                 ($i:expr) => {{
                     let pair = if stride == 1 {
@@ -538,8 +540,9 @@ unsafe fn resample_row_avx2(
     use std::arch::x86_64::*;
     let width = cells.len();
     // Checked once a row, so that the loop's loads and stores need no checks of their own.
-    assert!(fractions.len() == width && converted.len() >= 4 * plane_len && out.len() >= 4 * width);
-    let (source, dest) = (converted.as_ptr(), out.as_mut_ptr());
+    let holds = |len: usize, planes: usize| planes.checked_mul(4).is_some_and(|n| len >= n);
+    assert!(fractions.len() == width && holds(converted.len(), plane_len) && holds(out.len(), width));
+    let source = converted.as_ptr();
     let mut a = 0;
     // SAFETY: AVX2 is present (the caller's promise). With a + 8 <= width, the loads of cells
     // and fractions read lanes a..a + 8 of slices of `width`, and each store writes lanes
@@ -559,6 +562,8 @@ unsafe fn resample_row_avx2(
                 continue;
             }
             let f = _mm256_loadu_ps(fractions.as_ptr().add(a));
+            // Taken here, after any fallback above has borrowed `out` for its own writes.
+            let dest = out.as_mut_ptr();
             for c in 0..4 {
                 let near = source.add(c * plane_len + lowest);
                 let p = _mm256_permutevar8x32_ps(_mm256_loadu_ps(near), offsets);
