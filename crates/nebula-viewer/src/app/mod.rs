@@ -384,9 +384,12 @@ impl eframe::App for ViewerApp {
             // The frame worker wakes the window when its frame is done.
             ui.ctx().request_repaint_after(Duration::from_secs(1));
         } else if (!self.full_size_shown && self.error.is_none()) || self.frames.is_some() {
-            // A frame to ask for (or, on the GPU, to draw) before the picture is final; after an
-            // error, none will be until the user changes something, which repaints by itself.
+            // A frame to ask for (or, on the GPU, to draw) before the picture is final.
             ui.ctx().request_repaint();
+        } else if !self.full_size_shown {
+            // After an error a frame may fail again and again: ask at the settling pace, not
+            // without pause (errors stay shown until a scene job succeeds).
+            ui.ctx().request_repaint_after(SETTLE);
         } else {
             // Input repaints by itself; this only keeps the panel's figures fresh.
             ui.ctx().request_repaint_after(Duration::from_secs(1));

@@ -115,6 +115,8 @@ pub fn render_into(
         return slices::render(volume, &rays, params, level, progress, canvas);
     }
     let (width, height) = (params.width as usize, params.height as usize);
+    // The rays need no intermediate images: a slice frame's spares are given back.
+    canvas.intermediate = Vec::new();
     let pixels = canvas.pixels(params.width, params.height)?;
     let blend = Blend::for_step(params.step);
     // With fronts the shaded samples are in the density's units; otherwise in quantised units,
