@@ -14,10 +14,11 @@
 //!   image plane at distance 1 (so coarser than them toward the edges of a wide view, where slope
 //!   space stretches), but no finer than a voxel at the farthest plane. Each plane maps onto it
 //!   by a scale and a shift, the same for every pixel of a row, so a plane is resampled row by
-//!   row: each voxel row converted once into channel planes and resampled along u (eight pixels
-//!   pick their neighbours by one permutation a channel), then each intermediate row as the
-//!   blend of two such rows with one weight, blended front to back into the row's pixels in
-//!   vector lanes. A band's rows end as pixels, so that the warp reads neighbours in one run.
+//!   row: each voxel row resampled along u (at AVX-512, sixteen pixels pick their neighbours'
+//!   16-bit words from the row by permutations; otherwise the row is converted once into channel
+//!   planes and eight pixels pick from those by one permutation a channel), then each
+//!   intermediate row as the blend of two such rows with one weight, blended front to back into
+//!   the row's pixels in vector lanes. A band's rows end as pixels, so that the warp reads neighbours in one run.
 //! - **Skipped work.** Rows whose 8^3 blocks are empty ([`RenderVolume`]'s map) are not read,
 //!   and a row stops at pixels whose transmittance is below [`TERMINATION`] at its ends.
 //! - **The warp.** Each screen pixel reads its region's intermediate image bilinearly at its own
@@ -282,11 +283,11 @@ pub(super) fn render(
             }
         }
     }
-    let avx2 = cfg!(target_arch = "x86_64") && level >= Level::Avx2 && level.is_supported();
+    let vectors = Vectors::at(level);
     let samples: u64 = tasks
         .into_par_iter()
         .map_init(Scratch::default, |scratch, (region, first_row, rows)| {
-            let counted = blend_band(level, region, first_row, rows, scratch, avx2);
+            let counted = blend_band(level, region, first_row, rows, scratch, vectors);
             progress.advance(1);
             counted
         })
@@ -577,6 +578,108 @@ unsafe fn resample_row_avx2(
     resample_pixels(converted, plane_len, cells, fractions, a..width, out);
 }
 
+/// [`resample_pixels`] read straight from the voxels of `row`, unconverted: the scalar twin of
+/// [`resample_row_avx512`].
+#[inline(always)]
+fn resample_voxels(
+    row: VoxelRow,
+    cells: &[u32],
+    fractions: &[f32],
+    range: std::ops::Range<usize>,
+    out: &mut [f32],
+) {
+    let width = cells.len();
+    let voxels = &row.voxels[row.base..];
+    for c in 0..4 {
+        let out = &mut out[c * width..][..width];
+        for a in range.clone() {
+            let at = cells[a] as usize * row.stride;
+            let (p, q) = (f32::from(voxels[at][c]), f32::from(voxels[at + row.stride][c]));
+            out[a] = p + fractions[a] * (q - p);
+        }
+    }
+}
+
+/// [`resample_voxels`] for a row of neighbouring voxels (stride 1), sixteen pixels at a time
+/// where their cells lie within sixteen of each other: the two channels of each half of the
+/// voxels' words picked from a window of sixteen voxels by one permutation, for the near
+/// neighbours and for the far ones, then widened. No channel planes are made, so the voxels are
+/// converted once a pixel rather than once a voxel and a pixel. The same operations in the same
+/// order as the twin, so the same bits.
+///
+/// # Safety
+/// The CPU has AVX-512 F and BW (the caller's level says so).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512bw,avx512vl,avx512dq,avx2")]
+unsafe fn resample_row_avx512(
+    row: VoxelRow,
+    readable: usize,
+    cells: &[u32],
+    fractions: &[f32],
+    out: &mut [f32],
+) {
+    use std::arch::x86_64::*;
+    let width = cells.len();
+    // Checked once a row, so that the loop's loads and stores need no checks of their own.
+    assert!(row.stride == 1 && fractions.len() == width && out.len() >= 4 * width);
+    assert!(row.base.checked_add(readable).is_some_and(|end| end <= row.voxels.len()));
+    let source = row.voxels.as_ptr().wrapping_add(row.base).cast::<u16>();
+    let mut a = 0;
+    // SAFETY: AVX-512 F and BW are present (the caller's promise). With a + 16 <= width, the
+    // loads of cells and fractions read lanes a..a + 16 of slices of `width`, and each store
+    // writes lanes a..a + 16 of channel c's `width` in `out`; with lowest + 17 <= readable, the
+    // four voxel loads read voxels lowest..lowest + 17 from `base`, inside `voxels` (asserted).
+    unsafe {
+        let fifteen = _mm512_set1_epi32(15);
+        // Word 4 cell + c of a window is channel c of its voxel `cell`; the upper sixteen lanes
+        // take the next channel.
+        let next_channel = _mm512_inserti64x4::<1>(_mm512_setzero_si512(), _mm256_set1_epi16(1));
+        let two = _mm512_set1_epi16(2);
+        while a + 16 <= width {
+            let index = _mm512_loadu_si512(cells.as_ptr().add(a).cast());
+            let lowest = (*cells.get_unchecked(a)).min(*cells.get_unchecked(a + 15)) as usize;
+            let offsets = _mm512_sub_epi32(index, _mm512_set1_epi32(lowest as i32));
+            // Every offset in 0..16 (unsigned, so that a negative one fails too)?
+            if _mm512_cmpgt_epu32_mask(offsets, fifteen) != 0 || lowest + 17 > readable {
+                resample_voxels(row, cells, fractions, a..a + 16, out);
+                a += 16;
+                continue;
+            }
+            let words = _mm512_cvtepi32_epi16(_mm512_slli_epi32::<2>(offsets));
+            let red_green = _mm512_add_epi16(_mm512_broadcast_i64x4(words), next_channel);
+            let blue_alpha = _mm512_add_epi16(red_green, two);
+            let near = source.add(4 * lowest);
+            let (near_low, near_high) =
+                (_mm512_loadu_si512(near.cast()), _mm512_loadu_si512(near.add(32).cast()));
+            let (far_low, far_high) =
+                (_mm512_loadu_si512(near.add(4).cast()), _mm512_loadu_si512(near.add(36).cast()));
+            let f = _mm512_loadu_ps(fractions.as_ptr().add(a));
+            // Taken here, after any fallback above has borrowed `out` for its own writes.
+            let dest = out.as_mut_ptr();
+            // Channel c's sixteen near and far words, widened, blended and stored. (A macro, not a
+            // loop over arrays of vectors, which the compiler may leave out of line.)
+            macro_rules! channel {
+                ($c:expr, $p:expr, $q:expr) => {{
+                    let p = _mm512_cvtepi32_ps(_mm512_cvtepu16_epi32($p));
+                    let q = _mm512_cvtepi32_ps(_mm512_cvtepu16_epi32($q));
+                    let lerp = _mm512_add_ps(p, _mm512_mul_ps(f, _mm512_sub_ps(q, p)));
+                    _mm512_storeu_ps(dest.add($c * width + a), lerp);
+                }};
+            }
+            let p = _mm512_permutex2var_epi16(near_low, red_green, near_high);
+            let q = _mm512_permutex2var_epi16(far_low, red_green, far_high);
+            channel!(0, _mm512_castsi512_si256(p), _mm512_castsi512_si256(q));
+            channel!(1, _mm512_extracti64x4_epi64::<1>(p), _mm512_extracti64x4_epi64::<1>(q));
+            let p = _mm512_permutex2var_epi16(near_low, blue_alpha, near_high);
+            let q = _mm512_permutex2var_epi16(far_low, blue_alpha, far_high);
+            channel!(2, _mm512_castsi512_si256(p), _mm512_castsi512_si256(q));
+            channel!(3, _mm512_extracti64x4_epi64::<1>(p), _mm512_extracti64x4_epi64::<1>(q));
+            a += 16;
+        }
+    }
+    resample_voxels(row, cells, fractions, a..width, out);
+}
+
 /// Asks the cache for the voxels `first..=last` of the row from storage index `base` with voxels
 /// `stride` apart: a hint only, which changes no result.
 #[inline(always)]
@@ -597,6 +700,31 @@ fn prefetch_row(voxels: &[[u16; 4]], base: usize, stride: usize, first: usize, l
     let _ = (voxels, base, stride, first, last);
 }
 
+/// The vector kernels that resample voxel rows at a level.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Vectors {
+    None,
+    /// Rows converted into channel planes, eight pixels picking from them by a permutation.
+    Avx2,
+    /// Contiguous rows resampled from their voxels sixteen pixels at a time; strided ones as at
+    /// AVX2.
+    Avx512,
+}
+
+impl Vectors {
+    /// The kernels `level` runs, where the CPU supports it.
+    fn at(level: Level) -> Vectors {
+        if !cfg!(target_arch = "x86_64") || !level.is_supported() {
+            return Vectors::None;
+        }
+        match level {
+            Level::Scalar => Vectors::None,
+            Level::Avx2 => Vectors::Avx2,
+            Level::Avx512 => Vectors::Avx512,
+        }
+    }
+}
+
 /// A task's working buffers, kept from band to band (fresh ones would each be pages the kernel
 /// zeroes: a fifth of a frame's time, `perf`).
 #[derive(Default)]
@@ -612,7 +740,7 @@ struct Scratch {
     planar: Vec<f32>,
 }
 
-kernel!(fn blend_band => blend_band_body(region: &Region, first_row: usize, rows: &mut [f32], scratch: &mut Scratch, in_vectors: bool) -> u64);
+kernel!(fn blend_band => blend_band_body(region: &Region, first_row: usize, rows: &mut [f32], scratch: &mut Scratch, vectors: Vectors) -> u64);
 
 /// Blends every plane, front to back, into the intermediate rows from `first_row` on.
 #[inline(always)]
@@ -621,7 +749,7 @@ fn blend_band_body(
     first_row: usize,
     rows: &mut [f32],
     scratch: &mut Scratch,
-    in_vectors: bool,
+    vectors: Vectors,
 ) -> u64 {
     let Region { volume, plan, eye, strides, .. } = *region;
     let n = volume.size;
@@ -755,13 +883,19 @@ fn blend_band_body(
                     count: converted_count,
                 };
                 #[cfg(target_arch = "x86_64")]
-                if in_vectors {
-                    // SAFETY: `in_vectors` holds only where the level, which the CPU supports, has it.
-                    unsafe {
+                match vectors {
+                    // SAFETY: `vectors` names only what the level, which the CPU supports, has.
+                    Vectors::Avx512 if strides[0] == 1 => unsafe {
+                        resample_row_avx512(voxel_row, volume.stride_y - first_cell, cells, fractions, out);
+                        continue;
+                    },
+                    // SAFETY: as above.
+                    Vectors::Avx2 | Vectors::Avx512 => unsafe {
                         convert_row_avx2(voxel_row, plane_len, converted);
                         resample_row_avx2(converted, plane_len, cells, fractions, out);
-                    }
-                    continue;
+                        continue;
+                    },
+                    Vectors::None => {}
                 }
                 convert_row(voxel_row, plane_len, converted);
                 resample_pixels(converted, plane_len, cells, fractions, 0..span_width, out);
@@ -1081,6 +1215,47 @@ mod tests {
             }
             #[cfg(not(target_arch = "x86_64"))]
             let _ = (voxels, stride, origin, step, pixels);
+        }
+
+        #[test]
+        fn rows_resample_from_their_voxels_to_the_same_bits_in_vectors(
+            voxels in proptest::collection::vec(any::<[u16; 4]>(), 20..300),
+            origin in -20.0f32..80.0,
+            step in prop_oneof![-2.0f32..2.0, Just(0.0f32), Just(1.0f32), Just(0.25f32)],
+            pixels in 1usize..90,
+            slack in 0usize..20,
+        ) {
+            // The scalar twin is the lerp of each pixel's own two voxels, at any stride.
+            for stride in 1..3 {
+                let count = voxels.len() / stride;
+                let (lowest, cells, fractions) = row_cells(origin, step, pixels, count);
+                let row = VoxelRow { voxels: &voxels, base: lowest * stride, stride, count: count - lowest };
+                let mut got = vec![0.0f32; 4 * pixels];
+                resample_voxels(row, &cells, &fractions, 0..pixels, &mut got);
+                for a in 0..pixels {
+                    let cu = lowest + cells[a] as usize;
+                    for c in 0..4 {
+                        let (p, q) = (f32::from(voxels[cu * stride][c]), f32::from(voxels[(cu + 1) * stride][c]));
+                        prop_assert_eq!(got[c * pixels + a].to_bits(), (p + fractions[a] * (q - p)).to_bits());
+                    }
+                }
+            }
+            #[cfg(target_arch = "x86_64")]
+            {
+                if !Level::Avx512.is_supported() {
+                    nebula_testkit::skip("rows_resample_from_their_voxels", "this CPU has no AVX-512", nebula_testkit::REQUIRE_SIMD);
+                    return Ok(());
+                }
+                // The rows end `slack` voxels past the last one read, so that windows near the
+                // end take the fallback.
+                let (lowest, cells, fractions) = row_cells(origin, step, pixels, voxels.len() - slack.min(voxels.len() - 2));
+                let row = VoxelRow { voxels: &voxels, base: lowest, stride: 1, count: voxels.len() - lowest };
+                let (mut expected, mut got) = (vec![0.0f32; 4 * pixels], vec![f32::NAN; 4 * pixels]);
+                resample_voxels(row, &cells, &fractions, 0..pixels, &mut expected);
+                // SAFETY: the CPU has AVX-512 (checked above).
+                unsafe { resample_row_avx512(row, voxels.len() - lowest, &cells, &fractions, &mut got) };
+                prop_assert_eq!(expected.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), got.iter().map(|x| x.to_bits()).collect::<Vec<_>>());
+            }
         }
 
         #[test]
