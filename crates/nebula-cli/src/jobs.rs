@@ -13,7 +13,7 @@ use crate::args::{ExportDensityArgs, ExportEmissionArgs, ExportIonizationArgs, R
 use crate::config;
 use crate::prepared::{Bake, Device, Prepared, STREAM_ABOVE, Source, placed_stars};
 use crate::report::Reporter;
-use crate::sysmem;
+use nebula::sys::sysmem;
 
 /// A failure, already worded for the user as one line.
 #[derive(Debug)]

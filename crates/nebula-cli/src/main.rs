@@ -11,7 +11,6 @@ mod jobs;
 mod prepared;
 mod report;
 mod skybox;
-mod sysmem;
 
 use std::process::ExitCode;
 

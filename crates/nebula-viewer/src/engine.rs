@@ -253,8 +253,9 @@ impl FrameWorker {
         thread::Builder::new()
             .name("nebula frames".into())
             .spawn(move || {
-                // Kept from frame to frame, so that a frame of the same size touches no fresh pages.
-                let mut canvas = nebula::render::fast::Canvas::default();
+                // Kept from frame to frame, so that a frame of the same size touches no fresh pages
+                // and views along x read the volume's copy with rows along y.
+                let mut canvas = nebula::render::fast::Canvas::for_many_frames();
                 loop {
                     let job = jobs_w.take();
                     let start = Instant::now();

@@ -46,7 +46,7 @@ fn clock_hz() -> f64 {
 /// samples).
 fn measure(volume: &RenderVolume, params: &RenderParams, runs: usize) -> (f64, u64) {
     let mut best = (f64::MAX, 0);
-    let mut canvas = Canvas::default();
+    let mut canvas = Canvas::for_many_frames();
     let mut cast =
         || render_into(volume, &Camera::default(), params, simd::active(), &Silent, &mut canvas).unwrap();
     cast();

@@ -1,10 +1,11 @@
-//! What every stage stands on: SIMD dispatch, large allocations, progress reporting, and the
-//! comparisons that check fast paths against their references.
+//! What every stage stands on: SIMD dispatch, large allocations and the memory left for them,
+//! progress reporting, and the comparisons that check fast paths against their references.
 
 pub mod alloc;
 pub mod compare;
 pub mod progress;
 pub mod simd;
+pub mod sysmem;
 
 /// Runs `work` on a pool of `threads` threads and checks it gives what one thread gives: for
 /// the tests that every stage is independent of the thread count.

@@ -76,16 +76,64 @@ pub fn render_counted(
 /// A frame's buffers, for a caller that casts frame after frame (the viewer, a benchmark):
 /// [`render_into`] reuses them while the frames keep their size, so that such frames touch no
 /// fresh pages, which the kernel would zero first (about a tenth of a 256^3 slice frame, `perf`).
-/// It holds at most one frame's memory: the image, and the slice caster's intermediate images.
-#[derive(Debug, Default)]
+/// It holds at most one frame's memory: the image, and the slice caster's intermediate images;
+/// and, made by [`Canvas::for_many_frames`], a copy of one volume's voxels.
+#[derive(Default)]
 pub struct Canvas {
     /// The last frame cast.
     pub image: Image,
     /// Spare buffers for the slice caster's intermediate images.
     intermediate: Vec<Vec<f32>>,
+    /// Whether the slice caster may keep the voxels transposed for views along x.
+    keeps_along_x: bool,
+    /// Those voxels, and the [`RenderVolume::id`] of the volume they are of.
+    along_x: Option<(u64, Vec<[u16; 4]>)>,
+}
+
+impl std::fmt::Debug for Canvas {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Canvas")
+            .field("image", &(self.image.width, self.image.height))
+            .field("intermediate", &self.intermediate.iter().map(Vec::len).collect::<Vec<_>>())
+            .field("keeps_along_x", &self.keeps_along_x)
+            .field("along_x", &self.along_x.as_ref().map(|(id, voxels)| (id, voxels.len())))
+            .finish()
+    }
 }
 
 impl Canvas {
+    /// A canvas for many frames of one volume, as a viewer casts them. The slice caster keeps in
+    /// it, beside the frame, a copy of the volume's voxels with rows along y, made on the first
+    /// frame with rays along x and only where memory holds it twice over: views along x then
+    /// cost what views along y and z do, rather than 1.8 times as much (`BENCHMARKS.md`). The
+    /// images are the same bits either way.
+    pub fn for_many_frames() -> Canvas {
+        Canvas { keeps_along_x: true, ..Canvas::default() }
+    }
+
+    /// The copy of `volume`'s voxels along x this canvas keeps, taken out of it; made now if it
+    /// keeps one, has none of this volume's and a frame `wants` it.
+    fn take_voxels_along_x(&mut self, volume: &RenderVolume, wants: bool) -> Option<Vec<[u16; 4]>> {
+        if !self.keeps_along_x {
+            return None;
+        }
+        // Another volume's copy is freed here, before this one's is made.
+        if let Some((id, voxels)) = self.along_x.take()
+            && id == volume.id
+        {
+            return Some(voxels);
+        }
+        let bytes = std::mem::size_of_val(&volume.voxels[..]) as u64;
+        // A speed-up, never a reason to fail: made only where as much again stays free.
+        let fits = || crate::sys::sysmem::available_bytes().is_some_and(|free| free / 2 >= bytes);
+        if wants && fits() { volume.voxels_along_x().ok() } else { None }
+    }
+
+    /// Keeps `voxels`, `volume`'s copy along x, for the next frame.
+    fn keep_voxels_along_x(&mut self, volume: &RenderVolume, voxels: Option<Vec<[u16; 4]>>) {
+        self.along_x = voxels.map(|voxels| (volume.id, voxels));
+    }
+
     /// The image's pixels for a `width` x `height` frame: the last frame's, if it had that size
     /// (their values are left for the caster to overwrite), otherwise fresh ones.
     fn pixels(&mut self, width: u32, height: u32) -> Result<&mut [[f32; 4]]> {
@@ -382,6 +430,36 @@ mod tests {
                 assert!((a[c] - b[c]).abs() < 1e-3, "{a:?} vs {b:?}");
             }
         }
+    }
+
+    #[test]
+    fn a_canvas_for_many_frames_keeps_one_volume_along_x_and_the_same_bytes() {
+        let volumes = [RenderVolume::new(&scene(32)).unwrap(), RenderVolume::new(&scene(21)).unwrap()];
+        let along_x = Camera { eye: Vec3::new(2.8, 0.3, -0.4), ..Camera::default() };
+        let along_z = Camera { eye: Vec3::new(0.2, -0.3, 2.8), ..Camera::default() };
+        let params =
+            RenderParams { width: 48, height: 32, caster: Caster::Slices, ..Preset::Thesis.render_params() };
+        let mut canvas = Canvas::for_many_frames();
+        // (volume, camera, whose copy the canvas holds after the frame)
+        let frames = [
+            (0, &along_z, None),
+            (0, &along_x, Some(0)),
+            (0, &along_z, Some(0)),
+            (1, &along_x, Some(1)),
+            (0, &along_x, Some(0)),
+        ];
+        for (v, camera, kept) in frames {
+            let volume = &volumes[v];
+            let (fresh, samples) = render_counted(volume, camera, &params, simd::active(), &Silent).unwrap();
+            let reused = render_into(volume, camera, &params, simd::active(), &Silent, &mut canvas).unwrap();
+            assert!(canvas.image == fresh && reused == samples, "volume {v} from {}", camera.eye);
+            let kept_id = canvas.along_x.as_ref().map(|(id, _)| *id);
+            assert_eq!(kept_id, kept.map(|k: usize| volumes[k].id), "volume {v} from {}", camera.eye);
+        }
+        // A canvas for one frame keeps no copy.
+        let mut once = Canvas::default();
+        render_into(&volumes[0], &along_x, &params, simd::active(), &Silent, &mut once).unwrap();
+        assert!(once.along_x.is_none());
     }
 
     #[test]

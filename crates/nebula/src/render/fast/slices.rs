@@ -264,8 +264,12 @@ pub(super) fn render(
     progress.start(Stage::Render, bands + 1);
     // Every region's bands in one pool of tasks, so that a small region does not leave cores
     // idle at its end.
-    let regions: Vec<Option<Region>> =
-        plans.iter().map(|plan| plan.map(|plan| Region::new(volume, plan, eye))).collect();
+    // Views along x read a copy with rows along y, where the canvas keeps one.
+    let along_x = canvas.take_voxels_along_x(volume, plans[0].is_some() || plans[1].is_some());
+    let regions: Vec<Option<Region>> = plans
+        .iter()
+        .map(|plan| plan.map(|plan| Region::new(volume, plan, eye, along_x.as_deref())))
+        .collect();
     let mut images: Vec<Option<(Plan, Vec<f32>)>> = Vec::with_capacity(6);
     for plan in plans {
         images.push(match plan {
@@ -301,6 +305,8 @@ pub(super) fn render(
     // This frame's images are the spares for the next; others left over are given back, so
     // that the canvas holds at most one frame's.
     canvas.intermediate = images.into_iter().flatten().map(|(_, image)| image).collect();
+    drop(regions);
+    canvas.keep_voxels_along_x(volume, along_x);
     progress.advance(1);
     progress.finish();
     Ok(samples)
@@ -349,6 +355,9 @@ fn block_row_spans(volume: &RenderVolume, axis: usize) -> Vec<(usize, usize)> {
 /// What every band of one region reads: the volume along the region's axes.
 struct Region<'a> {
     volume: &'a RenderVolume,
+    /// The volume's voxels, or for a region along x a copy with its rows along y where one is
+    /// kept ([`RenderVolume::voxels_along_x`]).
+    voxels: &'a [[u16; 4]],
     plan: Plan,
     /// The eye in voxel coordinates (voxel centres at integers), as (u, v, w).
     eye: [f32; 3],
@@ -359,19 +368,24 @@ struct Region<'a> {
     factors: [f32; 4],
 }
 
-impl Region<'_> {
-    fn new(volume: &RenderVolume, plan: Plan, eye: Vec3) -> Region<'_> {
+impl<'a> Region<'a> {
+    fn new(volume: &'a RenderVolume, plan: Plan, eye: Vec3, along_x: Option<&'a [[u16; 4]]>) -> Region<'a> {
         let n = volume.size;
         let (u, v) = IN_PLANE[plan.axis];
         let voxel = |p: f32| (p + 1.0) * 0.5 * n as f32 - 0.5;
         let strides_xyz = [1, volume.stride_y, volume.stride_z];
+        let (voxels, strides) = match along_x {
+            Some(voxels) if plan.axis == 0 => (voxels, [1, volume.stride_y, volume.stride_z]),
+            _ => (&volume.voxels[..], [strides_xyz[u], strides_xyz[v], strides_xyz[plan.axis]]),
+        };
         let factors =
             std::array::from_fn(|c| volume.scale[c] * if c < 3 { COLOUR_PER_STEP } else { ALPHA_PER_STEP });
         Region {
             volume,
             plan,
             eye: [voxel(eye[u]), voxel(eye[v]), voxel(eye[plan.axis])],
-            strides: [strides_xyz[u], strides_xyz[v], strides_xyz[plan.axis]],
+            voxels,
+            strides,
             spans: block_row_spans(volume, plan.axis),
             factors,
         }
@@ -869,7 +883,7 @@ fn blend_band_body(
                 let base = plane + (low_cell + row) * strides[1];
                 if let Some(next) = next_plane {
                     prefetch_row(
-                        &volume.voxels,
+                        region.voxels,
                         next + (low_cell + row) * strides[1],
                         strides[0],
                         first_cell,
@@ -877,7 +891,7 @@ fn blend_band_body(
                     );
                 }
                 let voxel_row = VoxelRow {
-                    voxels: &volume.voxels,
+                    voxels: region.voxels,
                     base: base + first_cell * strides[0],
                     stride: strides[0],
                     count: converted_count,

@@ -31,6 +31,15 @@ pub struct RenderVolume {
     pub(super) empty: Vec<bool>,
     /// With render-time fronts, the depths; `voxels` then holds the density.
     pub(super) fronts: Option<StoredFronts>,
+    /// Unique to this volume's voxels (a clone shares them), so that a copy made of them is
+    /// known for theirs ([`super::Canvas`]).
+    pub(super) id: u64,
+}
+
+/// A fresh [`RenderVolume::id`].
+fn next_id() -> u64 {
+    static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
 }
 
 /// The depth toward the stars beside a density, for render-time fronts (`render::fronts`).
@@ -77,6 +86,27 @@ impl RenderVolume {
         (stride_y, stride_y * size + 8)
     }
 
+    /// The voxels with x and y traded for z: voxel (x, y, z) at `y + stride_y z + stride_z x`,
+    /// the same strides. Views along x then read rows of neighbouring voxels, as views along z
+    /// and y do, rather than one cache line a voxel.
+    pub(super) fn voxels_along_x(&self) -> Result<Vec<[u16; 4]>> {
+        let (n, stride_y, stride_z) = (self.size, self.stride_y, self.stride_z);
+        let mut along_x = crate::sys::alloc::filled(self.voxels.len(), [0u16; 4], "the voxels along x")?;
+        // Eight slices of x at a time, so that each cache line of the voxels is read once.
+        along_x.par_chunks_mut(8 * stride_z).enumerate().for_each(|(group, out)| {
+            let (x0, planes) = (8 * group, out.len() / stride_z);
+            for z in 0..n {
+                for y in 0..n {
+                    let line = &self.voxels[x0 + stride_y * y + stride_z * z..][..planes];
+                    for (j, &voxel) in line.iter().enumerate() {
+                        out[j * stride_z + y + stride_y * z] = voxel;
+                    }
+                }
+            }
+        });
+        Ok(along_x)
+    }
+
     /// Quantises an emission volume: each channel to 16 bits of its own maximum.
     pub fn new(emission: &Emission) -> Result<Self> {
         let volume = &emission.0;
@@ -110,7 +140,17 @@ impl RenderVolume {
         let (stride_y, stride_z) = Self::strides(n);
         let blocks_per_axis = (n - 1).div_ceil(1 << BLOCK_SHIFT);
         let empty = empty_blocks(n, stride_y, stride_z, blocks_per_axis, |i| voxels[i] != [0; 4]);
-        RenderVolume { size: n, stride_y, stride_z, voxels, scale, blocks_per_axis, empty, fronts: None }
+        RenderVolume {
+            size: n,
+            stride_y,
+            stride_z,
+            voxels,
+            scale,
+            blocks_per_axis,
+            empty,
+            fronts: None,
+            id: next_id(),
+        }
     }
 
     /// A volume for render-time fronts: the density quantised as [`RenderVolume::new`] quantises
@@ -150,7 +190,17 @@ impl RenderVolume {
         let blocks_per_axis = (n - 1).div_ceil(1 << BLOCK_SHIFT);
         let empty = empty_blocks(n, stride_y, stride_z, blocks_per_axis, lit);
         let fronts = Some(StoredFronts { depths: stored, depth_scale, bands: SampledBands::new(&bands) });
-        Ok(RenderVolume { size: n, stride_y, stride_z, voxels, scale, blocks_per_axis, empty, fronts })
+        Ok(RenderVolume {
+            size: n,
+            stride_y,
+            stride_z,
+            voxels,
+            scale,
+            blocks_per_axis,
+            empty,
+            fronts,
+            id: next_id(),
+        })
     }
 
     /// Whether the caster evaluates the bands per sample (a volume made by
@@ -300,6 +350,28 @@ mod tests {
                 })
             });
             assert_eq!(v.empty[block], all_zero, "block {at:?}");
+        }
+    }
+
+    #[test]
+    fn voxels_along_x_are_the_voxels_with_x_and_y_traded_for_z() {
+        // 13 voxels a side: a last group of fewer than eight slices of x.
+        let n = 13;
+        let voxels = (0..n * n * n).map(|i| [i as f32, (i % 7) as f32, 1.0, (i % 3) as f32]).collect();
+        let v = RenderVolume::new(&Emission(Volume::from_voxels(n, voxels).unwrap())).unwrap();
+        let along_x = v.voxels_along_x().unwrap();
+        assert_eq!(along_x.len(), v.voxels.len());
+        for z in 0..n {
+            for y in 0..n {
+                for x in 0..n {
+                    let (s_y, s_z) = (v.stride_y, v.stride_z);
+                    assert_eq!(
+                        along_x[y + s_y * z + s_z * x],
+                        v.voxels[x + s_y * y + s_z * z],
+                        "({x}, {y}, {z})"
+                    );
+                }
+            }
         }
     }
 
