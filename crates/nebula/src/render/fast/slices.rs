@@ -700,13 +700,15 @@ unsafe fn resample_row_avx512(
 fn prefetch_row(voxels: &[[u16; 4]], base: usize, stride: usize, first: usize, last: usize) {
     #[cfg(target_arch = "x86_64")]
     {
-        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
-        // Eight voxels to a cache line; the last may begin a line of its own.
+        use std::arch::x86_64::{_MM_HINT_T1, _mm_prefetch};
+        // Into the second-level cache, not the first, which the blend streams through before
+        // the next plane comes: as fast or 3-7 % faster in three interleaved 256^3 runs. Eight
+        // voxels to a cache line; the last may begin a line of its own.
         let step = if stride == 1 { 8 } else { 1 };
         for cell in (first..=last).step_by(step).chain((stride == 1).then_some(last)) {
             if let Some(voxel) = voxels.get(base + cell * stride) {
                 // SAFETY: SSE is part of x86_64, and the pointer is to a voxel of the slice.
-                unsafe { _mm_prefetch::<_MM_HINT_T0>(std::ptr::from_ref(voxel).cast()) };
+                unsafe { _mm_prefetch::<_MM_HINT_T1>(std::ptr::from_ref(voxel).cast()) };
             }
         }
     }
