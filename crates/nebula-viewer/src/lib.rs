@@ -4,7 +4,7 @@
 //! generated, baked and ray cast on the GPU with `nebula-gpu` on the window's own device;
 //! otherwise (or with `--cpu`) the fast CPU pipeline renders it on worker threads, at reduced
 //! resolution while the view moves and at full size once it is still, and egui paints with
-//! OpenGL.
+//! OpenGL (with wgpu where OpenGL opens no window).
 
 mod app;
 mod engine;
@@ -75,6 +75,27 @@ fn wgpu_adapter_exists() -> bool {
     pollster::block_on(instance.request_adapter(&eframe::wgpu::RequestAdapterOptions::default())).is_ok()
 }
 
+/// Whether an OpenGL library is there to load (EGL or GLX, as eframe's OpenGL painting asks):
+/// asked before the window opens, since a process opens its window once and cannot try again.
+fn opengl_installed() -> bool {
+    #[cfg(unix)]
+    {
+        ["libEGL.so.1", "libGL.so.1"].iter().any(|name| {
+            let name = std::ffi::CString::new(*name).expect("no NUL in a library name");
+            // SAFETY: the name is a NUL-terminated string, and a library opened is closed again.
+            unsafe {
+                let handle = libc::dlopen(name.as_ptr(), libc::RTLD_LAZY | libc::RTLD_LOCAL);
+                if !handle.is_null() {
+                    libc::dlclose(handle);
+                }
+                !handle.is_null()
+            }
+        })
+    }
+    #[cfg(not(unix))]
+    true
+}
+
 /// Opens the window and runs until it is closed.
 pub fn run(options: ViewerOptions) -> Result<(), String> {
     scene::check_viewable(&options.scene)?;
@@ -85,27 +106,20 @@ pub fn run(options: ViewerOptions) -> Result<(), String> {
             .into());
     }
     let use_wgpu = wgpu_adapter_exists();
-    let mut native = eframe::NativeOptions {
-        viewport: egui::ViewportBuilder::default()
-            .with_inner_size([options.window.0 as f32, options.window.1 as f32])
-            .with_title("nebula"),
-        renderer: if use_wgpu { eframe::Renderer::Wgpu } else { eframe::Renderer::Glow },
-        ..Default::default()
-    };
-    // The nebula's volumes and buffers are large: ask for what the adapter can do.
-    if let eframe::egui_wgpu::WgpuSetup::CreateNew(create) = &mut native.wgpu_options.wgpu_setup {
-        create.device_descriptor = Arc::new(|adapter| eframe::wgpu::DeviceDescriptor {
-            label: Some("nebula viewer"),
-            required_limits: adapter.limits(),
-            ..Default::default()
-        });
-    }
     let options = ViewerOptions { backend: if use_wgpu { options.backend } else { Backend::Cpu }, ..options };
+    // GPU frames need wgpu. CPU frames are painted with OpenGL where it is installed: under a
+    // software rasteriser (Mesa's llvmpipe) its pass costs far less than wgpu's through lavapipe,
+    // orbiting at 12.8-13.0 fps against 8.3-9.8 (`BENCHMARKS.md`).
+    let renderer = if use_wgpu && (options.backend == Backend::Auto || !opengl_installed()) {
+        eframe::Renderer::Wgpu
+    } else {
+        eframe::Renderer::Glow
+    };
     let failure = Arc::new(std::sync::Mutex::new(None));
     let failure_app = Arc::clone(&failure);
     eframe::run_native(
         "nebula",
-        native,
+        native_options(&options, renderer),
         Box::new(move |cc| {
             Ok(Box::new(
                 app::ViewerApp::new(cc, options, failure_app)
@@ -118,6 +132,26 @@ pub fn run(options: ViewerOptions) -> Result<(), String> {
         Some(error) => Err(error),
         None => Ok(()),
     }
+}
+
+/// The window's options, painted by `renderer`.
+fn native_options(options: &ViewerOptions, renderer: eframe::Renderer) -> eframe::NativeOptions {
+    let mut native = eframe::NativeOptions {
+        viewport: egui::ViewportBuilder::default()
+            .with_inner_size([options.window.0 as f32, options.window.1 as f32])
+            .with_title("nebula"),
+        renderer,
+        ..Default::default()
+    };
+    // The nebula's volumes and buffers are large: ask for what the adapter can do.
+    if let eframe::egui_wgpu::WgpuSetup::CreateNew(create) = &mut native.wgpu_options.wgpu_setup {
+        create.device_descriptor = Arc::new(|adapter| eframe::wgpu::DeviceDescriptor {
+            label: Some("nebula viewer"),
+            required_limits: adapter.limits(),
+            ..Default::default()
+        });
+    }
+    native
 }
 
 #[cfg(test)]
