@@ -50,6 +50,20 @@ const IN_PLANE: [(usize, usize); 3] = [(1, 2), (0, 2), (0, 1)];
 /// The region of a pixel whose ray misses the cube.
 const MISSES: u8 = u8::MAX;
 
+/// `i as f32` for an index below 2^31 (every image and volume here), through i32, which converts
+/// in vector lanes at every level (a usize does not before AVX-512): the same value.
+#[inline(always)]
+fn float(i: usize) -> f32 {
+    i as i32 as f32
+}
+
+/// `x as usize` for a value in [0, 2^31) (or NaN, which gives 0 either way), through i32 as
+/// [`float`] is: the same index.
+#[inline(always)]
+fn index(x: f32) -> usize {
+    x as i32 as usize
+}
+
 /// The rays of one image, as [`RayGenerator::direction`] makes them (not normalised: only their
 /// ratios matter here).
 #[derive(Debug, Clone, Copy)]
@@ -72,7 +86,7 @@ fn classify_row_body(rays: &Rays, j: usize, regions: &mut [u8], slopes: &mut [[f
     let Rays { eye, forward, right, up, width, height } = *rays;
     let sy = 1.0 - (j as f32 + 0.5) / height as f32 * 2.0;
     for (i, (region, slope)) in regions.iter_mut().zip(slopes.iter_mut()).enumerate().take(width) {
-        let sx = (i as f32 + 0.5) / width as f32 * 2.0 - 1.0;
+        let sx = (float(i) + 0.5) / width as f32 * 2.0 - 1.0;
         let d: [f32; 3] = std::array::from_fn(|c| forward[c] + right[c] * sx + up[c] * sy);
         // The slab test of `intersect_cube`: the stretch of the ray inside each pair of faces.
         let (mut near, mut far) = (f32::NEG_INFINITY, f32::INFINITY);
@@ -157,8 +171,8 @@ impl Plan {
     #[inline(always)]
     fn cell(&self, g: f32, i: usize, count: usize) -> (usize, f32) {
         let x = ((g - self.origin[i]) / self.spacing).clamp(0.0, (count - 1) as f32);
-        let cell = (x as usize).min(count - 2);
-        (cell, x - cell as f32)
+        let cell = index(x).min(count - 2);
+        (cell, x - float(cell))
     }
 }
 
@@ -424,8 +438,8 @@ fn span(origin: f32, step: f32, low: f32, high: f32, count: usize) -> (usize, us
 #[inline(always)]
 fn cell(p: f32, n: usize) -> (usize, f32) {
     let p = p.clamp(0.0, (n - 1) as f32);
-    let c = (p as usize).min(n - 2);
-    (c, p - c as f32)
+    let c = index(p).min(n - 2);
+    (c, p - float(c))
 }
 
 /// An intermediate row's four channels, each `width` pixels.
@@ -778,7 +792,7 @@ fn blend_band_body(
     lengths.extend((0..row_count).flat_map(|r| {
         let gv = plan.origin[1] + (first_row + r) as f32 * plan.spacing;
         (0..width).map(move |a| {
-            let gu = plan.origin[0] + a as f32 * plan.spacing;
+            let gu = plan.origin[0] + float(a) * plan.spacing;
             // One voxel along w, in cube units, against the thesis's step.
             2.0 / n as f32 * (1.0 + gu * gu + gv * gv).sqrt() / THESIS_STEP
         })
@@ -849,7 +863,7 @@ fn blend_band_body(
         // Each voxel row the rows read, resampled along u at the pixels' positions, channel by
         // channel (so that the rows' blends below run in vector lanes across pixels).
         let span_width = end_a - first_a;
-        let ends = [first_a, end_a - 1].map(|a| cell(u0 + a as f32 * du, n).0);
+        let ends = [first_a, end_a - 1].map(|a| cell(u0 + float(a) * du, n).0);
         // The voxels the pixels read along u (as positions are monotonic, the ends' cells bound
         // them), each row converted once into channel planes padded for eight-lane loads.
         let (first_cell, last_cell) = (ends[0].min(ends[1]), ends[0].max(ends[1]) + 1);
@@ -858,7 +872,7 @@ fn blend_band_body(
         cells.clear();
         fractions.clear();
         for a in first_a..end_a {
-            let (cu, fu) = cell(u0 + a as f32 * du, n);
+            let (cu, fu) = cell(u0 + float(a) * du, n);
             cells.push((cu - first_cell) as u32);
             fractions.push(fu);
         }
