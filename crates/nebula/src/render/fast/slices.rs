@@ -153,6 +153,12 @@ impl Plan {
     fn read(&self, image: &[f32], g: [f32; 2]) -> [f32; 4] {
         let (a, fa) = self.cell(g[0], 0, self.width);
         let (b, fb) = self.cell(g[1], 1, self.height);
+        self.read_cell(image, a, fa, b, fb)
+    }
+
+    /// The intermediate image read bilinearly in the cell (a, b) at fractions (fa, fb).
+    #[inline(always)]
+    fn read_cell(&self, image: &[f32], a: usize, fa: f32, b: usize, fb: f32) -> [f32; 4] {
         let near = &image[4 * (self.width * b + a)..][..8];
         let far = &image[4 * (self.width * (b + 1) + a)..][..8];
         // A loop, not `std::array::from_fn`: the compiler left that one's closure machinery out
@@ -189,12 +195,38 @@ fn warp_row_body(
     slopes: &mut [[f32; 2]],
 ) {
     classify_row_body(rays, j, regions, slopes);
-    for ((pixel, &region), &g) in row.iter_mut().zip(regions.iter()).zip(slopes.iter()) {
-        *pixel = match images.get(usize::from(region)) {
-            Some(Some((plan, image))) => plan.read(image, g),
-            // A ray that misses the cube, or (in a reused canvas) one of no region.
-            _ => [0.0; 4],
-        };
+    // Pixels in runs: where a run's rays all fall in one region, its cells are found first, in
+    // vector lanes, and then read (the same arithmetic as one pixel at a time, 10-15 % less time
+    // for the warp, measured on a 32^3 frame, which is mostly warp).
+    const RUN: usize = 32;
+    let mut at = [(0usize, 0.0f32, 0usize, 0.0f32); RUN];
+    let mut start = 0;
+    while start < row.len() {
+        let end = (start + RUN).min(row.len());
+        let region = regions[start];
+        let same = regions[start..end].iter().all(|&r| r == region);
+        match images.get(usize::from(region)) {
+            Some(Some((plan, image))) if same => {
+                for (cell, &g) in at.iter_mut().zip(&slopes[start..end]) {
+                    let (a, fa) = plan.cell(g[0], 0, plan.width);
+                    let (b, fb) = plan.cell(g[1], 1, plan.height);
+                    *cell = (a, fa, b, fb);
+                }
+                for (pixel, &(a, fa, b, fb)) in row[start..end].iter_mut().zip(at.iter()) {
+                    *pixel = plan.read_cell(image, a, fa, b, fb);
+                }
+            }
+            _ => {
+                for i in start..end {
+                    row[i] = match images.get(usize::from(regions[i])) {
+                        Some(Some((plan, image))) => plan.read(image, slopes[i]),
+                        // A ray that misses the cube, or (in a reused canvas) one of no region.
+                        _ => [0.0; 4],
+                    };
+                }
+            }
+        }
+        start = end;
     }
 }
 
