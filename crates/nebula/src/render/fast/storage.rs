@@ -140,15 +140,28 @@ impl RenderVolume {
         let (stride_y, stride_z) = Self::strides(n);
         let blocks_per_axis = (n - 1).div_ceil(1 << BLOCK_SHIFT);
         let empty = empty_blocks(n, stride_y, stride_z, blocks_per_axis, |i| voxels[i] != [0; 4]);
+        Self::assembled(n, voxels, scale, empty, None)
+    }
+
+    /// A volume of its parts (voxels with [`RenderVolume::strides`]), with an id of its own.
+    fn assembled(
+        size: usize,
+        voxels: Vec<[u16; 4]>,
+        scale: [f32; 4],
+        empty: Vec<bool>,
+        fronts: Option<StoredFronts>,
+    ) -> Self {
+        let (stride_y, stride_z) = Self::strides(size);
+        let blocks_per_axis = (size - 1).div_ceil(1 << BLOCK_SHIFT);
         RenderVolume {
-            size: n,
+            size,
             stride_y,
             stride_z,
             voxels,
             scale,
             blocks_per_axis,
             empty,
-            fronts: None,
+            fronts,
             id: next_id(),
         }
     }
@@ -190,17 +203,7 @@ impl RenderVolume {
         let blocks_per_axis = (n - 1).div_ceil(1 << BLOCK_SHIFT);
         let empty = empty_blocks(n, stride_y, stride_z, blocks_per_axis, lit);
         let fronts = Some(StoredFronts { depths: stored, depth_scale, bands: SampledBands::new(&bands) });
-        Ok(RenderVolume {
-            size: n,
-            stride_y,
-            stride_z,
-            voxels,
-            scale,
-            blocks_per_axis,
-            empty,
-            fronts,
-            id: next_id(),
-        })
+        Ok(Self::assembled(n, voxels, scale, empty, fronts))
     }
 
     /// Whether the caster evaluates the bands per sample (a volume made by
