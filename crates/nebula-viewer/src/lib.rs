@@ -4,7 +4,7 @@
 //! generated, baked and ray cast on the GPU with `nebula-gpu` on the window's own device;
 //! otherwise (or with `--cpu`) the fast CPU pipeline renders it on worker threads, at reduced
 //! resolution while the view moves and at full size once it is still, and egui paints with
-//! OpenGL (with wgpu where OpenGL opens no window).
+//! OpenGL where there is no GPU (with wgpu where a GPU, or no OpenGL library, is there).
 
 mod app;
 mod engine;
@@ -68,11 +68,13 @@ fn without_source_paths(message: &str) -> String {
     out
 }
 
-/// Whether wgpu can find any adapter at all (decides between wgpu and OpenGL painting).
-fn wgpu_adapter_exists() -> bool {
+/// The kind of wgpu's adapter, if it finds one at all (decides between wgpu and OpenGL painting).
+fn wgpu_adapter() -> Option<eframe::wgpu::DeviceType> {
     let instance =
         eframe::wgpu::Instance::new(eframe::wgpu::InstanceDescriptor::new_without_display_handle_from_env());
-    pollster::block_on(instance.request_adapter(&eframe::wgpu::RequestAdapterOptions::default())).is_ok()
+    pollster::block_on(instance.request_adapter(&eframe::wgpu::RequestAdapterOptions::default()))
+        .ok()
+        .map(|adapter| adapter.get_info().device_type)
 }
 
 /// Whether an OpenGL library is there to load (EGL or GLX, as eframe's OpenGL painting asks):
@@ -93,7 +95,7 @@ fn opengl_installed() -> bool {
         })
     }
     #[cfg(not(unix))]
-    true
+    false
 }
 
 /// Opens the window and runs until it is closed.
@@ -105,15 +107,20 @@ pub fn run(options: ViewerOptions) -> Result<(), String> {
                     (run it in a desktop session or under xvfb-run; `nebula render` needs no display)"
             .into());
     }
-    let use_wgpu = wgpu_adapter_exists();
-    let options = ViewerOptions { backend: if use_wgpu { options.backend } else { Backend::Cpu }, ..options };
-    // GPU frames need wgpu. CPU frames are painted with OpenGL where it is installed: under a
-    // software rasteriser (Mesa's llvmpipe) its pass costs far less than wgpu's through lavapipe,
-    // orbiting at 12.8-13.0 fps against 8.3-9.8 (`BENCHMARKS.md`).
-    let renderer = if use_wgpu && (options.backend == Backend::Auto || !opengl_installed()) {
-        eframe::Renderer::Wgpu
-    } else {
-        eframe::Renderer::Glow
+    let adapter = wgpu_adapter();
+    let options =
+        ViewerOptions { backend: if adapter.is_some() { options.backend } else { Backend::Cpu }, ..options };
+    // GPU frames need wgpu. CPU frames where the only adapter is a software one (no GPU: Mesa's
+    // lavapipe) are painted with OpenGL where its library is installed, through llvmpipe, whose
+    // pass costs far less: orbiting at 12.8 and 13.0 fps against 8.3 and 9.8 in one session
+    // (`BENCHMARKS.md`). Beside a real GPU, wgpu paints them as before.
+    let software = adapter == Some(eframe::wgpu::DeviceType::Cpu);
+    let renderer = match adapter {
+        None => eframe::Renderer::Glow,
+        Some(_) if options.backend == Backend::Cpu && software && opengl_installed() => {
+            eframe::Renderer::Glow
+        }
+        Some(_) => eframe::Renderer::Wgpu,
     };
     let failure = Arc::new(std::sync::Mutex::new(None));
     let failure_app = Arc::clone(&failure);

@@ -105,8 +105,8 @@ impl Canvas {
     /// A canvas for many frames of one volume, as a viewer casts them. The slice caster keeps in
     /// it, beside the frame, a copy of the volume's voxels with rows along y, made on the first
     /// frame with rays along x and only where memory holds it twice over: views along x then
-    /// cost what views along y and z do, rather than 1.8 times as much (`BENCHMARKS.md`). The
-    /// images are the same bits either way.
+    /// cost what views along y and z do, rather than 1.4-1.7 times as much (`BENCHMARKS.md`). The
+    /// images are the same bits either way. A frame of the rays caster gives the copy back.
     pub fn for_many_frames() -> Canvas {
         Canvas { keeps_along_x: true, ..Canvas::default() }
     }
@@ -163,8 +163,9 @@ pub fn render_into(
         return slices::render(volume, &rays, params, level, progress, canvas);
     }
     let (width, height) = (params.width as usize, params.height as usize);
-    // The rays need no intermediate images: a slice frame's spares are given back.
+    // The rays need no intermediate images nor the copy along x: a slice frame's are given back.
     canvas.intermediate = Vec::new();
+    canvas.along_x = None;
     let pixels = canvas.pixels(params.width, params.height)?;
     let blend = Blend::for_step(params.step);
     // With fronts the shaded samples are in the density's units; otherwise in quantised units,
@@ -453,10 +454,15 @@ mod tests {
             let (fresh, samples) = render_counted(volume, camera, &params, simd::active(), &Silent).unwrap();
             let reused = render_into(volume, camera, &params, simd::active(), &Silent, &mut canvas).unwrap();
             assert!(canvas.image == fresh && reused == samples, "volume {v} from {}", camera.eye);
+            // Where the memory left cannot be read, no copy is made (the same bytes all the same).
+            let kept = kept.filter(|_| crate::sys::sysmem::available_bytes().is_some());
             let kept_id = canvas.along_x.as_ref().map(|(id, _)| *id);
             assert_eq!(kept_id, kept.map(|k: usize| volumes[k].id), "volume {v} from {}", camera.eye);
         }
-        // A canvas for one frame keeps no copy.
+        // A frame of the rays gives the copy back, and a canvas for one frame keeps none.
+        let rays = RenderParams { caster: Caster::Rays, ..params.clone() };
+        render_into(&volumes[0], &along_x, &rays, simd::active(), &Silent, &mut canvas).unwrap();
+        assert!(canvas.along_x.is_none());
         let mut once = Canvas::default();
         render_into(&volumes[0], &along_x, &params, simd::active(), &Silent, &mut once).unwrap();
         assert!(once.along_x.is_none());

@@ -15,10 +15,11 @@
 //!   space stretches), but no finer than a voxel at the farthest plane. Each plane maps onto it
 //!   by a scale and a shift, the same for every pixel of a row, so a plane is resampled row by
 //!   row: each voxel row resampled along u (at AVX-512, sixteen pixels pick their neighbours'
-//!   16-bit words from the row by permutations; otherwise the row is converted once into channel
-//!   planes and eight pixels pick from those by one permutation a channel), then each
-//!   intermediate row as the blend of two such rows with one weight, blended front to back into
-//!   the row's pixels in vector lanes. A band's rows end as pixels, so that the warp reads neighbours in one run.
+//!   16-bit words from a row of neighbouring voxels by permutations; otherwise, and for strided
+//!   rows, the row is converted once into channel planes and eight pixels pick from those by one
+//!   permutation a channel), then each intermediate row as the blend of two such rows with one
+//!   weight, blended front to back into the row's pixels in vector lanes. A band's rows end as
+//!   pixels, so that the warp reads neighbours in one run.
 //! - **Skipped work.** Rows whose 8^3 blocks are empty ([`RenderVolume`]'s map) are not read,
 //!   and a row stops at pixels whose transmittance is below [`TERMINATION`] at its ends.
 //! - **The warp.** Each screen pixel reads its region's intermediate image bilinearly at its own
@@ -308,16 +309,37 @@ pub(super) fn render(
         .collect();
     let bands: u64 = plans.iter().flatten().map(|p| p.height.div_ceil(BAND_ROWS) as u64).sum();
     progress.start(Stage::Render, bands + 1);
-    // Every region's bands in one pool of tasks, so that a small region does not leave cores
-    // idle at its end.
-    // Views along x read a copy with rows along y, where the canvas keeps one.
+    // Views along x read a copy with rows along y, where the canvas keeps one; kept whether or
+    // not the frame fails, so that a failure costs no new copy.
     let along_x = canvas.take_voxels_along_x(volume, plans[0].is_some() || plans[1].is_some());
-    let regions: Vec<Option<Region>> = plans
-        .iter()
-        .map(|plan| plan.map(|plan| Region::new(volume, plan, eye, along_x.as_deref())))
-        .collect();
+    let cast =
+        blend_and_warp(volume, &plans, eye, along_x.as_deref(), &rays, params, level, progress, canvas);
+    canvas.keep_voxels_along_x(volume, along_x);
+    let samples = cast?;
+    progress.advance(1);
+    progress.finish();
+    Ok(samples)
+}
+
+/// The frame of `plans`: each region's bands blended, then the screen warped from them into the
+/// canvas's image; the samples blended.
+#[allow(clippy::too_many_arguments)]
+fn blend_and_warp(
+    volume: &RenderVolume,
+    plans: &[Option<Plan>],
+    eye: Vec3,
+    along_x: Option<&[[u16; 4]]>,
+    rays: &Rays,
+    params: &RenderParams,
+    level: Level,
+    progress: &dyn Progress,
+    canvas: &mut Canvas,
+) -> Result<u64> {
+    let width = params.width as usize;
+    let regions: Vec<Option<Region>> =
+        plans.iter().map(|plan| plan.map(|plan| Region::new(volume, plan, eye, along_x))).collect();
     let mut images: Vec<Option<(Plan, Vec<f32>)>> = Vec::with_capacity(6);
-    for plan in plans {
+    for &plan in plans {
         images.push(match plan {
             Some(plan) => {
                 Some((plan, intermediate_image(&mut canvas.intermediate, 4 * plan.width * plan.height)?))
@@ -325,6 +347,8 @@ pub(super) fn render(
             None => None,
         });
     }
+    // Every region's bands in one pool of tasks, so that a small region does not leave cores
+    // idle at its end.
     let mut tasks: Vec<(&Region, usize, &mut [f32])> = Vec::new();
     for (region, image) in regions.iter().zip(images.iter_mut()) {
         if let (Some(region), Some((plan, image))) = (region, image) {
@@ -346,15 +370,11 @@ pub(super) fn render(
     let pixels = canvas.pixels(params.width, params.height)?;
     pixels.par_chunks_mut(width).enumerate().for_each_init(
         || (vec![MISSES; width], vec![[0.0f32; 2]; width]),
-        |(regions, slopes), (j, row)| warp_row(level, &rays, j, &images, row, regions, slopes),
+        |(regions, slopes), (j, row)| warp_row(level, rays, j, &images, row, regions, slopes),
     );
     // This frame's images are the spares for the next; others left over are given back, so
     // that the canvas holds at most one frame's.
     canvas.intermediate = images.into_iter().flatten().map(|(_, image)| image).collect();
-    drop(regions);
-    canvas.keep_voxels_along_x(volume, along_x);
-    progress.advance(1);
-    progress.finish();
     Ok(samples)
 }
 
@@ -640,6 +660,7 @@ unsafe fn resample_row_avx2(
 
 /// [`resample_pixels`] read straight from the voxels of `row`, unconverted: the scalar twin of
 /// [`resample_row_avx512`].
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
 #[inline(always)]
 fn resample_voxels(
     row: VoxelRow,
@@ -663,9 +684,11 @@ fn resample_voxels(
 /// [`resample_voxels`] for a row of neighbouring voxels (stride 1), sixteen pixels at a time
 /// where their cells lie within sixteen of each other: the two channels of each half of the
 /// voxels' words picked from a window of sixteen voxels by one permutation, for the near
-/// neighbours and for the far ones, then widened. No channel planes are made, so the voxels are
-/// converted once a pixel rather than once a voxel and a pixel. The same operations in the same
-/// order as the twin, so the same bits.
+/// neighbours and for the far ones, then widened. No channel planes are made: the words a pixel
+/// needs are widened where it needs them, instead of every voxel being converted and stored
+/// first. `readable` voxels from `row.base` may be loaded: a window may reach past the row's end,
+/// and what it loads there is never picked. The same operations in the same order as the twin,
+/// so the same bits.
 ///
 /// # Safety
 /// The CPU has AVX-512 F and BW (the caller's level says so).
@@ -897,7 +920,7 @@ fn blend_band_body(
         let span_width = end_a - first_a;
         let ends = [first_a, end_a - 1].map(|a| cell(u0 + float(a) * du, n).0);
         // The voxels the pixels read along u (as positions are monotonic, the ends' cells bound
-        // them), each row converted once into channel planes padded for eight-lane loads.
+        // them); where a row is converted into channel planes, they are padded for eight-lane loads.
         let (first_cell, last_cell) = (ends[0].min(ends[1]), ends[0].max(ends[1]) + 1);
         let converted_count = last_cell + 1 - first_cell;
         let plane_len = converted_count + 8;
@@ -948,7 +971,13 @@ fn blend_band_body(
                 match vectors {
                     // SAFETY: `vectors` names only what the level, which the CPU supports, has.
                     Vectors::Avx512 if strides[0] == 1 => unsafe {
-                        resample_row_avx512(voxel_row, volume.stride_y - first_cell, cells, fractions, out);
+                        resample_row_avx512(
+                            voxel_row,
+                            region.voxels.len() - voxel_row.base,
+                            cells,
+                            fractions,
+                            out,
+                        );
                         continue;
                     },
                     // SAFETY: as above.

@@ -86,8 +86,8 @@ impl RenderVolume {
         (stride_y, stride_y * size + 8)
     }
 
-    /// The voxels with x and y traded for z: voxel (x, y, z) at `y + stride_y z + stride_z x`,
-    /// the same strides. Views along x then read rows of neighbouring voxels, as views along z
+    /// The voxels with their axes turned (y fastest, then z, then x): voxel (x, y, z) at
+    /// `y + stride_y z + stride_z x`, the same strides. Views along x then read rows of neighbouring voxels, as views along z
     /// and y do, rather than one cache line a voxel.
     pub(super) fn voxels_along_x(&self) -> Result<Vec<[u16; 4]>> {
         let (n, stride_y, stride_z) = (self.size, self.stride_y, self.stride_z);
