@@ -8,14 +8,14 @@ use std::process::{Child, ChildStdin, Command, Stdio};
 use std::time::Instant;
 
 use nebula::io::AtomicFile;
-use nebula::memory::Peak;
+use nebula::memory::{self, Peak};
 use nebula::params::animation::Moment;
-use nebula::{Camera, Density, Scene, Vec3};
+use nebula::pipeline::{Lighting, Options, Source, streams_unless};
+use nebula::{Camera, Scene, Vec3};
 
 use crate::args::AnimateArgs;
-use crate::config;
-use crate::jobs::{Failure, Still, check_memory, open_device, open_scene_output, save_scene, streams_unless};
-use crate::prepared::{Bake, Prepared, Source};
+use crate::config::{self, Opening};
+use crate::jobs::{Failure, Still, open_device, open_scene_output, prepare, save_scene};
 use crate::report::Reporter;
 
 /// `nebula animate`.
@@ -26,31 +26,18 @@ pub fn run(args: AnimateArgs, given: &[String]) -> Result<(), Failure> {
         ));
     }
     // The scene, with the camera where the animation starts.
-    let (scene, auto_stars, framing, star_seed) = match args.scene.as_deref() {
-        Some(path) => {
-            let scene = nebula::io::scene::read(path).map_err(|e| Failure(format!("--scene {e}")))?;
-            let flags = config::SceneFlags {
-                gas: &args.gas,
-                bake: &args.bake,
-                look: &args.view.look,
-                view: Some(&args.view),
-                given,
-            };
-            let (scene, auto_stars) = config::scene_with_flags(scene, flags)?;
-            let star_seed = (!args.no_stars).then_some(scene.gas.seed);
-            (scene, auto_stars, None, star_seed)
-        }
-        None => {
-            let (camera, render, tone) = config::view(&args.view)?;
-            let preset = args.view.look.preset;
-            let gas = config::gas(&args.gas, preset)?;
-            let (emission, auto_stars) = config::emission(&args.bake, preset)?;
-            let aspect = render.width as f32 / render.height as f32;
-            let framing = config::frames_the_light(&args.view).then_some(aspect);
-            let star_seed = (preset.stars() && !args.no_stars).then_some(gas.seed);
-            (Scene { gas, emission, camera, render, tone, animation: None }, auto_stars, framing, star_seed)
-        }
+    let flags = config::SceneFlags {
+        gas: &args.gas,
+        bake: &args.bake,
+        look: &args.view.look,
+        view: Some(&args.view),
+        given,
     };
+    let Opening { source, camera, render, tone, animation, framed, star_seed } =
+        config::open(args.scene.as_deref(), flags, (None, None), args.no_stars)?;
+    let gas = source.gas().cloned().expect("an animation's gas is generated");
+    let Lighting { emission, auto_stars, .. } = source.lighting().expect("generated gas is lit").clone();
+    let scene = Scene { gas, emission, camera, render, tone, animation };
     let mut animation = scene.animation.clone().unwrap_or_default();
     animation.orbit = args.orbit.unwrap_or(animation.orbit);
     animation.duration = args.duration.unwrap_or(animation.duration);
@@ -93,18 +80,15 @@ pub fn run(args: AnimateArgs, given: &[String]) -> Result<(), Failure> {
     // Memory: the light and one image; with moving stars the density is kept for each frame's bake.
     let fronts = scene.render.fronts > 0.0;
     let low_memory = args.memory.low_memory;
-    let source = Source::Generate {
-        gas: scene.gas.clone(),
-        bake: Bake { params: scene.emission.clone(), auto_stars, low_memory },
-    };
+    let source = source.low_memory(low_memory)?;
     if animation.moves_stars() {
         let why =
             (true, "keys that move the stars (each frame is baked from the gas held whole)", "fixed stars");
         streams_unless(&[why], low_memory, || false)?;
         let size = scene.gas.size;
-        check_memory(size, &[Peak::Rebaking], Some((width, height)), || format!("--size {size}"))?;
+        memory::check_fits(size, &[Peak::Rebaking], Some((width, height)), || format!("--size {size}"))?;
     } else {
-        let streams = source.streams(fronts, framing.is_some(), args.gpu)?;
+        let streams = source.streams(fronts, framed, args.gpu)?;
         source.check_memory(Some((width, height)), fronts, streams)?;
     }
     let device = open_device(args.gpu, scene.emission.method, scene.render.caster)?;
@@ -120,20 +104,16 @@ pub fn run(args: AnimateArgs, given: &[String]) -> Result<(), Failure> {
     let stars = |bake: &nebula::EmissionParams| bake.stars.iter().map(|s| s.position).collect::<Vec<_>>();
     // Prepared once, or (where keys move the stars) from a density kept for every frame's bake.
     let (mut prepared, kept) = if animation.moves_stars() {
-        let density = report.stage("generate", || nebula::generate(&scene.gas, &report))?;
-        let bake =
-            Bake { params: scene.emission.clone(), auto_stars, low_memory: false }.place(&density, &report);
-        (None, Some((density, bake)))
+        (None, Some(source.density(&report)?.expect("generated gas has a density")))
     } else {
-        let read_back = framing.is_some();
-        (Some(Prepared::new(device, source, fronts, (read_back, star_seed), &report)?), None)
+        (Some(prepare(device, source, Options { fronts, framed, star_seed }, &report)?), None)
     };
-    let start_camera = match (framing, &prepared) {
-        (Some(aspect), Some(p)) => p.frame(&scene.camera, aspect, &report),
+    let start_camera = match (framed, &prepared) {
+        (true, Some(p)) => p.frame(&scene.camera, width as f32 / height as f32, &report),
         _ => scene.camera.clone(),
     };
     let placed = match (&prepared, &kept) {
-        (Some(p), _) => p.bake.as_ref().map(stars),
+        (Some(p), _) => p.emission().map(stars),
         (None, Some((_, bake))) => Some(stars(bake)),
         (None, None) => None,
     };
@@ -146,7 +126,7 @@ pub fn run(args: AnimateArgs, given: &[String]) -> Result<(), Failure> {
         stars: placed,
     };
     let placed_bake = match (&prepared, &kept) {
-        (Some(p), _) => p.bake.clone(),
+        (Some(p), _) => p.emission().cloned(),
         (None, Some((_, bake))) => Some(bake.clone()),
         (None, None) => None,
     };
@@ -181,11 +161,12 @@ pub fn run(args: AnimateArgs, given: &[String]) -> Result<(), Failure> {
                 // The previous frame's light goes before the next is baked.
                 drop(prepared.take());
                 let source = Source::Made {
-                    density: Density(density.0.clone()),
-                    bake: Bake { params, auto_stars: 0, low_memory: false },
+                    density: std::sync::Arc::clone(density),
+                    lighting: Lighting { emission: params, auto_stars: 0, low_memory: false },
                 };
                 let device = open_device(args.gpu, scene.emission.method, scene.render.caster)?;
-                prepared = Some(Prepared::new(device, source, fronts, (false, star_seed), &report)?);
+                let options = Options { fronts, framed: false, star_seed };
+                prepared = Some(prepare(device, source, options, &report)?);
                 last_stars = Some(positions);
             }
         }

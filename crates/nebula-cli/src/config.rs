@@ -6,7 +6,11 @@ use nebula::{
     StarPlacement, ToneParams, Vec3,
 };
 
+use std::path::Path;
+
 use nebula::params::Scene;
+use nebula::params::animation::Animation;
+use nebula::pipeline::{Lighting, Source};
 
 use crate::args::{BakeArgs, GasArgs, LookArgs, Numbers, PhysicalArgs, StarArg, ViewArgs};
 
@@ -264,4 +268,83 @@ pub fn look(args: &LookArgs, (width, height): (u32, u32)) -> nebula::Result<(Ren
     };
     tone.validate()?;
     Ok((render, tone))
+}
+
+/// What a subcommand that makes pictures starts from: a scene file with the flags typed beside it
+/// over it, or the flags alone.
+pub struct Opening {
+    pub source: Source,
+    pub camera: Camera,
+    pub render: RenderParams,
+    pub tone: ToneParams,
+    /// A scene's animation, if it has one.
+    pub animation: Option<Animation>,
+    /// Whether the camera is framed on the light (never for a scene: its camera is its own).
+    pub framed: bool,
+    /// Stars drawn, from the gas's seed: unless asked not to, for a scene (which does not say
+    /// which preset made it), and where the preset draws them otherwise.
+    pub star_seed: Option<u64>,
+}
+
+/// The opening of every subcommand that makes pictures: the scene at `scene` with `flags` over it,
+/// or the flags alone, reading the gas from `files` (`--density`, `--emission`) where given.
+/// Subcommands without camera flags (`flags.view` none) get the default camera and image size.
+pub fn open(
+    scene: Option<&Path>,
+    flags: SceneFlags,
+    files: (Option<&Path>, Option<&Path>),
+    no_stars: bool,
+) -> Result<Opening, crate::jobs::Failure> {
+    if let Some(path) = scene {
+        let scene =
+            nebula::io::scene::read(path).map_err(|e| crate::jobs::Failure(format!("--scene {e}")))?;
+        let (scene, auto_stars) = scene_with_flags(scene, flags)?;
+        let lighting = Lighting { emission: scene.emission, auto_stars, low_memory: false };
+        return Ok(Opening {
+            star_seed: (!no_stars).then_some(scene.gas.seed),
+            source: Source::generate(scene.gas, lighting),
+            camera: scene.camera,
+            render: scene.render,
+            tone: scene.tone,
+            animation: scene.animation,
+            framed: false,
+        });
+    }
+    let preset = flags.look.preset;
+    let (camera, render, tone) = match flags.view {
+        Some(view) => self::view(view)?,
+        None => {
+            let size = preset.render_params();
+            let (render, tone) = look(flags.look, (size.width, size.height))?;
+            (Camera::default(), render, tone)
+        }
+    };
+    Ok(Opening {
+        source: source(flags.gas, flags.bake, preset, files)?,
+        camera,
+        render,
+        tone,
+        animation: None,
+        framed: flags.view.is_some_and(frames_the_light),
+        star_seed: (preset.stars() && !no_stars).then_some(flags.gas.seed),
+    })
+}
+
+/// Where the light comes from by the flags: an emission file, a density file lit by the bake's
+/// flags, or gas generated from the gas's flags.
+pub fn source(
+    gas_args: &GasArgs,
+    bake: &BakeArgs,
+    preset: Preset,
+    (density, emission_file): (Option<&Path>, Option<&Path>),
+) -> nebula::Result<Source> {
+    if let Some(path) = emission_file {
+        return Source::emission_file(path);
+    }
+    let (params, auto_stars) = emission(bake, preset)?;
+    let lighting = Lighting { emission: params, auto_stars, low_memory: false };
+    match density {
+        Some(path) => Source::density_file(path, lighting),
+        None => Ok(Source::generate(gas(gas_args, preset)?, lighting)),
+    }
 }

@@ -8,7 +8,6 @@ mod animate;
 mod args;
 mod config;
 mod jobs;
-mod prepared;
 mod report;
 mod skybox;
 

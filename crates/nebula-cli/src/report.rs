@@ -186,6 +186,14 @@ impl Progress for Reporter {
         }
     }
 
+    fn step_took(&self, name: &'static str, took: Duration) {
+        self.times.lock().expect("no panics while locked").push((name, took));
+    }
+
+    fn note(&self, name: &'static str, text: String) {
+        Reporter::note(self, name, text);
+    }
+
     fn finish(&self) {
         if let Some(bar) = self.current.lock().expect("no panics while locked").take() {
             bar.bar.finish_and_clear();

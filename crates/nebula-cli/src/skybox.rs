@@ -6,10 +6,13 @@ use std::path::{Path, PathBuf};
 use nebula::io::AtomicFile;
 use nebula::skybox::{self, Apron, Engine, Layout};
 
+use nebula::pipeline::{Options, Source};
+
 use crate::args::SkyboxArgs;
-use crate::config;
-use crate::jobs::{Encoded, Failure, Still, open_device, open_output, open_scene_output, save_scene};
-use crate::prepared::{Bake, Prepared, Source};
+use crate::config::{self, Opening};
+use crate::jobs::{
+    Encoded, Failure, Still, open_device, open_output, open_scene_output, prepare, save_scene,
+};
 use crate::report::Reporter;
 
 /// `nebula skybox`.
@@ -39,38 +42,21 @@ pub fn run(args: SkyboxArgs, given: &[String]) -> Result<(), Failure> {
     let side = size + 2 * apron.0;
 
     let typed = |name: &str| given.iter().any(|g| g == name);
-    let (eye, target, render, tone, star_seed, source) = match args.scene.as_deref() {
-        Some(path) => {
-            let scene = nebula::io::scene::read(path).map_err(|e| Failure(format!("--scene {e}")))?;
-            let flags =
-                config::SceneFlags { gas: &args.gas, bake: &args.bake, look: &args.look, view: None, given };
-            let (scene, auto_stars) = config::scene_with_flags(scene, flags)?;
-            let eye = if typed("eye") { nebula::Vec3::from(args.eye.0) } else { scene.camera.eye };
-            let render = nebula::RenderParams { width: side, height: side, ..scene.render };
-            let star_seed = (!args.no_stars).then_some(scene.gas.seed);
-            let bake = Bake { params: scene.emission, auto_stars, low_memory: args.memory.low_memory };
-            let target = scene.camera.target;
-            (eye, target, render, scene.tone, star_seed, Source::Generate { gas: scene.gas, bake })
-        }
-        None => {
-            let (render, tone) = config::look(&args.look, (side, side))?;
-            let preset = args.look.preset;
-            let star_seed = (preset.stars() && !args.no_stars).then_some(args.gas.seed);
-            let source =
-                Source::new(&args.gas, &args.bake, preset, None, None)?.low_memory(args.memory.low_memory)?;
-            (nebula::Vec3::from(args.eye.0), nebula::Vec3::ZERO, render, tone, star_seed, source)
-        }
-    };
+    let flags = config::SceneFlags { gas: &args.gas, bake: &args.bake, look: &args.look, view: None, given };
+    let Opening { source, camera, render, tone, star_seed, .. } =
+        config::open(args.scene.as_deref(), flags, (None, None), args.no_stars)?;
+    let source = source.low_memory(args.memory.low_memory)?;
+    // A scene's eye unless one is typed; its target (or down -z from the centre without a scene).
+    let eye = if args.scene.is_none() || typed("eye") { nebula::Vec3::from(args.eye.0) } else { camera.eye };
+    let target = if args.scene.is_some() { camera.target } else { nebula::Vec3::ZERO };
+    let render = nebula::RenderParams { width: side, height: side, ..render };
     let faces = engine.faces();
     faces[0].frame.camera(eye, size, apron).0.validate()?;
     let streams = source.streams(render.fronts > 0.0, false, args.gpu)?;
     check_memory(&source, layout, side, render.fronts > 0.0, streams)?;
     let device = open_device(args.gpu, args.bake.bake, render.caster)?;
     let scene_output = args.save_scene.as_deref().map(open_scene_output).transpose()?;
-    let gas = match &source {
-        Source::Generate { gas, .. } => Some(gas.clone()),
-        _ => None,
-    };
+    let gas = source.gas().cloned();
 
     // Every file is opened before any work, so that an unwritable path fails first.
     let outputs: Vec<AtomicFile> = match layout {
@@ -83,13 +69,14 @@ pub fn run(args: SkyboxArgs, given: &[String]) -> Result<(), Failure> {
 
     let report = Reporter::new(args.report.quiet, args.report.timings);
     report.announce_cast(6 * u64::from(side).pow(2), render.step, device.is_some());
-    let prepared = Prepared::new(device, source, render.fronts > 0.0, (false, star_seed), &report)?;
+    let options = Options { fronts: render.fronts > 0.0, framed: false, star_seed };
+    let nebula = prepare(device, source, options, &report)?;
     // The scene's camera looks from the eye toward the target it had (or down -z from the centre).
     let target = if (target - eye).length() > 1e-6 { target } else { eye + nebula::Vec3::NEG_Z };
     let camera = nebula::Camera { eye, target, ..nebula::Camera::default() };
     let saved = nebula::RenderParams { width: size, height: size, ..render.clone() };
     save_scene(scene_output, || {
-        let (gas, emission) = (gas?, prepared.bake.clone()?);
+        let (gas, emission) = (gas?, nebula.emission()?.clone());
         Some(nebula::params::Scene {
             gas,
             emission,
@@ -104,11 +91,7 @@ pub fn run(args: SkyboxArgs, given: &[String]) -> Result<(), Failure> {
     let mut linear = Vec::new();
     for (k, face) in faces.iter().enumerate() {
         report.label(format!("face {} {}/6", face.name, k + 1));
-        let (camera, mirrored) = face.frame.camera(eye, size, apron);
-        let mut image = report.frame(|| prepared.render(&camera, &render, &report))?;
-        if mirrored {
-            skybox::mirror(&mut image);
-        }
+        let image = report.frame(|| nebula.render_face(&face.frame, eye, (size, apron), &render, &report))?;
         match layout {
             Layout::Faces => {
                 let output = outputs.next().expect("one file a face");
@@ -168,5 +151,5 @@ fn check_memory(
     };
     // The estimate takes an image's pixels as one row; no layout here needs 2^32 of them.
     let row = u32::try_from(pixels).map_err(|_| Failure("--face-size: too large for any machine".into()))?;
-    source.check_memory(Some((row, 1)), fronts, streams)
+    Ok(source.check_memory(Some((row, 1)), fronts, streams)?)
 }

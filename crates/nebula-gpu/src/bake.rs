@@ -6,7 +6,7 @@ use nebula::bake::sweep::Side;
 use nebula::{BakeMethod, EmissionParams, Model, Star};
 
 use crate::params::{LayerUniforms, Octant, SweepUniforms};
-use crate::{Gpu, GpuError, GpuFronts, GpuVolume, Result, buffer_with};
+use crate::{Gpu, GpuError, GpuVolume, Result, buffer_with};
 
 /// `shaders/bake.wgsl` after the layer order it shares with the physical bake.
 pub(crate) const BAKE_WGSL: &str =
@@ -220,20 +220,20 @@ impl Gpu {
 
     /// [`Gpu::bake`], also keeping what render-time fronts need: like
     /// `nebula::bake::bake_keeping_depths` and `RenderVolume::with_fronts`, the smallest scaled
-    /// depths (capped where nothing glows) in a volume of their own, and the bands.
+    /// depths (capped where nothing glows, in the red channel) in a volume of their own: the
+    /// emission and the depths.
     pub fn bake_keeping_depths(
         &self,
         density: &GpuVolume,
         params: &EmissionParams,
-    ) -> Result<(GpuVolume, GpuFronts)> {
+    ) -> Result<(GpuVolume, GpuVolume)> {
         if params.model == Model::Physical {
             return Err(GpuError::Unsupported(
                 "the physical model bakes an emission volume: it has no render-time fronts".into(),
             ));
         }
         let (emission, depths) = self.bake_inner(density, params, true)?;
-        let depths = depths.expect("asked for");
-        Ok((emission, GpuFronts { depths, bands: nebula::bake::Bands::of(params) }))
+        Ok((emission, depths.expect("asked for")))
     }
 
     fn bake_inner(

@@ -8,6 +8,7 @@
 //! and PNG output are the CPU's.
 
 mod bake;
+mod device;
 mod generate;
 pub mod params;
 mod photoionization;
@@ -144,21 +145,9 @@ pub struct GpuVolume {
     size: u32,
 }
 
-/// What render-time fronts (`nebula::render::fronts`) need beside the density: the smallest
-/// scaled depths toward the stars, capped where nothing glows (in the red channel of a volume),
-/// and the bands. Made by [`Gpu::bake_keeping_depths`].
-#[derive(Debug)]
-pub struct GpuFronts {
-    pub(crate) depths: GpuVolume,
-    pub(crate) bands: nebula::bake::Bands,
-}
-
-/// What the ray caster renders: a baked emission volume, or a density with render-time fronts.
-#[derive(Debug, Clone, Copy)]
-pub enum Light<'a> {
-    Baked(&'a GpuVolume),
-    Fronts { density: &'a GpuVolume, fronts: &'a GpuFronts },
-}
+/// What the ray caster renders: a baked emission volume, or a density with its depths for
+/// render-time fronts (made by [`Gpu::bake_keeping_depths`]): the library's one `Light`, on the GPU.
+pub type Light<'a> = nebula::render::Light<&'a GpuVolume, &'a GpuVolume, &'a GpuVolume>;
 
 impl<'a> From<&'a GpuVolume> for Light<'a> {
     fn from(emission: &'a GpuVolume) -> Self {
@@ -166,13 +155,11 @@ impl<'a> From<&'a GpuVolume> for Light<'a> {
     }
 }
 
-impl<'a> Light<'a> {
-    /// The volume sampled for light or density; its alpha is the neutral gas either way.
-    pub(crate) fn volume(self) -> &'a GpuVolume {
-        match self {
-            Light::Baked(emission) => emission,
-            Light::Fronts { density, .. } => density,
-        }
+/// The volume a light's rays sample for light or density; its alpha is the neutral gas either way.
+pub(crate) fn sampled(light: Light<'_>) -> &GpuVolume {
+    match light {
+        Light::Baked(emission) => emission,
+        Light::Fronts { density, .. } => density,
     }
 }
 

@@ -101,7 +101,7 @@ impl DisplayTarget {
 /// transmittance the GPU computes.
 #[derive(Debug, Clone, Copy)]
 pub struct StarsToDraw<'a> {
-    pub field: &'a [stars::Star],
+    pub field: &'a [stars::FieldStar],
     pub ionizing: &'a [nebula::Vec3],
 }
 
@@ -269,23 +269,23 @@ impl Gpu {
                 .map_or([0.0; 4], |m| [m.amount, m.light_norm, m.opacity_norm, m.texels_per_unit]),
             fronts: match light {
                 Light::Baked(_) => [0.0; 4],
-                Light::Fronts { fronts, .. } => [
+                Light::Fronts { bands, .. } => [
                     1.0,
                     params.fronts * nebula::render::fronts::FRONT_LENGTH,
-                    nebula::render::fronts::depth_cap(&fronts.bands),
-                    fronts.bands.sharpness,
+                    nebula::render::fronts::depth_cap(&bands),
+                    bands.sharpness,
                 ],
             },
             ramps: match light {
                 Light::Baked(_) => [[0.0; 4]; 2],
-                Light::Fronts { fronts, .. } => {
-                    let [h, o, s] = fronts.bands.ramps;
+                Light::Fronts { bands, .. } => {
+                    let [h, o, s] = bands.ramps;
                     [[h.a, h.b, o.a, o.b], [s.a, s.b, 0.0, 0.0]]
                 }
             },
             colours: match light {
                 Light::Baked(_) => [[0.0; 4]; 3],
-                Light::Fronts { fronts, .. } => fronts.bands.colours.map(|c| c.extend(0.0).to_array()),
+                Light::Fronts { bands, .. } => bands.colours.map(|c| c.extend(0.0).to_array()),
             },
         })
     }
@@ -316,7 +316,7 @@ impl Gpu {
         // Without fronts the depth binding is the emission again, unread.
         let depths = match light {
             Light::Baked(emission) => emission,
-            Light::Fronts { fronts, .. } => &fronts.depths,
+            Light::Fronts { depths, .. } => depths,
         };
         let d = &self.device;
         let uniform =
@@ -328,7 +328,7 @@ impl Gpu {
                 wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() },
                 wgpu::BindGroupEntry {
                     binding: 1,
-                    resource: wgpu::BindingResource::TextureView(&light.volume().view),
+                    resource: wgpu::BindingResource::TextureView(&crate::sampled(light).view),
                 },
                 wgpu::BindGroupEntry {
                     binding: 2,
@@ -480,7 +480,7 @@ impl Gpu {
                 self.encode_stars(
                     &mut encoder,
                     &target.pixels,
-                    light.volume(),
+                    crate::sampled(light),
                     view,
                     (target.width, target.height),
                     drawn,

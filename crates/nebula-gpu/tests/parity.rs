@@ -268,8 +268,9 @@ fn render_time_fronts_match_the_cpu() {
     let camera = Camera { eye: Vec3::new(0.3, 0.8, 2.4), ..Camera::default() };
     let cpu = nebula::render::fast::render(&volume, &camera, &params, &Silent).unwrap();
     let uploaded = gpu.upload(&density.0).unwrap();
-    let (_, fronts) = gpu.bake_keeping_depths(&uploaded, &emission_params).unwrap();
-    let on_gpu = gpu.render(Light::Fronts { density: &uploaded, fronts: &fronts }, &camera, &params).unwrap();
+    let (_, gpu_depths) = gpu.bake_keeping_depths(&uploaded, &emission_params).unwrap();
+    let light = Light::Fronts { density: &uploaded, depths: &gpu_depths, bands };
+    let on_gpu = gpu.render(light, &camera, &params).unwrap();
     let tone = preset.tone_params();
     let psnr = psnr_u8(
         &nebula::tonemap::to_rgb8(&cpu, &tone).unwrap(),

@@ -9,8 +9,7 @@ use std::sync::{Arc, Condvar, Mutex};
 use std::thread;
 use std::time::{Duration, Instant};
 
-use nebula::params::colour::LineColours;
-use nebula::render::fast::RenderVolume;
+use nebula::pipeline::{Lighting, Nebula, Options, Source};
 use nebula::{Camera, Density, EmissionParams, GasParams, Progress, RenderParams, Stage, ToneParams};
 
 /// How far the current background job is, readable from the UI thread.
@@ -91,10 +90,10 @@ pub enum SceneJob {
 
 /// What it hands back.
 pub enum SceneDone {
-    /// The gas, and the render volume where it was asked to bake.
-    Gas { density: Arc<Density>, volume: Option<Arc<RenderVolume>>, took: Duration },
-    /// A rebaked render volume.
-    Baked { volume: Arc<RenderVolume>, took: Duration },
+    /// The gas, and the nebula prepared from it where it was asked to bake.
+    Gas { density: Arc<Density>, nebula: Option<Arc<Nebula>>, took: Duration },
+    /// The nebula baked again from the gas already made.
+    Baked { nebula: Arc<Nebula>, took: Duration },
     /// The job failed; the old scene stays.
     Failed(String),
 }
@@ -140,30 +139,33 @@ fn merge_scene_jobs(waiting: SceneJob, newer: SceneJob) -> SceneJob {
 }
 
 fn scene_loop(jobs: &Latest<SceneJob>, send: &Sender<SceneDone>, progress: &JobProgress, wake: impl Fn()) {
-    let mut density: Option<Arc<Density>> = None;
+    // The gas last made, and its seed (the stars' field is the gas's seed's).
+    let mut gas: Option<(Arc<Density>, u64)> = None;
     loop {
         let job = jobs.take();
         let start = Instant::now();
         let done = match job {
-            SceneJob::Generate { gas, emission, bake, fronts } => match nebula::generate(&gas, progress) {
-                Ok(d) => {
-                    let d = Arc::new(d);
-                    density = Some(Arc::clone(&d));
-                    let volume = if bake {
-                        render_volume(&d, &emission, fronts, progress).map(Some)
-                    } else {
-                        Ok(None)
-                    };
-                    match volume {
-                        Ok(volume) => SceneDone::Gas { density: d, volume, took: start.elapsed() },
-                        Err(e) => SceneDone::Failed(e),
+            SceneJob::Generate { gas: params, emission, bake, fronts } => {
+                match nebula::generate(&params, progress) {
+                    Ok(d) => {
+                        let d = Arc::new(d);
+                        gas = Some((Arc::clone(&d), params.seed));
+                        let nebula = if bake {
+                            prepare(&d, params.seed, emission, fronts, progress).map(Some)
+                        } else {
+                            Ok(None)
+                        };
+                        match nebula {
+                            Ok(nebula) => SceneDone::Gas { density: d, nebula, took: start.elapsed() },
+                            Err(e) => SceneDone::Failed(e),
+                        }
                     }
+                    Err(e) => SceneDone::Failed(e.to_string()),
                 }
-                Err(e) => SceneDone::Failed(e.to_string()),
-            },
-            SceneJob::Rebake { emission, fronts } => match &density {
-                Some(d) => match render_volume(d, &emission, fronts, progress) {
-                    Ok(volume) => SceneDone::Baked { volume, took: start.elapsed() },
+            }
+            SceneJob::Rebake { emission, fronts } => match &gas {
+                Some((d, seed)) => match prepare(d, *seed, emission, fronts, progress) {
+                    Ok(nebula) => SceneDone::Baked { nebula, took: start.elapsed() },
                     Err(e) => SceneDone::Failed(e),
                 },
                 None => SceneDone::Failed("no gas to bake yet".into()),
@@ -177,59 +179,36 @@ fn scene_loop(jobs: &Latest<SceneJob>, send: &Sender<SceneDone>, progress: &JobP
     }
 }
 
-/// The render volume: baked light, or with `fronts` the density and depths for render-time fronts.
-fn render_volume(
-    density: &Density,
-    emission: &EmissionParams,
+/// The nebula of `density` lit by `emission` (with `fronts`, for render-time fronts), its stars
+/// the field of `seed` and the ionizing ones.
+fn prepare(
+    density: &Arc<Density>,
+    seed: u64,
+    emission: EmissionParams,
     fronts: bool,
     progress: &JobProgress,
-) -> Result<Arc<RenderVolume>, String> {
-    let volume = if fronts {
-        nebula::bake::bake_keeping_depths(density, emission, progress).and_then(|(_, depths)| {
-            RenderVolume::with_fronts(density, &depths, nebula::bake::Bands::of(emission))
-        })
-    } else {
-        nebula::bake(density, emission, progress).and_then(|baked| RenderVolume::new(&baked))
-    };
-    volume.map(Arc::new).map_err(|e| e.to_string())
+) -> Result<Arc<Nebula>, String> {
+    let lighting = Lighting { emission, auto_stars: 0, low_memory: false };
+    let source = Source::Made { density: Arc::clone(density), lighting };
+    let options = Options { fronts, framed: false, star_seed: Some(seed) };
+    Nebula::prepare(source, options, progress).map(Arc::new).map_err(|e| e.to_string())
 }
 
 /// A CPU frame request.
 pub struct FrameJob {
-    pub volume: Arc<RenderVolume>,
+    pub nebula: Arc<Nebula>,
     pub camera: Camera,
     pub params: RenderParams,
     pub tone: ToneParams,
-    /// Where the palette colours per pixel: how.
-    pub colours: Option<LineColours>,
-    /// The stars to draw over the frame.
-    pub stars: Option<StarRequest>,
+    /// Whether the stars are drawn over the frame.
+    pub stars: bool,
 }
 
-/// Stars to draw: the background field and where the ionizing stars are.
+/// Stars to draw on the GPU: the background field and where the ionizing stars are.
 #[derive(Debug, Clone)]
 pub struct StarRequest {
-    pub field: Arc<Vec<nebula::render::stars::Star>>,
+    pub field: Arc<Vec<nebula::render::stars::FieldStar>>,
     pub ionizing: Vec<nebula::Vec3>,
-}
-
-/// Draws `stars` into a CPU frame, the ionizing ones dimmed by `volume`'s gas.
-fn draw_stars(
-    image: &mut nebula::Image,
-    stars: &StarRequest,
-    volume: &RenderVolume,
-    job: &FrameJob,
-) -> nebula::Result<()> {
-    use nebula::render::stars;
-    let step = job.params.step;
-    let ionizing: Vec<(nebula::Vec3, f32)> = stars
-        .ionizing
-        .iter()
-        .map(|&p| (p, stars::transmittance_through(|q| volume.opacity_at(q), job.camera.eye, p, step)))
-        .collect();
-    let splats = stars::splats(&stars.field, &ionizing, &job.camera, image.width, image.height)?;
-    stars::draw_splats(image, &splats);
-    Ok(())
 }
 
 /// A finished CPU frame: 8-bit RGBA rows, and how long the ray casting took.
@@ -259,31 +238,20 @@ impl FrameWorker {
                 loop {
                     let job = jobs_w.take();
                     let start = Instant::now();
-                    let frame = nebula::render::fast::render_into(
-                        &job.volume,
-                        &job.camera,
-                        &job.params,
-                        nebula::sys::simd::active(),
-                        &nebula::Silent,
-                        &mut canvas,
-                    )
-                    .and_then(|_| {
-                        let image = &mut canvas.image;
-                        let took = start.elapsed();
-                        if let Some(colours) = &job.colours {
-                            nebula::tonemap::true_colour(image, colours);
-                        }
-                        if let Some(stars) = &job.stars {
-                            draw_stars(image, stars, &job.volume, &job)?;
-                        }
-                        let rgb = nebula::tonemap::to_rgb8(image, &job.tone)?;
-                        let mut rgba = Vec::with_capacity(rgb.len() / 3 * 4);
-                        for p in rgb.chunks_exact(3) {
-                            rgba.extend_from_slice(&[p[0], p[1], p[2], 255]);
-                        }
-                        Ok(Frame { size: [image.width as usize, image.height as usize], rgba, took })
-                    })
-                    .map_err(|e| e.to_string());
+                    let frame = job
+                        .nebula
+                        .render_into(&job.camera, &job.params, job.stars, &mut canvas, &nebula::Silent)
+                        .and_then(|()| {
+                            let image = &canvas.image;
+                            let took = start.elapsed();
+                            let rgb = nebula::tonemap::to_rgb8(image, &job.tone)?;
+                            let mut rgba = Vec::with_capacity(rgb.len() / 3 * 4);
+                            for p in rgb.chunks_exact(3) {
+                                rgba.extend_from_slice(&[p[0], p[1], p[2], 255]);
+                            }
+                            Ok(Frame { size: [image.width as usize, image.height as usize], rgba, took })
+                        })
+                        .map_err(|e| e.to_string());
                     if send.send(frame).is_err() {
                         return;
                     }

@@ -40,6 +40,9 @@ pub enum Error {
         /// What is wrong and what was expected.
         reason: String,
     },
+    /// A job refused before any work, already worded as one line that names the option at
+    /// fault (`--low-memory: cannot stream with --gpu; ...`, `--size 1024: the job needs ...`).
+    Refused(String),
 }
 
 /// The library's result type.
@@ -49,6 +52,16 @@ impl Error {
     /// Shorthand for [`Error::InvalidParameter`].
     pub fn invalid(name: &'static str, expected: impl Into<String>, got: impl fmt::Display) -> Self {
         Error::InvalidParameter { name, expected: expected.into(), got: compact_numbers(&got.to_string()) }
+    }
+
+    /// Shorthand for [`Error::Refused`].
+    pub fn refused(line: impl Into<String>) -> Self {
+        Error::Refused(line.into())
+    }
+
+    /// This error prefixed with the option that named its input (`--density FILE: ...`).
+    pub fn for_option(self, option: &str) -> Self {
+        Error::Refused(format!("{option} {self}"))
     }
 
     pub(crate) fn format(path: impl Into<PathBuf>, reason: impl Into<String>) -> Self {
@@ -86,6 +99,7 @@ impl fmt::Display for Error {
             }
             Error::Io { path, source } => write!(f, "{}: {source}", path.display()),
             Error::Format { path, reason } => write!(f, "{}: {reason}", path.display()),
+            Error::Refused(line) => f.write_str(line),
         }
     }
 }

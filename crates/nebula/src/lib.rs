@@ -39,6 +39,8 @@ pub mod skybox;
 pub mod io;
 pub mod memory;
 
+pub mod pipeline;
+
 pub use bake::bake;
 pub use error::{Error, Result, human_bytes};
 pub use gas::generate;
@@ -48,6 +50,7 @@ pub use params::{
     BakeMethod, Camera, Caster, EmissionParams, GasParams, Model, Palette, PhysicalParams, Preset, Ramp,
     RenderParams, Scene, Star, StarPlacement, ToneMap, ToneParams,
 };
+pub use pipeline::Nebula;
 pub use render::Image;
 pub use render::reference::render;
 pub use sys::progress::{Progress, Silent, Stage};

@@ -1,5 +1,6 @@
 //! How much memory a job needs, so that a front end can refuse it before allocating anything.
 
+use crate::error::{Error, Result, human_bytes};
 use crate::grid::volume_bytes;
 use crate::io::nrrd::VolumeKind;
 use crate::render::fast::RenderVolume;
@@ -34,6 +35,33 @@ pub enum Peak {
     /// A density going through the physical model's bake for this many stars
     /// (`bake::photoionization`): its per-voxel fields and one star's octant boxes.
     Ionizing(usize),
+}
+
+/// Refuses a job, before it allocates, whose peak (the largest of its `phases` on volumes of
+/// side `size`, with an image of `image`) exceeds the memory available now (`sys::sysmem`).
+/// `what` names the input that sets the size (`--size 512`), for the one-line refusal.
+pub fn check_fits(
+    size: usize,
+    phases: &[Peak],
+    image: Option<(u32, u32)>,
+    what: impl Fn() -> String,
+) -> Result<()> {
+    let need = phases.iter().map(|&p| job_bytes(size, p, image)).try_fold(0u64, |m, b| Some(m.max(b?)));
+    let Some(need) = need else {
+        return Err(Error::refused(format!(
+            "{}: the volumes would need more memory than any machine has",
+            what()
+        )));
+    };
+    match crate::sys::sysmem::available_bytes() {
+        Some(available) if need > available => Err(Error::refused(format!(
+            "{}: the job needs {} of memory but only {} is available",
+            what(),
+            human_bytes(need),
+            human_bytes(available)
+        ))),
+        _ => Ok(()),
+    }
 }
 
 /// A density, its depths toward the stars and the fast caster's copy of both.

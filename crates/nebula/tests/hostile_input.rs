@@ -204,8 +204,9 @@ fn renders_refuse_wild_cameras_and_steps() {
     // Wild emission values are rendered and framed, not panicked over.
     for &w in &WILD {
         let wild = Emission(uniform([w, 1.0, w, w]));
-        let _ = nebula::render::framing::frame(&wild, &Camera::default(), w);
-        let _ = nebula::render::framing::frame(&emission, &Camera::default(), w);
+        let _ = nebula::render::framing::frame(nebula::render::Light::Baked(&wild), &Camera::default(), w);
+        let _ =
+            nebula::render::framing::frame(nebula::render::Light::Baked(&emission), &Camera::default(), w);
         let t = nebula::render::stars::transmittance(&wild, Vec3::splat(w), Vec3::ZERO, w);
         assert!(t.is_nan() || (0.0..=1.0).contains(&t), "{w}: {t}");
         let _ = nebula::render::stars::blackbody_rgb(w);

@@ -4,8 +4,10 @@
 use std::path::{Path, PathBuf};
 
 /// The layers, lowest first. A module may import from its own layer and those before it.
-const LAYERS: &[&str] =
-    &["error", "sys", "grid", "params", "gas", "bake", "render", "tonemap", "skybox", "io", "memory"];
+const LAYERS: &[&str] = &[
+    "error", "sys", "grid", "params", "gas", "bake", "render", "tonemap", "skybox", "io", "memory",
+    "pipeline",
+];
 
 /// Where the crate root's re-exports come from.
 fn layer_of_reexport(name: &str) -> Option<&'static str> {
@@ -21,6 +23,7 @@ fn layer_of_reexport(name: &str) -> Option<&'static str> {
         "tonemap" => "tonemap",
         "io" => "io",
         "memory" => "memory",
+        "Nebula" | "pipeline" => "pipeline",
         "Vec3" | "Vec4" => "error", // glam's, below everything
         other => return LAYERS.iter().copied().find(|l| *l == other),
     })

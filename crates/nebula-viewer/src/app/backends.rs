@@ -7,9 +7,9 @@ use std::time::{Duration, Instant};
 use eframe::egui_wgpu;
 use eframe::wgpu;
 use nebula::params::colour::LineColours;
-use nebula::render::fast::RenderVolume;
+use nebula::pipeline::Nebula;
 use nebula::{Camera, RenderParams, ToneParams};
-use nebula_gpu::{DisplayTarget, Gpu, GpuFronts, GpuVolume};
+use nebula_gpu::{DisplayTarget, Gpu, GpuVolume};
 
 use crate::engine::{FrameJob, FrameWorker, StarRequest};
 
@@ -26,14 +26,16 @@ pub(super) struct GpuEngine {
     pub(super) generate_on_gpu: bool,
     pub(super) density: Option<GpuVolume>,
     pub(super) emission: Option<GpuVolume>,
-    /// The depths for render-time fronts, baked with the emission.
-    fronts: Option<GpuFronts>,
+    /// The depths for render-time fronts, baked with the emission, and the bands they were
+    /// baked for.
+    fronts: Option<(GpuVolume, nebula::bake::Bands)>,
     target: Option<(DisplayTarget, egui::TextureId)>,
 }
 
 pub(super) struct CpuEngine {
     frames: FrameWorker,
-    pub(super) volume: Option<Arc<RenderVolume>>,
+    /// The nebula the frames are cast from.
+    pub(super) nebula: Option<Arc<Nebula>>,
     texture: Option<egui::TextureHandle>,
     /// A frame has been asked for and not yet come back.
     pub(super) pending: bool,
@@ -86,7 +88,7 @@ impl Engine {
             }
             None => Engine::Cpu(CpuEngine {
                 frames: FrameWorker::spawn(wake),
-                volume: None,
+                nebula: None,
                 texture: None,
                 pending: false,
             }),
@@ -133,7 +135,10 @@ impl GpuEngine {
         let baked = if params.model == nebula::Model::Physical {
             self.gpu.bake(&density, params).map(|emission| (emission, None))
         } else {
-            self.gpu.bake_keeping_depths(&density, params).map(|(emission, fronts)| (emission, Some(fronts)))
+            let bands = nebula::bake::Bands::of(params);
+            self.gpu
+                .bake_keeping_depths(&density, params)
+                .map(|(emission, depths)| (emission, Some((depths, bands))))
         };
         self.density = Some(density);
         (self.emission, self.fronts) = baked.map(|(emission, fronts)| (Some(emission), fronts))?;
@@ -171,8 +176,8 @@ impl GpuEngine {
                     .gpu
                     .render_to(
                         match (&self.density, &self.fronts) {
-                            (Some(density), Some(fronts)) if request.params.fronts > 0.0 => {
-                                nebula_gpu::Light::Fronts { density, fronts }
+                            (Some(density), Some((depths, bands))) if request.params.fronts > 0.0 => {
+                                nebula_gpu::Light::Fronts { density, depths, bands: *bands }
                             }
                             _ => nebula_gpu::Light::Baked(emission),
                         },
@@ -228,17 +233,12 @@ impl CpuEngine {
         }
         if request.wanted
             && !self.pending
-            && let Some(volume) = &self.volume
+            && let Some(nebula) = &self.nebula
         {
-            let FrameRequest { camera, params, tone, colours, stars, .. } = request;
-            self.frames.request(FrameJob {
-                volume: Arc::clone(volume),
-                camera,
-                params,
-                tone,
-                colours,
-                stars,
-            });
+            // The nebula colours its channels and draws its stars itself.
+            let FrameRequest { camera, params, tone, stars, .. } = request;
+            let stars = stars.is_some();
+            self.frames.request(FrameJob { nebula: Arc::clone(nebula), camera, params, tone, stars });
             self.pending = true;
             out.served = true;
         }

@@ -70,7 +70,7 @@ pub struct ViewerApp {
     dragging_star: Option<usize>,
     /// Whether stars are drawn, and the background field of the seed it was made for.
     draw_stars: bool,
-    star_field: Option<(u64, Arc<Vec<nebula::render::stars::Star>>)>,
+    star_field: Option<(u64, Arc<Vec<nebula::render::stars::FieldStar>>)>,
     ready: bool,
     frames: Option<u32>,
     /// With --frames: degrees the camera orbits after each frame.
@@ -196,7 +196,7 @@ impl ViewerApp {
     fn collect(&mut self) {
         while let Some(done) = self.scenes.poll() {
             match done {
-                SceneDone::Gas { density, volume, took } => {
+                SceneDone::Gas { density, nebula, took } => {
                     match &mut self.engine {
                         Engine::Gpu(g) => {
                             let result =
@@ -209,7 +209,7 @@ impl ViewerApp {
                             }
                         }
                         Engine::Cpu(c) => {
-                            c.volume = volume;
+                            c.nebula = nebula;
                             self.error = None;
                         }
                     }
@@ -217,9 +217,9 @@ impl ViewerApp {
                     self.ready = true;
                     self.dirty.frame = true;
                 }
-                SceneDone::Baked { volume, took } => {
+                SceneDone::Baked { nebula, took } => {
                     if let Engine::Cpu(c) = &mut self.engine {
-                        c.volume = Some(volume);
+                        c.nebula = Some(nebula);
                     }
                     self.error = None;
                     self.status_line(format!("baked in {:.0} ms", took.as_secs_f64() * 1e3));

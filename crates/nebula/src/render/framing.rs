@@ -8,6 +8,7 @@ use rayon::prelude::*;
 use crate::bake::Bands;
 use crate::grid::{Density, Emission, Volume};
 use crate::params::Camera;
+use crate::render::light::{Light, LightRef};
 
 /// The smallest radius framed, in cube units: a star that lights only a dot is shown in its
 /// surroundings, not magnified.
@@ -123,23 +124,16 @@ fn extent_of<T>(
     Some((centre, radius))
 }
 
-/// `camera` moved to frame the light of `emission` in an image of width/height `aspect`; the
-/// camera itself where there is no light. Deterministic whatever the thread count: the sums are
-/// taken slice by slice and combined in order, and the maximum is exact.
-pub fn frame(emission: &Emission, camera: &Camera, aspect: f32) -> Camera {
-    frame_extent(light_extent(emission), camera, aspect)
-}
-
-/// [`frame`] for the light of render-time fronts ([`fronts_extent`]): the same camera as the
-/// emission volume they bake would give.
-pub fn frame_fronts(
-    density: &Density,
-    depths: &[f32],
-    bands: &Bands,
-    camera: &Camera,
-    aspect: f32,
-) -> Camera {
-    frame_extent(fronts_extent(density, depths, bands), camera, aspect)
+/// `camera` moved to frame `light` in an image of width/height `aspect`; the camera itself
+/// where there is no light. Baked light and the render-time fronts that bake it give the same
+/// camera. Deterministic whatever the thread count: the sums are taken slice by slice and
+/// combined in order, and the maximum is exact.
+pub fn frame(light: LightRef, camera: &Camera, aspect: f32) -> Camera {
+    let extent = match light {
+        Light::Baked(emission) => light_extent(emission),
+        Light::Fronts { density, depths, bands } => fronts_extent(density, depths, &bands),
+    };
+    frame_extent(extent, camera, aspect)
 }
 
 fn frame_extent(extent: Option<(Vec3, f32)>, camera: &Camera, aspect: f32) -> Camera {
@@ -179,7 +173,7 @@ mod tests {
         assert!((found - centre).length() < 0.03, "{found}");
         // Nine tenths of a uniform ball's light lies within 0.9^(1/3) of its radius.
         assert!((radius - 0.4 * 0.9f32.cbrt()).abs() < 0.04, "{radius}");
-        let camera = frame(&emission, &Camera::default(), 4.0 / 3.0);
+        let camera = frame(Light::Baked(&emission), &Camera::default(), 4.0 / 3.0);
         assert_eq!(camera.target, found);
         // Same direction of view, and the ball's angular radius is FILL of the half field of view.
         let before = (Camera::default().eye - Camera::default().target).normalize();
@@ -192,8 +186,9 @@ mod tests {
 
     #[test]
     fn a_speck_of_light_is_not_magnified() {
-        let speck = frame(&ball(Vec3::ZERO, 0.1), &Camera::default(), 1.0);
-        let ball = frame(&ball(Vec3::ZERO, MIN_RADIUS / 0.9f32.cbrt()), &Camera::default(), 1.0);
+        let speck = frame(Light::Baked(&ball(Vec3::ZERO, 0.1)), &Camera::default(), 1.0);
+        let ball =
+            frame(Light::Baked(&ball(Vec3::ZERO, MIN_RADIUS / 0.9f32.cbrt())), &Camera::default(), 1.0);
         let distance = |c: &Camera| (c.eye - c.target).length();
         assert!((distance(&speck) - distance(&ball)).abs() < 0.1 * distance(&ball));
     }
@@ -201,11 +196,11 @@ mod tests {
     #[test]
     fn a_narrow_image_frames_by_its_width_and_darkness_changes_nothing() {
         let emission = ball(Vec3::ZERO, 0.5);
-        let wide = frame(&emission, &Camera::default(), 2.0);
-        let narrow = frame(&emission, &Camera::default(), 0.5);
+        let wide = frame(Light::Baked(&emission), &Camera::default(), 2.0);
+        let narrow = frame(Light::Baked(&emission), &Camera::default(), 0.5);
         assert!((narrow.eye - narrow.target).length() > (wide.eye - wide.target).length());
         let dark = Emission(Volume::try_zeroed(16).unwrap());
-        assert_eq!(frame(&dark, &Camera::default(), 1.0), Camera::default());
+        assert_eq!(frame(Light::Baked(&dark), &Camera::default(), 1.0), Camera::default());
     }
 
     #[test]
@@ -216,7 +211,7 @@ mod tests {
         )
         .unwrap();
         let emission = crate::bake(&gas, &crate::EmissionParams::default(), &crate::Silent).unwrap();
-        crate::sys::same_on_one_thread_and_three(|| frame(&emission, &Camera::default(), 1.5));
+        crate::sys::same_on_one_thread_and_three(|| frame(Light::Baked(&emission), &Camera::default(), 1.5));
     }
 
     #[test]
@@ -229,7 +224,8 @@ mod tests {
         assert_eq!(fronts_extent(&density, &depths, &bands), light_extent(&emission));
         assert!(light_extent(&emission).is_some());
         let camera = Camera::default();
-        assert_eq!(frame_fronts(&density, &depths, &bands, &camera, 1.5), frame(&emission, &camera, 1.5));
+        let fronts = Light::Fronts { density: &density, depths: &depths[..], bands };
+        assert_eq!(frame(fronts, &camera, 1.5), frame(Light::Baked(&emission), &camera, 1.5));
         // Depths that do not fit the density frame nothing.
         assert_eq!(fronts_extent(&density, &depths[1..], &bands), None);
     }

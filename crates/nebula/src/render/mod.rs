@@ -7,9 +7,11 @@ pub mod fast;
 pub mod framing;
 pub mod fronts;
 mod image;
+pub mod light;
 pub mod reference;
 mod sampling;
 pub mod stars;
 
 pub use image::{Image, image_bytes};
+pub use light::{CpuLight, Light, LightRef};
 pub use sampling::{ALPHA_PER_STEP, Blend, COLOUR_PER_STEP, jitter_offset, sample_count};

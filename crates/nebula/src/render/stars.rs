@@ -38,7 +38,7 @@ pub const PSF_SIGMA: f32 = 0.7;
 /// One background star: a direction on the sky, its light, its colour (linear RGB, brightest
 /// channel 1).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Star {
+pub struct FieldStar {
     /// Unit direction from the eye.
     pub direction: Vec3,
     /// Linear light summed over the point-spread function.
@@ -50,7 +50,7 @@ pub struct Star {
 /// The background star field of `seed`: [`FIELD_STARS`] stars uniform over the sky, magnitudes
 /// from the count slope, temperatures log-uniform from 3,000 to 15,000 K weighted to the cool
 /// end as in the solar neighbourhood.
-pub fn star_field(seed: u64) -> Vec<Star> {
+pub fn star_field(seed: u64) -> Vec<FieldStar> {
     let mut rng = SplitMix64::new(seed ^ 0x5354_4152_4649_454c); // "STARFIEL"
     let norm = 10f32.powf(COUNT_SLOPE * FAINTEST) - 1.0;
     (0..FIELD_STARS)
@@ -64,7 +64,7 @@ pub fn star_field(seed: u64) -> Vec<Star> {
             let m = (1.0 + rng.next_f32() * norm).log10() / COUNT_SLOPE;
             let flux = BRIGHTEST_FLUX * 10f32.powf(-0.4 * m);
             let kelvin = 3000.0 * 5f32.powf(rng.next_f32() * rng.next_f32());
-            Star { direction, flux, colour: blackbody_rgb(kelvin) }
+            FieldStar { direction, flux, colour: blackbody_rgb(kelvin) }
         })
         .collect()
 }
@@ -129,7 +129,7 @@ pub fn psf(at: (f32, f32), i: i64, j: i64) -> f32 {
 /// Every star of the field and every ionizing star (with its transmittance) as the image of
 /// `camera` receives them, field first, each list in order.
 pub fn splats(
-    field: &[Star],
+    field: &[FieldStar],
     ionizing: &[(Vec3, f32)],
     camera: &Camera,
     width: u32,
@@ -175,7 +175,7 @@ pub fn draw_splats(image: &mut Image, splats: &[Splat]) {
 }
 
 /// Draws the background field behind the nebula: each star dimmed by the opacity of its pixel.
-pub fn draw_field(image: &mut Image, field: &[Star], camera: &Camera) -> Result<()> {
+pub fn draw_field(image: &mut Image, field: &[FieldStar], camera: &Camera) -> Result<()> {
     let splats = splats(field, &[], camera, image.width, image.height)?;
     draw_splats(image, &splats);
     Ok(())
@@ -270,7 +270,7 @@ mod tests {
     #[test]
     fn a_star_lands_where_its_direction_points_and_dust_dims_it() {
         let camera = Camera { eye: Vec3::new(0.0, 0.0, 3.0), target: Vec3::ZERO, ..Camera::default() };
-        let star = Star { direction: Vec3::NEG_Z, flux: 1.0, colour: [1.0, 1.0, 1.0] };
+        let star = FieldStar { direction: Vec3::NEG_Z, flux: 1.0, colour: [1.0, 1.0, 1.0] };
         let mut clear = black(41, 31, 0.0);
         draw_field(&mut clear, &[star], &camera).unwrap();
         // The centre pixel holds the peak; the PSF sums to about the flux.
@@ -283,7 +283,7 @@ mod tests {
         assert!((dusty.pixel(20, 15)[0] - 0.25 * centre).abs() < 1e-6);
         // Behind the eye: nothing.
         let mut behind = black(41, 31, 0.0);
-        draw_field(&mut behind, &[Star { direction: Vec3::Z, ..star }], &camera).unwrap();
+        draw_field(&mut behind, &[FieldStar { direction: Vec3::Z, ..star }], &camera).unwrap();
         assert!(behind.pixels.iter().all(|p| p[0] == 0.0));
     }
 

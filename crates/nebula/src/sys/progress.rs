@@ -1,5 +1,7 @@
 //! Progress reporting without IO: the library says how far it is, a front end decides how to show it.
 
+use std::time::{Duration, Instant};
+
 /// A pipeline stage, as reported to [`Progress::start`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[non_exhaustive]
@@ -44,6 +46,23 @@ pub trait Progress: Sync {
     }
     /// The stage is over.
     fn finish(&self) {}
+    /// A named step of a job (`generate`, `bake`, `frame`, `stars`) took `took`: front ends show
+    /// these as timings.
+    fn step_took(&self, name: &'static str, took: Duration) {
+        let _ = (name, took);
+    }
+    /// Something worth telling about the job: a star as placed, the camera as framed, the device.
+    fn note(&self, name: &'static str, text: String) {
+        let _ = (name, text);
+    }
+}
+
+/// Runs `work` as the named step of a job, telling `progress` how long it took.
+pub fn timed<T>(progress: &dyn Progress, name: &'static str, work: impl FnOnce() -> T) -> T {
+    let start = Instant::now();
+    let out = work();
+    progress.step_took(name, start.elapsed());
+    out
 }
 
 /// Reports nothing.

@@ -1,0 +1,343 @@
+//! The library as a product: a [`Nebula`] is a scene prepared once — its gas generated or read,
+//! its stars placed, its light baked (or for render-time fronts only the depths), the fast
+//! caster's copy made, on the CPU or on a [`Device`] — and then rendered from any camera: stills,
+//! skybox faces, animation frames. The command line and the viewer render through it.
+//!
+//! ```
+//! use nebula::pipeline::{Nebula, Options, Source};
+//! use nebula::{Camera, Preset, RenderParams, Silent};
+//! let preset = Preset::Default;
+//! let source = Source::of_preset(preset, nebula::GasParams { size: 16, ..preset.gas() });
+//! let nebula = Nebula::prepare(source, Options::of_preset(preset, 5), &Silent)?;
+//! let params = RenderParams { width: 8, height: 6, ..preset.render_params() };
+//! let camera = nebula.frame(&Camera::default(), 8.0 / 6.0, &Silent);
+//! let image = nebula.render(&camera, &params, &Silent)?;
+//! assert_eq!(image.pixels.len(), 48);
+//! # Ok::<(), nebula::Error>(())
+//! ```
+
+pub mod device;
+mod source;
+mod stars;
+pub mod still;
+
+use glam::Vec3;
+
+pub use device::Device;
+pub use source::{Lighting, STREAM_ABOVE, Source, Unstreamable, placed_stars, streams_unless};
+
+use crate::error::{Error, Result};
+use crate::grid::Emission;
+use crate::params::colour::LineColours;
+use crate::params::{Camera, EmissionParams, GasParams, Preset, RenderParams};
+use crate::render::Image;
+use crate::render::fast::{self, Canvas, RenderVolume};
+use crate::render::framing;
+use crate::render::light::{CpuLight, Light};
+use crate::skybox::{self, Apron, FaceFrame};
+use crate::sys::progress::{Progress, timed};
+use stars::DrawnStars;
+
+/// What a nebula is prepared for, beside its source.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Options {
+    /// Render-time fronts (`RenderParams::fronts` above 0): only the depths are baked, and the
+    /// caster applies the bands at every sample.
+    pub fronts: bool,
+    /// The camera will be framed on the light ([`Nebula::frame`]): the light is kept for it, and
+    /// the volumes are not streamed.
+    pub framed: bool,
+    /// Stars drawn into the pictures: the background field of this seed and the ionizing stars.
+    pub star_seed: Option<u64>,
+}
+
+impl Options {
+    /// What a preset prepares for, with the gas of `seed`.
+    pub fn of_preset(preset: Preset, seed: u64) -> Options {
+        Options {
+            fronts: preset.render_params().fronts > 0.0,
+            framed: preset.framing(),
+            star_seed: preset.stars().then_some(seed),
+        }
+    }
+}
+
+impl Source {
+    /// The gas `gas` lit as `preset` lights it.
+    pub fn of_preset(preset: Preset, gas: GasParams) -> Source {
+        Source::generate(gas, Lighting::of_preset(preset))
+    }
+}
+
+/// A nebula ready to render from any camera.
+pub struct Nebula {
+    caster: Caster,
+    colours: Option<LineColours>,
+    stars: Option<DrawnStars>,
+    /// The bake's parameters with the stars as placed (none for a read emission volume).
+    emission: Option<EmissionParams>,
+}
+
+impl std::fmt::Debug for Nebula {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let on = match &self.caster {
+            Caster::Cpu { .. } => "cpu",
+            Caster::Device { .. } => "device",
+        };
+        f.debug_struct("Nebula").field("on", &on).field("emission", &self.emission).finish_non_exhaustive()
+    }
+}
+
+// One per nebula: the variants' sizes do not matter.
+#[allow(clippy::large_enum_variant)]
+/// What casts the rays, and the light kept beside it for framing and for dimming the ionizing
+/// stars (what the caster holds is quantised; these read the light as baked).
+enum Caster {
+    Cpu {
+        volume: RenderVolume,
+        /// None where the volumes were streamed: the stars are then dimmed through `volume`.
+        light: Option<CpuLight>,
+    },
+    Device {
+        caster: Box<dyn DeviceCaster>,
+        /// The light read back (at the device's precision), where framing or the ionizing stars
+        /// need it.
+        read_back: Option<Emission>,
+    },
+}
+
+/// A device holding a nebula's light, its type forgotten once prepared.
+trait DeviceCaster: Send + Sync {
+    fn cast(&self, camera: &Camera, params: &RenderParams) -> Result<Image>;
+}
+
+/// The light on device `D`: the emission, and for render-time fronts the density and depths.
+struct OnDevice<D: Device> {
+    device: D,
+    emission: D::Volume,
+    fronts: Option<(D::Volume, D::Volume, crate::bake::Bands)>,
+}
+
+impl<D: Device> DeviceCaster for OnDevice<D> {
+    fn cast(&self, camera: &Camera, params: &RenderParams) -> Result<Image> {
+        let light = match &self.fronts {
+            Some((density, depths, bands)) => Light::Fronts { density, depths, bands: *bands },
+            None => Light::Baked(&self.emission),
+        };
+        self.device.render(light, camera, params)
+    }
+}
+
+impl Nebula {
+    /// Prepares `source` on the CPU: baked (with fronts, only the depths) and copied for the fast
+    /// caster, or generated, baked and copied slice by slice where the volumes stream
+    /// ([`Source::streams`]).
+    pub fn prepare(source: Source, options: Options, progress: &dyn Progress) -> Result<Nebula> {
+        let fronts = options.fronts && !source.is_physical();
+        let colours = source.line_colours();
+        if source.streams(fronts, options.framed, false)? {
+            let streamed = source.streamed_bake(progress)?;
+            let params = streamed.params().clone();
+            let volume = timed(progress, "prepare", || RenderVolume::from_streamed(streamed, progress))?;
+            let stars = options.star_seed.map(|seed| DrawnStars::new(seed, positions(&params)));
+            let caster = Caster::Cpu { volume, light: None };
+            return Ok(Nebula { caster, colours, stars, emission: Some(params) });
+        }
+        let (light, emission) = source.light(progress, fronts)?;
+        let volume = timed(progress, "prepare", || match &light {
+            Light::Baked(emission) => RenderVolume::new(emission),
+            Light::Fronts { density, depths, bands } => RenderVolume::with_fronts(density, depths, *bands),
+        })?;
+        let stars = options
+            .star_seed
+            .map(|seed| DrawnStars::new(seed, emission.as_ref().map_or(Vec::new(), positions)));
+        Ok(Nebula { caster: Caster::Cpu { volume, light: Some(light) }, colours, stars, emission })
+    }
+
+    /// Prepares `source` on `device`: gas generated there (or read on the CPU and uploaded),
+    /// the stars placed on the CPU from a copy read back, the light baked there. The light is read
+    /// back where framing or the ionizing stars need it.
+    pub fn prepare_on<D: Device>(
+        device: D,
+        source: Source,
+        options: Options,
+        progress: &dyn Progress,
+    ) -> Result<Nebula> {
+        progress.note("gpu", device.describe());
+        let fronts = options.fronts && !source.is_physical();
+        let colours = source.line_colours();
+        // The density and the bake's parameters, or a read emission volume.
+        let (density, params) = match source {
+            Source::Generate { gas, lighting } => {
+                let density = timed(progress, "generate", || device.generate(&gas))?;
+                // The star is placed from the gas on the CPU: read it back.
+                let params = if lighting.auto_stars > 0 {
+                    let cpu = timed(progress, "download", || device.download(&density))?;
+                    lighting.place(&crate::grid::Density(cpu), progress)
+                } else {
+                    lighting.emission
+                };
+                (density, Some(params))
+            }
+            source @ Source::Emission { .. } => {
+                let (light, _) = source.light(progress, false)?;
+                let Light::Baked(emission) = light else { unreachable!("an emission file is baked light") };
+                (timed(progress, "upload", || device.upload(&emission.0))?, None)
+            }
+            source => {
+                let (density, params) = source.density(progress)?.expect("a density source");
+                (timed(progress, "upload", || device.upload(&density.0))?, Some(params))
+            }
+        };
+        let (emission, fronts) = match &params {
+            None => (density, None),
+            Some(params) if fronts => {
+                let (emission, depths) =
+                    timed(progress, "bake", || device.bake_keeping_depths(&density, params))?;
+                (emission, Some((density, depths, crate::bake::Bands::of(params))))
+            }
+            Some(params) => (timed(progress, "bake", || device.bake(&density, params))?, None),
+        };
+        let ionizing = params.as_ref().map_or(Vec::new(), positions);
+        // (The background field alone needs nothing read back; the ionizing stars need the gas.)
+        let read_back = if options.framed || (options.star_seed.is_some() && !ionizing.is_empty()) {
+            Some(Emission(timed(progress, "download", || device.download(&emission))?))
+        } else {
+            None
+        };
+        timed(progress, "prepare", || ());
+        let stars = options.star_seed.map(|seed| DrawnStars::new(seed, ionizing));
+        let caster = Caster::Device { caster: Box::new(OnDevice { device, emission, fronts }), read_back };
+        Ok(Nebula { caster, colours, stars, emission: params })
+    }
+
+    /// The bake's parameters with the stars as placed (none for a read emission volume): what a
+    /// saved scene holds.
+    pub fn emission(&self) -> Option<&EmissionParams> {
+        self.emission.as_ref()
+    }
+
+    /// The fast caster's copy of the light, where the nebula is on the CPU.
+    pub fn render_volume(&self) -> Option<&RenderVolume> {
+        match &self.caster {
+            Caster::Cpu { volume, .. } => Some(volume),
+            Caster::Device { .. } => None,
+        }
+    }
+
+    /// `camera` moved to frame the light (`render::framing`), in an image of width/height
+    /// `aspect`; the same camera from either caster. A nebula prepared without
+    /// [`Options::framed`] may have no light to frame from, and keeps the camera.
+    pub fn frame(&self, camera: &Camera, aspect: f32, progress: &dyn Progress) -> Camera {
+        let light = match &self.caster {
+            Caster::Cpu { light: Some(light), .. } => light.as_ref(),
+            Caster::Device { read_back: Some(emission), .. } => Light::Baked(emission),
+            // Streamed volumes are never framed (`Source::streams`).
+            _ => return camera.clone(),
+        };
+        let framed = timed(progress, "frame", || framing::frame(light, camera, aspect));
+        let (e, t) = (framed.eye, framed.target);
+        progress
+            .note("camera", format!("eye {},{},{} target {},{},{} (framed)", e.x, e.y, e.z, t.x, t.y, t.z));
+        framed
+    }
+
+    /// Casts the rays of `camera`: the linear image before colour and stars.
+    pub fn cast(&self, camera: &Camera, params: &RenderParams, progress: &dyn Progress) -> Result<Image> {
+        match &self.caster {
+            Caster::Cpu { volume, .. } => {
+                let mut canvas = Canvas::default();
+                fast::render_into(volume, camera, params, crate::sys::simd::active(), progress, &mut canvas)?;
+                Ok(canvas.image)
+            }
+            Caster::Device { caster, .. } => caster.cast(camera, params),
+        }
+    }
+
+    /// [`Nebula::cast`] into `canvas`, whose buffers are kept from frame to frame (the viewer's
+    /// frames); then [`Nebula::finish`]es it, with the stars where `stars` asks. On the CPU only.
+    pub fn render_into(
+        &self,
+        camera: &Camera,
+        params: &RenderParams,
+        stars: bool,
+        canvas: &mut Canvas,
+        progress: &dyn Progress,
+    ) -> Result<()> {
+        let Caster::Cpu { volume, .. } = &self.caster else {
+            return Err(Error::refused("a canvas is cast into on the CPU; this nebula is on a device"));
+        };
+        fast::render_into(volume, camera, params, crate::sys::simd::active(), progress, canvas)?;
+        self.finish_with(&mut canvas.image, camera, params.step, stars, progress)
+    }
+
+    /// Makes a cast image final: true colour where the palette asks, then the stars, each
+    /// ionizing star dimmed by the gas between it and the eye.
+    pub fn finish(
+        &self,
+        image: &mut Image,
+        camera: &Camera,
+        step: f32,
+        progress: &dyn Progress,
+    ) -> Result<()> {
+        self.finish_with(image, camera, step, true, progress)
+    }
+
+    /// [`Nebula::finish`], drawing the stars (where the nebula has them) only where `stars` asks.
+    fn finish_with(
+        &self,
+        image: &mut Image,
+        camera: &Camera,
+        step: f32,
+        stars: bool,
+        progress: &dyn Progress,
+    ) -> Result<()> {
+        if let Some(colours) = &self.colours {
+            timed(progress, "colour", || crate::tonemap::true_colour(image, colours));
+        }
+        let Some(stars) = self.stars.as_ref().filter(|_| stars) else { return Ok(()) };
+        timed(progress, "stars", || match &self.caster {
+            Caster::Cpu { light: Some(light), .. } => {
+                stars.draw(image, camera, step, Some(&|p| light.as_ref().opacity_at(p)))
+            }
+            Caster::Cpu { volume, light: None } => {
+                stars.draw(image, camera, step, Some(&|p| volume.opacity_at(p)))
+            }
+            Caster::Device { read_back: Some(emission), .. } => {
+                stars.draw(image, camera, step, Some(&|p| emission.0.sample(p).w))
+            }
+            Caster::Device { read_back: None, .. } => stars.draw(image, camera, step, None),
+        })
+    }
+
+    /// [`Nebula::cast`] and [`Nebula::finish`]: a still in linear light, ready to encode
+    /// ([`still::Still`]).
+    pub fn render(&self, camera: &Camera, params: &RenderParams, progress: &dyn Progress) -> Result<Image> {
+        let mut image = self.cast(camera, params, progress)?;
+        self.finish(&mut image, camera, params.step, progress)?;
+        Ok(image)
+    }
+
+    /// One face of the sky seen from `eye` (`skybox`), `size` pixels a side with `apron` more
+    /// around it, mirrored where the engine's face is: `params`' size is the face's with its
+    /// apron.
+    pub fn render_face(
+        &self,
+        face: &FaceFrame,
+        eye: Vec3,
+        (size, apron): (u32, Apron),
+        params: &RenderParams,
+        progress: &dyn Progress,
+    ) -> Result<Image> {
+        let (camera, mirrored) = face.camera(eye, size, apron);
+        let mut image = self.render(&camera, params, progress)?;
+        if mirrored {
+            skybox::mirror(&mut image);
+        }
+        Ok(image)
+    }
+}
+
+fn positions(params: &EmissionParams) -> Vec<Vec3> {
+    params.stars.iter().map(|s| s.position).collect()
+}
