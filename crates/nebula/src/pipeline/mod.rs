@@ -3,18 +3,7 @@
 //! caster's copy made, on the CPU or on a [`Device`] — and then rendered from any camera: stills,
 //! skybox faces, animation frames. The command line and the viewer render through it.
 //!
-//! ```
-//! use nebula::pipeline::{Nebula, Options, Source};
-//! use nebula::{Camera, Preset, RenderParams, Silent};
-//! let preset = Preset::Default;
-//! let source = Source::of_preset(preset, nebula::GasParams { size: 16, ..preset.gas() });
-//! let nebula = Nebula::prepare(source, Options::of_preset(preset, 5), &Silent)?;
-//! let params = RenderParams { width: 8, height: 6, ..preset.render_params() };
-//! let camera = nebula.frame(&Camera::default(), 8.0 / 6.0, &Silent);
-//! let image = nebula.render(&camera, &params, &Silent)?;
-//! assert_eq!(image.pixels.len(), 48);
-//! # Ok::<(), nebula::Error>(())
-//! ```
+//! The crate's documentation and `examples/quickstart.rs` show it whole.
 
 pub mod device;
 mod source;
