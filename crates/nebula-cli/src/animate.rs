@@ -7,11 +7,11 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdin, Command, Stdio};
 use std::time::Instant;
 
+use nebula::Scene;
 use nebula::io::AtomicFile;
 use nebula::memory::{self, Peak};
 use nebula::params::animation::Moment;
-use nebula::pipeline::{Lighting, Options, Source, streams_unless};
-use nebula::{Camera, Scene, Vec3};
+use nebula::pipeline::{Animated, Lighting, Options, streams_unless};
 
 use crate::args::AnimateArgs;
 use crate::config::{self, Opening};
@@ -101,22 +101,25 @@ pub fn run(args: AnimateArgs, given: &[String]) -> Result<(), Failure> {
     let report = Reporter::new(args.report.quiet, args.report.timings);
     let rays = u64::from(width) * u64::from(height) * u64::from(range.end - range.start);
     report.announce_cast(rays, scene.render.step, device.is_some());
-    let stars = |bake: &nebula::EmissionParams| bake.stars.iter().map(|s| s.position).collect::<Vec<_>>();
-    // Prepared once, or (where keys move the stars) from a density kept for every frame's bake.
-    let (mut prepared, kept) = if animation.moves_stars() {
-        (None, Some(source.density(&report)?.expect("generated gas has a density")))
-    } else {
-        (Some(prepare(device, source, Options { fronts, framed, star_seed }, &report)?), None)
+    // Prepared once, or (where keys move the stars) baked again from the gas for the frames.
+    // The device opened above serves the first preparation; each later bake opens its own.
+    let mut opened = device;
+    let mut prepare_nebula = |source, options| {
+        let device = match opened.take() {
+            Some(device) => Ok(Some(device)),
+            None => open_device(args.gpu, scene.emission.method, scene.render.caster),
+        };
+        device
+            .and_then(|device| prepare(device, source, options, &report))
+            .map_err(|f| nebula::Error::refused(f.0))
     };
-    let start_camera = match (framed, &prepared) {
-        (true, Some(p)) => p.frame(&scene.camera, width as f32 / height as f32, &report),
-        _ => scene.camera.clone(),
+    let options = Options { fronts, framed, star_seed };
+    let mut animated = Animated::new(source, options, animation.moves_stars(), &mut prepare_nebula, &report)?;
+    let start_camera = match framed {
+        true => animated.frame(&scene.camera, width as f32 / height as f32, &report),
+        false => scene.camera.clone(),
     };
-    let placed = match (&prepared, &kept) {
-        (Some(p), _) => p.emission().map(stars),
-        (None, Some((_, bake))) => Some(stars(bake)),
-        (None, None) => None,
-    };
+    let placed = animated.emission().map(|e| e.stars.iter().map(|s| s.position).collect::<Vec<_>>());
     let start = Moment {
         eye: start_camera.eye,
         target: start_camera.target,
@@ -125,11 +128,7 @@ pub fn run(args: AnimateArgs, given: &[String]) -> Result<(), Failure> {
         exposure: scene.tone.exposure,
         stars: placed,
     };
-    let placed_bake = match (&prepared, &kept) {
-        (Some(p), _) => p.emission().cloned(),
-        (None, Some((_, bake))) => Some(bake.clone()),
-        (None, None) => None,
-    };
+    let placed_bake = animated.emission().cloned();
     save_scene(scene_output, || {
         Some(Scene {
             emission: placed_bake?,
@@ -141,38 +140,17 @@ pub fn run(args: AnimateArgs, given: &[String]) -> Result<(), Failure> {
     // Every frame's camera checked before any is rendered.
     let moments: Vec<Moment> = range.clone().map(|k| animation.at(animation.time_of(k), &start)).collect();
     for (k, m) in range.clone().zip(&moments) {
-        camera_of(m).validate().map_err(|e| {
+        m.camera().validate().map_err(|e| {
             Failure(format!("frame {k} (at {} s): {}", animation.time_of(k), Failure::from(e)))
         })?;
     }
 
     let started = Instant::now();
     let total = range.len();
-    let mut last_stars: Option<Vec<Vec3>> = None;
     for (done, (k, moment)) in range.clone().zip(&moments).enumerate() {
         report.label(progress_label(k, done, total, started));
-        if let Some((density, bake)) = &kept {
-            let positions = moment.stars.clone().unwrap_or_default();
-            if last_stars.as_ref() != Some(&positions) || prepared.is_none() {
-                let mut params = bake.clone();
-                for (star, &p) in params.stars.iter_mut().zip(&positions) {
-                    star.position = p;
-                }
-                // The previous frame's light goes before the next is baked.
-                drop(prepared.take());
-                let source = Source::Made {
-                    density: std::sync::Arc::clone(density),
-                    lighting: Lighting { emission: params, auto_stars: 0, low_memory: false },
-                };
-                let device = open_device(args.gpu, scene.emission.method, scene.render.caster)?;
-                let options = Options { fronts, framed: false, star_seed };
-                prepared = Some(prepare(device, source, options, &report)?);
-                last_stars = Some(positions);
-            }
-        }
-        let prepared = prepared.as_ref().expect("prepared above");
-        let camera = camera_of(moment);
-        let image = report.frame(|| prepared.render(&camera, &scene.render, &report))?;
+        let nebula = animated.at(moment, &mut prepare_nebula)?;
+        let image = report.frame(|| nebula.render(&moment.camera(), &scene.render, &report))?;
         let tone = nebula::ToneParams { exposure: moment.exposure, ..scene.tone.clone() };
         if let Some(frames) = &frames {
             report.stage("write", || frames.write(k, &image, &tone))?;
@@ -186,10 +164,6 @@ pub fn run(args: AnimateArgs, given: &[String]) -> Result<(), Failure> {
     }
     report.print_timings();
     Ok(())
-}
-
-fn camera_of(m: &Moment) -> Camera {
-    Camera { eye: m.eye, target: m.target, up: m.up, fov_y_degrees: m.fov }
 }
 
 /// "frame 12 (3/40, 1m20s left)" for the progress bars.

@@ -79,6 +79,13 @@ pub struct Moment {
     pub stars: Option<Vec<Vec3>>,
 }
 
+impl Moment {
+    /// The camera at this moment.
+    pub fn camera(&self) -> super::Camera {
+        super::Camera { eye: self.eye, target: self.target, up: self.up, fov_y_degrees: self.fov }
+    }
+}
+
 impl Animation {
     /// Checks every field and key; `stars` is how many stars the scene has. The error names the
     /// key at fault.

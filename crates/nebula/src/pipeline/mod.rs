@@ -5,6 +5,7 @@
 //!
 //! The crate's documentation and `examples/quickstart.rs` show it whole.
 
+mod animated;
 pub mod device;
 mod source;
 mod stars;
@@ -12,6 +13,7 @@ pub mod still;
 
 use glam::Vec3;
 
+pub use animated::{Animated, Prepare};
 pub use device::Device;
 pub use source::{Lighting, STREAM_ABOVE, Source, Unstreamable, placed_stars, streams_unless};
 
