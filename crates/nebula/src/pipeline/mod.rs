@@ -67,6 +67,8 @@ pub struct Nebula {
     stars: Option<DrawnStars>,
     /// The bake's parameters with the stars as placed (none for a read emission volume).
     emission: Option<EmissionParams>,
+    /// Whether it was prepared to be framed ([`Options::framed`]).
+    framed: bool,
 }
 
 impl std::fmt::Debug for Nebula {
@@ -132,7 +134,7 @@ impl Nebula {
             let volume = timed(progress, "prepare", || RenderVolume::from_streamed(streamed, progress))?;
             let stars = options.star_seed.map(|seed| DrawnStars::new(seed, positions(&params)));
             let caster = Caster::Cpu { volume, light: None };
-            return Ok(Nebula { caster, colours, stars, emission: Some(params) });
+            return Ok(Nebula { caster, colours, stars, emission: Some(params), framed: false });
         }
         let (light, emission) = source.light(progress, fronts)?;
         let volume = timed(progress, "prepare", || match &light {
@@ -142,7 +144,8 @@ impl Nebula {
         let stars = options
             .star_seed
             .map(|seed| DrawnStars::new(seed, emission.as_ref().map_or(Vec::new(), positions)));
-        Ok(Nebula { caster: Caster::Cpu { volume, light: Some(light) }, colours, stars, emission })
+        let caster = Caster::Cpu { volume, light: Some(light) };
+        Ok(Nebula { caster, colours, stars, emission, framed: options.framed })
     }
 
     /// Prepares `source` on `device`: gas generated there (or read on the CPU and uploaded),
@@ -199,7 +202,7 @@ impl Nebula {
         timed(progress, "prepare", || ());
         let stars = options.star_seed.map(|seed| DrawnStars::new(seed, ionizing));
         let caster = Caster::Device { caster: Box::new(OnDevice { device, emission, fronts }), read_back };
-        Ok(Nebula { caster, colours, stars, emission: params })
+        Ok(Nebula { caster, colours, stars, emission: params, framed: options.framed })
     }
 
     /// The bake's parameters with the stars as placed (none for a read emission volume): what a
@@ -218,12 +221,13 @@ impl Nebula {
 
     /// `camera` moved to frame the light (`render::framing`), in an image of width/height
     /// `aspect`; the same camera from either caster. A nebula prepared without
-    /// [`Options::framed`] may have no light to frame from, and keeps the camera.
+    /// [`Options::framed`] keeps the camera.
     pub fn frame(&self, camera: &Camera, aspect: f32, progress: &dyn Progress) -> Camera {
         let light = match &self.caster {
+            _ if !self.framed => return camera.clone(),
             Caster::Cpu { light: Some(light), .. } => light.as_ref(),
             Caster::Device { read_back: Some(emission), .. } => Light::Baked(emission),
-            // Streamed volumes are never framed (`Source::streams`).
+            // Framed nebulae keep their light (`Source::streams` does not stream them).
             _ => return camera.clone(),
         };
         let framed = timed(progress, "frame", || framing::frame(light, camera, aspect));
@@ -331,4 +335,92 @@ impl Nebula {
 
 fn positions(params: &EmissionParams) -> Vec<Vec3> {
     params.stars.iter().map(|s| s.position).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Silent;
+
+    fn small(preset: Preset, size: usize) -> (Source, Options, RenderParams) {
+        let gas = GasParams { size, ..preset.gas() };
+        let options = Options::of_preset(preset, gas.seed);
+        let render = RenderParams { width: 48, height: 36, ..preset.render_params() };
+        (Source::of_preset(preset, gas), options, render)
+    }
+
+    #[test]
+    fn a_nebula_renders_what_its_stages_make_by_hand() {
+        let (source, options, render) = small(Preset::Default, 24);
+        let nebula = Nebula::prepare(source, options, &Silent).unwrap();
+        // By hand: the gas, the star placed from it, the depths, the caster's copy, the stars.
+        let gas = GasParams { size: 24, ..Preset::Default.gas() };
+        let density = crate::generate(&gas, &Silent).unwrap();
+        let mut params = Lighting::of_preset(Preset::Default).emission;
+        params.stars = placed_stars(&density, 1);
+        assert_eq!(nebula.emission(), Some(&params));
+        let depths = crate::bake::depths(&density, &params, &Silent).unwrap();
+        let volume = RenderVolume::with_fronts(&density, &depths, crate::bake::Bands::of(&params)).unwrap();
+        let light =
+            Light::Fronts { density: &density, depths: &depths[..], bands: crate::bake::Bands::of(&params) };
+        let camera = framing::frame(light, &Camera::default(), 48.0 / 36.0);
+        assert_eq!(nebula.frame(&Camera::default(), 48.0 / 36.0, &Silent), camera);
+        let mut by_hand = fast::render(&volume, &camera, &render, &Silent).unwrap();
+        let stars = DrawnStars::new(gas.seed, positions(&params));
+        stars.draw(&mut by_hand, &camera, render.step, Some(&|p| light.opacity_at(p))).unwrap();
+        assert_eq!(nebula.render(&camera, &render, &Silent).unwrap(), by_hand);
+        // Without stars asked for, none are drawn.
+        let mut canvas = Canvas::default();
+        nebula.render_into(&camera, &render, false, &mut canvas, &Silent).unwrap();
+        assert_eq!(canvas.image, fast::render(&volume, &camera, &render, &Silent).unwrap());
+    }
+
+    #[test]
+    fn streamed_volumes_render_the_same_bits_as_volumes_held_whole() {
+        let (source, _, render) = small(Preset::Thesis, 20);
+        let whole = Nebula::prepare(source, Options::default(), &Silent).unwrap();
+        let (source, _, _) = small(Preset::Thesis, 20);
+        let streamed =
+            Nebula::prepare(source.low_memory(true).unwrap(), Options::default(), &Silent).unwrap();
+        assert!(matches!(streamed.caster, Caster::Cpu { light: None, .. }), "streamed");
+        let camera = Camera::default();
+        assert_eq!(
+            whole.render(&camera, &render, &Silent).unwrap(),
+            streamed.render(&camera, &render, &Silent).unwrap()
+        );
+        // A streamed nebula keeps no light to frame from: the camera stays.
+        assert_eq!(streamed.frame(&camera, 1.0, &Silent), camera);
+    }
+
+    #[test]
+    fn an_animation_bakes_again_only_when_its_stars_move() {
+        let (source, options, render) = small(Preset::Thesis, 16);
+        let mut prepared = 0;
+        let mut prepare = |source, options| {
+            prepared += 1;
+            Nebula::prepare(source, options, &Silent)
+        };
+        let mut animated = Animated::new(source, options, true, &mut prepare, &Silent).unwrap();
+        let at = |x: f32| crate::params::animation::Moment {
+            eye: Camera::default().eye,
+            target: Vec3::ZERO,
+            up: Vec3::Y,
+            fov: 40.0,
+            exposure: 1.0,
+            stars: Some(vec![Vec3::new(x, 0.0, 0.0)]),
+        };
+        let first =
+            animated.at(&at(0.0), &mut prepare).unwrap().render(&at(0.0).camera(), &render, &Silent).unwrap();
+        animated.at(&at(0.0), &mut prepare).unwrap();
+        let moved =
+            animated.at(&at(0.3), &mut prepare).unwrap().render(&at(0.0).camera(), &render, &Silent).unwrap();
+        assert_eq!(prepared, 2, "baked for the first frame and when the star moved");
+        assert_ne!(first, moved);
+        // The star where the frame has it: as a nebula prepared with it there.
+        let (source, options, _) = small(Preset::Thesis, 16);
+        let Source::Generate { gas, mut lighting } = source else { unreachable!() };
+        lighting.emission.stars[0].position = Vec3::new(0.3, 0.0, 0.0);
+        let there = Nebula::prepare(Source::generate(gas, lighting), options, &Silent).unwrap();
+        assert_eq!(there.render(&at(0.0).camera(), &render, &Silent).unwrap(), moved);
+    }
 }
