@@ -46,7 +46,7 @@
 use glam::Vec3;
 use rayon::prelude::*;
 
-use super::sweep::{Side, cell_update, dominant_axis, ghost_source, layout};
+use super::sweep::{Octant, Side, cell_update, dominant_axis, layout};
 use crate::error::{Error, Result};
 use crate::grid::{Density, Volume, channel};
 use crate::params::{EmissionParams, HYDROGEN_CROSS_SECTION, MEGAYEAR_S, PARSEC_CM, PhysicalParams};
@@ -322,29 +322,9 @@ impl StarSweep {
     }
 }
 
-/// One octant of one star: one side of the star per axis, its boxes laid out with a ghost layer
-/// below each axis as in `sweep`'s `Octant`.
-struct Octant {
-    sides: [Side; 3],
-    lens: [usize; 3],
-    offsets: [Vec<f32>; 3],
-    /// Per axis: whether the ghost layer lies across the star's plane (or is the side's own first
-    /// voxel). Nothing flows from such a ghost: the first row keeps to its own column, for the
-    /// opacity as for the depth, since the voxels across are another octant's, still unsolved.
-    across: [bool; 3],
-    n: usize,
-}
-
+/// One octant of one star, as `sweep` lays it out (one side of the star per axis, its boxes with a
+/// ghost layer below each axis), swept for the ionizing photons.
 impl Octant {
-    fn new(sides: [Side; 3], n: usize, star: Vec3) -> Self {
-        let lens = sides.map(|s| s.len);
-        let offsets = std::array::from_fn(|axis| {
-            (0..lens[axis]).map(|o| (sides[axis].index(o) as f32 - star[axis]).abs()).collect()
-        });
-        let across = std::array::from_fn(|axis| ghost_source(sides[axis], n, star[axis]).is_some());
-        Octant { sides, lens, offsets, across, n }
-    }
-
     fn row_start(lens: [usize; 3], b: usize, c: usize) -> usize {
         1 + (lens[0] + 1) * ((b + 1) + (lens[1] + 1) * (c + 1))
     }

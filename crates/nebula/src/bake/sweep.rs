@@ -175,22 +175,25 @@ impl Side {
     }
 }
 
-/// One octant: one side of the star per axis, swept outward.
+/// One octant: one side of the star per axis, swept outward (here for the optical depth, and by
+/// `photoionization` for the ionizing photons).
 ///
 /// Its boxes hold (len_x + 1) (len_y + 1) (len_z + 1) values: outward index o of an axis is stored
 /// at o + 1, and index 0 is a ghost layer for the neighbour one step nearer the star, which is
 /// either outside the cube (zero) or across the star's plane in another octant.
-struct Octant {
-    sides: [Side; 3],
-    lens: [usize; 3],
+pub(super) struct Octant {
+    pub(super) sides: [Side; 3],
+    pub(super) lens: [usize; 3],
     /// Per axis and outward index: |grid offset from the star|.
-    offsets: [Vec<f32>; 3],
-    /// Per axis: whether the ghost layer lies inside the cube (across the star's plane), so that
-    /// mean opacity must not flow from it.
-    across: [bool; 3],
+    pub(super) offsets: [Vec<f32>; 3],
+    /// Per axis: whether the ghost layer lies inside the cube (across the star's plane, or is the
+    /// side's own first voxel), so that mean opacity must not flow from it. In the physical model
+    /// nothing flows from such a ghost: the first row keeps to its own column, for the opacity as
+    /// for the depth, since the voxels across are another octant's, still unsolved.
+    pub(super) across: [bool; 3],
     /// Per axis: the voxel the ghost layer reads its density from, if any (see [`ghost_source`]).
     ghosts: [Option<usize>; 3],
-    n: usize,
+    pub(super) n: usize,
 }
 
 /// Two layers of an octant's box, the one being swept and the one before it (nearer the star),
@@ -226,7 +229,7 @@ pub(crate) fn ghost_source(side: Side, n: usize, star: f32) -> Option<usize> {
 }
 
 impl Octant {
-    fn new(sides: [Side; 3], n: usize, star: Vec3) -> Self {
+    pub(super) fn new(sides: [Side; 3], n: usize, star: Vec3) -> Self {
         let lens = sides.map(|s| s.len);
         let offsets = std::array::from_fn(|axis| {
             (0..lens[axis]).map(|o| (sides[axis].index(o) as f32 - star[axis]).abs()).collect()
