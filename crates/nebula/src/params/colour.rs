@@ -57,12 +57,21 @@ pub fn cie_1931(nm: f32) -> Vec3 {
     lerp(CMF_BLUE, nm).or_else(|| lerp(CMF_RED, nm)).unwrap_or(Vec3::ZERO)
 }
 
-/// XYZ (D65) to linear sRGB, IEC 61966-2-1.
-pub const XYZ_TO_SRGB: Mat3 = Mat3::from_cols_array(&[
-    3.2406, -0.9689, 0.0557, //
-    -1.5372, 1.8758, -0.2040, //
-    -0.4986, 0.0415, 1.0570,
-]);
+/// XYZ (D65) to linear sRGB, IEC 61966-2-1, row by row, in double precision (for colours worked
+/// in f64, as `render::stars::blackbody_rgb` does).
+pub const XYZ_TO_SRGB_ROWS: [[f64; 3]; 3] =
+    [[3.2406, -1.5372, -0.4986], [-0.9689, 1.8758, 0.0415], [0.0557, -0.2040, 1.0570]];
+
+/// XYZ (D65) to linear sRGB, IEC 61966-2-1: [`XYZ_TO_SRGB_ROWS`] in single precision (each entry
+/// rounds to the same f32 as its decimal does).
+pub const XYZ_TO_SRGB: Mat3 = {
+    let [r, g, b] = XYZ_TO_SRGB_ROWS;
+    Mat3::from_cols(
+        Vec3::new(r[0] as f32, g[0] as f32, b[0] as f32),
+        Vec3::new(r[1] as f32, g[1] as f32, b[1] as f32),
+        Vec3::new(r[2] as f32, g[2] as f32, b[2] as f32),
+    )
+};
 
 /// One element's lines: (wavelength in nm, relative photon energy flux).
 pub const HYDROGEN_LINES: [(f32, f32); 2] = [(656.28, 1.0), (486.13, 1.0 / 2.86)];

@@ -16,6 +16,7 @@ use crate::error::Result;
 use crate::gas::noise::SplitMix64;
 use crate::grid::{Emission, intersect_cube};
 use crate::params::Camera;
+use crate::params::colour::XYZ_TO_SRGB_ROWS;
 
 /// Background stars over the whole sky.
 pub const FIELD_STARS: usize = 20000;
@@ -71,7 +72,8 @@ pub fn star_field(seed: u64) -> Vec<Star> {
 
 /// The colour of a blackbody at `kelvin` (1,000 to 15,000 K) in linear sRGB, brightest channel 1:
 /// the Planckian locus in CIE 1960 (u, v) by Krystek's rational fit (Krystek 1985, Color Research
-/// and Application 10, 38), to CIE 1931 xy, to XYZ at Y = 1, to linear sRGB by IEC 61966-2-1.
+/// and Application 10, 38), to CIE 1931 xy, to XYZ at Y = 1, to linear sRGB by IEC 61966-2-1
+/// ([`XYZ_TO_SRGB_ROWS`]).
 pub fn blackbody_rgb(kelvin: f32) -> [f32; 3] {
     let t = f64::from(kelvin.clamp(1000.0, 15000.0));
     let u = (0.860117757 + 1.54118254e-4 * t + 1.28641212e-7 * t * t)
@@ -81,7 +83,7 @@ pub fn blackbody_rgb(kelvin: f32) -> [f32; 3] {
     let d = 2.0 * u - 8.0 * v + 4.0;
     let (x, y) = (3.0 * u / d, 2.0 * v / d);
     let xyz = [x / y, 1.0, (1.0 - x - y) / y];
-    let m = [[3.2406, -1.5372, -0.4986], [-0.9689, 1.8758, 0.0415], [0.0557, -0.2040, 1.0570]];
+    let m = XYZ_TO_SRGB_ROWS;
     let rgb: [f64; 3] =
         std::array::from_fn(|r| (m[r][0] * xyz[0] + m[r][1] * xyz[1] + m[r][2] * xyz[2]).max(0.0));
     let peak = rgb[0].max(rgb[1]).max(rgb[2]).max(1e-12);
