@@ -419,10 +419,11 @@ impl VolumeFormat {
         kind: nrrd::VolumeKind,
         report: &Reporter,
     ) -> nebula::Result<()> {
-        match self {
-            VolumeFormat::Nrrd => nrrd::write_file(output, volume, kind, report),
-            VolumeFormat::Vdb => nebula::io::vdb::write_file(output, volume, kind, report),
-        }
+        let write: nebula::io::WriteVolume = match self {
+            VolumeFormat::Nrrd => nrrd::write,
+            VolumeFormat::Vdb => nebula::io::vdb::write,
+        };
+        nebula::io::write_file(output, write, volume, kind, report)
     }
 
     /// [`VolumeFormat::write`] of a volume that `make(z, slice, scratch)` makes slice by slice,

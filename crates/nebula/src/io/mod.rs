@@ -14,10 +14,28 @@ pub mod vdb;
 pub use atomic::{AtomicFile, remove_pending, remove_pending_before_exit};
 
 use std::fs::File;
+use std::io::BufWriter;
 use std::os::unix::fs::{FileTypeExt, OpenOptionsExt};
 use std::path::Path;
 
 use crate::error::{Error, Result};
+use crate::grid::Volume;
+use crate::sys::progress::Progress;
+use nrrd::VolumeKind;
+
+/// A volume format's writer, [`nrrd::write`] or [`vdb::write`], into an atomic file's buffer.
+pub type WriteVolume = fn(&mut BufWriter<File>, &Volume, VolumeKind, &dyn Progress) -> std::io::Result<()>;
+
+/// Writes a volume with a format's `write` into an already opened atomic file and commits it.
+pub fn write_file(
+    file: AtomicFile,
+    write: WriteVolume,
+    volume: &Volume,
+    kind: VolumeKind,
+    progress: &dyn Progress,
+) -> Result<()> {
+    file.write_with(|out| write(out, volume, kind, progress))
+}
 
 /// Opens an input file, which must be a regular file: a volume's length is checked against its
 /// header before any reading, and a FIFO without a writer would block forever. Opened without

@@ -182,24 +182,14 @@ pub fn write_scalar(
     Ok(())
 }
 
-/// Writes a volume into an already opened atomic file and commits it.
-pub fn write_file(
-    file: AtomicFile,
-    volume: &Volume,
-    kind: VolumeKind,
-    progress: &dyn Progress,
-) -> Result<()> {
-    file.write_with(|out| write(out, volume, kind, progress))
-}
-
 /// Writes a density volume to `path` atomically.
 pub fn save_density(path: impl AsRef<Path>, density: &Density) -> Result<()> {
-    write_file(AtomicFile::create(path)?, &density.0, VolumeKind::Density, &crate::Silent)
+    super::write_file(AtomicFile::create(path)?, write, &density.0, VolumeKind::Density, &crate::Silent)
 }
 
 /// Writes an emission volume to `path` atomically.
 pub fn save_emission(path: impl AsRef<Path>, emission: &Emission) -> Result<()> {
-    write_file(AtomicFile::create(path)?, &emission.0, VolumeKind::Emission, &crate::Silent)
+    super::write_file(AtomicFile::create(path)?, write, &emission.0, VolumeKind::Emission, &crate::Silent)
 }
 
 /// What the header of a volume file says.

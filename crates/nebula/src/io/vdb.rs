@@ -40,9 +40,7 @@ use std::os::unix::fs::FileExt;
 
 use rayon::prelude::*;
 
-use crate::error::Result;
 use crate::grid::Volume;
-use crate::io::AtomicFile;
 use crate::io::nrrd::VolumeKind;
 use crate::sys::progress::{Progress, Stage};
 
@@ -386,16 +384,6 @@ pub fn write_slices<S: Default + Send>(
     )?;
     progress.finish();
     Ok(())
-}
-
-/// Writes a volume into an already opened atomic file and commits it.
-pub fn write_file(
-    file: AtomicFile,
-    volume: &Volume,
-    kind: VolumeKind,
-    progress: &dyn Progress,
-) -> Result<()> {
-    file.write_with(|out| write(out, volume, kind, progress))
 }
 
 /// The first pass's result, slab by slab in order: every grid's non-empty leaves in tree order,
@@ -788,6 +776,7 @@ mod tests {
     use std::sync::atomic::{AtomicU64, Ordering};
 
     use super::*;
+    use crate::io::{AtomicFile, write_file};
     use crate::{EmissionParams, GasParams, Silent};
 
     /// A volume of side `n` with zero and non-zero regions in each channel.
@@ -1072,7 +1061,8 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("v.vdb");
         let volume = pattern(9);
-        write_file(AtomicFile::create(&path).unwrap(), &volume, VolumeKind::Emission, &Silent).unwrap();
+        write_file(AtomicFile::create(&path).unwrap(), write, &volume, VolumeKind::Emission, &Silent)
+            .unwrap();
         assert_eq!(std::fs::read(&path).unwrap(), to_bytes(&volume, VolumeKind::Emission));
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1, "no temporary file is left");
     }
@@ -1299,7 +1289,7 @@ for i, g in enumerate(grids):
     fn write_and_check(test: &str, volume: &Volume, kind: VolumeKind) {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("v.vdb");
-        write_file(AtomicFile::create(&path).unwrap(), volume, kind, &Silent).unwrap();
+        write_file(AtomicFile::create(&path).unwrap(), write, volume, kind, &Silent).unwrap();
         if let Some(grids) = read_back(test, &path, volume.size()) {
             check(&grids, volume, kind);
         }
