@@ -29,6 +29,7 @@
 //! its planes' tables itself, so the image does not depend on the thread count, and the kernels
 //! are plain lane-wise arithmetic (no fused multiply-adds), the same at every SIMD level.
 //!
+//! [`Blend::for_step`]: crate::render::Blend::for_step
 //! [`TERMINATION`]: super::march::TERMINATION
 
 mod blend;
