@@ -1,4 +1,4 @@
-//! Ray casting: `shaders/render.wgsl`, mirroring `nebula::render::fast::render`; and
+//! Ray casting: `shaders/render.wgsl`, mirroring `nebula::render::fast::cast`; and
 //! `shaders/tonemap.wgsl`, mirroring `nebula::tonemap::tone_pixel`, for the viewer's display.
 
 use nebula::params::colour::LineColours;
@@ -350,7 +350,7 @@ impl Gpu {
     }
 
     /// Renders the emission volume (or a density with render-time fronts), like
-    /// `nebula::render::fast::render`, and reads the image back.
+    /// `nebula::render::fast::cast`, and reads the image back.
     pub fn render<'a>(
         &self,
         light: impl Into<Light<'a>>,

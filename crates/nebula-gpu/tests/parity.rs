@@ -25,6 +25,13 @@ fn gpu() -> Option<Gpu> {
     }
 }
 
+/// The fast CPU caster's frame.
+fn cast_on_cpu(volume: &RenderVolume, camera: &Camera, params: &RenderParams) -> nebula::Image {
+    let mut canvas = nebula::render::fast::Canvas::default();
+    nebula::render::fast::cast(volume, camera, params, &mut canvas, &Silent).unwrap();
+    canvas.image
+}
+
 fn differences(a: &nebula::Volume, b: &nebula::Volume) -> (f32, f32) {
     differences_in(a, b, 0..4)
 }
@@ -227,9 +234,7 @@ fn the_thesis_image_matches_the_cpu() {
     let cameras = [Camera::default(), Camera { eye: Vec3::new(0.2, -0.1, 0.3), ..Camera::default() }];
     for camera in cameras {
         let params = thesis(160, 120);
-        let cpu =
-            nebula::render::fast::render(&RenderVolume::new(&emission).unwrap(), &camera, &params, &Silent)
-                .unwrap();
+        let cpu = cast_on_cpu(&RenderVolume::new(&emission).unwrap(), &camera, &params);
         // The CPU's emission volume rendered on the GPU...
         let uploaded = gpu.upload(&emission.0).unwrap();
         let same_volume = gpu.render(&uploaded, &camera, &params).unwrap();
@@ -266,7 +271,7 @@ fn render_time_fronts_match_the_cpu() {
     let params = RenderParams { width: 160, height: 120, ..preset.render_params() };
     assert!(params.fronts > 0.0 && params.detail > 0.0);
     let camera = Camera { eye: Vec3::new(0.3, 0.8, 2.4), ..Camera::default() };
-    let cpu = nebula::render::fast::render(&volume, &camera, &params, &Silent).unwrap();
+    let cpu = cast_on_cpu(&volume, &camera, &params);
     let uploaded = gpu.upload(&density.0).unwrap();
     let (_, gpu_depths) = gpu.bake_keeping_depths(&uploaded, &emission_params).unwrap();
     let light = Light::Fronts { density: &uploaded, depths: &gpu_depths, bands };
@@ -310,8 +315,7 @@ fn jittered_fine_steps_match_the_cpu() {
     let params = RenderParams { width: 160, height: 120, ..Preset::default().render_params() };
     assert!(params.jitter && params.step < Preset::Thesis.render_params().step && params.detail > 0.0);
     let camera = Camera::default();
-    let cpu = nebula::render::fast::render(&RenderVolume::new(&emission).unwrap(), &camera, &params, &Silent)
-        .unwrap();
+    let cpu = cast_on_cpu(&RenderVolume::new(&emission).unwrap(), &camera, &params);
     let on_gpu = gpu.render(&gpu.upload(&emission.0).unwrap(), &camera, &params).unwrap();
     let tone = Preset::default().tone_params();
     let psnr = psnr_u8(

@@ -100,10 +100,23 @@ fn render(c: &mut Criterion) {
     group.sample_size(10).warm_up_time(Duration::from_secs(1));
     group.throughput(Throughput::Elements(u64::from(params.width * params.height)));
     group.bench_function("fast, thesis, 1024x768, 256^3", |b| {
-        b.iter(|| nebula::render::fast::render(&volume, black_box(&camera), &params, &Silent).unwrap())
+        b.iter(|| {
+            // A fresh canvas each frame, as a still's.
+            let mut canvas = nebula::render::fast::Canvas::default();
+            nebula::render::fast::cast(&volume, black_box(&camera), &params, &mut canvas, &Silent).unwrap();
+            canvas
+        })
     });
     group.bench_function("reference, thesis, 1024x768, 256^3", |b| {
-        b.iter(|| nebula::render(&emission, black_box(&camera), &params, &Silent).unwrap())
+        b.iter(|| {
+            nebula::render_reference(
+                nebula::render::Light::Baked(&emission),
+                black_box(&camera),
+                &params,
+                &Silent,
+            )
+            .unwrap()
+        })
     });
     group.bench_function("prepare (quantise, empty blocks), 256^3", |b| {
         b.iter(|| RenderVolume::new(black_box(&emission)).unwrap())

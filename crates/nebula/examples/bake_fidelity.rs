@@ -21,7 +21,13 @@ fn main() {
                 let params = EmissionParams { method, ..EmissionParams::default().with_star(star) };
                 let emission = nebula::bake(&gas, &params, &Silent).unwrap();
                 let rp = nebula::RenderParams { ..Preset::Thesis.render_params() };
-                let image = nebula::render(&emission, &Camera::default(), &rp, &Silent).unwrap();
+                let image = nebula::render_reference(
+                    nebula::render::Light::Baked(&emission),
+                    &Camera::default(),
+                    &rp,
+                    &Silent,
+                )
+                .unwrap();
                 (emission, nebula::tonemap::to_rgb8(&image, &Preset::Thesis.tone_params()).unwrap())
             };
             let (e_exact, img_exact) = render(BakeMethod::Exact);

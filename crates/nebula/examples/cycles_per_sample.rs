@@ -12,7 +12,7 @@
 
 use std::time::Instant;
 
-use nebula::render::fast::{Canvas, RenderVolume, render_into};
+use nebula::render::fast::{self, Canvas, RenderVolume};
 use nebula::sys::simd;
 use nebula::*;
 
@@ -47,8 +47,10 @@ fn clock_hz() -> f64 {
 fn measure(volume: &RenderVolume, params: &RenderParams, runs: usize) -> (f64, u64) {
     let mut best = (f64::MAX, 0);
     let mut canvas = Canvas::for_many_frames();
-    let mut cast =
-        || render_into(volume, &Camera::default(), params, simd::active(), &Silent, &mut canvas).unwrap();
+    let mut cast = || {
+        fast::cast(volume, &Camera::default(), params, &mut canvas, &Silent).unwrap();
+        canvas.samples()
+    };
     cast();
     for _ in 0..runs {
         let start = Instant::now();

@@ -15,7 +15,8 @@ fn main() {
             let mut best = f64::MAX;
             for _ in 0..5 {
                 let t = Instant::now();
-                let _ = nebula::render::fast::render_at(&volume, &Camera::default(), &params, level, &Silent)
+                let mut canvas = nebula::render::fast::Canvas::at_level(level);
+                nebula::render::fast::cast(&volume, &Camera::default(), &params, &mut canvas, &Silent)
                     .unwrap();
                 best = best.min(t.elapsed().as_secs_f64());
             }

@@ -67,5 +67,5 @@ pub use params::{
 };
 pub use pipeline::Nebula;
 pub use render::Image;
-pub use render::reference::render;
+pub use render::reference::render_reference;
 pub use sys::progress::{Progress, Silent, Stage};

@@ -19,7 +19,15 @@ fn the_sweep_keeps_the_thesis_image_within_35_db_of_exact() {
                 &Silent,
             );
             let volume = RenderVolume::new(&emission.unwrap()).unwrap();
-            let image = nebula::render::fast::render(&volume, &Camera::default(), &params, &Silent).unwrap();
+            let image = nebula::render::fast::cast(
+                &volume,
+                &Camera::default(),
+                &params,
+                &mut nebula::render::fast::Canvas::default(),
+                &Silent,
+            )
+            .unwrap()
+            .clone();
             nebula::tonemap::to_rgb8(&image, &tone).unwrap()
         };
         let (exact, sweep) = (image(BakeMethod::Exact), image(BakeMethod::Sweep));

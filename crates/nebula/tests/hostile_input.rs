@@ -7,7 +7,7 @@ use nebula::gas::grid_fbm::{GridFbm, Scratch};
 use nebula::gas::noise::{Fbm, ImprovedNoise, octave_count};
 use nebula::grid::{Density, Emission, Volume, intersect_cube, voxel_centre};
 use nebula::render::camera::RayGenerator;
-use nebula::render::fast::{self, RenderVolume};
+use nebula::render::fast::{self, Canvas, RenderVolume};
 use nebula::render::{Blend, Image, sample_count};
 use nebula::sys::simd::Level;
 use nebula::{
@@ -182,22 +182,59 @@ fn renders_refuse_wild_cameras_and_steps() {
     }
     for camera in cameras {
         let valid = camera.validate().is_ok();
-        assert_eq!(nebula::render(&emission, &camera, &base, &Silent).is_ok(), valid, "{camera:?}");
-        assert_eq!(fast::render(&fast_volume, &camera, &base, &Silent).is_ok(), valid, "{camera:?}");
+        assert_eq!(
+            nebula::render_reference(nebula::render::Light::Baked(&emission), &camera, &base, &Silent)
+                .is_ok(),
+            valid,
+            "{camera:?}"
+        );
+        assert_eq!(
+            fast::cast(&fast_volume, &camera, &base, &mut Canvas::default(), &Silent).is_ok(),
+            valid,
+            "{camera:?}"
+        );
         assert_eq!(RayGenerator::new(&camera, 8, 6).is_ok(), valid, "{camera:?}");
     }
     for &w in &WILD {
         let params = RenderParams { step: w, ..base.clone() };
-        assert!(nebula::render(&emission, &Camera::default(), &params, &Silent).is_err(), "step {w}");
-        assert!(fast::render_at(&fast_volume, &Camera::default(), &params, Level::Avx512, &Silent).is_err());
+        assert!(
+            nebula::render_reference(
+                nebula::render::Light::Baked(&emission),
+                &Camera::default(),
+                &params,
+                &Silent
+            )
+            .is_err(),
+            "step {w}"
+        );
+        assert!(
+            fast::cast(
+                &fast_volume,
+                &Camera::default(),
+                &params,
+                &mut Canvas::at_level(Level::Avx512),
+                &Silent
+            )
+            .is_err()
+        );
         let _ = Blend::for_step(w);
         let _ = sample_count(w, w, w);
         let _ = sample_count(2.0, 1e-30, 0.5);
     }
     for (width, height) in [(0, 6), (8, 0), (u32::MAX, 1), (1, u32::MAX)] {
         let params = RenderParams { width, height, ..base.clone() };
-        assert!(nebula::render(&emission, &Camera::default(), &params, &Silent).is_err());
-        assert!(fast::render(&fast_volume, &Camera::default(), &params, &Silent).is_err());
+        assert!(
+            nebula::render_reference(
+                nebula::render::Light::Baked(&emission),
+                &Camera::default(),
+                &params,
+                &Silent
+            )
+            .is_err()
+        );
+        assert!(
+            fast::cast(&fast_volume, &Camera::default(), &params, &mut Canvas::default(), &Silent).is_err()
+        );
         // A ray generator holds no pixels: any size is fine for it.
         let _ = RayGenerator::new(&Camera::default(), width, height);
     }
@@ -214,8 +251,10 @@ fn renders_refuse_wild_cameras_and_steps() {
         let field = nebula::render::stars::star_field(5);
         let _ = nebula::render::stars::draw_field(&mut image, &field, &Camera::default());
         let _ = nebula::render::stars::draw_ionizing(&mut image, &[(Vec3::splat(w), w)], &Camera::default());
-        let _ = RenderVolume::new(&wild).map(|v| fast::render(&v, &Camera::default(), &base, &Silent));
-        let _ = nebula::render(&wild, &Camera::default(), &base, &Silent);
+        let _ = RenderVolume::new(&wild)
+            .map(|v| fast::cast(&v, &Camera::default(), &base, &mut Canvas::default(), &Silent).is_ok());
+        let _ =
+            nebula::render_reference(nebula::render::Light::Baked(&wild), &Camera::default(), &base, &Silent);
         // Render-time fronts over wild densities and depths, and wild amounts.
         let gas = Density(uniform([w, 1.0, w, w]));
         let depths = vec![w; 8usize.pow(3)];
@@ -224,9 +263,9 @@ fn renders_refuse_wild_cameras_and_steps() {
         assert_eq!(params.validate().is_ok(), (0.0..=RenderParams::MAX_FRONTS).contains(&w), "fronts {w}");
         for params in [&base, &params] {
             let _ = RenderVolume::with_fronts(&gas, &depths, bands)
-                .map(|v| fast::render(&v, &Camera::default(), params, &Silent));
-            let fronts = nebula::render::reference::FrontsVolume { density: &gas, depths: &depths, bands };
-            let _ = nebula::render::reference::render_fronts(&fronts, &Camera::default(), params, &Silent);
+                .map(|v| fast::cast(&v, &Camera::default(), params, &mut Canvas::default(), &Silent).is_ok());
+            let fronts = nebula::render::Light::Fronts { density: &gas, depths: &depths[..], bands };
+            let _ = nebula::render_reference(fronts, &Camera::default(), params, &Silent);
         }
     }
     // Depths that do not match the density are refused, not read out of bounds.
@@ -235,10 +274,8 @@ fn renders_refuse_wild_cameras_and_steps() {
     for len in [0, 7, 9usize.pow(3)] {
         let depths = vec![0.1; len];
         assert!(RenderVolume::with_fronts(&gas, &depths, bands).is_err(), "{len} depths");
-        let fronts = nebula::render::reference::FrontsVolume { density: &gas, depths: &depths, bands };
-        assert!(
-            nebula::render::reference::render_fronts(&fronts, &Camera::default(), &base, &Silent).is_err()
-        );
+        let fronts = nebula::render::Light::Fronts { density: &gas, depths: &depths[..], bands };
+        assert!(nebula::render_reference(fronts, &Camera::default(), &base, &Silent).is_err());
     }
 }
 

@@ -19,7 +19,7 @@ fn layer_of_reexport(name: &str) -> Option<&'static str> {
         | "RenderParams" | "Scene" | "ToneMap" | "ToneParams" => "params",
         "generate" => "gas",
         "bake" => "bake",
-        "render" | "Image" => "render",
+        "render_reference" | "Image" => "render",
         "tonemap" => "tonemap",
         "io" => "io",
         "memory" => "memory",

@@ -242,7 +242,7 @@ impl Nebula {
         match &self.caster {
             Caster::Cpu { volume, .. } => {
                 let mut canvas = Canvas::default();
-                fast::render_into(volume, camera, params, crate::sys::simd::active(), progress, &mut canvas)?;
+                fast::cast(volume, camera, params, &mut canvas, progress)?;
                 Ok(canvas.image)
             }
             Caster::Device { caster, .. } => caster.cast(camera, params),
@@ -262,7 +262,7 @@ impl Nebula {
         let Caster::Cpu { volume, .. } = &self.caster else {
             return Err(Error::refused("a canvas is cast into on the CPU; this nebula is on a device"));
         };
-        fast::render_into(volume, camera, params, crate::sys::simd::active(), progress, canvas)?;
+        fast::cast(volume, camera, params, canvas, progress)?;
         self.finish_with(&mut canvas.image, camera, params.step, stars, progress)
     }
 
@@ -365,14 +365,18 @@ mod tests {
             Light::Fronts { density: &density, depths: &depths[..], bands: crate::bake::Bands::of(&params) };
         let camera = framing::frame(light, &Camera::default(), 48.0 / 36.0);
         assert_eq!(nebula.frame(&Camera::default(), 48.0 / 36.0, &Silent), camera);
-        let mut by_hand = fast::render(&volume, &camera, &render, &Silent).unwrap();
+        let mut by_hand =
+            fast::cast(&volume, &camera, &render, &mut Canvas::default(), &Silent).unwrap().clone();
         let stars = DrawnStars::new(gas.seed, positions(&params));
         stars.draw(&mut by_hand, &camera, render.step, Some(&|p| light.opacity_at(p))).unwrap();
         assert_eq!(nebula.render(&camera, &render, &Silent).unwrap(), by_hand);
         // Without stars asked for, none are drawn.
         let mut canvas = Canvas::default();
         nebula.render_into(&camera, &render, false, &mut canvas, &Silent).unwrap();
-        assert_eq!(canvas.image, fast::render(&volume, &camera, &render, &Silent).unwrap());
+        assert_eq!(
+            &canvas.image,
+            fast::cast(&volume, &camera, &render, &mut Canvas::default(), &Silent).unwrap()
+        );
     }
 
     #[test]

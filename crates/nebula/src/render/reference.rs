@@ -11,10 +11,10 @@ use rayon::prelude::*;
 use super::camera::RayGenerator;
 use super::detail::Modulation;
 use super::fronts::SampledBands;
+use super::light::{Light, LightRef};
 use super::{Blend, Image, image_bytes, jitter_offset, sample_count};
-use crate::bake::Bands;
 use crate::error::{Error, Result};
-use crate::grid::{Density, Emission, Volume, intersect_cube};
+use crate::grid::{Volume, intersect_cube};
 use crate::params::{Camera, RenderParams};
 use crate::sys::progress::{Progress, Stage};
 
@@ -38,15 +38,6 @@ pub(crate) fn cast(
         }
         sample
     })
-}
-
-/// A density, its depths toward the stars and the bands: what [`render_fronts`] renders.
-#[derive(Debug, Clone, Copy)]
-pub struct FrontsVolume<'a> {
-    pub density: &'a Density,
-    /// Every voxel's smallest scaled depth, in storage order (`bake::bake_keeping_depths`).
-    pub depths: &'a [f32],
-    pub bands: Bands,
 }
 
 /// The march shared by the reference casters: `sample` gives the light and opacity at a point.
@@ -75,41 +66,37 @@ fn cast_with(origin: Vec3, dir: Vec3, step: f32, offset: f32, sample: impl Fn(Ve
     colour.extend(alpha)
 }
 
-/// Renders the emission volume seen by `camera`. Deterministic: each pixel is computed on its own.
-pub fn render(
-    emission: &Emission,
+/// Renders `light` seen by `camera`, straightforwardly: the reference of the fast casters
+/// (`render::fast::cast`), baked emission or a density with render-time fronts (the bands applied
+/// at every sample to the interpolated depth). Deterministic: each pixel is computed on its own.
+pub fn render_reference(
+    light: LightRef,
     camera: &Camera,
     params: &RenderParams,
     progress: &dyn Progress,
 ) -> Result<Image> {
-    let volume = &emission.0;
-    render_rays(camera, params, progress, |origin, dir, offset, detail| {
-        cast(volume, origin, dir, params.step, offset, detail)
-    })
-}
-
-/// Renders a density with render-time fronts: the reference of the fast caster on a
-/// `RenderVolume::with_fronts`.
-pub fn render_fronts(
-    fronts: &FrontsVolume,
-    camera: &Camera,
-    params: &RenderParams,
-    progress: &dyn Progress,
-) -> Result<Image> {
-    let n = fronts.density.0.size();
-    if fronts.depths.len() != n * n * n {
+    let (density, depths, bands) = match light {
+        Light::Baked(emission) => {
+            let volume = &emission.0;
+            return render_rays(camera, params, progress, |origin, dir, offset, detail| {
+                cast(volume, origin, dir, params.step, offset, detail)
+            });
+        }
+        Light::Fronts { density, depths, bands } => (density, depths, bands),
+    };
+    let n = density.0.size();
+    if depths.len() != n * n * n {
         let want = format!("{} values, one per voxel", n * n * n);
-        return Err(Error::invalid("depths", want, fronts.depths.len()));
+        return Err(Error::invalid("depths", want, depths.len()));
     }
     let length = params.fronts * super::fronts::FRONT_LENGTH;
-    let bands = SampledBands::new(&fronts.bands);
-    let volume = &fronts.density.0;
+    let bands = SampledBands::new(&bands);
+    let volume = &density.0;
     let inner = 1.0 - 1.0 / n as f32;
     render_rays(camera, params, progress, |origin, dir, offset, detail| {
-        // The bands applied at every sample to the interpolated depth.
         cast_with(origin, dir, params.step, offset, |p| {
             let rho = volume.sample(p).to_array();
-            let x = volume.sample_field(fronts.depths, p);
+            let x = volume.sample_field(depths, p);
             let factors =
                 detail.map(|m| m.factors_at(p.clamp(Vec3::splat(-inner), Vec3::splat(inner)).to_array()));
             Vec4::from_array(super::fronts::shade(&bands, rho, x, factors, length))
@@ -154,6 +141,18 @@ mod tests {
     use super::*;
     use crate::Silent;
     use crate::params::THESIS_STEP;
+
+    use crate::grid::Emission;
+
+    /// The reference caster on baked light.
+    fn render(
+        emission: &Emission,
+        camera: &Camera,
+        params: &RenderParams,
+        progress: &dyn Progress,
+    ) -> Result<Image> {
+        render_reference(Light::Baked(emission), camera, params, progress)
+    }
 
     fn uniform(size: usize, value: [f32; 4]) -> Emission {
         Emission(Volume::from_voxels(size, vec![value; size.pow(3)]).unwrap())

@@ -1,5 +1,6 @@
 //! The fast ray caster: compact storage, empty-space skipping, early termination, SIMD trilinear
-//! sampling, and rays in tiles over all cores. [`crate::render::reference::render`] is its reference.
+//! sampling, and rays in tiles over all cores. [`crate::render_reference`] is its reference;
+//! [`cast`] is the entry point of both fast casters.
 //!
 //! - **Storage.** Emission is quantised to 16 bits per channel with a scale per channel (the
 //!   scales fold into the blending factors), half the memory of `f32`.
@@ -38,43 +39,25 @@ use march::March;
 pub use march::TERMINATION;
 pub use storage::RenderVolume;
 
-/// Renders like [`crate::render::reference::render`], fast, at the active SIMD level.
-pub fn render(
+/// Casts `camera`'s rays through `volume` into `canvas`: the fast casters' one entry point. The
+/// rays caster, or the slice caster where `params.caster` asks; at the canvas's SIMD level
+/// ([`Canvas::at_level`], else the active one). Renders what [`crate::render_reference`] renders.
+/// The canvas keeps the frame and the count of samples evaluated ([`Canvas::samples`]).
+pub fn cast<'c>(
     volume: &RenderVolume,
     camera: &Camera,
     params: &RenderParams,
+    canvas: &'c mut Canvas,
     progress: &dyn Progress,
-) -> Result<Image> {
-    render_at(volume, camera, params, simd::active(), progress)
-}
-
-/// [`render`] at a given SIMD level (one the CPU supports; others fall back to scalar).
-pub fn render_at(
-    volume: &RenderVolume,
-    camera: &Camera,
-    params: &RenderParams,
-    level: Level,
-    progress: &dyn Progress,
-) -> Result<Image> {
-    render_counted(volume, camera, params, level, progress).map(|(image, _)| image)
-}
-
-/// [`render_at`], also counting the samples evaluated over all rays (those not skipped as
-/// empty or past early termination): the denominator of cycles per sample.
-pub fn render_counted(
-    volume: &RenderVolume,
-    camera: &Camera,
-    params: &RenderParams,
-    level: Level,
-    progress: &dyn Progress,
-) -> Result<(Image, u64)> {
-    let mut canvas = Canvas::default();
-    let samples = render_into(volume, camera, params, level, progress, &mut canvas)?;
-    Ok((canvas.image, samples))
+) -> Result<&'c Image> {
+    let level = canvas.level.unwrap_or_else(simd::active);
+    canvas.samples = 0;
+    canvas.samples = cast_at(volume, camera, params, level, progress, canvas)?;
+    Ok(&canvas.image)
 }
 
 /// A frame's buffers, for a caller that casts frame after frame (the viewer, a benchmark):
-/// [`render_into`] reuses them while the frames keep their size, so that such frames touch no
+/// [`cast`] reuses them while the frames keep their size, so that such frames touch no
 /// fresh pages, which the kernel would zero first (about a tenth of a 256^3 slice frame, `perf`).
 /// It holds at most one frame's memory: the image, and the slice caster's intermediate images;
 /// and, made by [`Canvas::for_many_frames`], a copy of one volume's voxels.
@@ -88,6 +71,10 @@ pub struct Canvas {
     keeps_along_x: bool,
     /// Those voxels, and the [`RenderVolume::id`] of the volume they are of.
     along_x: Option<(u64, Vec<[u16; 4]>)>,
+    /// The SIMD level to cast at, where not the active one.
+    level: Option<Level>,
+    /// The samples the last frame evaluated.
+    samples: u64,
 }
 
 impl std::fmt::Debug for Canvas {
@@ -97,6 +84,8 @@ impl std::fmt::Debug for Canvas {
             .field("intermediate", &self.intermediate.iter().map(Vec::len).collect::<Vec<_>>())
             .field("keeps_along_x", &self.keeps_along_x)
             .field("along_x", &self.along_x.as_ref().map(|(id, voxels)| (id, voxels.len())))
+            .field("level", &self.level)
+            .field("samples", &self.samples)
             .finish()
     }
 }
@@ -109,6 +98,18 @@ impl Canvas {
     /// images are the same bits either way. A frame of the rays caster gives the copy back.
     pub fn for_many_frames() -> Canvas {
         Canvas { keeps_along_x: true, ..Canvas::default() }
+    }
+
+    /// A canvas whose frames are cast at `level` (one the CPU supports; others fall back to
+    /// scalar): for comparing the levels, which give the same bits.
+    pub fn at_level(level: Level) -> Canvas {
+        Canvas { level: Some(level), ..Canvas::default() }
+    }
+
+    /// The samples the last frame evaluated over all rays (those not skipped as empty or past
+    /// early termination): the denominator of cycles per sample.
+    pub fn samples(&self) -> u64 {
+        self.samples
     }
 
     /// The copy of `volume`'s voxels along x this canvas keeps, taken out of it; made now if it
@@ -148,8 +149,8 @@ impl Canvas {
     }
 }
 
-/// [`render_counted`] into `canvas`, whose buffers it reuses: its image is the frame after.
-pub fn render_into(
+/// [`cast`] at `level`, returning the samples evaluated.
+fn cast_at(
     volume: &RenderVolume,
     camera: &Camera,
     params: &RenderParams,
@@ -234,6 +235,32 @@ mod tests {
     use crate::sys::compare::psnr_u8;
     use crate::sys::progress::Silent;
 
+    /// [`cast`] at `level` into a fresh canvas: the frame and the samples it evaluated.
+    pub(crate) fn cast_once(
+        volume: &RenderVolume,
+        camera: &Camera,
+        params: &RenderParams,
+        level: Level,
+    ) -> (Image, u64) {
+        let mut canvas = Canvas::at_level(level);
+        cast(volume, camera, params, &mut canvas, &Silent).unwrap();
+        let samples = canvas.samples();
+        (canvas.image, samples)
+    }
+
+    /// [`cast`] at `level` into `canvas`, kept from frame to frame: the samples evaluated.
+    pub(crate) fn cast_into_at(
+        volume: &RenderVolume,
+        camera: &Camera,
+        params: &RenderParams,
+        level: Level,
+        canvas: &mut Canvas,
+    ) -> u64 {
+        canvas.level = Some(level);
+        cast(volume, camera, params, canvas, &Silent).unwrap();
+        canvas.samples()
+    }
+
     fn scene(size: usize) -> Emission {
         let gas =
             crate::generate(&crate::GasParams { size, ..crate::GasParams::default() }, &Silent).unwrap();
@@ -253,9 +280,14 @@ mod tests {
             let params = RenderParams { width: 96, height: 72, ..preset.render_params() };
             for camera in [Camera::default(), Camera { eye: Vec3::new(0.1, 0.05, 0.2), ..Camera::default() }]
             {
-                let reference =
-                    crate::render::reference::render(&emission, &camera, &params, &Silent).unwrap();
-                let fast = render(&fast_volume, &camera, &params, &Silent).unwrap();
+                let reference = crate::render_reference(
+                    crate::render::Light::Baked(&emission),
+                    &camera,
+                    &params,
+                    &Silent,
+                )
+                .unwrap();
+                let fast = cast_once(&fast_volume, &camera, &params, simd::active()).0;
                 let psnr = psnr_u8(&to8(&reference, preset), &to8(&fast, preset));
                 assert!(psnr >= 45.0, "{preset:?} from {}: {psnr:.1} dB", camera.eye);
                 let worst = reference
@@ -284,10 +316,10 @@ mod tests {
             let params = RenderParams { width: 61, height: 45, ..preset.render_params() };
             for volume in &volumes {
                 for camera in &cameras {
-                    let scalar = render_counted(volume, camera, &params, Level::Scalar, &Silent).unwrap();
+                    let scalar = cast_once(volume, camera, &params, Level::Scalar);
                     for level in crate::sys::simd::levels_under_test("every_simd_level_gives_the_same_image")
                     {
-                        let image = render_counted(volume, camera, &params, level, &Silent).unwrap();
+                        let image = cast_once(volume, camera, &params, level);
                         assert_eq!(image, scalar, "{preset:?}, {level:?}, fronts {}", volume.has_fronts());
                     }
                 }
@@ -307,18 +339,17 @@ mod tests {
 
     #[test]
     fn fronts_match_their_reference_renderer() {
-        use crate::render::reference::{FrontsVolume, render_fronts};
         let (density, depths, bands) = fronts_scene(40);
         let volume = RenderVolume::with_fronts(&density, &depths, bands).unwrap();
-        let fronts = FrontsVolume { density: &density, depths: &depths, bands };
+        let fronts = crate::render::Light::Fronts { density: &density, depths: &depths[..], bands };
         let preset = Preset::Default;
         for (detail, amount) in [(0.0, 0.0), (1.6, 1.0), (3.0, RenderParams::MAX_FRONTS)] {
             let params =
                 RenderParams { width: 96, height: 72, detail, fronts: amount, ..preset.render_params() };
             let camera = Camera { eye: Vec3::new(0.4, 0.9, 2.6), ..Camera::default() };
-            let reference = render_fronts(&fronts, &camera, &params, &Silent).unwrap();
+            let reference = crate::render_reference(fronts, &camera, &params, &Silent).unwrap();
             let fast = crate::sys::same_on_one_thread_and_three(|| {
-                render(&volume, &camera, &params, &Silent).unwrap()
+                cast_once(&volume, &camera, &params, simd::active()).0
             });
             let psnr = psnr_u8(&to8(&reference, preset), &to8(&fast, preset));
             assert!(psnr >= 45.0, "detail {detail}, fronts {amount}: {psnr:.1} dB");
@@ -349,7 +380,7 @@ mod tests {
         let camera = Camera { eye: Vec3::new(0.0, 0.0, 50.0), fov_y_degrees: 1.89, ..Camera::default() };
         // Pixels over which the row's green falls from 90 % to 10 % of its peak.
         let width_of_front = |volume: &RenderVolume| {
-            let image = render(volume, &camera, &render_params, &Silent).unwrap();
+            let image = cast_once(volume, &camera, &render_params, simd::active()).0;
             let row: Vec<f32> = image.pixels[75 * 200..76 * 200].iter().map(|p| p[1]).collect();
             let peak = row.iter().fold(0.0f32, |m, &v| m.max(v));
             let last_above = |level: f32| row.iter().rposition(|&v| v > level * peak).unwrap();
@@ -366,11 +397,10 @@ mod tests {
         let volume = RenderVolume::new(&scene(32)).unwrap();
         let params = RenderParams { width: 96, height: 72, ..Preset::Default.render_params() };
         assert!(params.detail > 0.0);
-        let plain =
-            render(&volume, &Camera::default(), &RenderParams { detail: 0.0, ..params.clone() }, &Silent)
-                .unwrap();
+        let plain_params = RenderParams { detail: 0.0, ..params.clone() };
+        let plain = cast_once(&volume, &Camera::default(), &plain_params, simd::active()).0;
         let detailed = crate::sys::same_on_one_thread_and_three(|| {
-            render(&volume, &Camera::default(), &params, &Silent).unwrap()
+            cast_once(&volume, &Camera::default(), &params, simd::active()).0
         });
         assert_ne!(plain, detailed);
         // The factors average to 1, so the total light moves by little, against a change of
@@ -407,8 +437,10 @@ mod tests {
         let params = RenderParams { width: 80, height: 60, ..Preset::Thesis.render_params() };
         for eye in [Vec3::new(2.0, 1.0, 2.5), Vec3::new(-3.0, 0.2, 0.1), Vec3::new(0.3, 0.3, 0.3)] {
             let camera = Camera { eye, fov_y_degrees: 60.0, ..Camera::default() };
-            let reference = crate::render::reference::render(&emission, &camera, &params, &Silent).unwrap();
-            let fast = render(&fast_volume, &camera, &params, &Silent).unwrap();
+            let reference =
+                crate::render_reference(crate::render::Light::Baked(&emission), &camera, &params, &Silent)
+                    .unwrap();
+            let fast = cast_once(&fast_volume, &camera, &params, simd::active()).0;
             for (a, b) in reference.pixels.iter().zip(&fast.pixels) {
                 for c in 0..4 {
                     assert!((a[c] - b[c]).abs() < 1e-4, "from {eye}: {a:?} vs {b:?}");
@@ -423,9 +455,14 @@ mod tests {
         let emission = Emission(Volume::from_voxels(n, vec![[0.5, 0.5, 0.5, 40.0]; n * n * n]).unwrap());
         let volume = RenderVolume::new(&emission).unwrap();
         let params = RenderParams { width: 8, height: 6, ..Preset::Thesis.render_params() };
-        let reference =
-            crate::render::reference::render(&emission, &Camera::default(), &params, &Silent).unwrap();
-        let fast = render(&volume, &Camera::default(), &params, &Silent).unwrap();
+        let reference = crate::render_reference(
+            crate::render::Light::Baked(&emission),
+            &Camera::default(),
+            &params,
+            &Silent,
+        )
+        .unwrap();
+        let fast = cast_once(&volume, &Camera::default(), &params, simd::active()).0;
         for (a, b) in reference.pixels.iter().zip(&fast.pixels) {
             for c in 0..4 {
                 assert!((a[c] - b[c]).abs() < 1e-3, "{a:?} vs {b:?}");
@@ -451,8 +488,8 @@ mod tests {
         ];
         for (v, camera, kept) in frames {
             let volume = &volumes[v];
-            let (fresh, samples) = render_counted(volume, camera, &params, simd::active(), &Silent).unwrap();
-            let reused = render_into(volume, camera, &params, simd::active(), &Silent, &mut canvas).unwrap();
+            let (fresh, samples) = cast_once(volume, camera, &params, simd::active());
+            let reused = cast_into_at(volume, camera, &params, simd::active(), &mut canvas);
             assert!(canvas.image == fresh && reused == samples, "volume {v} from {}", camera.eye);
             // Where the memory left cannot be read, no copy is made (the same bytes all the same).
             let kept = kept.filter(|_| crate::sys::sysmem::available_bytes().is_some());
@@ -461,10 +498,10 @@ mod tests {
         }
         // A frame of the rays gives the copy back, and a canvas for one frame keeps none.
         let rays = RenderParams { caster: Caster::Rays, ..params.clone() };
-        render_into(&volumes[0], &along_x, &rays, simd::active(), &Silent, &mut canvas).unwrap();
+        cast_into_at(&volumes[0], &along_x, &rays, simd::active(), &mut canvas);
         assert!(canvas.along_x.is_none());
         let mut once = Canvas::default();
-        render_into(&volumes[0], &along_x, &params, simd::active(), &Silent, &mut once).unwrap();
+        cast_into_at(&volumes[0], &along_x, &params, simd::active(), &mut once);
         assert!(once.along_x.is_none());
     }
 
@@ -490,8 +527,8 @@ mod tests {
                 views.into_iter().flat_map(|view| [(view.clone(), Level::Scalar), (view, simd::active())])
             {
                 let params = RenderParams { width, height, ..base.clone() };
-                let (fresh, samples) = render_counted(&volume, &camera, &params, level, &Silent).unwrap();
-                let reused = render_into(&volume, &camera, &params, level, &Silent, &mut canvas).unwrap();
+                let (fresh, samples) = cast_once(&volume, &camera, &params, level);
+                let reused = cast_into_at(&volume, &camera, &params, level, &mut canvas);
                 // Not assert_eq: a failure would print every pixel.
                 assert!(
                     canvas.image == fresh && reused == samples,

@@ -2,7 +2,7 @@
 //! (1994, "Fast volume rendering using a shear-warp factorization of the viewing
 //! transformation", SIGGRAPH), with its intermediate image in slope space so that the eye may be
 //! inside the cube. Not the `thesis` bits: it is within the fidelity bound of
-//! [`crate::render::reference::render`] instead (tested from outside and inside the cloud).
+//! [`crate::render_reference`] instead (tested from outside and inside the cloud).
 //!
 //! - **Regions.** Each pixel's ray belongs to the region of its dominant axis w and its sign;
 //!   the other two axes (u, v) span the voxel planes across w. A ray crosses the plane at voxel
@@ -57,7 +57,7 @@ use warp::warp_row;
 /// Intermediate rows a task blends through every plane.
 const BAND_ROWS: usize = 32;
 
-/// Renders like [`crate::render::reference::render`] by slices; also counts the samples blended.
+/// Renders like [`crate::render_reference`] by slices; also counts the samples blended.
 pub(super) fn render(
     volume: &RenderVolume,
     rays: &RayGenerator,
@@ -230,7 +230,7 @@ mod tests {
     use crate::params::THESIS_STEP;
     use crate::params::{Camera, Caster, Preset};
     use crate::render::Image;
-    use crate::render::fast::{render, render_at, render_counted};
+    use crate::render::fast::tests::cast_once;
     use crate::render::{ALPHA_PER_STEP, COLOUR_PER_STEP};
     use crate::sys::compare::psnr_u8;
     use crate::sys::progress::Silent;
@@ -275,10 +275,14 @@ mod tests {
             let reference_params = RenderParams { caster: Caster::Rays, ..params.clone() };
             for eye in [OUTSIDE, INSIDE, CORNER, OUTSIDE_BELOW, INSIDE_BELOW] {
                 let camera = Camera { eye, ..Camera::default() };
-                let reference =
-                    crate::render::reference::render(&emission, &camera, &reference_params, &Silent).unwrap();
-                let (image, samples) =
-                    render_counted(&volume, &camera, &params, crate::sys::simd::active(), &Silent).unwrap();
+                let reference = crate::render_reference(
+                    crate::render::Light::Baked(&emission),
+                    &camera,
+                    &reference_params,
+                    &Silent,
+                )
+                .unwrap();
+                let (image, samples) = cast_once(&volume, &camera, &params, crate::sys::simd::active());
                 assert!(samples > 10_000, "{preset:?} from {eye}: {samples} samples");
                 let to8 = |image: &Image| crate::tonemap::to_rgb8(image, &preset.tone_params()).unwrap();
                 let psnr = psnr_u8(&to8(&reference), &to8(&image));
@@ -299,10 +303,10 @@ mod tests {
             let params = slices(Preset::Thesis, width, height);
             let camera = Camera { eye, ..Camera::default() };
             let scalar = crate::sys::same_on_one_thread_and_three(|| {
-                render_counted(&volume, &camera, &params, Level::Scalar, &Silent).unwrap()
+                cast_once(&volume, &camera, &params, Level::Scalar)
             });
             for level in crate::sys::simd::levels_under_test("slices_give_the_same_image_at_every_level") {
-                let image = render_counted(&volume, &camera, &params, level, &Silent).unwrap();
+                let image = cast_once(&volume, &camera, &params, level);
                 assert_eq!(image, scalar, "{level:?} from {eye} at {width}x{height}");
             }
         }
@@ -324,8 +328,7 @@ mod tests {
         // factors scaled to a voxel's length (the ray runs along z, so its slopes are 0).
         let (n, voxel, volume, q) = uniform_cube();
         let camera = Camera { eye: Vec3::new(0.0, 0.0, 40.0), fov_y_degrees: 0.5, ..Camera::default() };
-        let image =
-            render_at(&volume, &camera, &slices(Preset::Thesis, 9, 9), Level::Scalar, &Silent).unwrap();
+        let image = cast_once(&volume, &camera, &slices(Preset::Thesis, 9, 9), Level::Scalar).0;
         let ratio = 2.0 / n as f64 / f64::from(THESIS_STEP);
         let opacity = 1.0 - (1.0 - q).powi(n as i32);
         let centre = image.pixels[4 * 9 + 4];
@@ -356,8 +359,7 @@ mod tests {
                 fov_y_degrees: 1.0,
                 ..Camera::default()
             };
-            let image =
-                render_at(&volume, &camera, &slices(Preset::Thesis, 9, 9), Level::Scalar, &Silent).unwrap();
+            let image = cast_once(&volume, &camera, &slices(Preset::Thesis, 9, 9), Level::Scalar).0;
             let length = n as f64 - 0.5 - f64::from(e);
             let planes = (n - 1) as f64 - f64::from(e).floor();
             let first = length - (planes - 1.0);
@@ -380,7 +382,15 @@ mod tests {
         let depths = vec![0.5; 512];
         let bands = crate::render::fronts::Bands::of(&Preset::Default.emission_params());
         let fronts = RenderVolume::with_fronts(&density, &depths, bands).unwrap();
-        let error = render(&fronts, &Camera::default(), &slices(Preset::Thesis, 8, 8), &Silent).unwrap_err();
+        let mut canvas = crate::render::fast::Canvas::default();
+        let error = crate::render::fast::cast(
+            &fronts,
+            &Camera::default(),
+            &slices(Preset::Thesis, 8, 8),
+            &mut canvas,
+            &Silent,
+        )
+        .unwrap_err();
         assert!(error.to_string().starts_with("caster"), "{error}");
     }
 
@@ -418,9 +428,14 @@ mod tests {
         }
         assert_eq!(seen, [true, false, true, false, true, false], "the three axes, all toward +");
         let reference_params = RenderParams { caster: Caster::Rays, ..params.clone() };
-        let reference =
-            crate::render::reference::render(&emission, &camera, &reference_params, &Silent).unwrap();
-        let image = render(&volume, &camera, &params, &Silent).unwrap();
+        let reference = crate::render_reference(
+            crate::render::Light::Baked(&emission),
+            &camera,
+            &reference_params,
+            &Silent,
+        )
+        .unwrap();
+        let image = cast_once(&volume, &camera, &params, crate::sys::simd::active()).0;
         let to8 = |image: &Image| crate::tonemap::to_rgb8(image, &Preset::Thesis.tone_params()).unwrap();
         let psnr = psnr_u8(&to8(&reference), &to8(&image));
         assert!(psnr >= 45.0, "{psnr:.1} dB");
