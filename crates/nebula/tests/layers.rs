@@ -105,3 +105,60 @@ fn the_checker_sees_paths_and_skips_comments() {
     assert_eq!(crate_paths(text), vec![(1, "grid".to_string()), (3, "render".to_string())]);
     assert_eq!(library_code("a\n#[cfg(test)]\nmod tests {\n crate::memory\n}"), "a\n");
 }
+
+/// The library's sources, relative to `src/`, whose code (comments and test modules left out)
+/// has a line matching `hits`.
+fn sources_where(hits: impl Fn(&str) -> bool) -> Vec<String> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    let mut files = Vec::new();
+    sources(&root, &mut files);
+    let mut found: Vec<String> = files
+        .iter()
+        .filter(|file| {
+            let text = std::fs::read_to_string(file).unwrap();
+            library_code(&text).lines().any(|line| hits(line.split("//").next().unwrap_or("")))
+        })
+        .map(|file| file.strip_prefix(&root).unwrap().to_string_lossy().replace('\\', "/"))
+        .collect();
+    found.sort();
+    found
+}
+
+/// `unsafe` is where ARCHITECTURE.md says it is: the SIMD kernels, large buffers and the
+/// temporary file's link into place. A new `unsafe` elsewhere fails here, not in a review.
+#[test]
+fn unsafe_code_lives_in_the_kernels_the_buffers_and_the_atomic_file() {
+    let word = |line: &str| {
+        line.match_indices("unsafe").any(|(at, _)| {
+            let before = line[..at].chars().last();
+            let after = line[at + "unsafe".len()..].chars().next();
+            !before.is_some_and(|c| c.is_alphanumeric() || c == '_')
+                && !after.is_some_and(|c| c.is_alphanumeric() || c == '_')
+        })
+    };
+    let expected = [
+        "gas/grid_fbm.rs",
+        "io/atomic.rs",
+        "render/fast/march.rs",
+        "render/fast/slices/blend.rs",
+        "render/fast/slices/x86.rs",
+        "render/fast/x86.rs",
+        "sys/alloc.rs",
+        "sys/simd.rs",
+    ];
+    assert_eq!(sources_where(word), expected);
+}
+
+/// Files are created, written, renamed and removed only in `io` (`sys::sysmem` reads `/proc`
+/// and the cgroup files, which is reading only).
+#[test]
+fn only_io_writes_files() {
+    let writes = |line: &str| {
+        ["File::create", "fs::write", "OpenOptions", "create_dir", "fs::rename", "remove_file", "fs::copy"]
+            .iter()
+            .any(|call| line.contains(call))
+    };
+    let outside_io: Vec<String> =
+        sources_where(writes).into_iter().filter(|f| !f.starts_with("io/")).collect();
+    assert!(outside_io.is_empty(), "files written outside io: {outside_io:?}");
+}
