@@ -26,13 +26,7 @@ pub fn run(args: AnimateArgs, given: &[String]) -> Result<(), Failure> {
         ));
     }
     // The scene, with the camera where the animation starts.
-    let flags = config::SceneFlags {
-        gas: &args.gas,
-        bake: &args.bake,
-        look: &args.view.look,
-        view: Some(&args.view),
-        given,
-    };
+    let flags = config::SceneFlags::with_view(&args.gas, &args.bake, &args.view, given);
     let Opening { source, camera, render, tone, animation, framed, star_seed } =
         config::open(args.scene.as_deref(), flags, (None, None), args.no_stars)?;
     let gas = source.gas().cloned().expect("an animation's gas is generated");

@@ -136,6 +136,14 @@ pub struct SceneFlags<'a> {
     pub given: &'a [String],
 }
 
+impl<'a> SceneFlags<'a> {
+    /// The flags of a subcommand with the camera's and image's flags (`render`, `view`,
+    /// `animate`).
+    pub fn with_view(gas: &'a GasArgs, bake: &'a BakeArgs, view: &'a ViewArgs, given: &'a [String]) -> Self {
+        SceneFlags { gas, bake, look: &view.look, view: Some(view), given }
+    }
+}
+
 pub fn scene_with_flags(mut s: Scene, flags: SceneFlags) -> nebula::Result<(Scene, usize)> {
     let typed = |name: &str| flags.given.iter().any(|g| g == name);
     let (g, b, look) = (flags.gas, flags.bake, flags.look);

@@ -39,13 +39,7 @@ impl From<Error> for Failure {
 
 /// `nebula render`.
 pub fn render(args: RenderArgs, given: &[String]) -> Result<(), Failure> {
-    let flags = config::SceneFlags {
-        gas: &args.gas,
-        bake: &args.bake,
-        look: &args.view.look,
-        view: Some(&args.view),
-        given,
-    };
+    let flags = config::SceneFlags::with_view(&args.gas, &args.bake, &args.view, given);
     let files = (args.density.as_deref(), args.emission.as_deref());
     let Opening { source, camera, render, tone, framed, star_seed, .. } =
         config::open(args.scene.as_deref(), flags, files, args.no_stars)?;
@@ -296,13 +290,7 @@ pub fn view(args: crate::args::ViewerArgs, given: &[String]) -> Result<(), Failu
             args.bake.bake.name()
         )));
     }
-    let flags = config::SceneFlags {
-        gas: &args.gas,
-        bake: &args.bake,
-        look: &args.view.look,
-        view: Some(&args.view),
-        given,
-    };
+    let flags = config::SceneFlags::with_view(&args.gas, &args.bake, &args.view, given);
     let Opening { source, camera, render, tone, framed, .. } =
         config::open(args.scene.as_deref(), flags, (None, None), args.no_stars)?;
     let gas = source.gas().cloned().expect("the viewer's gas is generated");
