@@ -1,6 +1,6 @@
 // The emission bake on the GPU. Mirrors `nebula::bake::sweep` (the mean opacity toward the star
 // by short characteristics, octant by octant) and `nebula::bake::emit`, in the layer order of
-// `nebula::bake::schedule`, whose tests check it. `layers.wgsl` is prepended.
+// `nebula::bake::schedule`, whose tests check it. `layers.wgsl` and `bands.wgsl` are prepended.
 //
 // The CPU sweeps each octant in lexicographic order; here an octant is swept in layers, each in
 // three dispatches (faces, edges, corner), as `nebula::bake::schedule` explains. The value each
@@ -123,20 +123,6 @@ fn sweep_voxel(oct: Octant, o: vec3<i32>) {
     mean[box_index(oct, o)] = mu_q + (0.5 * (kp + k_q) - mu_q) * inv;
 }
 
-
-// `nebula::params::Ramp::strength_with`, at the sharpness in `u.ramps[1].z`.
-fn strength(a: f32, b: f32, x: f32) -> f32 {
-    if x > a && x < b {
-        let v = (x - (a + (b - a) * 0.5)) * 2.0 / (b - a);
-        let k = u.ramps[1].z;
-        if k == 2.0 {
-            return 1.0 - v * v;
-        }
-        return 1.0 - pow(abs(v), k);
-    }
-    return 0.0;
-}
-
 // Which side along `axis` holds global index g, and g's outward index on it.
 fn side_of(axis: u32, g: i32) -> vec2<i32> {
     var count = 2u;
@@ -195,9 +181,10 @@ fn emit(@builtin(global_invocation_id) id: vec3<u32>) {
     let g = vec3<i32>(id);
     let x = depths[voxel_index(g)];
     let rho = textureLoad(density, g, 0);
-    let light = u.hydrogen.xyz * (strength(u.ramps[0].x, u.ramps[0].y, x) * rho.x)
-        + u.oxygen.xyz * (strength(u.ramps[0].z, u.ramps[0].w, x) * rho.y)
-        + u.sulfur.xyz * (strength(u.ramps[1].x, u.ramps[1].y, x) * rho.z);
+    let k = u.ramps[1].z;
+    let light = u.hydrogen.xyz * (band_strength(u.ramps[0].x, u.ramps[0].y, k, x) * rho.x)
+        + u.oxygen.xyz * (band_strength(u.ramps[0].z, u.ramps[0].w, k, x) * rho.y)
+        + u.sulfur.xyz * (band_strength(u.ramps[1].x, u.ramps[1].y, k, x) * rho.z);
     textureStore(emission, g, vec4<f32>(light, rho.w));
 }
 

@@ -2,7 +2,7 @@
 // t0 + (k + offset) s from the cube's entry, front-to-back blending with step-scaled factors,
 // transmittance cut-off) with the emission volume in a 3D texture sampled with hardware
 // trilinear filtering; texel centres sit at (i + 0.5) / N, the convention of `nebula::grid`.
-// geometry.wgsl is prepended.
+// geometry.wgsl and bands.wgsl are prepended.
 
 // Keep in sync with `RenderUniforms` in src/params.rs.
 struct RenderUniforms {
@@ -35,15 +35,6 @@ struct RenderUniforms {
 const H: f32 = 2.0 / 400.0;
 const MAX_SHIFT: f32 = 0.15; // `nebula::render::fronts::MAX_SHIFT`
 
-// `nebula::render::fronts::SampledBands`' strength: `Ramp::strength_with`.
-fn band(a: f32, b: f32, x: f32) -> f32 {
-    if x > a && x < b {
-        let v = (x - (a + (b - a) * 0.5)) * (2.0 / (b - a));
-        return 1.0 - pow(abs(v), u.fronts.w);
-    }
-    return 0.0;
-}
-
 // `nebula::render::fronts::shade`: density `rho` at depth `x`, with the detail's (light, opacity)
 // factors `m` ((1, 1) without detail, which shifts nothing).
 fn front_sample(rho: vec4<f32>, x: f32, m: vec2<f32>) -> vec4<f32> {
@@ -52,9 +43,9 @@ fn front_sample(rho: vec4<f32>, x: f32, m: vec2<f32>) -> vec4<f32> {
     }
     let kappa = (rho.x + rho.y + rho.z) / (1000.0 * H) + rho.w / (10.0 * H);
     let shifted = x + clamp(u.fronts.y * kappa * (m.y - 1.0), -MAX_SHIFT, MAX_SHIFT);
-    let light = u.colours[0].xyz * (band(u.ramps[0].x, u.ramps[0].y, shifted) * rho.x)
-        + u.colours[1].xyz * (band(u.ramps[0].z, u.ramps[0].w, shifted) * rho.y)
-        + u.colours[2].xyz * (band(u.ramps[1].x, u.ramps[1].y, shifted) * rho.z);
+    let light = u.colours[0].xyz * (band_strength(u.ramps[0].x, u.ramps[0].y, u.fronts.w, shifted) * rho.x)
+        + u.colours[1].xyz * (band_strength(u.ramps[0].z, u.ramps[0].w, u.fronts.w, shifted) * rho.y)
+        + u.colours[2].xyz * (band_strength(u.ramps[1].x, u.ramps[1].y, u.fronts.w, shifted) * rho.z);
     return vec4<f32>(light * m.x, rho.w * m.y);
 }
 

@@ -8,9 +8,13 @@ use nebula::{BakeMethod, EmissionParams, Model, Star};
 use crate::params::{LayerUniforms, Octant, SweepUniforms};
 use crate::{Gpu, GpuError, GpuFronts, GpuVolume, Result, buffer_with};
 
-/// `shaders/bake.wgsl` after the layer order it shares with the physical bake.
-pub(crate) const BAKE_WGSL: &str =
-    concat!(include_str!("../shaders/layers.wgsl"), include_str!("../shaders/bake.wgsl"));
+/// `shaders/bake.wgsl` after the layer order it shares with the physical bake and the band it
+/// shares with the ray caster.
+pub(crate) const BAKE_WGSL: &str = concat!(
+    include_str!("../shaders/layers.wgsl"),
+    include_str!("../shaders/bands.wgsl"),
+    include_str!("../shaders/bake.wgsl")
+);
 
 /// Layer uniforms sit at this stride so that each dispatch can bind its own with a dynamic offset.
 pub(crate) const LAYER_STRIDE: u64 = 256;

@@ -12,9 +12,13 @@ use nebula::{Camera, Image, RenderParams, ToneMap, ToneParams};
 use crate::params::{RenderUniforms, StarUniforms, ToneUniforms, TransmittanceUniforms};
 use crate::{Gpu, GpuError, GpuVolume, Light, Result, buffer_with, pipeline};
 
-/// The ray caster's shader, after the geometry it shares.
-pub(crate) const RENDER_WGSL: &str =
-    concat!(include_str!("../shaders/geometry.wgsl"), include_str!("../shaders/render.wgsl"));
+/// The ray caster's shader, after the geometry it shares with the stars and the band it shares
+/// with the bake.
+pub(crate) const RENDER_WGSL: &str = concat!(
+    include_str!("../shaders/geometry.wgsl"),
+    include_str!("../shaders/bands.wgsl"),
+    include_str!("../shaders/render.wgsl")
+);
 /// The stars' shader, after the same geometry.
 pub(crate) const STARS_WGSL: &str =
     concat!(include_str!("../shaders/geometry.wgsl"), include_str!("../shaders/stars.wgsl"));

@@ -41,8 +41,8 @@ impl Ramp {
     /// Emission strength at optical depth `x` for a band of sharpness `k`: `1 - |u|^k` with `u`
     /// as in [`Ramp::strength`], which it equals at k = 2. A larger k keeps the band near 1 over
     /// most of its width and drops it to 0 within its last stretch, so that where the depth
-    /// climbs fast, in dense gas, the edge is a crisp front. `shaders/bake.wgsl`'s `strength` is
-    /// its twin.
+    /// climbs fast, in dense gas, the edge is a crisp front. `nebula-gpu`'s `shaders/bands.wgsl`
+    /// (`band_strength`, which the GPU's bake and render-time fronts share) is its twin.
     #[inline]
     pub fn strength_with(self, x: f32, k: f32) -> f32 {
         if x > self.a && x < self.b {
