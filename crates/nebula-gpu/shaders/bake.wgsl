@@ -58,8 +58,8 @@ fn kappa_at(oct: Octant, o: vec3<i32>) -> f32 {
     return kappa(textureLoad(density, g, 0));
 }
 
-// kappa at the star: `nebula::grid::Volume::sample` (trilinear, clamped to the edge, zero
-// outside the cube) at the star's grid position.
+// kappa at the star: `nebula::grid::volume::Volume::sample` (trilinear, clamped to the edge,
+// zero outside the cube) at the star's grid position.
 fn kappa_star() -> f32 {
     let n = i32(u.size);
     let world = (u.star.xyz + 0.5) * (2.0 / f32(u.size)) - 1.0;
@@ -188,9 +188,9 @@ fn emit(@builtin(global_invocation_id) id: vec3<u32>) {
     textureStore(emission, g, vec4<f32>(light, rho.w));
 }
 
-// The depths `nebula::render::fast::RenderVolume::with_fronts` stores for render-time fronts:
-// capped a little past where anything glows, so that interpolation near a front sees the same
-// values as on the CPU.
+// The depths `nebula::render::fast::storage::RenderVolume::with_fronts` stores for render-time
+// fronts: capped a little past where anything glows, so that interpolation near a front sees the
+// same values as on the CPU.
 @compute @workgroup_size(4, 4, 4)
 fn keep_depths(@builtin(global_invocation_id) id: vec3<u32>) {
     if any(id >= vec3<u32>(u.size)) {

@@ -131,7 +131,8 @@ fn voxel_sums(voxel: vec3<u32>) -> vec4<f32> {
 }
 
 // `nebula::gas::warp` for one voxel: its coupled octave sums read at `nebula::gas::warp_target`,
-// blended between the eight voxels around it as `nebula::Volume::sample` does (x, then y, then z).
+// blended between the eight voxels around it as `nebula::grid::volume::Volume::sample` does (x,
+// then y, then z).
 fn warped(voxel: vec3<u32>) -> vec4<f32> {
     let n = f32(u.size);
     let at = (vec3<f32>(voxel) + 0.5) / n * u.base_frequency;

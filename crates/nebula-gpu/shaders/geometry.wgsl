@@ -1,7 +1,7 @@
 // Ray geometry that more than one shader needs; prepended to render.wgsl and stars.wgsl (WGSL
 // has no include).
 
-// `nebula::grid::intersect_cube`: (t_near, t_far), or t_near > t_far when the ray misses.
+// `nebula::grid::geometry::intersect_cube`: (t_near, t_far), or t_near > t_far when the ray misses.
 fn intersect_cube(origin: vec3<f32>, dir: vec3<f32>) -> vec2<f32> {
     var t_near = -3.4e38;
     var t_far = 3.4e38;
@@ -22,7 +22,7 @@ fn intersect_cube(origin: vec3<f32>, dir: vec3<f32>) -> vec2<f32> {
     return vec2<f32>(t_near, t_far);
 }
 
-// `nebula::render::sample_count`: how many k >= 0 have (k + offset) step < length.
+// `nebula::render::sampling::sample_count`: how many k >= 0 have (k + offset) step < length.
 fn sample_count(length: f32, step: f32, offset: f32) -> u32 {
     var k = u32(max(ceil(length / step - offset), 0.0));
     while k > 0u && (f32(k - 1u) + offset) * step >= length {

@@ -79,7 +79,7 @@ fn detail_at(p: vec3<f32>) -> vec2<f32> {
     return vec2<f32>(e * u.detail.y, e * e * u.detail.z);
 }
 
-// `nebula::render::jitter_offset`.
+// `nebula::render::sampling::jitter_offset`.
 fn jitter_offset(i: u32, j: u32) -> f32 {
     let jm = j * 0x85ebca6bu;
     var h = (i * 0x9e3779b9u) ^ ((jm << 16u) | (jm >> 16u));

@@ -26,7 +26,7 @@ struct TransmittanceUniforms {
     eye: vec4<f32>,
     count: u32,
     step: f32,
-    alpha: f32,     // the blending factor at this step (`nebula::render::Blend`)
+    alpha: f32,     // the blending factor at this step (`nebula::render::sampling::Blend`)
     _pad: f32,
 }
 
