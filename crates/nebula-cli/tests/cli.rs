@@ -6,7 +6,10 @@ use std::fs;
 use std::path::Path;
 use std::process::{Command, Output};
 
-use common::{assert_ok, assert_refused, decode, files_in, nebula, nebula_with_threads, stderr};
+use common::{
+    assert_ok, assert_refused, decode, files_in, nebula, nebula_with_threads, no_adapter_here,
+    skipped_for_no_adapter, stderr,
+};
 
 const SMALL: &[&str] = &["--size", "16", "--width", "48", "--height", "36"];
 
@@ -292,10 +295,7 @@ fn two_stars_light_more_than_either_and_the_gpu_agrees() {
         }
         args.extend_from_slice(&["-o", name]);
         let out = nebula(dir.path(), &args);
-        if gpu && !out.status.success() {
-            let text = stderr(&out);
-            assert!(text.contains("--gpu: no GPU adapter"), "{text}");
-            nebula_testkit::skip("two_stars_…_the_gpu_agrees", text.trim(), nebula_testkit::REQUIRE_GPU);
+        if gpu && skipped_for_no_adapter("two_stars_…_the_gpu_agrees", &out) {
             return None;
         }
         assert_ok(&out);
@@ -849,11 +849,8 @@ fn render_on_the_gpu_matches_the_cpu() {
     let dir = tempfile::tempdir().unwrap();
     let out =
         nebula(dir.path(), &render_args(&["--gpu", "--timings", "--preset", "thesis", "-o", "gpu.png"]));
-    if !out.status.success() {
-        let text = stderr(&out);
-        assert!(text.contains("--gpu: no GPU adapter"), "{text}");
+    if skipped_for_no_adapter("render_on_the_gpu_matches_the_cpu", &out) {
         assert!(!dir.path().join("gpu.png").exists());
-        nebula_testkit::skip("render_on_the_gpu_matches_the_cpu", text.trim(), nebula_testkit::REQUIRE_GPU);
         return;
     }
     // The run names the adapter it ran on: the GPU path, not the CPU's.
@@ -955,6 +952,10 @@ fn the_viewer_opens_a_window_and_shows_the_nebula() {
         // Elsewhere a fallback to the CPU is reported as a skip of the GPU half.
         let text = stderr(&out);
         if backend.is_none() && text.contains("on the CPU") {
+            // The viewer falls back where it finds no adapter; so must this process.
+            if let Err(why) = no_adapter_here() {
+                panic!("the default back end fell back to the CPU, but {why}: {text}");
+            }
             nebula_testkit::skip(
                 "the_viewer_opens_a_window_and_shows_the_nebula",
                 "no GPU adapter: the default back end fell back to the CPU",
@@ -1195,9 +1196,7 @@ fn a_gpu_render_without_a_runtime_folder_prints_nothing() {
     let dir = tempfile::tempdir().unwrap();
     let args = render_args(&["--gpu", "-q", "-o", "gpu.png"]);
     let out = nebula_env(dir.path(), &args, &[], &["XDG_RUNTIME_DIR", "WAYLAND_DISPLAY", "NODEVICE_SELECT"]);
-    if !out.status.success() {
-        let test = "a_gpu_render_without_a_runtime_folder_prints_nothing";
-        nebula_testkit::skip(test, stderr(&out).trim(), nebula_testkit::REQUIRE_GPU);
+    if skipped_for_no_adapter("a_gpu_render_without_a_runtime_folder_prints_nothing", &out) {
         return;
     }
     assert!(stderr(&out).is_empty(), "{}", stderr(&out));

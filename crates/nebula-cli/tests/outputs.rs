@@ -7,7 +7,7 @@ use std::fs;
 use std::path::Path;
 use std::process::Command;
 
-use common::{assert_ok, decode, files_in, nebula, nebula_with_threads, stderr};
+use common::{assert_ok, decode, files_in, nebula, nebula_with_threads, skipped_for_no_adapter, stderr};
 
 /// A small nebula seen from inside the cloud, where every face has gas in it.
 const SKY: &[&str] =
@@ -282,10 +282,7 @@ fn a_gpu_skybox_matches_the_cpu() {
     let d = dir.path();
     skybox(d, &["--face-size", "32", "-o", "cpu.png"]);
     let out = nebula(d, &[SKY, &["--face-size", "32", "--gpu", "-o", "gpu.png"]].concat());
-    if !out.status.success() {
-        let text = stderr(&out);
-        assert!(text.contains("--gpu: no GPU adapter"), "{text}");
-        nebula_testkit::skip("a_gpu_skybox_matches_the_cpu", text.trim(), nebula_testkit::REQUIRE_GPU);
+    if skipped_for_no_adapter("a_gpu_skybox_matches_the_cpu", &out) {
         return;
     }
     for f in ["px", "nx", "py", "ny", "pz", "nz"] {

@@ -6,7 +6,7 @@ mod common;
 use std::fs;
 use std::path::Path;
 
-use common::{assert_ok, assert_refused, decode, files_in, nebula, stderr};
+use common::{assert_ok, assert_refused, decode, files_in, nebula, skipped_for_no_adapter, stderr};
 
 /// A uniform density of pure hydrogen at rho_H = 1, `size` voxels a side, written to `path`.
 fn uniform_hydrogen(path: &Path, size: usize) {
@@ -159,14 +159,7 @@ fn render_model_physical_lights_the_nebula_by_its_photons_and_the_gpu_agrees() {
     let mut gpu = physical("5.6e48", "gpu.png");
     gpu.push("--gpu".into());
     let out = run(dir.path(), &gpu);
-    if !out.status.success() {
-        let text = stderr(&out);
-        assert!(text.contains("--gpu: no GPU adapter"), "{text}");
-        nebula_testkit::skip(
-            "render_model_physical_…_the_gpu_agrees",
-            text.trim(),
-            nebula_testkit::REQUIRE_GPU,
-        );
+    if skipped_for_no_adapter("render_model_physical_…_the_gpu_agrees", &out) {
         return;
     }
     let (_, _, cpu) = decode(&dir.path().join("o7.png"));

@@ -60,3 +60,42 @@ pub fn assert_refused(args: &[&str], names: &str) {
     assert!(!text.contains("panicked"), "{args:?}: {text}");
     assert_eq!(files_in(dir.path()), before, "{args:?} left files behind");
 }
+
+/// Whether a `--gpu` run failed for want of a GPU adapter, and only for that: then `test` is
+/// reported skipped (a failure under NEBULA_REQUIRE_GPU=1) and the caller returns. A run that
+/// failed any other way fails the test, and so does one that failed while this process finds an
+/// adapter: only a missing adapter is a reason to skip.
+pub fn skipped_for_no_adapter(test: &str, out: &Output) -> bool {
+    if out.status.success() {
+        return false;
+    }
+    let text = stderr(out);
+    let reason =
+        no_adapter_here().unwrap_or_else(|why| panic!("{test}: the GPU run failed, but {why}: {text}"));
+    let said = text.trim_end().lines().last().unwrap_or_default();
+    assert_eq!(out.status.code(), Some(2), "{test}: {text}");
+    assert!(
+        said.starts_with(&format!("error: --gpu: {reason}")),
+        "{test}: the GPU run failed, and not for want of an adapter: {text}"
+    );
+    nebula_testkit::skip(test, said, nebula_testkit::REQUIRE_GPU);
+    true
+}
+
+/// `Ok` with how `GpuError::NoAdapter` begins where `nebula_gpu::Gpu::headless`, the CLI's way to
+/// open a device, finds no adapter in this process; `Err` with what happened instead.
+#[cfg(feature = "gpu")]
+pub fn no_adapter_here() -> Result<String, String> {
+    use nebula_gpu::{Gpu, GpuError};
+    match Gpu::headless() {
+        Err(GpuError::NoAdapter(_)) => Ok(GpuError::NoAdapter(String::new()).to_string()),
+        Err(e) => Err(format!("opening the device failed otherwise than for want of an adapter: {e}")),
+        Ok(gpu) => Err(format!("there is an adapter here ({})", gpu.adapter().name)),
+    }
+}
+
+/// Without the `gpu` feature no adapter is looked for: a `--gpu` run's failure is no skip.
+#[cfg(not(feature = "gpu"))]
+pub fn no_adapter_here() -> Result<String, String> {
+    Err("this build has no GPU support (the `gpu` feature is off), so no adapter was looked for".into())
+}
