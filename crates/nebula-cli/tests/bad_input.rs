@@ -57,14 +57,71 @@ impl Stage {
         }
     }
 
-    /// When the stage is surely under way.
-    fn delay(self) -> Duration {
+    /// Whether `/proc` shows the stage under way in a process of which `seen` holds what it
+    /// showed since it started, oldest first. (The write is seen by its open file instead:
+    /// [`writing_into`].)
+    fn under_way(self, seen: &[Usage]) -> bool {
+        const MIB: u64 = 1 << 20;
+        let (Some(first), Some(now)) = (seen.first(), seen.last()) else { return false };
+        let grown = now.resident.saturating_sub(first.resident);
         match self {
-            Stage::Generate => Duration::from_millis(300),
-            Stage::Bake | Stage::Render => Duration::from_millis(1200),
-            Stage::Write => Duration::ZERO,
+            // The 384³ density volume (864 MiB) being filled: before generation the process holds
+            // a few MiB, and the bake's memory comes seconds after this.
+            Stage::Generate => grown >= 256 * MIB,
+            // Past 0.3 s of CPU time, and no bigger than at 0.1 s: generation at 64³ costs a few
+            // hundredths of a second, the exact bake seconds, and the render after it would have
+            // added its image and volume (16 MiB).
+            Stage::Bake => {
+                let Some(baked) = seen.iter().find(|u| u.cpu >= Duration::from_millis(100)) else {
+                    return false;
+                };
+                now.cpu >= Duration::from_millis(300) && now.resident < baked.resident + 8 * MIB
+            }
+            // The 4096² linear image (256 MiB) being written: all before it at 16³ holds under 1 MiB.
+            Stage::Render => grown >= 128 * MIB,
+            Stage::Write => false,
         }
     }
+}
+
+/// What `/proc` shows of a process: its resident memory and the CPU time all its threads spent.
+#[derive(Debug, Clone, Copy)]
+struct Usage {
+    resident: u64,
+    cpu: Duration,
+}
+
+impl Usage {
+    /// `None` once the process has ended (a zombie has no memory to show).
+    fn of(pid: u32) -> Option<Usage> {
+        let status = fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+        let kib = status.lines().find_map(|l| l.strip_prefix("VmRSS:"))?.trim().strip_suffix("kB")?;
+        let stat = fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+        // The fields after the command name's closing parenthesis start at the third, the state;
+        // the 14th and 15th are the user and system time in clock ticks.
+        let fields: Vec<&str> = stat[stat.rfind(')')? + 2..].split(' ').collect();
+        let ticks = fields.get(11)?.parse::<u64>().ok()? + fields.get(12)?.parse::<u64>().ok()?;
+        // SAFETY: sysconf only reads a configuration value.
+        let per_second = u64::try_from(unsafe { libc::sysconf(libc::_SC_CLK_TCK) }).ok()?.max(1);
+        Some(Usage {
+            resident: kib.trim().parse::<u64>().ok()? * 1024,
+            cpu: Duration::from_millis(ticks * 1000 / per_second),
+        })
+    }
+}
+
+/// Whether process `pid` has written into a file it holds open in `folder` (not the empty probe
+/// that checks the folder at the start).
+fn writing_into(pid: u32, folder: &Path) -> bool {
+    let Ok(fds) = fs::read_dir(format!("/proc/{pid}/fd")) else { return false };
+    fds.flatten().any(|fd| {
+        let position = || {
+            let info = fs::read_to_string(format!("/proc/{pid}/fdinfo/{}", fd.file_name().to_str()?)).ok()?;
+            info.lines().find_map(|l| l.strip_prefix("pos:"))?.trim().parse::<u64>().ok()
+        };
+        fs::read_link(fd.path()).is_ok_and(|target| target.starts_with(folder))
+            && position().is_some_and(|p| p > 0)
+    })
 }
 
 struct Row {
@@ -354,37 +411,32 @@ fn expand(arg: &str, fx: &Path, out: &Path) -> String {
         .replace("{long}", &"n".repeat(300))
 }
 
-/// Sends `signal` once `stage` is under way: after its delay, or for the write, once the
-/// process has written into a file it holds open in `folder` (not the empty probe that checks
-/// the folder at the start).
+/// Sends `signal` once `/proc` shows `stage` under way ([`Stage::under_way`]; for the write, once
+/// the process has written into a file in `folder`), polling, for at most two minutes.
 fn signal_during(child: &mut Child, signal: i32, stage: Stage, folder: &Path) {
     let pid = child.id();
-    if stage == Stage::Write {
-        let deadline = Instant::now() + Duration::from_secs(120);
-        let folder = fs::canonicalize(folder).unwrap();
-        'wait: loop {
-            assert!(Instant::now() < deadline, "the write never started");
-            assert!(child.try_wait().unwrap().is_none(), "the job ended before its write was seen");
-            if let Ok(fds) = fs::read_dir(format!("/proc/{pid}/fd")) {
-                for fd in fds.flatten() {
-                    let position = || {
-                        let info =
-                            fs::read_to_string(format!("/proc/{pid}/fdinfo/{}", fd.file_name().to_str()?))
-                                .ok()?;
-                        info.lines().find_map(|l| l.strip_prefix("pos:"))?.trim().parse::<u64>().ok()
-                    };
-                    if fs::read_link(fd.path()).is_ok_and(|target| target.starts_with(&folder))
-                        && position().is_some_and(|p| p > 0)
-                    {
-                        break 'wait;
-                    }
-                }
+    let folder = fs::canonicalize(folder).unwrap();
+    let deadline = Instant::now() + Duration::from_secs(120);
+    let mut seen = Vec::new();
+    loop {
+        assert!(child.try_wait().unwrap().is_none(), "{stage:?}: the job ended before the stage was seen");
+        let under_way = match stage {
+            Stage::Write => writing_into(pid, &folder),
+            _ => {
+                seen.extend(Usage::of(pid));
+                stage.under_way(&seen)
             }
-            std::thread::sleep(Duration::from_millis(5));
+        };
+        if under_way {
+            break;
         }
-    } else {
-        std::thread::sleep(stage.delay());
-        assert!(child.try_wait().unwrap().is_none(), "{stage:?}: the job ended before the signal");
+        assert!(
+            Instant::now() < deadline,
+            "{stage:?}: never seen under way (from {:?} to {:?})",
+            seen.first(),
+            seen.last()
+        );
+        std::thread::sleep(Duration::from_millis(5));
     }
     // SAFETY: kill with a live child's pid.
     unsafe { libc::kill(pid as i32, signal) };
