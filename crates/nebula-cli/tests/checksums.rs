@@ -2,6 +2,10 @@
 //! release that preceded the library's reorganisation by pipeline stage (commit 0e6afd0). A change
 //! to any of these is a change in behaviour, and must be deliberate: the `thesis` preset above
 //! all, which is the proof that the method is implemented faithfully.
+//!
+//! The two NRRD exports are recorded as the code of commit c02ae55 writes them: since issue 13 their headers
+//! put `sizes` ahead of `space dimension` (VTK's reader needs that order), and with those two
+//! lines swapped back their bytes were still those recorded at 0e6afd0.
 
 use std::path::Path;
 use std::process::Command;
@@ -16,21 +20,6 @@ fn run(dir: &Path, args: &[&str]) {
 fn check(dir: &Path, file: &str, expected: u64) {
     let bytes = std::fs::read(dir.join(file)).unwrap();
     assert_eq!(fnv1a(&bytes), expected, "{file} ({} bytes) changed", bytes.len());
-}
-
-/// A NRRD export, checked against the checksum recorded before issue 13 moved `sizes` ahead of
-/// `space dimension` (VTK's reader needs that order): with the two lines put back in their old
-/// order, every byte of the header and the data must be what it was.
-fn check_nrrd(dir: &Path, file: &str, expected_in_the_old_order: u64) {
-    let bytes = std::fs::read(dir.join(file)).unwrap();
-    let header_end = bytes.windows(2).position(|w| w == b"\n\n").unwrap() + 2;
-    let header = std::str::from_utf8(&bytes[..header_end]).unwrap();
-    let sizes = header.lines().find(|l| l.starts_with("sizes: ")).unwrap();
-    let now = format!("{sizes}\nspace dimension: 3\n");
-    assert!(header.contains(&now), "{file}: sizes no longer precede the space dimension:\n{header}");
-    let old = header.replacen(&now, &format!("space dimension: 3\n{sizes}\n"), 1);
-    let bytes = [old.as_bytes(), &bytes[header_end..]].concat();
-    assert_eq!(fnv1a(&bytes), expected_in_the_old_order, "{file} ({} bytes) changed", bytes.len());
 }
 
 #[test]
@@ -135,7 +124,7 @@ fn stills_and_volumes_are_unchanged() {
             "density.nrrd",
         ],
     );
-    check_nrrd(d, "density.nrrd", 0x4723_457f_8c34_fac1);
+    check(d, "density.nrrd", 0x3b43_4c31_bb1c_3581);
     run(
         d,
         &[
@@ -146,7 +135,7 @@ fn stills_and_volumes_are_unchanged() {
         ]
         .concat(),
     );
-    check_nrrd(d, "emission.nrrd", 0x5599_5667_1f79_5559);
+    check(d, "emission.nrrd", 0x94f7_bb22_bf8e_d339);
     // A baked volume has its gas and star already: only the camera, the detail, the curve and the
     // stars.
     let view = [
