@@ -1,4 +1,4 @@
-// The ray caster on the GPU. Mirrors `nebula::render::fast::render` (the fast CPU caster: samples at
+// The ray caster on the GPU. Mirrors `nebula::render::fast::cast` (the fast CPU caster: samples at
 // t0 + (k + offset) s from the cube's entry, front-to-back blending with step-scaled factors,
 // transmittance cut-off) with the emission volume in a 3D texture sampled with hardware
 // trilinear filtering; texel centres sit at (i + 0.5) / N, the convention of `nebula::grid`.
@@ -131,7 +131,7 @@ fn cast_ray(i: u32, j: u32) -> vec4<f32> {
     return vec4<f32>(colour, 1.0 - transmittance);
 }
 
-// `nebula::render::fast::render`: one ray per pixel.
+// `nebula::render::fast::cast`: one ray per pixel.
 @compute @workgroup_size(8, 8)
 fn main(@builtin(global_invocation_id) id: vec3<u32>) {
     if id.x >= u.width || id.y >= u.height {
