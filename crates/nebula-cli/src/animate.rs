@@ -82,8 +82,7 @@ pub fn run(args: AnimateArgs, given: &[String]) -> Result<(), Failure> {
         let size = scene.gas.size;
         memory::check_fits(size, &[Peak::Rebaking], Some((width, height)), || format!("--size {size}"))?;
     } else {
-        let streams = source.streams(fronts, framed, args.gpu)?;
-        source.check_memory(Some((width, height)), fronts, streams)?;
+        source.check_job(&Options { fronts, framed, star_seed }, args.gpu, Some((width, height)))?;
     }
     let device = open_device(args.gpu, scene.emission.method, scene.render.caster)?;
     let scene_output = args.save_scene.as_deref().map(open_scene_output).transpose()?;

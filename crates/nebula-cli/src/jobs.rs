@@ -47,8 +47,8 @@ pub fn render(args: RenderArgs, given: &[String]) -> Result<(), Failure> {
     let still = Still::for_output(&args.output, args.encoding.bit_depth, args.encoding.exr_precision)?;
     let gas = source.gas().cloned();
     let fronts = render.fronts > 0.0;
-    let streams = source.streams(fronts, framed, args.gpu)?;
-    source.check_memory(Some((render.width, render.height)), fronts, streams)?;
+    let options = Options { fronts, framed, star_seed };
+    source.check_job(&options, args.gpu, Some((render.width, render.height)))?;
     let device = open_device(args.gpu, args.bake.bake, render.caster)?;
     let output = open_output(&args.output)?;
     let scene_output = args.save_scene.as_deref().map(open_scene_output).transpose()?;
@@ -56,7 +56,7 @@ pub fn render(args: RenderArgs, given: &[String]) -> Result<(), Failure> {
     let report = Reporter::new(args.report.quiet, args.report.timings);
     let rays = u64::from(render.width) * u64::from(render.height) * u64::from(args.repeat.max(1));
     report.announce_cast(rays, render.step, device.is_some());
-    let nebula = prepare(device, source, Options { fronts, framed, star_seed }, &report)?;
+    let nebula = prepare(device, source, options, &report)?;
     let camera = match framed {
         true => nebula.frame(&camera, render.width as f32 / render.height as f32, &report),
         false => camera,
@@ -295,26 +295,21 @@ pub fn view(args: crate::args::ViewerArgs, given: &[String]) -> Result<(), Failu
         config::open(args.scene.as_deref(), flags, (None, None), args.no_stars)?;
     let gas = source.gas().cloned().expect("the viewer's gas is generated");
     let lighting = source.lighting().expect("generated gas is lit").clone();
-    let (width, height) = (render.width, render.height);
-    // The viewer holds what `render` holds (the CPU back end bakes and casts on the CPU).
-    let size = gas.size;
-    memory::check_fits(size, &[lighting.peak(), Peak::VolumeAndRenderCopy], Some((width, height)), || {
-        match &args.scene {
-            Some(path) => format!("--scene {}: size {size}", path.display()),
-            None => format!("--size {size}"),
-        }
-    })?;
+    let (size, bake_peak) = (gas.size, lighting.peak());
     // The star placed and the view framed once, from the gas the window will show; the user moves
     // them from there.
     let (emission, camera) = if lighting.auto_stars > 0 || framed {
-        let options = Options { fronts: false, framed, star_seed: None };
-        let nebula = Nebula::prepare(source, options, &nebula::Silent)?;
-        let camera = if framed {
-            nebula.frame(&camera, width as f32 / height as f32, &nebula::Silent)
+        // A scene's stars are only placed, holding its gas; without one the bake's peak is counted.
+        let peak = if args.scene.is_some() { Peak::OneVolume } else { bake_peak };
+        memory::check_fits(size, &[peak], None, || format!("--size {size}"))?;
+        if framed {
+            let (light, emission) = source.light(&nebula::Silent, false)?;
+            let aspect = render.width as f32 / render.height as f32;
+            let camera = nebula::render::framing::frame(light.as_ref(), &camera, aspect);
+            (emission.expect("generated gas is baked"), camera)
         } else {
-            camera
-        };
-        (nebula.emission().expect("generated gas is baked").clone(), camera)
+            (source.density(&nebula::Silent)?.expect("generated gas has a density").1, camera)
+        }
     } else {
         (lighting.emission, camera)
     };
@@ -331,6 +326,14 @@ pub fn view(args: crate::args::ViewerArgs, given: &[String]) -> Result<(), Failu
         // Proves the folder can be written before the window opens; it creates nothing.
         AtomicFile::create(path).map_err(|e| Failure(format!("--screenshot {e}")))?;
     }
+    let (width, height) = (scene.render.width, scene.render.height);
+    // The viewer holds what `render` holds (the CPU back end bakes and casts on the CPU).
+    memory::check_fits(size, &[bake_peak, Peak::VolumeAndRenderCopy], Some((width, height)), || match &args
+        .scene
+    {
+        Some(path) => format!("--scene {}: size {size}", path.display()),
+        None => format!("--size {size}"),
+    })?;
     // The panel takes about 270 points beside the view.
     let options = ViewerOptions {
         scene,

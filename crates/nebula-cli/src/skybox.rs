@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use nebula::io::AtomicFile;
 use nebula::skybox::{self, Apron, Engine, Layout};
 
-use nebula::pipeline::{Options, Source};
+use nebula::pipeline::Options;
 
 use crate::args::SkyboxArgs;
 use crate::config::{self, Opening};
@@ -52,8 +52,8 @@ pub fn run(args: SkyboxArgs, given: &[String]) -> Result<(), Failure> {
     let render = nebula::RenderParams { width: side, height: side, ..render };
     let faces = engine.faces();
     faces[0].frame.camera(eye, size, apron).0.validate()?;
-    let streams = source.streams(render.fronts > 0.0, false, args.gpu)?;
-    check_memory(&source, layout, side, render.fronts > 0.0, streams)?;
+    let options = Options { fronts: render.fronts > 0.0, framed: false, star_seed };
+    source.check_job(&options, args.gpu, Some((face_pixels_row(layout, side)?, 1)))?;
     let device = open_device(args.gpu, args.bake.bake, render.caster)?;
     let scene_output = args.save_scene.as_deref().map(open_scene_output).transpose()?;
     let gas = source.gas().cloned();
@@ -69,7 +69,6 @@ pub fn run(args: SkyboxArgs, given: &[String]) -> Result<(), Failure> {
 
     let report = Reporter::new(args.report.quiet, args.report.timings);
     report.announce_cast(6 * u64::from(side).pow(2), render.step, device.is_some());
-    let options = Options { fronts: render.fronts > 0.0, framed: false, star_seed };
     let nebula = prepare(device, source, options, &report)?;
     // The scene's camera looks from the eye toward the target it had (or down -z from the centre).
     let target = if (target - eye).length() > 1e-6 { target } else { eye + nebula::Vec3::NEG_Z };
@@ -115,7 +114,7 @@ pub fn run(args: SkyboxArgs, given: &[String]) -> Result<(), Failure> {
         report.stage("write", || still.write(output, &image, &tone))?;
     } else {
         let (cells, grid) = engine.cells(layout).expect("the engine takes this layout");
-        let pixels = Encoded::assemble(&encoded, &cells, size, grid);
+        let pixels = Encoded::assemble(&encoded, &cells, size, grid)?;
         drop(encoded);
         report.stage("write", || still.write_encoded(output, grid.0 * size, grid.1 * size, pixels))?;
     }
@@ -129,16 +128,10 @@ fn face_path(output: &Path, name: &str, extension: &str) -> PathBuf {
     output.with_file_name(format!("{stem}_{name}.{extension}"))
 }
 
-/// Refuses the job if its volumes and images would not fit: one face at a time for six files,
-/// every face encoded for a single image, every face in linear light and the panorama for
-/// equirect.
-fn check_memory(
-    source: &Source,
-    layout: Layout,
-    side: u32,
-    fronts: bool,
-    streams: bool,
-) -> Result<(), Failure> {
+/// What a skybox holds of images, as one row of pixels for the memory estimate: one face at a
+/// time for six files, every face encoded for a single image, every face in linear light and the
+/// panorama for equirect.
+fn face_pixels_row(layout: Layout, side: u32) -> Result<u32, Failure> {
     let face = u64::from(side) * u64::from(side);
     // In pixels of linear light, 16 bytes each; an encoded pixel is at most 6 bytes.
     let pixels = match layout {
@@ -150,6 +143,5 @@ fn check_memory(
         Layout::Strip | Layout::Grid => face + (6 + 6) * face * 6 / 16,
     };
     // The estimate takes an image's pixels as one row; no layout here needs 2^32 of them.
-    let row = u32::try_from(pixels).map_err(|_| Failure("--face-size: too large for any machine".into()))?;
-    Ok(source.check_memory(Some((row, 1)), fronts, streams)?)
+    u32::try_from(pixels).map_err(|_| Failure("--face-size: too large for any machine".into()))
 }

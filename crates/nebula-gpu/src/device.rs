@@ -1,5 +1,5 @@
 //! The GPU as a `nebula::pipeline::Device`: what `nebula::Nebula::prepare_on` runs its stages
-//! on. Each call waits for its work, so that timing a call times the work.
+//! on. Each call waits for its work, so that timing a call times the work; errors are `nebula::Error::Device`.
 
 use nebula::params::{Camera, EmissionParams, GasParams, RenderParams};
 use nebula::pipeline::device::DeviceLight;
@@ -7,9 +7,9 @@ use nebula::{Image, Volume};
 
 use crate::{Gpu, GpuError, GpuVolume, Light};
 
-/// A GPU failure as the command line words it.
+/// A GPU failure as the library's error.
 fn failed(e: GpuError) -> nebula::Error {
-    nebula::Error::refused(format!("--gpu: {e}"))
+    nebula::Error::Device(e.to_string())
 }
 
 impl Gpu {

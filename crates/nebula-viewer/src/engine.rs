@@ -191,7 +191,10 @@ fn prepare(
     let lighting = Lighting { emission, auto_stars: 0, low_memory: false };
     let source = Source::Made { density: Arc::clone(density), lighting };
     let options = Options { fronts, framed: false, star_seed: Some(seed) };
-    Nebula::prepare(source, options, progress).map(Arc::new).map_err(|e| e.to_string())
+    let mut nebula = Nebula::prepare(source, options, progress).map_err(|e| e.to_string())?;
+    // The viewer holds the caster's copy only, as it did before it rendered through `Nebula`.
+    nebula.release_light();
+    Ok(Arc::new(nebula))
 }
 
 /// A CPU frame request.
@@ -238,12 +241,14 @@ impl FrameWorker {
                 loop {
                     let job = jobs_w.take();
                     let start = Instant::now();
-                    let frame = job
-                        .nebula
-                        .render_into(&job.camera, &job.params, job.stars, &mut canvas, &nebula::Silent)
+                    let (nebula, silent) = (&job.nebula, &nebula::Silent);
+                    let frame = nebula
+                        .cast_into(&job.camera, &job.params, &mut canvas, silent)
                         .and_then(|()| {
-                            let image = &canvas.image;
+                            // The frame time is the cast's.
                             let took = start.elapsed();
+                            let image = &mut canvas.image;
+                            nebula.finish_with(image, &job.camera, job.params.step, job.stars, silent)?;
                             let rgb = nebula::tonemap::to_rgb8(image, &job.tone)?;
                             let mut rgba = Vec::with_capacity(rgb.len() / 3 * 4);
                             for p in rgb.chunks_exact(3) {

@@ -43,6 +43,15 @@ pub enum Error {
     /// A job refused before any work, already worded as one line that names the option at
     /// fault (`--low-memory: cannot stream with --gpu; ...`, `--size 1024: the job needs ...`).
     Refused(String),
+    /// An input named by an option (`--density FILE`) could not be read: what went wrong is
+    /// `source`, kept whole.
+    Input {
+        /// The option, as the command line spells it (`--density`).
+        option: &'static str,
+        source: Box<Error>,
+    },
+    /// The GPU (or another device) failed: no adapter, its limits, a lost device.
+    Device(String),
 }
 
 /// The library's result type.
@@ -59,9 +68,9 @@ impl Error {
         Error::Refused(line.into())
     }
 
-    /// This error prefixed with the option that named its input (`--density FILE: ...`).
-    pub fn for_option(self, option: &str) -> Self {
-        Error::Refused(format!("{option} {self}"))
+    /// This error as the failure of the input that `option` named (`--density FILE: ...`).
+    pub fn for_option(self, option: &'static str) -> Self {
+        Error::Input { option, source: Box::new(self) }
     }
 
     pub(crate) fn format(path: impl Into<PathBuf>, reason: impl Into<String>) -> Self {
@@ -100,6 +109,8 @@ impl fmt::Display for Error {
             Error::Io { path, source } => write!(f, "{}: {source}", path.display()),
             Error::Format { path, reason } => write!(f, "{}: {reason}", path.display()),
             Error::Refused(line) => f.write_str(line),
+            Error::Input { option, source } => write!(f, "{option} {source}"),
+            Error::Device(why) => write!(f, "--gpu: {why}"),
         }
     }
 }
@@ -108,6 +119,7 @@ impl std::error::Error for Error {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
         match self {
             Error::Io { source, .. } => Some(source),
+            Error::Input { source, .. } => Some(source.as_ref()),
             _ => None,
         }
     }

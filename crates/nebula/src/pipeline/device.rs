@@ -12,7 +12,7 @@ use crate::render::light::Light;
 pub type DeviceLight<'a, V> = Light<&'a V, &'a V, &'a V>;
 
 /// An accelerator that generates, bakes and casts. Every call returns once its work is done, so
-/// that timing a call times the work; errors are worded for the user (`--gpu: ...`).
+/// that timing a call times the work; its failures are `Error::Device`.
 pub trait Device: Send + Sync + 'static {
     /// A volume in the device's memory: a density, an emission volume, or depths.
     type Volume: Send + Sync + 'static;

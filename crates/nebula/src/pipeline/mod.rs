@@ -157,8 +157,10 @@ impl Nebula {
         options: Options,
         progress: &dyn Progress,
     ) -> Result<Nebula> {
-        progress.note("gpu", device.describe());
         let fronts = options.fronts && !source.is_physical();
+        // A device holds the volumes whole: `--low-memory` is refused, naming why.
+        source.streams(fronts, options.framed, true)?;
+        progress.note("gpu", device.describe());
         let colours = source.line_colours();
         // The density and the bake's parameters, or a read emission volume.
         let (density, params) = match source {
@@ -220,8 +222,8 @@ impl Nebula {
     }
 
     /// `camera` moved to frame the light (`render::framing`), in an image of width/height
-    /// `aspect`; the same camera from either caster. A nebula prepared without
-    /// [`Options::framed`] keeps the camera.
+    /// `aspect`: on a device, from the light read back at the device's precision. A nebula
+    /// prepared without [`Options::framed`] keeps the camera.
     pub fn frame(&self, camera: &Camera, aspect: f32, progress: &dyn Progress) -> Camera {
         let light = match &self.caster {
             _ if !self.framed => return camera.clone(),
@@ -250,12 +252,11 @@ impl Nebula {
     }
 
     /// [`Nebula::cast`] into `canvas`, whose buffers are kept from frame to frame (the viewer's
-    /// frames); then [`Nebula::finish`]es it, with the stars where `stars` asks. On the CPU only.
-    pub fn render_into(
+    /// frames); [`Nebula::finish_with`] makes its image final. On the CPU only.
+    pub fn cast_into(
         &self,
         camera: &Camera,
         params: &RenderParams,
-        stars: bool,
         canvas: &mut Canvas,
         progress: &dyn Progress,
     ) -> Result<()> {
@@ -263,7 +264,17 @@ impl Nebula {
             return Err(Error::refused("a canvas is cast into on the CPU; this nebula is on a device"));
         };
         fast::cast(volume, camera, params, canvas, progress)?;
-        self.finish_with(&mut canvas.image, camera, params.step, stars, progress)
+        Ok(())
+    }
+
+    /// Drops the light kept beside the caster's copy, for a front end that holds many frames'
+    /// worth of nebulae (the viewer): the ionizing stars are then dimmed through the copy, as
+    /// for streamed volumes, and the camera is no longer framed.
+    pub fn release_light(&mut self) {
+        if let Caster::Cpu { light, .. } = &mut self.caster {
+            *light = None;
+            self.framed = false;
+        }
     }
 
     /// Makes a cast image final: true colour where the palette asks, then the stars, each
@@ -279,7 +290,7 @@ impl Nebula {
     }
 
     /// [`Nebula::finish`], drawing the stars (where the nebula has them) only where `stars` asks.
-    fn finish_with(
+    pub fn finish_with(
         &self,
         image: &mut Image,
         camera: &Camera,
@@ -372,11 +383,20 @@ mod tests {
         assert_eq!(nebula.render(&camera, &render, &Silent).unwrap(), by_hand);
         // Without stars asked for, none are drawn.
         let mut canvas = Canvas::default();
-        nebula.render_into(&camera, &render, false, &mut canvas, &Silent).unwrap();
+        nebula.cast_into(&camera, &render, &mut canvas, &Silent).unwrap();
+        nebula.finish_with(&mut canvas.image, &camera, render.step, false, &Silent).unwrap();
         assert_eq!(
             &canvas.image,
             fast::cast(&volume, &camera, &render, &mut Canvas::default(), &Silent).unwrap()
         );
+        // With its light released, the ionizing stars are dimmed through the caster's copy.
+        let mut released = Nebula::prepare(small(Preset::Default, 24).0, options, &Silent).unwrap();
+        released.release_light();
+        assert_eq!(released.frame(&Camera::default(), 1.0, &Silent), Camera::default());
+        let mut through_copy =
+            fast::cast(&volume, &camera, &render, &mut Canvas::default(), &Silent).unwrap().clone();
+        stars.draw(&mut through_copy, &camera, render.step, Some(&|p| volume.opacity_at(p))).unwrap();
+        assert_eq!(released.render(&camera, &render, &Silent).unwrap(), through_copy);
     }
 
     #[test]

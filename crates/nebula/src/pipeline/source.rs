@@ -210,6 +210,19 @@ impl Source {
         })
     }
 
+    /// Refuses a job that prepares this source for `options` (on a device or not) and renders
+    /// images of `image` pixels, where it would not fit in the memory available now: what a
+    /// front end checks before any work.
+    pub fn check_job(
+        &self,
+        options: &super::Options,
+        on_device: bool,
+        image: Option<(u32, u32)>,
+    ) -> Result<()> {
+        let streams = self.streams(options.fronts, options.framed, on_device)?;
+        self.check_memory(image, options.fronts, streams)
+    }
+
     /// Refuses the job if its volumes (and image) would not fit in the memory available now;
     /// `streams` as [`Source::streams`] says.
     pub fn check_memory(&self, image: Option<(u32, u32)>, fronts: bool, streams: bool) -> Result<()> {
@@ -289,13 +302,10 @@ impl Source {
         }
     }
 
-    /// The light and the bake's parameters with the stars as placed; with `fronts` (where there is
-    /// a density) only the depths are baked, and the caster applies the bands itself.
-    pub(crate) fn light(
-        self,
-        progress: &dyn Progress,
-        fronts: bool,
-    ) -> Result<(CpuLight, Option<EmissionParams>)> {
+    /// The light and the bake's parameters with the stars as placed (none for a read emission
+    /// volume), without the caster's copy; with `fronts` (where there is a density) only the
+    /// depths are baked, and the caster applies the bands itself.
+    pub fn light(self, progress: &dyn Progress, fronts: bool) -> Result<(CpuLight, Option<EmissionParams>)> {
         if let Source::Emission { path, .. } = self {
             let emission = timed(progress, "read", || nrrd::load_emission(path, progress))
                 .map_err(|e| e.for_option("--emission"))?;

@@ -89,13 +89,17 @@ impl Still {
 impl Encoded {
     /// Square faces of side `size` put into the cells of one image (see
     /// [`crate::skybox::assemble`]); cells without a face are black and, in linear light,
-    /// transparent.
-    pub fn assemble(faces: &[Encoded], cells: &[(u32, u32)], size: u32, grid: (u32, u32)) -> Encoded {
+    /// transparent. Faces encoded for different kinds of file are refused.
+    pub fn assemble(faces: &[Encoded], cells: &[(u32, u32)], size: u32, grid: (u32, u32)) -> Result<Encoded> {
+        let alike = faces.windows(2).all(|w| std::mem::discriminant(&w[0]) == std::mem::discriminant(&w[1]));
+        if !alike {
+            return Err(Error::refused("faces encoded for different kinds of file cannot be assembled"));
+        }
         fn all<'a, T>(faces: &'a [Encoded], pick: impl Fn(&'a Encoded) -> Option<&'a [T]>) -> Vec<&'a [T]> {
-            faces.iter().map(|f| pick(f).expect("faces are encoded alike")).collect()
+            faces.iter().filter_map(pick).collect()
         }
         use crate::skybox::assemble;
-        match faces.first() {
+        Ok(match faces.first() {
             Some(Encoded::Rgb8(_)) => Encoded::Rgb8(assemble(
                 &all(faces, |f| if let Encoded::Rgb8(v) = f { Some(v.as_slice()) } else { None }),
                 cells,
@@ -120,7 +124,7 @@ impl Encoded {
                 grid,
                 [0.0; 4],
             )),
-        }
+        })
     }
 }
 
