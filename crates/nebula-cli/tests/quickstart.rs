@@ -41,3 +41,21 @@ fn at_the_defaults_too() {
     quickstart::render_default(&ours, 256, (1024, 768)).unwrap();
     assert!(std::fs::read(ours).unwrap() == cli_render(dir.path(), &[]), "the bytes differ");
 }
+
+/// A scene file through the library (`Nebula::of_scene`) makes the bytes `nebula render --scene`
+/// makes: what a render-farm worker given scene files needs.
+#[test]
+fn a_scene_rendered_through_the_library_is_the_scene_rendered_by_the_cli() {
+    use nebula::pipeline::{Nebula, still::Still};
+    let dir = tempfile::tempdir().unwrap();
+    cli_render(dir.path(), &["--size", "24", "--width", "64", "--height", "48", "--save-scene", "s.toml"]);
+    let scene = nebula::io::scene::read(&dir.path().join("s.toml")).unwrap();
+    let nebula = Nebula::of_scene(&scene, &nebula::Silent).unwrap();
+    let image = nebula.render(&scene.camera, &scene.render, &nebula::Silent).unwrap();
+    let ours = dir.path().join("ours.png");
+    Still::Png { sixteen: false }
+        .write(nebula::io::AtomicFile::create(&ours).unwrap(), &image, &scene.tone)
+        .unwrap();
+    let cli = cli_render(dir.path(), &["--scene", "s.toml"]);
+    assert!(std::fs::read(ours).unwrap() == cli, "the bytes differ");
+}

@@ -20,7 +20,7 @@ pub use source::{Lighting, STREAM_ABOVE, Source, Unstreamable, placed_stars, str
 use crate::error::{Error, Result};
 use crate::grid::Emission;
 use crate::params::colour::LineColours;
-use crate::params::{Camera, EmissionParams, GasParams, Preset, RenderParams};
+use crate::params::{Camera, EmissionParams, GasParams, Preset, RenderParams, Scene};
 use crate::render::Image;
 use crate::render::fast::{self, Canvas, RenderVolume};
 use crate::render::framing;
@@ -51,12 +51,24 @@ impl Options {
             star_seed: preset.stars().then_some(seed),
         }
     }
+
+    /// What a scene (a scene file's) prepares for: its fronts, its own camera (not framed), and
+    /// the stars drawn, as `nebula render --scene` draws them.
+    pub fn of_scene(scene: &Scene) -> Options {
+        Options { fronts: scene.render.fronts > 0.0, framed: false, star_seed: Some(scene.gas.seed) }
+    }
 }
 
 impl Source {
     /// The gas `gas` lit as `preset` lights it.
     pub fn of_preset(preset: Preset, gas: GasParams) -> Source {
         Source::generate(gas, Lighting::of_preset(preset))
+    }
+
+    /// A scene's gas, lit by its stars.
+    pub fn of_scene(scene: &Scene) -> Source {
+        let lighting = Lighting { emission: scene.emission.clone(), auto_stars: 0, low_memory: false };
+        Source::generate(scene.gas.clone(), lighting)
     }
 }
 
@@ -122,6 +134,12 @@ impl<D: Device> DeviceCaster for OnDevice<D> {
 }
 
 impl Nebula {
+    /// A scene prepared on the CPU as `nebula render --scene` prepares it: render it with
+    /// `nebula.render(&scene.camera, &scene.render, progress)`, encode it with `scene.tone`.
+    pub fn of_scene(scene: &Scene, progress: &dyn Progress) -> Result<Nebula> {
+        Nebula::prepare(Source::of_scene(scene), Options::of_scene(scene), progress)
+    }
+
     /// Prepares `source` on the CPU: baked (with fronts, only the depths) and copied for the fast
     /// caster, or generated, baked and copied slice by slice where the volumes stream
     /// ([`Source::streams`]).
