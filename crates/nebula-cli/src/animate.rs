@@ -11,7 +11,7 @@ use nebula::Scene;
 use nebula::io::AtomicFile;
 use nebula::memory::{self, Peak};
 use nebula::params::animation::Moment;
-use nebula::pipeline::{Animated, Lighting, Options, streams_unless};
+use nebula::pipeline::{Animated, Lighting, streams_unless};
 
 use crate::args::AnimateArgs;
 use crate::config::{self, Opening};
@@ -27,11 +27,12 @@ pub fn run(args: AnimateArgs, given: &[String]) -> Result<(), Failure> {
     }
     // The scene, with the camera where the animation starts.
     let flags = config::SceneFlags::with_view(&args.gas, &args.bake, &args.view, given);
-    let Opening { source, camera, render, tone, animation, framed, star_seed } =
-        config::open(args.scene.as_deref(), flags, (None, None), args.no_stars)?;
+    let opening = config::open(args.scene.as_deref(), flags, (None, None), args.no_stars)?;
+    let options = opening.options(opening.render.fronts > 0.0);
+    let Opening { source, camera, render, tone, animation, framed, sky, .. } = opening;
     let gas = source.gas().cloned().expect("an animation's gas is generated");
     let Lighting { emission, auto_stars, .. } = source.lighting().expect("generated gas is lit").clone();
-    let scene = Scene { gas, emission, camera, render, tone, animation };
+    let scene = Scene { sky, gas, emission, camera, render, tone, animation };
     let mut animation = scene.animation.clone().unwrap_or_default();
     animation.orbit = args.orbit.unwrap_or(animation.orbit);
     animation.duration = args.duration.unwrap_or(animation.duration);
@@ -72,7 +73,6 @@ pub fn run(args: AnimateArgs, given: &[String]) -> Result<(), Failure> {
         .transpose()?;
 
     // Memory: the light and one image; with moving stars the density is kept for each frame's bake.
-    let fronts = scene.render.fronts > 0.0;
     let low_memory = args.memory.low_memory;
     let source = source.low_memory(low_memory)?;
     if animation.moves_stars() {
@@ -82,7 +82,7 @@ pub fn run(args: AnimateArgs, given: &[String]) -> Result<(), Failure> {
         let size = scene.gas.size;
         memory::check_fits(size, &[Peak::Rebaking], Some((width, height)), || format!("--size {size}"))?;
     } else {
-        source.check_job(&Options { fronts, framed, star_seed }, args.gpu, Some((width, height)))?;
+        source.check_job(&options, args.gpu, Some((width, height)))?;
     }
     let device = open_device(args.gpu, scene.emission.method, scene.render.caster)?;
     let scene_output = args.save_scene.as_deref().map(open_scene_output).transpose()?;
@@ -106,7 +106,6 @@ pub fn run(args: AnimateArgs, given: &[String]) -> Result<(), Failure> {
             .and_then(|device| prepare(device, source, options, &report))
             .map_err(|f| nebula::Error::refused(f.0))
     };
-    let options = Options { fronts, framed, star_seed };
     let mut animated = Animated::new(source, options, animation.moves_stars(), &mut prepare_nebula, &report)?;
     let start_camera = match framed {
         true => animated.frame(&scene.camera, width as f32 / height as f32, &report),

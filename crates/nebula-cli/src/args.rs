@@ -11,8 +11,8 @@ use clap::{Args, Parser, Subcommand};
 use nebula::io::exr::Precision;
 use nebula::skybox::{Engine, Layout};
 use nebula::{
-    BakeMethod, Camera, Caster, EmissionParams, GasParams, Model, Palette, Preset, RenderParams, Star,
-    ToneMap, Vec3,
+    BakeMethod, Camera, Caster, GasParams, Model, Palette, Preset, RenderParams, Star, ToneMap, Vec3,
+    params::{Framing, Sky},
 };
 
 #[derive(Debug, Parser)]
@@ -248,7 +248,7 @@ pub struct RenderArgs {
     #[arg(long, value_name = "FILE.nrrd", help_heading = "Input",
           conflicts_with_all = ["density", "size", "seed", "frequency", "fade_radius", "density_scale",
                                "gain", "contrast", "coupling", "ridges", "star", "palette", "colors",
-                               "oxygen_ramp", "hydrogen_ramp", "sulfur_ramp", "sharpness", "bake", "fronts",
+                               "oxygen_ramp", "hydrogen_ramp", "sulfur_ramp", "sharpness", "sculpt", "bake", "fronts",
                                "model", "cube_size_pc", "hydrogen_density", "ionizing_photons", "temperature", "age"])]
     pub emission: Option<PathBuf>,
     /// Bake and render this exported density volume instead of generating one.
@@ -396,9 +396,9 @@ pub struct BakeArgs {
     /// reaches (default 1). Each voxel glows by the star that reaches it best [default: auto; 0,0,0 under --preset thesis]
     #[arg(long, allow_hyphen_values = true, value_name = "auto[:N]|X,Y,Z[,L]", value_parser = parse_star)]
     pub star: Vec<StarArg>,
-    /// Element colours: sho (sulfur red, hydrogen green, oxygen blue), hydrogen (hydrogen alone, red), hoo (hydrogen red, oxygen teal) or natural (true colour: the lines through the CIE 1931 observer).
-    #[arg(long, default_value = EmissionParams::default().palette.name(), value_parser = named(&Palette::ALL, Palette::name))]
-    pub palette: Palette,
+    /// Element colours: sho (sulfur red, hydrogen green, oxygen blue), hubble (the Hubble palette as processed images show it: gold and red rims, teal inside), hydrogen (hydrogen alone, red), hoo (hydrogen red, oxygen teal) or natural (true colour: the lines through the CIE 1931 observer) [default: hubble; sho under --preset thesis]
+    #[arg(long, value_parser = named(&Palette::ALL, Palette::name))]
+    pub palette: Option<Palette>,
     /// Custom colours of hydrogen, oxygen and sulfur as sRGB hex, e.g. ff2010,20c0ff,ff9000 (in place of --palette).
     #[arg(long, value_name = "H,O,S", value_parser = parse_colours)]
     pub colors: Option<[[f32; 3]; 3]>,
@@ -414,6 +414,9 @@ pub struct BakeArgs {
     /// The bands' shape in [2, 32]: strength 1 - |u|^K across a band, 2 the thesis's parabola; more is flat inside and steep at the edges, for crisp fronts [default: from the preset].
     #[arg(long, allow_hyphen_values = true, value_name = "K", value_parser = parse_finite)]
     pub sharpness: Option<f32>,
+    /// How far the stars shape their gas, in [0, 1]: the depth toward them taken through the gas as generated, the gas then made thin, smooth and dust-free where it is ionized and kept where dense gas shadows it, so that fronts are sharp and pillars point at the stars; 0 leaves the gas as generated [default: from the preset: 1, or 0 under thesis].
+    #[arg(long, allow_hyphen_values = true, value_name = "AMOUNT", value_parser = parse_finite)]
+    pub sculpt: Option<f32>,
     /// How the optical depth toward the star is computed: exact integrates every voxel's segment.
     #[arg(long, value_name = "METHOD", default_value = BakeMethod::default().name(), value_parser = named(&BakeMethod::ALL, BakeMethod::name))]
     pub bake: BakeMethod,
@@ -504,7 +507,7 @@ pub struct EncodingArgs {
 #[derive(Debug, Args)]
 #[command(next_help_heading = "Camera and image")]
 pub struct LookArgs {
-    /// default: star placed from the gas, step 2/400, jittered samples, exposure 1.6, asinh stretch, linear output.
+    /// default: star placed from the gas, gas sculpted by it, hubble palette, faint sky, step 2/400, jittered samples, exposure 3.2, asinh stretch on each channel, linear output.
     /// thesis: step 2/200, midpoint samples, round(255 clamp(C)), no gamma.
     #[arg(long, default_value = Preset::default().name(), value_parser = named(&Preset::ALL, Preset::name))]
     pub preset: Preset,
@@ -521,7 +524,7 @@ pub struct LookArgs {
     #[arg(long, value_name = "ON|OFF", value_parser = PossibleValuesParser::new(["on", "off"]).map(|s| s == "on"))]
     pub jitter: Option<bool>,
     /// Detail finer than the volume, added at every sample: ridged sheets that modulate the light
-    /// and (twice as strongly) the dust, in [0, 3]; 0 turns it off [default: from the preset: 1.6, or 0 under thesis].
+    /// and (twice as strongly) the dust, in [0, 3]; 0 turns it off [default: from the preset: 0.5, or 0 under thesis].
     #[arg(long, allow_hyphen_values = true, value_name = "AMOUNT", value_parser = parse_finite)]
     pub detail: Option<f32>,
     /// Ionization fronts evaluated at every sample from the interpolated depth, so rims are as
@@ -535,6 +538,14 @@ pub struct LookArgs {
     /// baked emission only, so with --detail 0 --fronts 0; --step and --jitter do not apply) [default: rays].
     #[arg(long, value_name = "CASTER", value_parser = named(&Caster::ALL, Caster::name))]
     pub caster: Option<Caster>,
+    /// What lies behind the gas: faint (airglow and the Galaxy's diffuse Hα, dimmed and reddened
+    /// by the nebula's dust) or black (for compositing) [default: faint; black under --preset thesis].
+    #[arg(long, value_name = "SKY", value_parser = named(&Sky::ALL, Sky::name))]
+    pub sky: Option<Sky>,
+    /// How a framed camera crops: fill (the nebula's structure fills the frame and runs past its
+    /// edges, as photographs are cropped) or whole (the whole lit nebula inside the frame) [default: fill].
+    #[arg(long, value_name = "FRAMING", value_parser = named(&Framing::ALL, Framing::name))]
+    pub framing: Option<Framing>,
     /// Pixel encoding: srgb (what displays expect) or linear (the thesis) [default: from the preset].
     #[arg(long, value_name = "ENCODING", value_parser = PossibleValuesParser::new(["srgb", "linear"]).map(|s| s == "srgb"))]
     pub encoding: Option<bool>,

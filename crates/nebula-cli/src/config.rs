@@ -1,6 +1,7 @@
 //! From parsed flags to the library's parameters, validated. Every check lives in the library's
 //! `validate` methods; this module only translates.
 
+use nebula::params::{Framing, Sky};
 use nebula::{
     Camera, EmissionParams, GasParams, Model, PhysicalParams, Preset, Ramp, RenderParams, Star,
     StarPlacement, ToneParams, Vec3,
@@ -54,11 +55,12 @@ pub fn emission(args: &BakeArgs, preset: Preset) -> nebula::Result<(EmissionPara
     check_physical_flags(&args.physical, args.physical.model)?;
     let params = EmissionParams {
         stars,
-        palette: args.palette,
+        palette: args.palette.unwrap_or(preset.palette()),
         oxygen: ramp(args.oxygen_ramp, bands.oxygen),
         hydrogen: ramp(args.hydrogen_ramp, bands.hydrogen),
         sulfur: ramp(args.sulfur_ramp, bands.sulfur),
         sharpness: args.sharpness.unwrap_or(preset.sharpness()),
+        sculpt: args.sculpt.unwrap_or(preset.sculpt()),
         method: args.bake,
         colours: args.colors,
         model: args.physical.model,
@@ -172,8 +174,8 @@ pub fn scene_with_flags(mut s: Scene, flags: SceneFlags) -> nebula::Result<(Scen
     if !b.star.is_empty() {
         (s.emission.stars, auto) = stars(&b.star)?;
     }
-    if typed("palette") {
-        s.emission.palette = b.palette;
+    if let Some(palette) = b.palette {
+        s.emission.palette = palette;
     }
     if b.colors.is_some() {
         s.emission.colours = b.colors;
@@ -187,6 +189,7 @@ pub fn scene_with_flags(mut s: Scene, flags: SceneFlags) -> nebula::Result<(Scen
     ramp(&mut s.emission.hydrogen, b.hydrogen_ramp);
     ramp(&mut s.emission.sulfur, b.sulfur_ramp);
     set(&mut s.emission.sharpness, b.sharpness);
+    set(&mut s.emission.sculpt, b.sculpt);
     if typed("bake") {
         s.emission.method = b.bake;
     }
@@ -292,6 +295,23 @@ pub struct Opening {
     /// Stars drawn, from the gas's seed: unless asked not to, for a scene (which does not say
     /// which preset made it), and where the preset draws them otherwise.
     pub star_seed: Option<u64>,
+    /// What lies behind the gas: the scene's or the preset's, unless `--sky` says.
+    pub sky: Sky,
+    /// How a framed camera crops.
+    pub framing: Framing,
+}
+
+impl Opening {
+    /// What the nebula is prepared for, with render-time fronts where `fronts`.
+    pub fn options(&self, fronts: bool) -> nebula::pipeline::Options {
+        nebula::pipeline::Options {
+            fronts,
+            framed: self.framed,
+            star_seed: self.star_seed,
+            framing: self.framing,
+            sky: self.sky,
+        }
+    }
 }
 
 /// The opening of every subcommand that makes pictures: the scene at `scene` with `flags` over it,
@@ -306,9 +326,13 @@ pub fn open(
     if let Some(path) = scene {
         let scene =
             nebula::io::scene::read(path).map_err(|e| crate::jobs::Failure(format!("--scene {e}")))?;
+        let sky = flags.look.sky.unwrap_or(scene.sky);
+        let framing = flags.look.framing.unwrap_or_default();
         let (scene, auto_stars) = scene_with_flags(scene, flags)?;
         let lighting = Lighting { emission: scene.emission, auto_stars, low_memory: false };
         return Ok(Opening {
+            sky,
+            framing,
             star_seed: (!no_stars).then_some(scene.gas.seed),
             source: Source::generate(scene.gas, lighting),
             camera: scene.camera,
@@ -335,6 +359,8 @@ pub fn open(
         animation: None,
         framed: flags.view.is_some_and(frames_the_light),
         star_seed: (preset.stars() && !no_stars).then_some(flags.gas.seed),
+        sky: flags.look.sky.unwrap_or(preset.sky()),
+        framing: flags.look.framing.unwrap_or_default(),
     })
 }
 

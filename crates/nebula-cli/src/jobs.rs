@@ -41,13 +41,12 @@ impl From<Error> for Failure {
 pub fn render(args: RenderArgs, given: &[String]) -> Result<(), Failure> {
     let flags = config::SceneFlags::with_view(&args.gas, &args.bake, &args.view, given);
     let files = (args.density.as_deref(), args.emission.as_deref());
-    let Opening { source, camera, render, tone, framed, star_seed, .. } =
-        config::open(args.scene.as_deref(), flags, files, args.no_stars)?;
+    let opening = config::open(args.scene.as_deref(), flags, files, args.no_stars)?;
+    let options = opening.options(opening.render.fronts > 0.0);
+    let Opening { source, camera, render, tone, framed, sky, .. } = opening;
     let source = source.low_memory(args.memory.low_memory)?;
     let still = Still::for_output(&args.output, args.encoding.bit_depth, args.encoding.exr_precision)?;
     let gas = source.gas().cloned();
-    let fronts = render.fronts > 0.0;
-    let options = Options { fronts, framed, star_seed };
     source.check_job(&options, args.gpu, Some((render.width, render.height)))?;
     let device = open_device(args.gpu, args.bake.bake, render.caster)?;
     let output = open_output(&args.output)?;
@@ -70,6 +69,7 @@ pub fn render(args: RenderArgs, given: &[String]) -> Result<(), Failure> {
     report.stage("write", || still.write(output, &image, &tone))?;
     save_scene(scene_output, || {
         Some(nebula::params::Scene {
+            sky,
             gas: gas?,
             emission: nebula.emission()?.clone(),
             camera,
@@ -291,7 +291,7 @@ pub fn view(args: crate::args::ViewerArgs, given: &[String]) -> Result<(), Failu
         )));
     }
     let flags = config::SceneFlags::with_view(&args.gas, &args.bake, &args.view, given);
-    let Opening { source, camera, render, tone, framed, .. } =
+    let Opening { source, camera, render, tone, framed, sky, framing, .. } =
         config::open(args.scene.as_deref(), flags, (None, None), args.no_stars)?;
     let gas = source.gas().cloned().expect("the viewer's gas is generated");
     let lighting = source.lighting().expect("generated gas is lit").clone();
@@ -305,7 +305,7 @@ pub fn view(args: crate::args::ViewerArgs, given: &[String]) -> Result<(), Failu
         if framed {
             let (light, emission) = source.light(&nebula::Silent, false)?;
             let aspect = render.width as f32 / render.height as f32;
-            let camera = nebula::render::framing::frame(light.as_ref(), &camera, aspect);
+            let camera = nebula::render::framing::frame(light.as_ref(), &camera, aspect, framing);
             (emission.expect("generated gas is baked"), camera)
         } else {
             (source.density(&nebula::Silent)?.expect("generated gas has a density").1, camera)
@@ -313,7 +313,7 @@ pub fn view(args: crate::args::ViewerArgs, given: &[String]) -> Result<(), Failu
     } else {
         (lighting.emission, camera)
     };
-    let scene = Scene { gas, emission, camera, render, tone, animation: None };
+    let scene = Scene { sky, gas, emission, camera, render, tone, animation: None };
     if let Some(path) = &args.scene {
         nebula_viewer::scene::check_viewable(&scene)
             .map_err(|e| Failure(format!("--scene {}: {e}", path.display())))?;

@@ -6,8 +6,6 @@ use std::path::{Path, PathBuf};
 use nebula::io::AtomicFile;
 use nebula::skybox::{self, Apron, Engine, Layout};
 
-use nebula::pipeline::Options;
-
 use crate::args::SkyboxArgs;
 use crate::config::{self, Opening};
 use crate::jobs::{
@@ -43,8 +41,9 @@ pub fn run(args: SkyboxArgs, given: &[String]) -> Result<(), Failure> {
 
     let typed = |name: &str| given.iter().any(|g| g == name);
     let flags = config::SceneFlags { gas: &args.gas, bake: &args.bake, look: &args.look, view: None, given };
-    let Opening { source, camera, render, tone, star_seed, .. } =
-        config::open(args.scene.as_deref(), flags, (None, None), args.no_stars)?;
+    let opening = config::open(args.scene.as_deref(), flags, (None, None), args.no_stars)?;
+    let options = nebula::pipeline::Options { framed: false, ..opening.options(opening.render.fronts > 0.0) };
+    let Opening { source, camera, render, tone, sky, .. } = opening;
     let source = source.low_memory(args.memory.low_memory)?;
     // A scene's eye unless one is typed; its target (or down -z from the centre without a scene).
     let eye = if args.scene.is_none() || typed("eye") { nebula::Vec3::from(args.eye.0) } else { camera.eye };
@@ -52,7 +51,6 @@ pub fn run(args: SkyboxArgs, given: &[String]) -> Result<(), Failure> {
     let render = nebula::RenderParams { width: side, height: side, ..render };
     let faces = engine.faces();
     faces[0].frame.camera(eye, size, apron).0.validate()?;
-    let options = Options { fronts: render.fronts > 0.0, framed: false, star_seed };
     source.check_job(&options, args.gpu, Some((face_pixels_row(layout, side)?, 1)))?;
     let device = open_device(args.gpu, args.bake.bake, render.caster)?;
     let scene_output = args.save_scene.as_deref().map(open_scene_output).transpose()?;
@@ -77,6 +75,7 @@ pub fn run(args: SkyboxArgs, given: &[String]) -> Result<(), Failure> {
     save_scene(scene_output, || {
         let (gas, emission) = (gas?, nebula.emission()?.clone());
         Some(nebula::params::Scene {
+            sky,
             gas,
             emission,
             camera,

@@ -31,8 +31,9 @@ fn the_thesis_preset_at_its_defaults_is_unchanged() {
 
 /// The default preset's look has moved on since the checksums were recorded: its gas (octave
 /// gain 0.6, contrast, coupled channels, ridges), its bands, its render-time detail and fronts, its
-/// dither and its stars. With these set back as they were, its pixels must not have moved.
-const OLD_GAS_AND_LIGHT: [&str; 22] = [
+/// dither and its stars, its sculpted gas, sky, exposure and palette. With these set back as they
+/// were, its pixels must not have moved.
+const OLD_GAS_AND_LIGHT: [&str; 30] = [
     "--gain",
     "0.5",
     "--contrast",
@@ -46,6 +47,8 @@ const OLD_GAS_AND_LIGHT: [&str; 22] = [
     "--sulfur-ramp=0.16,0.4",
     "--sharpness",
     "2",
+    "--sculpt",
+    "0",
     "--detail",
     "0",
     "--fronts",
@@ -53,6 +56,12 @@ const OLD_GAS_AND_LIGHT: [&str; 22] = [
     "--dither",
     "off",
     "--no-stars",
+    "--sky",
+    "black",
+    "--exposure",
+    "1.6",
+    "--palette",
+    "sho",
     "--tone-map",
     "exponential",
 ];
@@ -83,7 +92,7 @@ fn stills_and_volumes_are_unchanged() {
         d,
         &[
             &["render", "-q"][..],
-            &OLD_GAS_AND_LIGHT[..20],
+            &OLD_GAS_AND_LIGHT[..26],
             &[
                 "--size",
                 "40",
@@ -130,7 +139,7 @@ fn stills_and_volumes_are_unchanged() {
         &[
             &["export", "emission", "-q"][..],
             // The gas and the bands; detail, stars and tone are the renderer's.
-            &OLD_GAS_AND_LIGHT[..13],
+            &OLD_GAS_AND_LIGHT[..15],
             &["--size", "24", "--star", "2,0.5,0", "-o", "emission.nrrd"],
         ]
         .concat(),
@@ -148,6 +157,10 @@ fn stills_and_volumes_are_unchanged() {
         "--eye",
         "1.3,0.75,2.2",
         "--no-stars",
+        "--sky",
+        "black",
+        "--exposure",
+        "1.6",
         "--width",
         "40",
         "--height",

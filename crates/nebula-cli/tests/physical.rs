@@ -294,9 +294,23 @@ fn the_physical_model_bakes_for_every_output() {
         "f-%02d.png",
     ]);
     // The exported light is the physical model's: it renders as the direct path does.
-    let view =
-        ["--width", "48", "--height", "36", "--eye", "1.3,0.75,2.2", "--target", "0,0,0", "--no-stars", "-q"];
-    let mut direct = vec!["render", "-o", "direct.png"];
+    let view = [
+        "--width",
+        "48",
+        "--height",
+        "36",
+        "--eye",
+        "1.3,0.75,2.2",
+        "--target",
+        "0,0,0",
+        "--no-stars",
+        "--sky",
+        "black",
+        "-q",
+    ];
+    // An emission file holds the baked channels, not the palette that mixes them per pixel: the
+    // direct path is rendered in sho's primaries, as the file is.
+    let mut direct = vec!["render", "-o", "direct.png", "--palette", "sho"];
     direct.extend_from_slice(&model);
     direct.extend_from_slice(&view);
     assert_ok(&nebula(dir.path(), &direct));

@@ -1,7 +1,8 @@
 // Stars added to the linear image before the tone pass. Mirrors `nebula::render::stars::draw_splats`:
 // each pixel adds, in the splats' order, every splat whose reach covers it, spread by the
-// point-spread function and, for stars behind the gas, dimmed by the pixel's opacity. The CPU
-// bins the splats by 16x16-pixel tile (keeping their order), so a pixel reads only its tile's.
+// point-spread function (a Moffat core and halo) and dimmed and reddened: stars behind the gas
+// by the pixel's opacity, embedded stars by the gas before them. The CPU bins the splats by
+// 16x16-pixel tile (keeping their order), so a pixel reads only its tile's.
 // geometry.wgsl is prepended.
 
 // Keep in sync with `StarUniforms` in src/params.rs.
@@ -9,16 +10,15 @@ struct StarUniforms {
     width: u32,
     height: u32,
     tiles_x: u32,
-    reach: i32,      // `nebula::render::stars::SPLAT_REACH`
-    sigma: f32,      // `nebula::render::stars::PSF_SIGMA`
-    _pad0: f32,
-    _pad1: f32,
-    _pad2: f32,
+    _pad0: u32,
+    core: vec4<f32>,       // `nebula::render::stars::PSF_CORE`: alpha, beta, peak, 0
+    halo: vec4<f32>,       // `nebula::render::stars::PSF_HALO`
+    extinction: vec4<f32>, // A_λ / A_V of r, g, b (`nebula::params::extinction`), 0
 }
 
 struct Splat {
-    at: vec4<f32>,    // x, y, 1 if behind the gas, the ionizing star's index (or -1)
-    light: vec4<f32>, // linear rgb, 0
+    at: vec4<f32>,    // x, y, 1 if behind the gas, the embedded star's index (or -1)
+    light: vec4<f32>, // linear rgb, the reach in pixels
 }
 
 // Keep in sync with `TransmittanceUniforms` in src/params.rs.
@@ -72,11 +72,25 @@ fn transmittance(@builtin(global_invocation_id) id: vec3<u32>) {
     transmittances[id.x] = result;
 }
 
+// `nebula::render::stars::Moffat::at`.
+fn moffat(m: vec4<f32>, r2: f32) -> f32 {
+    return m.z * pow(1.0 + r2 / (m.x * m.x), -m.y);
+}
+
 // `nebula::render::stars::psf`.
 fn psf(at: vec2<f32>, i: u32, j: u32) -> f32 {
-    let norm = 1.0 / (6.2831855 * u.sigma * u.sigma);
     let d = vec2<f32>(f32(i) + 0.5, f32(j) + 0.5) - at;
-    return norm * exp(-dot(d, d) / (2.0 * u.sigma * u.sigma));
+    let r2 = d.x * d.x + d.y * d.y;
+    return moffat(u.core, r2) + moffat(u.halo, r2);
+}
+
+// `nebula::params::extinction::reddened`: light through gas of transmittance `t` at V.
+fn reddened(t: f32) -> vec3<f32> {
+    let kept = clamp(t, 0.0, 1.0);
+    if kept <= 0.0 {
+        return vec3<f32>(0.0);
+    }
+    return exp(u.extinction.xyz * log(kept));
 }
 
 // `nebula::render::stars::draw_splats`, one pixel at a time.
@@ -88,17 +102,18 @@ fn main(@builtin(global_invocation_id) id: vec3<u32>) {
     let index = id.y * u.width + id.x;
     var p = pixels[index];
     let tile = id.x / TILE + u.tiles_x * (id.y / TILE);
-    let dim = 1.0 - clamp(p.w, 0.0, 1.0);
+    let behind = reddened(1.0 - p.w);
     for (var k = tile_start[tile]; k < tile_start[tile + 1u]; k++) {
         let s = splats[tile_splats[k]];
         let centre = vec2<i32>(floor(s.at.xy));
         let off = vec2<i32>(id.xy) - centre;
-        if abs(off.x) <= u.reach && abs(off.y) <= u.reach {
-            var w = psf(s.at.xy, id.x, id.y) * select(1.0, dim, s.at.z != 0.0);
+        let reach = i32(s.light.w);
+        if abs(off.x) <= reach && abs(off.y) <= reach {
+            var dim = select(vec3<f32>(1.0), behind, s.at.z != 0.0);
             if s.at.w >= 0.0 {
-                w *= transmittances[u32(s.at.w)];
+                dim *= reddened(transmittances[u32(s.at.w)]);
             }
-            p = vec4<f32>(p.xyz + w * s.light.xyz, p.w);
+            p = vec4<f32>(p.xyz + psf(s.at.xy, id.x, id.y) * dim * s.light.xyz, p.w);
         }
     }
     pixels[index] = p;

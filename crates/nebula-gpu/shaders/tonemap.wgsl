@@ -6,7 +6,7 @@
 struct ToneUniforms {
     width: u32,
     height: u32,
-    curve: u32,     // 0 clamp, 1 exponential, 2 reinhard, 3 asinh
+    curve: u32,     // 0 clamp, 1 exponential, 2 reinhard, 3 asinh, 4 asinh on each channel
     srgb: u32,
     exposure: f32,
     _pad0: u32,
@@ -32,7 +32,7 @@ fn curve(v: f32) -> f32 {
     if u.curve == 1u {
         return 1.0 - exp(-v);
     }
-    if u.curve == 3u {
+    if u.curve == 3u || u.curve == 4u {
         return min(asinh(v / 0.1) / asinh(4.0 / 0.1), 1.0);
     }
     return v / (1.0 + v);
@@ -61,7 +61,9 @@ fn main(@builtin(global_invocation_id) id: vec3<u32>) {
     }
     let exposed = max(pixels[id.y * u.width + id.x].xyz * u.exposure, vec3<f32>(0.0));
     var mapped = min(exposed, vec3<f32>(1.0));
-    if u.curve != 0u {
+    if u.curve == 4u {
+        mapped = vec3<f32>(curve(exposed.x), curve(exposed.y), curve(exposed.z));
+    } else if u.curve != 0u {
         let peak = max(exposed.x, max(exposed.y, exposed.z));
         mapped = select(vec3<f32>(0.0), exposed * (curve(peak) / peak), peak > 0.0);
     }

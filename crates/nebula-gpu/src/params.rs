@@ -140,11 +140,12 @@ pub struct StarUniforms {
     pub width: u32,
     pub height: u32,
     pub tiles_x: u32,
-    pub reach: i32,
-    pub sigma: f32,
-    pub _pad0: f32,
-    pub _pad1: f32,
-    pub _pad2: f32,
+    pub _pad0: u32,
+    /// The point-spread function's core and halo: alpha, beta, peak per unit light, 0.
+    pub core: [f32; 4],
+    pub halo: [f32; 4],
+    /// `A_λ / A_V` of r, g and b, and 0.
+    pub extinction: [f32; 4],
 }
 
 /// `shaders/stars.wgsl`: `TransmittanceUniforms`.
@@ -196,7 +197,7 @@ mod tests {
         let render = crate::render::RENDER_WGSL;
         let tonemap = include_str!("../shaders/tonemap.wgsl");
         let stars = crate::render::STARS_WGSL;
-        check!(stars, StarUniforms { width, height, tiles_x, reach, sigma, _pad0, _pad1, _pad2 });
+        check!(stars, StarUniforms { width, height, tiles_x, _pad0, core, halo, extinction });
         check!(stars, TransmittanceUniforms { eye, count, step, alpha, _pad });
         check!(
             generate,

@@ -2,6 +2,7 @@
 //! `shaders/tonemap.wgsl`, mirroring `nebula::tonemap::tone_pixel`, for the viewer's display.
 
 use nebula::params::colour::LineColours;
+use nebula::params::extinction::{DISPLAY_NM, channel_extinction};
 use nebula::render::Blend;
 use nebula::render::camera::RayGenerator;
 use nebula::render::detail::{DetailField, Modulation};
@@ -101,12 +102,12 @@ impl DisplayTarget {
     }
 }
 
-/// The stars drawn over a display frame: the background field, and the ionizing stars, whose
-/// transmittance the GPU computes.
+/// The stars drawn over a display frame: the background field, and the embedded stars (the
+/// ionizing stars and their clusters), whose transmittance the GPU computes.
 #[derive(Debug, Clone, Copy)]
 pub struct StarsToDraw<'a> {
     pub field: &'a [stars::FieldStar],
-    pub ionizing: &'a [nebula::Vec3],
+    pub embedded: &'a [stars::EmbeddedStar],
 }
 
 /// Pixels per side of the tiles stars are binned by (`shaders/stars.wgsl`'s `TILE`).
@@ -117,9 +118,9 @@ const STAR_TILE: u32 = 16;
 fn bin_splats(splats: &[Splat], width: u32, height: u32) -> (Vec<u32>, Vec<u32>) {
     let (tiles_x, tiles_y) = (width.div_ceil(STAR_TILE) as i64, height.div_ceil(STAR_TILE) as i64);
     let mut lists = vec![Vec::new(); (tiles_x * tiles_y) as usize];
-    let reach = stars::SPLAT_REACH;
     let tile = STAR_TILE as i64;
     for (k, s) in splats.iter().enumerate() {
+        let reach = s.reach;
         let (cx, cy) = (s.at.0.floor() as i64, s.at.1.floor() as i64);
         let (x0, x1) = (((cx - reach).max(0)) / tile, ((cx + reach).min(i64::from(width) - 1)) / tile);
         let (y0, y1) = (((cy - reach).max(0)) / tile, ((cy + reach).min(i64::from(height) - 1)) / tile);
@@ -139,6 +140,17 @@ fn bin_splats(splats: &[Splat], width: u32, height: u32) -> (Vec<u32>, Vec<u32>)
     (start, flat)
 }
 
+/// A point-spread profile as `stars.wgsl` reads it: alpha, beta, peak per unit light, 0.
+fn moffat(m: stars::Moffat) -> [f32; 4] {
+    [m.alpha, m.beta, m.peak(), 0.0]
+}
+
+/// `A_λ / A_V` of the three channels, and 0.
+fn extinction(nm: [f32; 3]) -> [f32; 4] {
+    let [r, g, b] = channel_extinction(nm);
+    [r, g, b, 0.0]
+}
+
 impl Gpu {
     /// Adds the stars to `pixels` (a `width` x `height` image), as
     /// `nebula::render::stars::draw_splats` with the ionizing stars' transmittances computed here
@@ -153,10 +165,10 @@ impl Gpu {
         drawn: &StarsToDraw<'_>,
     ) -> Result<()> {
         let mut splats = stars::splats(drawn.field, &[], camera, width, height)?;
-        // Each ionizing star's splat at full light, tagged with its index for the transmittance.
+        // Each embedded star's splat at full light, tagged with its index for the transmittance.
         let mut index = vec![-1.0f32; splats.len()];
-        for (k, &p) in drawn.ionizing.iter().enumerate() {
-            for s in stars::splats(&[], &[(p, 1.0)], camera, width, height)? {
+        for (k, &star) in drawn.embedded.iter().enumerate() {
+            for s in stars::splats(&[], &[(star, 1.0)], camera, width, height)? {
                 splats.push(s);
                 index.push(k as f32);
             }
@@ -171,20 +183,20 @@ impl Gpu {
             .zip(&index)
             .map(|(s, &k)| {
                 let [r, g, b] = s.light;
-                [s.at.0, s.at.1, if s.behind { 1.0 } else { 0.0 }, k, r, g, b, 0.0]
+                [s.at.0, s.at.1, if s.behind { 1.0 } else { 0.0 }, k, r, g, b, s.reach as f32]
             })
             .collect();
         let uniforms = StarUniforms {
             width,
             height,
             tiles_x: width.div_ceil(STAR_TILE),
-            reach: stars::SPLAT_REACH as i32,
-            sigma: stars::PSF_SIGMA,
-            _pad0: 0.0,
-            _pad1: 0.0,
-            _pad2: 0.0,
+            _pad0: 0,
+            core: moffat(stars::PSF_CORE),
+            halo: moffat(stars::PSF_HALO),
+            extinction: extinction(DISPLAY_NM),
         };
-        let positions: Vec<[f32; 4]> = drawn.ionizing.iter().map(|p| p.extend(0.0).to_array()).collect();
+        let positions: Vec<[f32; 4]> =
+            drawn.embedded.iter().map(|s| s.position.extend(0.0).to_array()).collect();
         let step = step.max(RenderParams::MIN_STEP);
         let transmittance_uniforms = TransmittanceUniforms {
             eye: camera.eye.extend(0.0).to_array(),
@@ -239,10 +251,10 @@ impl Gpu {
             label: Some("stars"),
             timestamp_writes: None,
         });
-        if !drawn.ionizing.is_empty() {
+        if !drawn.embedded.is_empty() {
             pass.set_pipeline(&self.render.transmittance);
             pass.set_bind_group(0, &t_group, &[]);
-            pass.dispatch_workgroups((drawn.ionizing.len() as u32).div_ceil(8), 1, 1);
+            pass.dispatch_workgroups((drawn.embedded.len() as u32).div_ceil(8), 1, 1);
         }
         pass.set_pipeline(&self.render.stars);
         pass.set_bind_group(0, &group, &[]);
@@ -441,6 +453,7 @@ impl Gpu {
                     ToneMap::Exponential => 1,
                     ToneMap::Reinhard => 2,
                     ToneMap::Asinh => 3,
+                    ToneMap::AsinhRgb => 4,
                 },
                 srgb: u32::from(tone.srgb),
                 exposure: tone.exposure,

@@ -378,18 +378,20 @@ fn stars_on_the_gpu_match_the_cpu() {
     // The background field of seed 3 and two ionizing stars, dimmed by the gas in front of them:
     // on the CPU through the light read back, on the GPU through its own volume.
     let field = stars::star_field(3);
-    let positions = [Vec3::ZERO, Vec3::new(0.3, -0.2, 0.1)];
+    let embedded = stars::embedded_stars(3, &[Vec3::ZERO, Vec3::new(0.3, -0.2, 0.1)]);
     let light = nebula::Emission(gpu.download(&emission).unwrap());
-    let ionizing: Vec<(Vec3, f32)> =
-        positions.iter().map(|&p| (p, stars::transmittance(&light, camera.eye, p, params.step))).collect();
-    assert!(ionizing[0].1 < 0.9, "the centre star should be behind some gas: {}", ionizing[0].1);
-    let splats = stars::splats(&field, &ionizing, &camera, width, height).unwrap();
+    let dimmed: Vec<(stars::EmbeddedStar, f32)> = embedded
+        .iter()
+        .map(|&s| (s, stars::transmittance(&light, camera.eye, s.position, params.step)))
+        .collect();
+    assert!(dimmed[0].1 < 0.9, "the centre star should be behind some gas: {}", dimmed[0].1);
+    let splats = stars::splats(&field, &dimmed, &camera, width, height).unwrap();
     assert!(splats.len() > 100, "{} splats in view", splats.len());
     let mut cpu = linear.clone();
     stars::draw_splats(&mut cpu, &splats);
     let tone = Preset::default().tone_params();
     let target = gpu.display_target(width, height).unwrap();
-    let drawn = nebula_gpu::StarsToDraw { field: &field, ionizing: &positions };
+    let drawn = nebula_gpu::StarsToDraw { field: &field, embedded: &embedded };
     gpu.render_to(&emission, &camera, &params, &tone, None, Some(&drawn), &target).unwrap();
     let shown = read_display(&gpu, &target);
     let expected = nebula::tonemap::to_rgb8(&cpu, &tone).unwrap();

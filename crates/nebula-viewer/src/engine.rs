@@ -190,7 +190,8 @@ fn prepare(
 ) -> Result<Arc<Nebula>, String> {
     let lighting = Lighting { emission, auto_stars: 0, low_memory: false };
     let source = Source::Made { density: Arc::clone(density), lighting };
-    let options = Options { fronts, framed: false, star_seed: Some(seed) };
+    // The viewer frames nothing and draws no sky (yet): its GPU back end has none.
+    let options = Options { fronts, star_seed: Some(seed), ..Options::default() };
     let mut nebula = Nebula::prepare(source, options, progress).map_err(|e| e.to_string())?;
     // The viewer holds the caster's copy only, as it did before it rendered through `Nebula`.
     nebula.release_light();
@@ -207,11 +208,11 @@ pub struct FrameJob {
     pub stars: bool,
 }
 
-/// Stars to draw on the GPU: the background field and where the ionizing stars are.
+/// Stars to draw on the GPU: the background field and the embedded stars.
 #[derive(Debug, Clone)]
 pub struct StarRequest {
     pub field: Arc<Vec<nebula::render::stars::FieldStar>>,
-    pub ionizing: Vec<nebula::Vec3>,
+    pub embedded: Vec<nebula::render::stars::EmbeddedStar>,
 }
 
 /// A finished CPU frame: 8-bit RGBA rows, and how long the ray casting took.

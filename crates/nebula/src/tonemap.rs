@@ -30,7 +30,9 @@ pub fn curve(v: f32, tone_map: ToneMap) -> f32 {
         ToneMap::Clamp => v.min(1.0),
         ToneMap::Exponential => 1.0 - (-v).exp(),
         ToneMap::Reinhard => v / (1.0 + v),
-        ToneMap::Asinh => ((v / ASINH_SOFTENING).asinh() / (ASINH_WHITE / ASINH_SOFTENING).asinh()).min(1.0),
+        ToneMap::Asinh | ToneMap::AsinhRgb => {
+            ((v / ASINH_SOFTENING).asinh() / (ASINH_WHITE / ASINH_SOFTENING).asinh()).min(1.0)
+        }
     }
 }
 
@@ -44,6 +46,7 @@ pub fn tone_pixel(rgb: [f32; 3], params: &ToneParams) -> [f32; 3] {
     let exposed = rgb.map(|c| (c * params.exposure).max(0.0));
     let mapped = match params.tone_map {
         ToneMap::Clamp => exposed.map(|c| c.min(1.0)),
+        ToneMap::AsinhRgb => exposed.map(|c| curve(c, ToneMap::AsinhRgb)),
         curve_kind => {
             let peak = exposed[0].max(exposed[1]).max(exposed[2]);
             if peak > 0.0 {

@@ -241,16 +241,26 @@ fn renders_refuse_wild_cameras_and_steps() {
     // Wild emission values are rendered and framed, not panicked over.
     for &w in &WILD {
         let wild = Emission(uniform([w, 1.0, w, w]));
-        let _ = nebula::render::framing::frame(nebula::render::Light::Baked(&wild), &Camera::default(), w);
-        let _ =
-            nebula::render::framing::frame(nebula::render::Light::Baked(&emission), &Camera::default(), w);
+        let _ = nebula::render::framing::frame(
+            nebula::render::Light::Baked(&wild),
+            &Camera::default(),
+            w,
+            nebula::params::Framing::Whole,
+        );
+        let _ = nebula::render::framing::frame(
+            nebula::render::Light::Baked(&emission),
+            &Camera::default(),
+            w,
+            nebula::params::Framing::Fill,
+        );
         let t = nebula::render::stars::transmittance(&wild, Vec3::splat(w), Vec3::ZERO, w);
         assert!(t.is_nan() || (0.0..=1.0).contains(&t), "{w}: {t}");
         let _ = nebula::render::stars::blackbody_rgb(w);
         let mut image = Image { width: 4, height: 3, pixels: vec![[w; 4]; 12] };
         let field = nebula::render::stars::star_field(5);
         let _ = nebula::render::stars::draw_field(&mut image, &field, &Camera::default());
-        let _ = nebula::render::stars::draw_ionizing(&mut image, &[(Vec3::splat(w), w)], &Camera::default());
+        let star = nebula::render::stars::EmbeddedStar { position: Vec3::splat(w), flux: w, colour: [w; 3] };
+        let _ = nebula::render::stars::draw_embedded(&mut image, &[(star, w)], &Camera::default());
         let _ = RenderVolume::new(&wild)
             .map(|v| fast::cast(&v, &Camera::default(), &base, &mut Canvas::default(), &Silent).is_ok());
         let _ =

@@ -188,7 +188,7 @@ impl GpuEngine {
                         request
                             .stars
                             .as_ref()
-                            .map(|s| nebula_gpu::StarsToDraw { field: &s.field, ionizing: &s.ionizing })
+                            .map(|s| nebula_gpu::StarsToDraw { field: &s.field, embedded: &s.embedded })
                             .as_ref(),
                         target,
                     )

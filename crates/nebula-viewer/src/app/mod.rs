@@ -242,7 +242,10 @@ impl ViewerApp {
         let field = Arc::clone(&self.star_field.as_ref().expect("just made").1);
         Some(StarRequest {
             field,
-            ionizing: self.applied.emission.stars.iter().map(|s| s.position).collect(),
+            embedded: nebula::render::stars::embedded_stars(
+                seed,
+                &self.applied.emission.stars.iter().map(|s| s.position).collect::<Vec<_>>(),
+            ),
         })
     }
 

@@ -10,6 +10,7 @@ pub mod opacity;
 pub mod photoionization;
 pub mod placement;
 pub mod schedule;
+pub mod sculpt;
 pub mod streamed;
 pub mod sweep;
 
@@ -105,8 +106,21 @@ pub fn bake_keeping_depths(
     progress: &dyn Progress,
 ) -> Result<(Emission, Vec<f32>)> {
     let depths = depths(density, params, progress)?;
+    Ok((emission_at_depths(density, &depths, params)?, depths))
+}
+
+/// The emission of `density` at given depths toward the stars (`depths`, one per voxel in storage
+/// order): for gas sculpted after its depths were taken (`sculpt`).
+pub fn emission_at_depths(density: &Density, depths: &[f32], params: &EmissionParams) -> Result<Emission> {
     let volume = &density.0;
     let n = volume.size();
+    if depths.len() != n * n * n {
+        return Err(crate::Error::invalid(
+            "depths",
+            format!("{} values, one per voxel", n * n * n),
+            depths.len(),
+        ));
+    }
     let mut out = Volume::try_zeroed(n)?;
     out.voxels_mut()
         .par_chunks_mut(n * n)
@@ -116,7 +130,7 @@ pub fn bake_keeping_depths(
             slice.copy_from_slice(rho);
             emit_slice(slice, depth, params);
         });
-    Ok((Emission(out), depths))
+    Ok(Emission(out))
 }
 
 /// Every voxel's smallest scaled depth toward the stars, in storage order, by the bake's method:

@@ -108,6 +108,24 @@ impl LineColours {
         }
     }
 
+    /// The Hubble palette as processed: each line's channel mixed over red, green and blue
+    /// rather than given one primary. Processed Hubble-palette images (the Pillars of Creation,
+    /// Hester & Scowen 1995 and the 2015 reprocessing; amateur SHO work) balance the channels
+    /// so that Hα, by far the strongest line, does not paint the picture green: hydrogen comes
+    /// out pale gold, sulfur, where it joins hydrogen at the fronts, deepens it to orange and
+    /// red, and oxygen is teal, so that the ionized interior, where hydrogen and oxygen mix,
+    /// is nearly neutral in hue. Preset values, chosen against the real images'
+    /// statistics (`../shared/tools/photo_stats.py`).
+    pub fn hubble() -> Self {
+        LineColours {
+            matrix: Mat3::from_cols(
+                Vec3::new(1.0, 0.22, 0.05),
+                Vec3::new(0.80, 0.56, 0.16),
+                Vec3::new(0.02, 0.52, 0.86),
+            ),
+        }
+    }
+
     /// One pixel's baked channels to linear sRGB, brought into gamut.
     #[inline]
     pub fn apply(&self, rgb: [f32; 3]) -> [f32; 3] {

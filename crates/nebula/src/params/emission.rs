@@ -126,11 +126,16 @@ pub enum Palette {
     /// True colour: each element's lines through the CIE 1931 observer (`params::colour`).
     /// Baked as the Hubble palette's channels, turned into colour per pixel, then into gamut.
     Natural,
+    /// The Hubble palette as processed images show it (`LineColours::hubble`): [S II] and Hα
+    /// gold to red at the rims, [O III] teal inside, Hα's green cast removed. Baked as the
+    /// Hubble palette's channels and balanced per pixel, as `Natural` is.
+    Hubble,
 }
 
 impl Palette {
     /// Every palette, in the order the help lists them.
-    pub const ALL: [Palette; 4] = [Palette::Sho, Palette::Hydrogen, Palette::Hoo, Palette::Natural];
+    pub const ALL: [Palette; 5] =
+        [Palette::Sho, Palette::Hubble, Palette::Hydrogen, Palette::Hoo, Palette::Natural];
 
     /// Its name on the command line and in files.
     pub fn name(self) -> &'static str {
@@ -139,6 +144,7 @@ impl Palette {
             Palette::Hydrogen => "hydrogen",
             Palette::Hoo => "hoo",
             Palette::Natural => "natural",
+            Palette::Hubble => "hubble",
         }
     }
 
@@ -147,7 +153,7 @@ impl Palette {
     /// [`EmissionParams::line_colours`] turns into true colour per pixel.
     pub fn colours(self) -> [Vec3; 3] {
         match self {
-            Palette::Sho | Palette::Natural => [Vec3::Y, Vec3::Z, Vec3::X],
+            Palette::Sho | Palette::Natural | Palette::Hubble => [Vec3::Y, Vec3::Z, Vec3::X],
             Palette::Hydrogen => [Vec3::X, Vec3::ZERO, Vec3::ZERO],
             Palette::Hoo => [Vec3::X, Vec3::new(0.0, 1.0, 1.0), Vec3::ZERO],
         }
@@ -299,6 +305,12 @@ pub struct EmissionParams {
     /// The bands' shape, in [2, 32] (`Ramp::strength_with`): 2 is the thesis's parabola, more
     /// is flatter inside and steeper at the edges. Default 2.
     pub sharpness: f32,
+    /// How far the stars shape their gas (`bake::sculpt`), in [0, 1]: where the light wins, the
+    /// gas becomes thin, smooth and free of dust; where dense gas holds it off, it stays. 0
+    /// leaves the gas as generated, as in the thesis; the physical model ignores it. Default 0
+    /// (left out of files).
+    #[cfg_attr(feature = "serde", serde(skip_serializing_if = "is_zero"))]
+    pub sculpt: f32,
     /// Linear RGB colours of hydrogen, oxygen and sulfur, each channel in [0, 10], in place of
     /// the palette's. Default none.
     #[cfg_attr(feature = "serde", serde(skip_serializing_if = "Option::is_none"))]
@@ -322,6 +334,7 @@ impl Default for EmissionParams {
             sulfur: Ramp::SULFUR,
             method: BakeMethod::Sweep,
             sharpness: Ramp::THESIS_SHARPNESS,
+            sculpt: 0.0,
             colours: None,
             model: Model::Thesis,
             physical: PhysicalParams::default(),
@@ -338,10 +351,15 @@ impl EmissionParams {
         EmissionParams { stars: vec![Star::at(position)], ..self }
     }
 
-    /// How the rendered channels become colour where that happens per pixel (the natural
-    /// palette): `None` where the bake has coloured them already.
+    /// How the rendered channels become colour where that happens per pixel (the natural and
+    /// Hubble palettes): `None` where the bake has coloured them already.
     pub fn line_colours(&self) -> Option<super::colour::LineColours> {
-        (self.palette == Palette::Natural && self.colours.is_none()).then(super::colour::LineColours::natural)
+        use super::colour::LineColours;
+        match (self.palette, self.colours) {
+            (Palette::Natural, None) => Some(LineColours::natural()),
+            (Palette::Hubble, None) => Some(LineColours::hubble()),
+            _ => None,
+        }
     }
 
     /// The colours of hydrogen, oxygen and sulfur: the custom ones, or the palette's.
@@ -377,6 +395,9 @@ impl EmissionParams {
                 self.sharpness,
             ));
         }
+        if !(0.0..=1.0).contains(&self.sculpt) {
+            return Err(Error::invalid("sculpt", "a number in [0, 1]", self.sculpt));
+        }
         self.oxygen.validate("oxygen-ramp")?;
         self.hydrogen.validate("hydrogen-ramp")?;
         self.sulfur.validate("sulfur-ramp")?;
@@ -392,4 +413,9 @@ impl EmissionParams {
         }
         Ok(())
     }
+}
+
+#[cfg(feature = "serde")]
+fn is_zero(v: &f32) -> bool {
+    *v == 0.0
 }

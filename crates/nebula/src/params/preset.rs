@@ -3,7 +3,8 @@
 use glam::Vec3;
 
 use super::{
-    Caster, EmissionParams, GasParams, Ramp, RenderParams, StarPlacement, THESIS_STEP, ToneMap, ToneParams,
+    Caster, EmissionParams, GasParams, Palette, Ramp, RenderParams, Sky, StarPlacement, THESIS_STEP, ToneMap,
+    ToneParams,
 };
 
 /// The default preset's octave gain (see [`GasParams::gain`]).
@@ -15,6 +16,10 @@ const DEFAULT_COUPLING: f32 = 0.8;
 /// The default preset's ridged share of each octave (see [`GasParams::ridges`]): a little bounds
 /// the lit region by sheets of dense gas, so that it is no longer round.
 const DEFAULT_RIDGES: f32 = 0.1;
+
+/// The default preset's exposure: the brightest fronts and the cluster reach the top of the
+/// range (the 99.9th percentile of luminance 0.7 to 0.8 over seeds 1 to 8, as in photographs).
+const DEFAULT_EXPOSURE: f32 = 3.2;
 
 /// The three elements' bands of optical depth.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -28,7 +33,9 @@ pub struct Ramps {
 }
 
 /// The default preset's render-time detail amount (see [`RenderParams::detail`]).
-const DEFAULT_DETAIL: f32 = 1.6;
+/// Low: the sculpted gas (`bake::sculpt`) carries the structure; the detail adds the fine grain
+/// of real frames without mottling the smooth ionized gas.
+const DEFAULT_DETAIL: f32 = 0.5;
 /// The default preset's render-time fronts amount (see [`RenderParams::fronts`]).
 const DEFAULT_FRONTS: f32 = 2.0;
 /// The default preset's band sharpness (see [`Preset::sharpness`]).
@@ -38,8 +45,9 @@ const DEFAULT_SHARPNESS: f32 = 8.0;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize), serde(rename_all = "lowercase"))]
 pub enum Preset {
-    /// The star placed from the gas (`--star auto`), step 2/400 with jittered starts, exposure
-    /// 1.6, the asinh stretch (faint outer gas shows, the centre does not clip), linear output.
+    /// The star placed from the gas (`--star auto`), the gas sculpted by it, the Hubble palette
+    /// as processed, a faint sky, dense stars, step 2/400 with jittered starts, exposure 3.2, the
+    /// asinh stretch on each channel (faint gas shows, bright fronts go white), linear output.
     /// The thesis tuned its constants by eye on linear output; sRGB encoding lifts the faint
     /// oxygen haze and washes the colours out, so it is an option, not the default.
     #[default]
@@ -119,15 +127,49 @@ impl Preset {
         }
     }
 
-    /// The bake's parameters with this preset's bands and sharpness, and one star at the centre.
+    /// The bake's parameters with this preset's bands, sharpness and palette, and one star at
+    /// the centre.
     pub fn emission_params(self) -> EmissionParams {
         let Ramps { oxygen, hydrogen, sulfur } = self.ramps();
-        EmissionParams { oxygen, hydrogen, sulfur, sharpness: self.sharpness(), ..EmissionParams::default() }
+        EmissionParams {
+            oxygen,
+            hydrogen,
+            sulfur,
+            sharpness: self.sharpness(),
+            palette: self.palette(),
+            sculpt: self.sculpt(),
+            ..EmissionParams::default()
+        }
+    }
+
+    /// How far the stars shape their gas (`bake::sculpt`): fully, or not at all as in the thesis.
+    pub fn sculpt(self) -> f32 {
+        match self {
+            Preset::Default => 1.0,
+            Preset::Thesis => 0.0,
+        }
+    }
+
+    /// The palette: the Hubble palette as processed images show it, or the thesis's raw
+    /// primaries.
+    pub fn palette(self) -> Palette {
+        match self {
+            Preset::Default => Palette::Hubble,
+            Preset::Thesis => Palette::Sho,
+        }
     }
 
     /// Whether stars are drawn: the background field and the ionizing stars.
     pub fn stars(self) -> bool {
         matches!(self, Preset::Default)
+    }
+
+    /// What lies behind the gas: a faint sky, or black as in the thesis.
+    pub fn sky(self) -> Sky {
+        match self {
+            Preset::Default => Sky::Faint,
+            Preset::Thesis => Sky::Black,
+        }
     }
 
     /// Whether the camera frames the lit nebula unless the eye or the target is given.
@@ -155,9 +197,12 @@ impl Preset {
     /// Tone settings.
     pub fn tone_params(self) -> ToneParams {
         match self {
-            Preset::Default => {
-                ToneParams { exposure: 1.6, tone_map: ToneMap::Asinh, srgb: false, dither: true }
-            }
+            Preset::Default => ToneParams {
+                exposure: DEFAULT_EXPOSURE,
+                tone_map: ToneMap::AsinhRgb,
+                srgb: false,
+                dither: true,
+            },
             Preset::Thesis => {
                 ToneParams { exposure: 1.0, tone_map: ToneMap::Clamp, srgb: false, dither: false }
             }

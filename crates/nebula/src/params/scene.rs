@@ -2,7 +2,7 @@
 //! `io::scene`) hold it, with the command line's names for the keys.
 
 use super::animation::Animation;
-use super::{Camera, EmissionParams, GasParams, RenderParams, ToneParams};
+use super::{Camera, EmissionParams, GasParams, RenderParams, Sky, ToneParams};
 use crate::error::Result;
 
 /// Gas, light, camera, ray caster and tone: a whole picture.
@@ -13,6 +13,10 @@ use crate::error::Result;
     serde(default, deny_unknown_fields)
 )]
 pub struct Scene {
+    /// `sky`: what lies behind the gas. Default black (as scene files written before it have
+    /// it); left out of files when black.
+    #[cfg_attr(feature = "serde", serde(skip_serializing_if = "Sky::is_black"))]
+    pub sky: Sky,
     /// `[gas]`.
     pub gas: GasParams,
     /// `[emission]`.

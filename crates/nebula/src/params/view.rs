@@ -201,11 +201,16 @@ pub enum ToneMap {
     /// astronomers' stretch for colour composites (Lupton et al. 2004, PASP 116, 133), which lifts
     /// faint gas about twofold and reaches white only at 4.
     Asinh,
+    /// The same asinh stretch on each channel apart, as a sensor's channels fill apart and as
+    /// narrowband images are stretched: faint gas keeps its hue, bright gas runs toward white.
+    #[cfg_attr(feature = "serde", serde(rename = "asinh-rgb"))]
+    AsinhRgb,
 }
 
 impl ToneMap {
     /// Every curve, in the order the help lists them.
-    pub const ALL: [ToneMap; 4] = [ToneMap::Clamp, ToneMap::Exponential, ToneMap::Reinhard, ToneMap::Asinh];
+    pub const ALL: [ToneMap; 5] =
+        [ToneMap::Clamp, ToneMap::Exponential, ToneMap::Reinhard, ToneMap::Asinh, ToneMap::AsinhRgb];
 
     /// Its name on the command line.
     pub fn name(self) -> &'static str {
@@ -214,6 +219,62 @@ impl ToneMap {
             ToneMap::Exponential => "exponential",
             ToneMap::Reinhard => "reinhard",
             ToneMap::Asinh => "asinh",
+            ToneMap::AsinhRgb => "asinh-rgb",
+        }
+    }
+}
+
+/// What lies behind the nebula where no star does.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize), serde(rename_all = "lowercase"))]
+pub enum Sky {
+    /// Nothing: the picture is black where the gas is not, for compositing.
+    #[default]
+    Black,
+    /// A faint sky (`render::sky`): airglow and the diffuse Hα of the Galaxy's warm ionized gas,
+    /// seen through the nebula's dust, so that no part of a photograph is pure black.
+    Faint,
+}
+
+impl Sky {
+    /// Every sky, in the order the help lists them.
+    pub const ALL: [Sky; 2] = [Sky::Faint, Sky::Black];
+
+    /// Its name on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Sky::Black => "black",
+            Sky::Faint => "faint",
+        }
+    }
+
+    /// Whether it is [`Sky::Black`] (left out of scene files).
+    pub fn is_black(&self) -> bool {
+        *self == Sky::Black
+    }
+}
+
+/// How a framed camera crops the nebula.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize), serde(rename_all = "lowercase"))]
+pub enum Framing {
+    /// Closer in, as a photographer crops: the nebula's structure fills the frame and runs past
+    /// its edges.
+    #[default]
+    Fill,
+    /// The whole lit nebula inside the frame, with dark sky around it.
+    Whole,
+}
+
+impl Framing {
+    /// Every framing, in the order the help lists them.
+    pub const ALL: [Framing; 2] = [Framing::Fill, Framing::Whole];
+
+    /// Its name on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Framing::Fill => "fill",
+            Framing::Whole => "whole",
         }
     }
 }

@@ -20,11 +20,12 @@ pub use source::{Lighting, STREAM_ABOVE, Source, Unstreamable, placed_stars, str
 use crate::error::{Error, Result};
 use crate::grid::Emission;
 use crate::params::colour::LineColours;
-use crate::params::{Camera, EmissionParams, GasParams, Preset, RenderParams, Scene};
+use crate::params::{Camera, EmissionParams, Framing, GasParams, Preset, RenderParams, Scene, Sky};
 use crate::render::Image;
 use crate::render::fast::{self, Canvas, RenderVolume};
 use crate::render::framing;
 use crate::render::light::{CpuLight, Light};
+use crate::render::sky::SkyGlow;
 use crate::skybox::{self, Apron, FaceFrame};
 use crate::sys::progress::{Progress, timed};
 use stars::DrawnStars;
@@ -40,6 +41,10 @@ pub struct Options {
     pub framed: bool,
     /// Stars drawn into the pictures: the background field of this seed and the ionizing stars.
     pub star_seed: Option<u64>,
+    /// How [`Nebula::frame`] crops, where the camera is framed.
+    pub framing: Framing,
+    /// What lies behind the gas (`render::sky`).
+    pub sky: Sky,
 }
 
 impl Options {
@@ -49,13 +54,21 @@ impl Options {
             fronts: preset.render_params().fronts > 0.0,
             framed: preset.framing(),
             star_seed: preset.stars().then_some(seed),
+            framing: Framing::Fill,
+            sky: preset.sky(),
         }
     }
 
     /// What a scene (a scene file's) prepares for: its fronts, its own camera (not framed), and
     /// the stars drawn, as `nebula render --scene` draws them.
     pub fn of_scene(scene: &Scene) -> Options {
-        Options { fronts: scene.render.fronts > 0.0, framed: false, star_seed: Some(scene.gas.seed) }
+        Options {
+            fronts: scene.render.fronts > 0.0,
+            framed: false,
+            star_seed: Some(scene.gas.seed),
+            framing: Framing::Fill,
+            sky: scene.sky,
+        }
     }
 }
 
@@ -79,8 +92,11 @@ pub struct Nebula {
     stars: Option<DrawnStars>,
     /// The bake's parameters with the stars as placed (none for a read emission volume).
     emission: Option<EmissionParams>,
-    /// Whether it was prepared to be framed ([`Options::framed`]).
+    /// Whether it was prepared to be framed ([`Options::framed`]), and how.
     framed: bool,
+    framing: Framing,
+    /// The sky behind the gas, where there is one.
+    sky: Option<SkyGlow>,
 }
 
 impl std::fmt::Debug for Nebula {
@@ -152,7 +168,17 @@ impl Nebula {
             let volume = timed(progress, "prepare", || RenderVolume::from_streamed(streamed, progress))?;
             let stars = options.star_seed.map(|seed| DrawnStars::new(seed, positions(&params)));
             let caster = Caster::Cpu { volume, light: None };
-            return Ok(Nebula { caster, colours, stars, emission: Some(params), framed: false });
+            let sky = sky_glow(&options, Some(&params));
+            let framing = options.framing;
+            return Ok(Nebula {
+                caster,
+                colours,
+                stars,
+                emission: Some(params),
+                framed: false,
+                framing,
+                sky,
+            });
         }
         let (light, emission) = source.light(progress, fronts)?;
         let volume = timed(progress, "prepare", || match &light {
@@ -163,7 +189,8 @@ impl Nebula {
             .star_seed
             .map(|seed| DrawnStars::new(seed, emission.as_ref().map_or(Vec::new(), positions)));
         let caster = Caster::Cpu { volume, light: Some(light) };
-        Ok(Nebula { caster, colours, stars, emission, framed: options.framed })
+        let sky = sky_glow(&options, emission.as_ref());
+        Ok(Nebula { caster, colours, stars, emission, framed: options.framed, framing: options.framing, sky })
     }
 
     /// Prepares `source` on `device`: gas generated there (or read on the CPU and uploaded),
@@ -205,6 +232,24 @@ impl Nebula {
         };
         let (emission, fronts) = match &params {
             None => (density, None),
+            Some(params) if params.sculpt > 0.0 && params.model != crate::params::Model::Physical => {
+                // The depths on the device through the gas as generated; the gas shaped by them
+                // on the CPU (`bake::sculpt`) and its light there, both sent back.
+                let (_, depths) = timed(progress, "bake", || device.bake_keeping_depths(&density, params))?;
+                let mut gas =
+                    crate::grid::Density(timed(progress, "download", || device.download(&density))?);
+                let kept = timed(progress, "download", || device.download(&depths))?;
+                let x: Vec<f32> = kept.voxels().iter().map(|v| v[0]).collect();
+                let bands = crate::bake::Bands::of(params);
+                timed(progress, "sculpt", || {
+                    crate::bake::sculpt::sculpt(&mut gas, &x, &bands, params.sculpt)
+                })?;
+                let light = timed(progress, "bake", || crate::bake::emission_at_depths(&gas, &x, params))?;
+                let emission = timed(progress, "upload", || device.upload(&light.0))?;
+                let sculpted =
+                    fronts.then(|| timed(progress, "upload", || device.upload(&gas.0))).transpose()?;
+                (emission, sculpted.map(|gas| (gas, depths, bands)))
+            }
             Some(params) if fronts => {
                 let (emission, depths) =
                     timed(progress, "bake", || device.bake_keeping_depths(&density, params))?;
@@ -222,7 +267,16 @@ impl Nebula {
         timed(progress, "prepare", || ());
         let stars = options.star_seed.map(|seed| DrawnStars::new(seed, ionizing));
         let caster = Caster::Device { caster: Box::new(OnDevice { device, emission, fronts }), read_back };
-        Ok(Nebula { caster, colours, stars, emission: params, framed: options.framed })
+        let sky = sky_glow(&options, params.as_ref());
+        Ok(Nebula {
+            caster,
+            colours,
+            stars,
+            emission: params,
+            framed: options.framed,
+            framing: options.framing,
+            sky,
+        })
     }
 
     /// The bake's parameters with the stars as placed (none for a read emission volume): what a
@@ -250,7 +304,7 @@ impl Nebula {
             // Framed nebulae keep their light (`Source::streams` does not stream them).
             _ => return camera.clone(),
         };
-        let framed = timed(progress, "frame", || framing::frame(light, camera, aspect));
+        let framed = timed(progress, "frame", || framing::frame(light, camera, aspect, self.framing));
         let (e, t) = (framed.eye, framed.target);
         progress
             .note("camera", format!("eye {},{},{} target {},{},{} (framed)", e.x, e.y, e.z, t.x, t.y, t.z));
@@ -319,6 +373,9 @@ impl Nebula {
         if let Some(colours) = &self.colours {
             timed(progress, "colour", || crate::tonemap::true_colour(image, colours));
         }
+        if let Some(sky) = &self.sky {
+            timed(progress, "sky", || sky.draw(image, camera))?;
+        }
         let Some(stars) = self.stars.as_ref().filter(|_| stars) else { return Ok(()) };
         timed(progress, "stars", || match &self.caster {
             Caster::Cpu { light: Some(light), .. } => {
@@ -362,6 +419,28 @@ impl Nebula {
     }
 }
 
+/// The sky of `options`, its diffuse gas coloured as the palette shows hydrogen with a third as
+/// much [S II]: the Galaxy's warm ionized gas has [S II]/Hα of 0.2 to 0.6, more than H II
+/// regions (Haffner, Reynolds & Tufte 1999, ApJ 523, 223). A read emission volume, whose palette
+/// is unknown, gets the Hubble palette's.
+fn sky_glow(options: &Options, emission: Option<&EmissionParams>) -> Option<SkyGlow> {
+    if options.sky == Sky::Black {
+        return None;
+    }
+    // The baked channels' weights: hydrogen, oxygen and sulfur.
+    let weights = [1.0, 0.0, 0.3];
+    let colour = match emission {
+        Some(params) => match params.line_colours() {
+            // Those palettes bake sulfur, hydrogen and oxygen in r, g and b.
+            Some(colours) => Vec3::from(colours.apply([weights[2], weights[0], weights[1]])),
+            None => params.element_colours().iter().zip(weights).map(|(c, w)| *c * w).sum(),
+        },
+        None => Vec3::from(LineColours::hubble().apply([weights[2], weights[0], weights[1]])),
+    };
+    let colour = colour / colour.max_element().max(1e-6);
+    Some(SkyGlow::new(options.star_seed.unwrap_or(0), colour.to_array()))
+}
+
 fn positions(params: &EmissionParams) -> Vec<Vec3> {
     params.stars.iter().map(|s| s.position).collect()
 }
@@ -389,13 +468,23 @@ mod tests {
         params.stars = placed_stars(&density, 1);
         assert_eq!(nebula.emission(), Some(&params));
         let depths = crate::bake::depths(&density, &params, &Silent).unwrap();
+        let mut density = density;
+        crate::bake::sculpt::sculpt(&mut density, &depths, &crate::bake::Bands::of(&params), params.sculpt)
+            .unwrap();
         let volume = RenderVolume::with_fronts(&density, &depths, crate::bake::Bands::of(&params)).unwrap();
         let light =
             Light::Fronts { density: &density, depths: &depths[..], bands: crate::bake::Bands::of(&params) };
-        let camera = framing::frame(light, &Camera::default(), 48.0 / 36.0);
+        let camera = framing::frame(light, &Camera::default(), 48.0 / 36.0, Framing::Fill);
         assert_eq!(nebula.frame(&Camera::default(), 48.0 / 36.0, &Silent), camera);
-        let mut by_hand =
-            fast::cast(&volume, &camera, &render, &mut Canvas::default(), &Silent).unwrap().clone();
+        // The cast, in the Hubble palette's colours, over the sky.
+        let coloured_over_sky = || {
+            let mut image =
+                fast::cast(&volume, &camera, &render, &mut Canvas::default(), &Silent).unwrap().clone();
+            crate::tonemap::true_colour(&mut image, &params.line_colours().unwrap());
+            sky_glow(&options, Some(&params)).unwrap().draw(&mut image, &camera).unwrap();
+            image
+        };
+        let mut by_hand = coloured_over_sky();
         let stars = DrawnStars::new(gas.seed, positions(&params));
         stars.draw(&mut by_hand, &camera, render.step, Some(&|p| light.opacity_at(p))).unwrap();
         assert_eq!(nebula.render(&camera, &render, &Silent).unwrap(), by_hand);
@@ -403,16 +492,12 @@ mod tests {
         let mut canvas = Canvas::default();
         nebula.cast_into(&camera, &render, &mut canvas, &Silent).unwrap();
         nebula.finish_with(&mut canvas.image, &camera, render.step, false, &Silent).unwrap();
-        assert_eq!(
-            &canvas.image,
-            fast::cast(&volume, &camera, &render, &mut Canvas::default(), &Silent).unwrap()
-        );
+        assert_eq!(canvas.image, coloured_over_sky());
         // With its light released, the ionizing stars are dimmed through the caster's copy.
         let mut released = Nebula::prepare(small(Preset::Default, 24).0, options, &Silent).unwrap();
         released.release_light();
         assert_eq!(released.frame(&Camera::default(), 1.0, &Silent), Camera::default());
-        let mut through_copy =
-            fast::cast(&volume, &camera, &render, &mut Canvas::default(), &Silent).unwrap().clone();
+        let mut through_copy = coloured_over_sky();
         stars.draw(&mut through_copy, &camera, render.step, Some(&|p| volume.opacity_at(p))).unwrap();
         assert_eq!(released.render(&camera, &render, &Silent).unwrap(), through_copy);
     }

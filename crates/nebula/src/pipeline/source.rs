@@ -202,6 +202,11 @@ impl Source {
             (params.model == Model::Physical, "--model physical", "--model thesis"),
             (params.method == BakeMethod::Exact, "--bake exact", "--bake sweep"),
             (fronts, "--fronts above 0", "--fronts 0 (as under --preset thesis)"),
+            (
+                params.sculpt > 0.0 && params.model != Model::Physical,
+                "--sculpt above 0",
+                "--sculpt 0 (as under --preset thesis)",
+            ),
             (framed, "a camera framed on the light", "--eye or --target (as under --preset thesis)"),
             (on_device, "--gpu", "the CPU caster"),
         ];
@@ -311,7 +316,22 @@ impl Source {
                 .map_err(|e| e.for_option("--emission"))?;
             return Ok((Light::Baked(emission), None));
         }
-        let (density, params) = self.density(progress)?.expect("only an emission file has no density");
+        let (mut density, params) = self.density(progress)?.expect("only an emission file has no density");
+        if params.sculpt > 0.0 && params.model != Model::Physical {
+            // The depths through the gas as generated; the gas then shaped by them.
+            let depths = timed(progress, "bake", || crate::bake::depths(&density, &params, progress))?;
+            let bands = crate::bake::Bands::of(&params);
+            timed(progress, "sculpt", || {
+                crate::bake::sculpt::sculpt(Arc::make_mut(&mut density), &depths, &bands, params.sculpt)
+            })?;
+            let light = if fronts {
+                Light::Fronts { density, depths, bands }
+            } else {
+                let emission = crate::bake::emission_at_depths(&density, &depths, &params)?;
+                Light::Baked(emission)
+            };
+            return Ok((light, Some(params)));
+        }
         let light = if fronts {
             let depths = timed(progress, "bake", || crate::bake::depths(&density, &params, progress))?;
             Light::Fronts { density, depths, bands: crate::bake::Bands::of(&params) }

@@ -1,24 +1,24 @@
-//! The stars a camera records over the gas: the background field of a seed and the ionizing
-//! stars, each dimmed by the gas between it and the eye.
+//! The stars a camera records over the gas: the background field of a seed and the embedded
+//! stars (the ionizing stars and their clusters), each dimmed by the gas between it and the eye.
 
 use glam::Vec3;
 
 use crate::error::Result;
 use crate::params::Camera;
 use crate::render::Image;
-use crate::render::stars::{self, FieldStar};
+use crate::render::stars::{self, EmbeddedStar, FieldStar};
 
 /// The stars drawn into a nebula's pictures.
 #[derive(Debug, Clone)]
 pub(super) struct DrawnStars {
     pub field: Vec<FieldStar>,
-    /// Where the ionizing stars are.
-    pub ionizing: Vec<Vec3>,
+    /// The ionizing stars and their clusters.
+    pub embedded: Vec<EmbeddedStar>,
 }
 
 impl DrawnStars {
     pub fn new(seed: u64, ionizing: Vec<Vec3>) -> DrawnStars {
-        DrawnStars { field: stars::star_field(seed), ionizing }
+        DrawnStars { field: stars::star_field(seed), embedded: stars::embedded_stars(seed, &ionizing) }
     }
 
     /// Draws the field, then the ionizing stars dimmed by `opacity_at` (the neutral gas as the
@@ -30,15 +30,15 @@ impl DrawnStars {
         step: f32,
         opacity_at: Option<&dyn Fn(Vec3) -> f32>,
     ) -> Result<()> {
-        let ionizing: Vec<(Vec3, f32)> = match opacity_at {
+        let embedded: Vec<(EmbeddedStar, f32)> = match opacity_at {
             Some(opacity_at) => self
-                .ionizing
+                .embedded
                 .iter()
-                .map(|&s| (s, stars::transmittance_through(opacity_at, camera.eye, s, step)))
+                .map(|&s| (s, stars::transmittance_through(opacity_at, camera.eye, s.position, step)))
                 .collect(),
             None => Vec::new(),
         };
         stars::draw_field(image, &self.field, camera)?;
-        stars::draw_ionizing(image, &ionizing, camera)
+        stars::draw_embedded(image, &embedded, camera)
     }
 }

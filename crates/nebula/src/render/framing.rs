@@ -7,7 +7,7 @@ use rayon::prelude::*;
 
 use crate::bake::Bands;
 use crate::grid::{Density, Emission, Volume};
-use crate::params::Camera;
+use crate::params::{Camera, Framing};
 use crate::render::light::{Light, LightRef};
 
 /// The smallest radius framed, in cube units: a star that lights only a dot is shown in its
@@ -19,6 +19,11 @@ pub const SHARE: f32 = 0.98;
 /// The bright region's angular radius, as a fraction of the half field of view on the image's
 /// narrower side.
 pub const FILL: f32 = 0.9;
+
+/// [`Framing::Fill`]'s crop: the frame's short side spans this share of the light's extent,
+/// so that the nebula runs past the frame's edges as it does in photographs of H II regions,
+/// which are cropped from larger fields.
+pub const CROP: f32 = 0.55;
 
 /// Where the light is: its luminance-weighted centre and the radius around it that holds
 /// [`SHARE`] of the light; `None` for a volume without light.
@@ -128,12 +133,16 @@ fn extent_of<T>(
 /// where there is no light. Baked light and the render-time fronts that bake it give the same
 /// camera. Deterministic whatever the thread count: the sums are taken slice by slice and
 /// combined in order, and the maximum is exact.
-pub fn frame(light: LightRef, camera: &Camera, aspect: f32) -> Camera {
+pub fn frame(light: LightRef, camera: &Camera, aspect: f32, framing: Framing) -> Camera {
     let extent = match light {
         Light::Baked(emission) => light_extent(emission),
         Light::Fronts { density, depths, bands } => fronts_extent(density, depths, &bands),
     };
-    frame_extent(extent, camera, aspect)
+    let crop = match framing {
+        Framing::Whole => 1.0,
+        Framing::Fill => CROP,
+    };
+    frame_extent(extent.map(|(centre, radius)| (centre, radius * crop)), camera, aspect)
 }
 
 fn frame_extent(extent: Option<(Vec3, f32)>, camera: &Camera, aspect: f32) -> Camera {
@@ -173,7 +182,7 @@ mod tests {
         assert!((found - centre).length() < 0.03, "{found}");
         // Nine tenths of a uniform ball's light lies within 0.9^(1/3) of its radius.
         assert!((radius - 0.4 * 0.9f32.cbrt()).abs() < 0.04, "{radius}");
-        let camera = frame(Light::Baked(&emission), &Camera::default(), 4.0 / 3.0);
+        let camera = frame(Light::Baked(&emission), &Camera::default(), 4.0 / 3.0, Framing::Whole);
         assert_eq!(camera.target, found);
         // Same direction of view, and the ball's angular radius is FILL of the half field of view.
         let before = (Camera::default().eye - Camera::default().target).normalize();
@@ -185,10 +194,24 @@ mod tests {
     }
 
     #[test]
+    fn the_fill_framing_crops_the_same_centre_closer() {
+        let emission = ball(Vec3::ZERO, 0.8);
+        let whole = frame(Light::Baked(&emission), &Camera::default(), 4.0 / 3.0, Framing::Whole);
+        let fill = frame(Light::Baked(&emission), &Camera::default(), 4.0 / 3.0, Framing::Fill);
+        assert_eq!(whole.target, fill.target);
+        let distance = |c: &Camera| (c.eye - c.target).length();
+        assert!((distance(&fill) / distance(&whole) - CROP).abs() < 1e-4);
+    }
+
+    #[test]
     fn a_speck_of_light_is_not_magnified() {
-        let speck = frame(Light::Baked(&ball(Vec3::ZERO, 0.1)), &Camera::default(), 1.0);
-        let ball =
-            frame(Light::Baked(&ball(Vec3::ZERO, MIN_RADIUS / 0.9f32.cbrt())), &Camera::default(), 1.0);
+        let speck = frame(Light::Baked(&ball(Vec3::ZERO, 0.1)), &Camera::default(), 1.0, Framing::Whole);
+        let ball = frame(
+            Light::Baked(&ball(Vec3::ZERO, MIN_RADIUS / 0.9f32.cbrt())),
+            &Camera::default(),
+            1.0,
+            Framing::Whole,
+        );
         let distance = |c: &Camera| (c.eye - c.target).length();
         assert!((distance(&speck) - distance(&ball)).abs() < 0.1 * distance(&ball));
     }
@@ -196,11 +219,11 @@ mod tests {
     #[test]
     fn a_narrow_image_frames_by_its_width_and_darkness_changes_nothing() {
         let emission = ball(Vec3::ZERO, 0.5);
-        let wide = frame(Light::Baked(&emission), &Camera::default(), 2.0);
-        let narrow = frame(Light::Baked(&emission), &Camera::default(), 0.5);
+        let wide = frame(Light::Baked(&emission), &Camera::default(), 2.0, Framing::Whole);
+        let narrow = frame(Light::Baked(&emission), &Camera::default(), 0.5, Framing::Whole);
         assert!((narrow.eye - narrow.target).length() > (wide.eye - wide.target).length());
         let dark = Emission(Volume::try_zeroed(16).unwrap());
-        assert_eq!(frame(Light::Baked(&dark), &Camera::default(), 1.0), Camera::default());
+        assert_eq!(frame(Light::Baked(&dark), &Camera::default(), 1.0, Framing::Whole), Camera::default());
     }
 
     #[test]
@@ -211,7 +234,9 @@ mod tests {
         )
         .unwrap();
         let emission = crate::bake(&gas, &crate::EmissionParams::default(), &crate::Silent).unwrap();
-        crate::sys::same_on_one_thread_and_three(|| frame(Light::Baked(&emission), &Camera::default(), 1.5));
+        crate::sys::same_on_one_thread_and_three(|| {
+            frame(Light::Baked(&emission), &Camera::default(), 1.5, Framing::Whole)
+        });
     }
 
     #[test]
@@ -225,7 +250,10 @@ mod tests {
         assert!(light_extent(&emission).is_some());
         let camera = Camera::default();
         let fronts = Light::Fronts { density: &density, depths: &depths[..], bands };
-        assert_eq!(frame(fronts, &camera, 1.5), frame(Light::Baked(&emission), &camera, 1.5));
+        assert_eq!(
+            frame(fronts, &camera, 1.5, Framing::Whole),
+            frame(Light::Baked(&emission), &camera, 1.5, Framing::Whole)
+        );
         // Depths that do not fit the density frame nothing.
         assert_eq!(fronts_extent(&density, &depths[1..], &bands), None);
     }

@@ -162,6 +162,16 @@ mod tests {
     use crate::params::Preset;
 
     #[test]
+    fn the_stored_depths_reach_past_the_sculpted_shell() {
+        // Depths capped where a render volume stores them (as the GPU keeps them) sculpt the
+        // same shell as depths that are not.
+        let bands = Bands::of(&Preset::Default.emission_params());
+        let end = bands.ramps[0].b + crate::bake::sculpt::SHELL_DEPTH;
+        assert!(stored_depth_cap(&bands) >= end);
+        assert_eq!(crate::bake::sculpt::shell_factor(stored_depth_cap(&bands), &bands), 1.0);
+    }
+
+    #[test]
     fn without_a_shift_the_light_is_the_bakes() {
         for preset in [Preset::Default, Preset::Thesis] {
             let params = preset.emission_params();

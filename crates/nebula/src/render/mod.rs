@@ -10,6 +10,7 @@ mod image;
 pub mod light;
 pub mod reference;
 mod sampling;
+pub mod sky;
 pub mod stars;
 
 pub use image::{Image, image_bytes};

@@ -1,12 +1,19 @@
-//! Stars drawn into the picture: a seeded background star field behind the nebula, and the
-//! ionizing stars themselves, each a point with a small point-spread function, dimmed by the gas
-//! in front of it.
+//! Stars drawn into the picture as a camera records them: a seeded background field behind the
+//! nebula, and the stars embedded in it (the ionizing stars and the young cluster around each),
+//! each spread by the optics' point-spread function and dimmed and reddened by the dust in front.
 //!
 //! Both are composited into the linear image after the ray cast, as light arriving from behind
 //! (or from inside) the gas: a background star at a pixel adds `(1 - A)` of its light, where `A`
-//! is the opacity the ray through that pixel accumulated; an ionizing star adds the transmittance
-//! of the gas between the eye and the star. Deterministic: the field depends on its seed alone,
-//! and every star is drawn in a fixed order.
+//! is the opacity the ray through that pixel accumulated; an embedded star adds the transmittance
+//! of the gas between the eye and the star. Either transmittance `t` is that of V; each channel
+//! keeps `t^(A_λ / A_V)` (`params::extinction`), so stars seen through dust come out red.
+//! Deterministic: the stars depend on their seed alone, and every star is drawn in a fixed order.
+//!
+//! The point-spread function is a Moffat profile (Moffat 1969, A&A 3, 455), the shape of
+//! seeing- and optics-limited stellar images, `(β - 1) / (π α²) (1 + r²/α²)^-β`, as a core and a
+//! faint wide halo (the scattered light of the optics). Its wings fall as a power of the radius,
+//! so a brighter star shows over more pixels: bright stars are discs with a glow, faint ones
+//! points.
 
 use glam::Vec3;
 
@@ -17,11 +24,13 @@ use crate::gas::noise::SplitMix64;
 use crate::grid::{Emission, intersect_cube};
 use crate::params::Camera;
 use crate::params::colour::XYZ_TO_SRGB_ROWS;
+use crate::params::extinction::{DISPLAY_NM, channel_extinction, reddened};
 
-/// Background stars over the whole sky.
-pub const FIELD_STARS: usize = 20000;
+/// Background stars over the whole sky: toward the Galactic plane, where H II regions lie, a
+/// field holds thousands of stars per square degree to the depth of a long exposure.
+pub const FIELD_STARS: usize = 1_000_000;
 /// The faintest star's magnitude, relative to the brightest possible (0).
-pub const FAINTEST: f32 = 9.0;
+pub const FAINTEST: f32 = 10.0;
 /// Star counts grow by this factor per magnitude fainter: log10 N(< m) = 0.35 m + c, about the
 /// slope of galactic star counts at these magnitudes (Bahcall & Soneira 1980, ApJS 44, 73).
 pub const COUNT_SLOPE: f32 = 0.35;
@@ -33,8 +42,46 @@ pub const IONIZING_FLUX: f32 = 60.0;
 /// The ionizing stars' temperature in kelvin (an O star is 30,000 to 50,000 K; the colour no
 /// longer changes visibly above 15,000 K, the top of the fit's range).
 pub const IONIZING_KELVIN: f32 = 15000.0;
-/// The point-spread function's standard deviation, in pixels.
-pub const PSF_SIGMA: f32 = 0.7;
+
+/// A Moffat profile: its width `alpha` in pixels, its power `beta` (> 1), and the share of the
+/// star's light it holds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Moffat {
+    pub alpha: f32,
+    pub beta: f32,
+    pub share: f32,
+}
+
+impl Moffat {
+    /// The profile's peak per unit light: `share (β - 1) / (π α²)`.
+    pub fn peak(self) -> f32 {
+        self.share * (self.beta - 1.0) / (std::f32::consts::PI * self.alpha * self.alpha)
+    }
+
+    /// Its value per unit light at squared distance `r2` (pixels²) from the centre.
+    #[inline]
+    pub fn at(self, r2: f32) -> f32 {
+        self.peak() * (1.0 + r2 / (self.alpha * self.alpha)).powf(-self.beta)
+    }
+
+    /// The radius at which a star of `flux` falls to `floor`, in pixels (0 where it never
+    /// reaches it).
+    pub fn radius(self, flux: f32, floor: f32) -> f32 {
+        let ratio = flux * self.peak() / floor;
+        if ratio <= 1.0 { 0.0 } else { self.alpha * (ratio.powf(1.0 / self.beta) - 1.0).sqrt() }
+    }
+}
+
+/// The core: FWHM `2 α (2^(1/β) - 1)^½` = 1.1 pixels, β = 2.5, within the 2.5 to 4.8 measured
+/// for ground-based and space images (Trujillo et al. 2001, MNRAS 328, 977).
+pub const PSF_CORE: Moffat = Moffat { alpha: 1.0, beta: 2.5, share: 0.95 };
+/// The halo: the light the optics scatter, five times wider and shallower.
+pub const PSF_HALO: Moffat = Moffat { alpha: 6.0, beta: 1.6, share: 0.05 };
+/// The faintest light a star spreads, in the casters' linear units (below a display level
+/// after the default stretch): its splat reaches as far as its profile stays above it.
+pub const PSF_FLOOR: f32 = 4e-4;
+/// The farthest a splat reaches, in pixels.
+pub const MAX_REACH: i64 = 32;
 
 /// One background star: a direction on the sky, its light, its colour (linear RGB, brightest
 /// channel 1).
@@ -70,6 +117,54 @@ pub fn star_field(seed: u64) -> Vec<FieldStar> {
         .collect()
 }
 
+/// A star inside the nebula: where it is, its light, its colour.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EmbeddedStar {
+    pub position: Vec3,
+    /// Linear light summed over the point-spread function, before any dimming.
+    pub flux: f32,
+    /// Linear RGB, the brightest channel 1.
+    pub colour: [f32; 3],
+}
+
+/// Members of the young cluster around each ionizing star. H II regions are lit by the O stars
+/// of young clusters of hundreds to thousands of members (Lada & Lada 2003, ARA&A 41, 57); these
+/// are the brightest.
+pub const CLUSTER_MEMBERS: usize = 48;
+/// The cluster's Plummer radius, in cube units (the side is 2): a parsec-sized core in a
+/// region tens of parsecs wide.
+pub const CLUSTER_RADIUS: f32 = 0.05;
+/// The members' luminosity function `dN/dL ∝ L^-1.5`, between these fluxes: Salpeter's mass
+/// function `dN/dM ∝ M^-2.35` with `L ∝ M^3` for B and late-O stars gives `L^-1.45`.
+const CLUSTER_SLOPE: f32 = 1.5;
+const CLUSTER_FLUXES: (f32, f32) = (0.3, 25.0);
+
+/// The stars embedded at `ionizing` (their positions), for the stars of `seed`: each ionizing
+/// star, then its cluster's members, hot and blue-white, placed in a Plummer sphere around it.
+pub fn embedded_stars(seed: u64, ionizing: &[Vec3]) -> Vec<EmbeddedStar> {
+    let mut out = Vec::with_capacity(ionizing.len() * (CLUSTER_MEMBERS + 1));
+    let hot = blackbody_rgb(IONIZING_KELVIN);
+    for (k, &centre) in ionizing.iter().enumerate() {
+        out.push(EmbeddedStar { position: centre, flux: IONIZING_FLUX, colour: hot });
+        let mut rng = SplitMix64::new(seed ^ 0x434c_5553_5445_5200 ^ (k as u64).wrapping_mul(0x9e37_79b9));
+        let (lo, hi) =
+            (CLUSTER_FLUXES.0.powf(1.0 - CLUSTER_SLOPE), CLUSTER_FLUXES.1.powf(1.0 - CLUSTER_SLOPE));
+        for _ in 0..CLUSTER_MEMBERS {
+            // The Plummer sphere's radius at mass fraction u: a / sqrt(u^(-2/3) - 1).
+            let u = rng.next_f32().clamp(1e-3, 0.98);
+            let r = (CLUSTER_RADIUS / (u.powf(-2.0 / 3.0) - 1.0).sqrt()).min(0.4);
+            let z = 2.0 * rng.next_f32() - 1.0;
+            let phi = std::f32::consts::TAU * rng.next_f32();
+            let ring = (1.0 - z * z).max(0.0).sqrt();
+            let position = centre + Vec3::new(ring * phi.cos(), ring * phi.sin(), z) * r;
+            let flux = (lo + rng.next_f32() * (hi - lo)).powf(1.0 / (1.0 - CLUSTER_SLOPE));
+            let kelvin = 8000.0 + 7000.0 * rng.next_f32();
+            out.push(EmbeddedStar { position, flux, colour: blackbody_rgb(kelvin) });
+        }
+    }
+    out
+}
+
 /// The colour of a blackbody at `kelvin` (1,000 to 15,000 K) in linear sRGB, brightest channel 1:
 /// the Planckian locus in CIE 1960 (u, v) by Krystek's rational fit (Krystek 1985, Color Research
 /// and Application 10, 38), to CIE 1931 xy, to XYZ at Y = 1, to linear sRGB by IEC 61966-2-1
@@ -103,73 +198,102 @@ fn project(rays: &RayGenerator, direction: Vec3, width: u32, height: u32) -> Opt
     Some(((sx + 1.0) * 0.5 * width as f32, (1.0 - sy) * 0.5 * height as f32))
 }
 
-/// One star as the image receives it: where it lands, its light, and whether it lies behind
-/// the nebula (dimmed by each pixel's opacity) or has its dimming in `light` already.
+/// One star as the image receives it: where it lands, its light, how far its light spreads,
+/// and whether it lies behind the nebula (dimmed by each pixel's opacity) or has its dimming in
+/// `light` already.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Splat {
     /// Pixel position (x right, y down, pixel centres at + 0.5).
     pub at: (f32, f32),
     /// Linear light summed over the point-spread function.
     pub light: [f32; 3],
-    /// Behind the gas: each pixel adds `(1 - A)` of it.
+    /// Pixels from its own that it reaches ([`splat_reach`]).
+    pub reach: i64,
+    /// Behind the gas: each pixel adds `(1 - A)` of it, reddened.
     pub behind: bool,
 }
 
-/// How far from its pixel a splat reaches, in pixels: ceil(3 PSF_SIGMA), three standard
-/// deviations of the point-spread function.
-pub const SPLAT_REACH: i64 = 3;
-const _: () = assert!(SPLAT_REACH as f32 >= 3.0 * PSF_SIGMA && (SPLAT_REACH as f32) < 3.0 * PSF_SIGMA + 1.0);
+/// How far from its pixel a star of `light` reaches, in pixels: where the point-spread
+/// function of its brightest channel falls below [`PSF_FLOOR`], at least 1, at most
+/// [`MAX_REACH`].
+pub fn splat_reach(light: [f32; 3]) -> i64 {
+    let flux = light[0].max(light[1]).max(light[2]);
+    let r = PSF_CORE.radius(flux, PSF_FLOOR).max(PSF_HALO.radius(flux, PSF_FLOOR));
+    (r.ceil() as i64).clamp(1, MAX_REACH)
+}
 
 /// The point-spread function's weight at pixel (i, j) for a star at `at`.
 #[inline]
 pub fn psf(at: (f32, f32), i: i64, j: i64) -> f32 {
-    let norm = 1.0 / (std::f32::consts::TAU * PSF_SIGMA * PSF_SIGMA);
     let (dx, dy) = (i as f32 + 0.5 - at.0, j as f32 + 0.5 - at.1);
-    norm * (-(dx * dx + dy * dy) / (2.0 * PSF_SIGMA * PSF_SIGMA)).exp()
+    let r2 = dx * dx + dy * dy;
+    PSF_CORE.at(r2) + PSF_HALO.at(r2)
 }
 
-/// Every star of the field and every ionizing star (with its transmittance) as the image of
-/// `camera` receives them, field first, each list in order.
+/// The pixel a star's flux is given for: the default image's, 768 rows over a 45° field.
+pub const REFERENCE_PIXEL: f32 = 2.0 * 0.414_213_57 / 768.0;
+
+/// What a star's flux becomes in an image whose pixels span `pixel` (on the image plane at
+/// distance 1): a pixel holds the mean light over its solid angle, so a point's share of it
+/// falls with the pixel's area. Light summed over the sky is the same at every resolution.
+pub fn flux_scale(pixel: f32) -> f32 {
+    let ratio = REFERENCE_PIXEL / pixel;
+    if ratio.is_finite() { ratio * ratio } else { 1.0 }
+}
+
+/// The background stars and the embedded ones (each with the transmittance of the gas before
+/// it, at V) as the image of `camera` receives them, field first, each list in order, each
+/// star's light scaled to the image's pixels ([`flux_scale`]).
 pub fn splats(
     field: &[FieldStar],
-    ionizing: &[(Vec3, f32)],
+    embedded: &[(EmbeddedStar, f32)],
     camera: &Camera,
     width: u32,
     height: u32,
 ) -> Result<Vec<Splat>> {
     let rays = RayGenerator::new(camera, width.max(1), height.max(1))?;
     let mut out = Vec::new();
+    let extinction = channel_extinction(DISPLAY_NM);
+    let scale = flux_scale(2.0 * rays.basis().2.length() / height.max(1) as f32);
+    // Splats wholly outside the image are left out (a star's reach is at most MAX_REACH).
+    let margin = MAX_REACH as f32 + 1.0;
+    let inside = |(x, y): (f32, f32)| {
+        x > -margin && y > -margin && x < width as f32 + margin && y < height as f32 + margin
+    };
     for star in field {
-        if let Some(at) = project(&rays, star.direction, width, height) {
-            out.push(Splat { at, light: star.colour.map(|c| c * star.flux), behind: true });
+        if let Some(at) = project(&rays, star.direction, width, height).filter(|&at| inside(at)) {
+            let light = star.colour.map(|c| c * star.flux * scale);
+            out.push(Splat { at, light, reach: splat_reach(light), behind: true });
         }
     }
-    let colour = blackbody_rgb(IONIZING_KELVIN);
-    for &(star, t) in ionizing {
-        if let Some(at) = project(&rays, (star - camera.eye).normalize_or_zero(), width, height) {
-            out.push(Splat {
-                at,
-                light: colour.map(|c| c * IONIZING_FLUX * t.clamp(0.0, 1.0)),
-                behind: false,
-            });
+    for &(star, t) in embedded {
+        let direction = (star.position - camera.eye).normalize_or_zero();
+        if let Some(at) = project(&rays, direction, width, height).filter(|&at| inside(at)) {
+            let kept = reddened(t, extinction);
+            // The reach of the star undimmed: the GPU dims it after binning.
+            let reach = splat_reach(star.colour.map(|c| c * star.flux * scale));
+            let light = std::array::from_fn(|c| star.colour[c] * star.flux * scale * kept[c]);
+            out.push(Splat { at, light, reach, behind: false });
         }
     }
     Ok(out)
 }
 
-/// Adds the splats to the image in order, each spread by the point-spread function.
-/// `nebula-gpu`'s `stars.wgsl` is its GPU twin.
+/// Adds the splats to the image in order, each spread by the point-spread function, the stars
+/// behind the gas dimmed and reddened by each pixel's opacity. `nebula-gpu`'s `stars.wgsl` is
+/// its GPU twin.
 pub fn draw_splats(image: &mut Image, splats: &[Splat]) {
     let (width, height) = (i64::from(image.width), i64::from(image.height));
+    let extinction = channel_extinction(DISPLAY_NM);
     for s in splats {
         let (cx, cy) = (s.at.0.floor() as i64, s.at.1.floor() as i64);
-        for j in (cy - SPLAT_REACH).max(0)..=(cy + SPLAT_REACH).min(height - 1) {
-            for i in (cx - SPLAT_REACH).max(0)..=(cx + SPLAT_REACH).min(width - 1) {
+        for j in (cy - s.reach).max(0)..=(cy + s.reach).min(height - 1) {
+            for i in (cx - s.reach).max(0)..=(cx + s.reach).min(width - 1) {
                 let pixel = &mut image.pixels[(j * width + i) as usize];
-                let dim = if s.behind { 1.0 - pixel[3].clamp(0.0, 1.0) } else { 1.0 };
-                let w = psf(s.at, i, j) * dim;
-                for (channel, light) in pixel.iter_mut().zip(s.light) {
-                    *channel += w * light;
+                let dim = if s.behind { reddened(1.0 - pixel[3], extinction) } else { [1.0; 3] };
+                let w = psf(s.at, i, j);
+                for c in 0..3 {
+                    pixel[c] += w * dim[c] * s.light[c];
                 }
             }
         }
@@ -217,9 +341,9 @@ pub fn transmittance_through(alpha_at: impl Fn(Vec3) -> f32, eye: Vec3, star: Ve
     t
 }
 
-/// Draws the ionizing stars where they stand, each with the transmittance of the gas between it
+/// Draws the embedded stars where they stand, each with the transmittance of the gas between it
 /// and the eye (from [`transmittance`]).
-pub fn draw_ionizing(image: &mut Image, stars: &[(Vec3, f32)], camera: &Camera) -> Result<()> {
+pub fn draw_embedded(image: &mut Image, stars: &[(EmbeddedStar, f32)], camera: &Camera) -> Result<()> {
     let splats = splats(&[], stars, camera, image.width, image.height)?;
     draw_splats(image, &splats);
     Ok(())
@@ -229,6 +353,28 @@ pub fn draw_ionizing(image: &mut Image, stars: &[(Vec3, f32)], camera: &Camera) 
 mod tests {
     use super::*;
     use crate::grid::Volume;
+
+    /// The flux scale of an image `height` rows high through `camera`.
+    fn pixel_scale(camera: &Camera, height: u32) -> f32 {
+        flux_scale(2.0 * (camera.fov_y_degrees.to_radians() * 0.5).tan() / height as f32)
+    }
+
+    #[test]
+    fn a_star_gives_the_same_light_at_every_resolution() {
+        assert!((flux_scale(REFERENCE_PIXEL) - 1.0).abs() < 1e-6);
+        assert!((flux_scale(2.0 * REFERENCE_PIXEL) - 0.25).abs() < 1e-6);
+        let camera = Camera::default();
+        let star =
+            FieldStar { direction: (camera.target - camera.eye).normalize(), flux: 1.0, colour: [1.0; 3] };
+        let sum = |w: u32, h: u32| {
+            let mut image = black(w, h, 0.0);
+            draw_field(&mut image, &[star], &camera).unwrap();
+            // Light over the image, in units of the reference pixel's solid angle.
+            image.pixels.iter().map(|p| p[0]).sum::<f32>() / pixel_scale(&camera, h)
+        };
+        let (small, large) = (sum(256, 192), sum(1024, 768));
+        assert!((small / large - 1.0).abs() < 0.05, "{small} {large}");
+    }
 
     fn black(width: u32, height: u32, alpha: f32) -> Image {
         Image { width, height, pixels: vec![[0.0, 0.0, 0.0, alpha]; (width * height) as usize] }
@@ -270,23 +416,69 @@ mod tests {
     }
 
     #[test]
-    fn a_star_lands_where_its_direction_points_and_dust_dims_it() {
+    fn a_star_lands_where_its_direction_points_and_dust_dims_and_reddens_it() {
         let camera = Camera { eye: Vec3::new(0.0, 0.0, 3.0), target: Vec3::ZERO, ..Camera::default() };
         let star = FieldStar { direction: Vec3::NEG_Z, flux: 1.0, colour: [1.0, 1.0, 1.0] };
-        let mut clear = black(41, 31, 0.0);
+        let mut clear = black(201, 151, 0.0);
         draw_field(&mut clear, &[star], &camera).unwrap();
-        // The centre pixel holds the peak; the PSF sums to about the flux.
-        let centre = clear.pixel(20, 15)[0];
+        // The centre pixel holds the peak; the PSF within the splat's reach holds nearly all of
+        // the flux (the Moffat core's share, less its wings past the reach).
+        let centre = clear.pixel(100, 75)[0];
         assert!(clear.pixels.iter().all(|p| p[0] <= centre));
-        let total: f32 = clear.pixels.iter().map(|p| p[0]).sum();
-        assert!((total - 1.0).abs() < 0.02, "{total}");
-        let mut dusty = black(41, 31, 0.75);
+        let total: f32 = clear.pixels.iter().map(|p| p[0]).sum::<f32>() / pixel_scale(&camera, 151);
+        assert!((0.92..=1.05).contains(&total), "{total}");
+        let mut dusty = black(201, 151, 0.75);
         draw_field(&mut dusty, &[star], &camera).unwrap();
-        assert!((dusty.pixel(20, 15)[0] - 0.25 * centre).abs() < 1e-6);
+        let kept = reddened(0.25, channel_extinction(DISPLAY_NM));
+        let p = dusty.pixel(100, 75);
+        for c in 0..3 {
+            assert!((p[c] - kept[c] * centre).abs() < 1e-6, "{p:?} {kept:?}");
+        }
+        assert!(p[0] > p[1] && p[1] > p[2], "reddened: {p:?}");
         // Behind the eye: nothing.
-        let mut behind = black(41, 31, 0.0);
+        let mut behind = black(201, 151, 0.0);
         draw_field(&mut behind, &[FieldStar { direction: Vec3::Z, ..star }], &camera).unwrap();
         assert!(behind.pixels.iter().all(|p| p[0] == 0.0));
+    }
+
+    #[test]
+    fn brighter_stars_spread_over_more_pixels() {
+        let reaches: Vec<i64> =
+            [0.01, 1.0, 10.0, BRIGHTEST_FLUX].iter().map(|&f| splat_reach([f; 3])).collect();
+        assert!(reaches.windows(2).all(|w| w[0] < w[1]), "{reaches:?}");
+        assert!(reaches[0] >= 1 && reaches[3] <= MAX_REACH);
+        // Each profile's integral over the plane is its share (Moffat's normalisation): summed
+        // in rings out to 4000 pixels, where the halo's wing (1 + r²/α²)^(1-β) has 0.2 % left.
+        for m in [PSF_CORE, PSF_HALO] {
+            let dr = 0.01f64;
+            let sum: f64 = (0..400_000)
+                .map(|k| {
+                    let r = (k as f64 + 0.5) * dr;
+                    std::f64::consts::TAU * r * dr * f64::from(m.at((r * r) as f32))
+                })
+                .sum();
+            assert!((sum / f64::from(m.share) - 1.0).abs() < 0.01, "{m:?}: {sum}");
+        }
+    }
+
+    #[test]
+    fn a_cluster_surrounds_each_ionizing_star_and_is_seeded() {
+        let ionizing = [Vec3::ZERO, Vec3::new(0.5, 0.0, 0.0)];
+        let stars = embedded_stars(4, &ionizing);
+        assert_eq!(stars, embedded_stars(4, &ionizing));
+        assert_ne!(stars, embedded_stars(5, &ionizing));
+        assert_eq!(stars.len(), 2 * (CLUSTER_MEMBERS + 1));
+        assert_eq!((stars[0].position, stars[0].flux), (Vec3::ZERO, IONIZING_FLUX));
+        let members = &stars[1..=CLUSTER_MEMBERS];
+        // Half of a Plummer sphere's stars lie within 1.3 of its radius.
+        let mut radii: Vec<f32> = members.iter().map(|s| s.position.length()).collect();
+        radii.sort_by(f32::total_cmp);
+        let median = radii[radii.len() / 2];
+        assert!((0.5 * CLUSTER_RADIUS..2.5 * CLUSTER_RADIUS).contains(&median), "{median}");
+        assert!(members.iter().all(|s| s.flux < IONIZING_FLUX && s.flux >= CLUSTER_FLUXES.0 * 0.999));
+        // Most members are faint (the luminosity function falls).
+        let faint = members.iter().filter(|s| s.flux < 3.0).count();
+        assert!(faint > members.len() / 2, "{faint}");
     }
 
     #[test]
@@ -301,9 +493,14 @@ mod tests {
         assert!((t - 0.99f32.powi(100)).abs() < 1e-4, "{t}");
         assert_eq!(transmittance(&emission, eye, Vec3::new(0.0, 0.0, 2.0), step), 1.0);
         let camera = Camera { eye, target: Vec3::ZERO, ..Camera::default() };
-        let mut image = black(21, 21, 0.0);
-        draw_ionizing(&mut image, &[(Vec3::ZERO, t)], &camera).unwrap();
-        let total: f32 = image.pixels.iter().map(|p| p[2]).sum();
-        assert!((total - IONIZING_FLUX * t).abs() < 0.05 * IONIZING_FLUX * t, "{total}");
+        let mut image = black(41, 41, 0.0);
+        let star = EmbeddedStar { position: Vec3::ZERO, flux: IONIZING_FLUX, colour: [1.0; 3] };
+        draw_embedded(&mut image, &[(star, t)], &camera).unwrap();
+        let kept = reddened(t, channel_extinction(DISPLAY_NM));
+        for c in 0..3 {
+            let total: f32 = image.pixels.iter().map(|p| p[c]).sum::<f32>() / pixel_scale(&camera, 41);
+            let expected = IONIZING_FLUX * kept[c];
+            assert!((total - expected).abs() < 0.05 * expected, "{total} {expected}");
+        }
     }
 }
