@@ -83,10 +83,27 @@ pub const SULFUR_LINES: [(f32, f32); 2] = [(671.64, 1.0), (673.08, 1.0)];
 /// The linear sRGB colour of a set of lines, scaled so that its brightest channel is 1 (the
 /// elements' strengths come from the bake; the colour only says which hue).
 pub fn line_colour(lines: &[(f32, f32)]) -> Vec3 {
-    let xyz: Vec3 = lines.iter().map(|&(nm, weight)| cie_1931(nm) * weight).sum();
-    let rgb = XYZ_TO_SRGB * xyz;
+    let rgb = line_light(lines);
     rgb / rgb.max_element()
 }
+
+/// The linear sRGB light of a set of lines, each of the energy flux its weight says: the eye
+/// sees 500 nm about four times as bright as 656 nm for the same energy.
+pub fn line_light(lines: &[(f32, f32)]) -> Vec3 {
+    let xyz: Vec3 = lines.iter().map(|&(nm, weight)| cie_1931(nm) * weight).sum();
+    XYZ_TO_SRGB * xyz
+}
+
+/// [O III] λ5007 over Hα, in energy flux: [O III] λ5007/Hβ runs from about 0.5 in low-excitation
+/// H II regions to 6 in high-excitation ones (Osterbrock & Ferland 2006, ch. 5, on the observed
+/// spectra of H II regions; near 4 in Orion's inner region, Baldwin et al. 1991, ApJ 374, 580),
+/// and Hβ is Hα/2.86 (case B). 1 over 2.86: a region of low to middling excitation, as the
+/// large Galactic regions photographed in true colour are.
+pub const OXYGEN_TO_HALPHA: f32 = 1.0 / 2.86;
+/// [S II] λλ6716, 6731 over Hα: 0.05 to 0.2 in the ionized interior of H II regions, rising at
+/// the fronts, where sulfur is singly ionized and hydrogen only partly (Osterbrock & Ferland
+/// 2006, ch. 5). The bake's bands already put [S II] at the fronts; this is its level.
+pub const SULFUR_TO_HALPHA: f32 = 0.15;
 
 /// Linear light of the baked channels (sulfur, hydrogen and oxygen in r, g and b, the Hubble
 /// palette's order) in true colour: each channel times its element's [`line_colour`].
@@ -97,13 +114,19 @@ pub struct LineColours {
 }
 
 impl LineColours {
-    /// The natural palette's.
+    /// The natural palette's: each element's lines at their energy flux relative to Hα's in
+    /// a typical H II region ([`OXYGEN_TO_HALPHA`], [`SULFUR_TO_HALPHA`]), in one common scale
+    /// (hydrogen's brightest channel 1). The bake's channels hold each element's share of its
+    /// own lines, so these ratios are what makes Hα's red-pink dominate, with teal only where
+    /// [O III] is strong, as in true-colour photographs of Orion or the Lagoon.
     pub fn natural() -> Self {
+        let hydrogen = line_light(&HYDROGEN_LINES);
+        let scale = 1.0 / hydrogen.max_element();
         LineColours {
             matrix: Mat3::from_cols(
-                line_colour(&SULFUR_LINES),
-                line_colour(&HYDROGEN_LINES),
-                line_colour(&OXYGEN_LINES),
+                line_light(&SULFUR_LINES) * (SULFUR_TO_HALPHA * scale),
+                hydrogen * scale,
+                line_light(&OXYGEN_LINES) * (OXYGEN_TO_HALPHA * scale),
             ),
         }
     }
