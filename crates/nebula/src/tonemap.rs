@@ -2,6 +2,8 @@
 //! tone curve, and the sRGB encoding.
 
 use crate::error::{Error, Result};
+use rayon::prelude::*;
+
 use crate::params::colour::LineColours;
 use crate::params::{ToneMap, ToneParams};
 use crate::render::Image;
@@ -120,12 +122,19 @@ const fn bayer_8() -> [[u8; 8]; 8] {
 pub fn to_rgb8(image: &Image, params: &ToneParams) -> Result<Vec<u8>> {
     params.validate()?;
     let mut out = reserve(image, 3, "the 8-bit image")?;
+    out.resize(image.pixels.len() * 3, 0);
     let width = (image.width as usize).max(1);
-    out.extend(image.pixels.iter().enumerate().flat_map(|(k, p)| {
-        let shown = tone_pixel([p[0], p[1], p[2]], params);
-        let (i, j) = (k % width, k / width);
-        shown.map(|v| if params.dither { quantise_dithered(v, i, j) } else { quantise(v) })
-    }));
+    // Row by row over all cores: each pixel depends on itself and its place alone.
+    out.par_chunks_mut(3 * width).zip(image.pixels.par_chunks(width)).enumerate().for_each(
+        |(j, (row, pixels))| {
+            for (i, (out, p)) in row.chunks_exact_mut(3).zip(pixels).enumerate() {
+                let shown = tone_pixel([p[0], p[1], p[2]], params);
+                out.copy_from_slice(
+                    &shown.map(|v| if params.dither { quantise_dithered(v, i, j) } else { quantise(v) }),
+                );
+            }
+        },
+    );
     Ok(out)
 }
 
@@ -134,9 +143,11 @@ pub fn to_rgb8(image: &Image, params: &ToneParams) -> Result<Vec<u8>> {
 pub fn to_rgb16(image: &Image, params: &ToneParams) -> Result<Vec<u16>> {
     params.validate()?;
     let mut out = reserve(image, 3, "the 16-bit image")?;
-    out.extend(image.pixels.iter().flat_map(|p| {
-        tone_pixel([p[0], p[1], p[2]], params).map(|v| (v.clamp(0.0, 1.0) * 65535.0).round() as u16)
-    }));
+    out.resize(image.pixels.len() * 3, 0);
+    out.par_chunks_mut(3).zip(image.pixels.par_iter()).for_each(|(out, p)| {
+        let shown = tone_pixel([p[0], p[1], p[2]], params);
+        out.copy_from_slice(&shown.map(|v| (v.clamp(0.0, 1.0) * 65535.0).round() as u16));
+    });
     Ok(out)
 }
 
