@@ -29,10 +29,10 @@ pub fn run(args: AnimateArgs, given: &[String]) -> Result<(), Failure> {
     let flags = config::SceneFlags::with_view(&args.gas, &args.bake, &args.view, given);
     let opening = config::open(args.scene.as_deref(), flags, (None, None), args.no_stars)?;
     let options = opening.options(opening.render.fronts > 0.0);
-    let Opening { source, camera, render, tone, animation, framed, sky, .. } = opening;
+    let Opening { source, camera, render, tone, animation, framed, sky, spikes, .. } = opening;
     let gas = source.gas().cloned().expect("an animation's gas is generated");
     let Lighting { emission, auto_stars, .. } = source.lighting().expect("generated gas is lit").clone();
-    let scene = Scene { sky, gas, emission, camera, render, tone, animation };
+    let scene = Scene { sky, spikes, gas, emission, camera, render, tone, animation };
     let mut animation = scene.animation.clone().unwrap_or_default();
     animation.orbit = args.orbit.unwrap_or(animation.orbit);
     animation.duration = args.duration.unwrap_or(animation.duration);

@@ -12,7 +12,7 @@ use nebula::io::exr::Precision;
 use nebula::skybox::{Engine, Layout};
 use nebula::{
     BakeMethod, Camera, Caster, GasParams, Model, Palette, Preset, RenderParams, Star, ToneMap, Vec3,
-    params::{Framing, Sky},
+    params::{Framing, Sky, Spikes},
 };
 
 #[derive(Debug, Parser)]
@@ -248,7 +248,7 @@ pub struct RenderArgs {
     #[arg(long, value_name = "FILE.nrrd", help_heading = "Input",
           conflicts_with_all = ["density", "size", "seed", "frequency", "fade_radius", "density_scale",
                                "gain", "contrast", "coupling", "ridges", "star", "palette", "colors",
-                               "oxygen_ramp", "hydrogen_ramp", "sulfur_ramp", "sharpness", "sculpt", "bake", "fronts",
+                               "oxygen_ramp", "hydrogen_ramp", "sulfur_ramp", "sharpness", "sculpt", "globules", "bake", "fronts",
                                "model", "cube_size_pc", "hydrogen_density", "ionizing_photons", "temperature", "age"])]
     pub emission: Option<PathBuf>,
     /// Bake and render this exported density volume instead of generating one.
@@ -417,6 +417,9 @@ pub struct BakeArgs {
     /// How far the stars shape their gas, in [0, 1]: the depth toward them taken through the gas as generated, the gas then made thin, smooth and dust-free where it is ionized and kept where dense gas shadows it, so that fronts are sharp and pillars point at the stars; 0 leaves the gas as generated [default: from the preset: 1, or 0 under thesis].
     #[arg(long, allow_hyphen_values = true, value_name = "AMOUNT", value_parser = parse_finite)]
     pub sculpt: Option<f32>,
+    /// How many dense neutral globules the stars' cavity holds, 0 to 256: dark silhouettes against the bright gas behind, each with a bright rim toward the star and a shadowed tail away from it; seeded where the sculpted gas is ionized, so only with --sculpt above 0 [default: from the preset: 32, or 0 under thesis].
+    #[arg(long, value_name = "COUNT")]
+    pub globules: Option<u32>,
     /// How the optical depth toward the star is computed: exact integrates every voxel's segment.
     #[arg(long, value_name = "METHOD", default_value = BakeMethod::default().name(), value_parser = named(&BakeMethod::ALL, BakeMethod::name))]
     pub bake: BakeMethod,
@@ -507,7 +510,7 @@ pub struct EncodingArgs {
 #[derive(Debug, Args)]
 #[command(next_help_heading = "Camera and image")]
 pub struct LookArgs {
-    /// default: star placed from the gas, gas sculpted by it, hubble palette, faint sky, step 2/400, jittered samples, exposure 3.2, asinh stretch on each channel, linear output.
+    /// default: star placed from the gas, gas sculpted by it, hubble palette, faint sky, 112 globules, reddening, step 2/200, jittered samples, detail 1.7, exposure 3.2, asinh stretch on each channel, linear output.
     /// thesis: step 2/200, midpoint samples, round(255 clamp(C)), no gamma.
     #[arg(long, default_value = Preset::default().name(), value_parser = named(&Preset::ALL, Preset::name))]
     pub preset: Preset,
@@ -524,7 +527,7 @@ pub struct LookArgs {
     #[arg(long, value_name = "ON|OFF", value_parser = PossibleValuesParser::new(["on", "off"]).map(|s| s == "on"))]
     pub jitter: Option<bool>,
     /// Detail finer than the volume, added at every sample: ridged sheets that modulate the light
-    /// and (twice as strongly) the dust, in [0, 3]; 0 turns it off [default: from the preset: 0.5, or 0 under thesis].
+    /// and (twice as strongly) the dust, in [0, 3]; 0 turns it off [default: from the preset: 1.7, or 0 under thesis].
     #[arg(long, allow_hyphen_values = true, value_name = "AMOUNT", value_parser = parse_finite)]
     pub detail: Option<f32>,
     /// Ionization fronts evaluated at every sample from the interpolated depth, so rims are as
@@ -533,15 +536,26 @@ pub struct LookArgs {
     /// volume always renders so [default: from the preset: 2, or 0 under thesis].
     #[arg(long, allow_hyphen_values = true, value_name = "AMOUNT", value_parser = parse_finite)]
     pub fronts: Option<f32>,
+    /// How the dust reddens the gas's own light, in [0, 1]: each line meets the neutral gas's
+    /// opacity times its A_λ/A_V (Cardelli, Clayton & Mathis 1989, R_V 3.1: 0.79 at [S II], 0.82
+    /// at Hα, 1.12 at [O III]), so lanes and silhouettes are red at their edges; 0 dims every
+    /// line alike [default: from the preset: 1, or 0 under thesis].
+    #[arg(long, allow_hyphen_values = true, value_name = "AMOUNT", value_parser = parse_finite)]
+    pub reddening: Option<f32>,
     /// How the CPU casts: rays (ray by ray, the thesis's exact pixels) or slices (plane by plane
     /// across each ray's dominant axis, shear-warp: several times faster, within 45 dB of rays,
-    /// baked emission only, so with --detail 0 --fronts 0; --step and --jitter do not apply) [default: rays].
+    /// baked emission only, so with --detail 0 --fronts 0 --reddening 0; --step and --jitter do
+    /// not apply) [default: rays].
     #[arg(long, value_name = "CASTER", value_parser = named(&Caster::ALL, Caster::name))]
     pub caster: Option<Caster>,
     /// What lies behind the gas: faint (airglow and the Galaxy's diffuse Hα, dimmed and reddened
     /// by the nebula's dust) or black (for compositing) [default: faint; black under --preset thesis].
     #[arg(long, value_name = "SKY", value_parser = named(&Sky::ALL, Sky::name))]
     pub sky: Option<Sky>,
+    /// Diffraction spikes on bright stars, as a telescope's struts make them: none, hst (four
+    /// spikes) or jwst (six, and two fainter) [default: none].
+    #[arg(long, value_name = "SPIKES", value_parser = named(&Spikes::ALL, Spikes::name))]
+    pub spikes: Option<Spikes>,
     /// How a framed camera crops: fill (the nebula's structure fills the frame and runs past its
     /// edges, as photographs are cropped) or whole (the whole lit nebula inside the frame) [default: fill].
     #[arg(long, value_name = "FRAMING", value_parser = named(&Framing::ALL, Framing::name))]

@@ -1,7 +1,7 @@
 //! From parsed flags to the library's parameters, validated. Every check lives in the library's
 //! `validate` methods; this module only translates.
 
-use nebula::params::{Framing, Sky};
+use nebula::params::{Framing, Sky, Spikes};
 use nebula::{
     Camera, EmissionParams, GasParams, Model, PhysicalParams, Preset, Ramp, RenderParams, Star,
     StarPlacement, ToneParams, Vec3,
@@ -61,6 +61,7 @@ pub fn emission(args: &BakeArgs, preset: Preset) -> nebula::Result<(EmissionPara
         sulfur: ramp(args.sulfur_ramp, bands.sulfur),
         sharpness: args.sharpness.unwrap_or(preset.sharpness()),
         sculpt: args.sculpt.unwrap_or(preset.sculpt()),
+        globules: args.globules.unwrap_or(preset.globules()),
         method: args.bake,
         colours: args.colors,
         model: args.physical.model,
@@ -190,6 +191,9 @@ pub fn scene_with_flags(mut s: Scene, flags: SceneFlags) -> nebula::Result<(Scen
     ramp(&mut s.emission.sulfur, b.sulfur_ramp);
     set(&mut s.emission.sharpness, b.sharpness);
     set(&mut s.emission.sculpt, b.sculpt);
+    if let Some(count) = b.globules {
+        s.emission.globules = count;
+    }
     if typed("bake") {
         s.emission.method = b.bake;
     }
@@ -223,6 +227,7 @@ pub fn scene_with_flags(mut s: Scene, flags: SceneFlags) -> nebula::Result<(Scen
     s.render.caster = look.caster.unwrap_or(s.render.caster);
     set(&mut s.render.detail, look.detail);
     set(&mut s.render.fronts, look.fronts);
+    set(&mut s.render.reddening, look.reddening);
     set(&mut s.tone.exposure, look.exposure);
     s.tone.tone_map = look.tone_map.unwrap_or(s.tone.tone_map);
     s.tone.srgb = look.encoding.unwrap_or(s.tone.srgb);
@@ -268,6 +273,8 @@ pub fn look(args: &LookArgs, (width, height): (u32, u32)) -> nebula::Result<(Ren
         detail: args.detail.unwrap_or(preset_render.detail),
         fronts: args.fronts.unwrap_or(preset_render.fronts),
         caster: args.caster.unwrap_or(preset_render.caster),
+        reddening: args.reddening.unwrap_or(preset_render.reddening),
+        channel_nm: preset_render.channel_nm,
     };
     render.validate()?;
     let preset_tone = args.preset.tone_params();
@@ -299,6 +306,8 @@ pub struct Opening {
     pub sky: Sky,
     /// How a framed camera crops.
     pub framing: Framing,
+    /// The diffraction spikes on bright stars: the scene's, unless `--spikes` says.
+    pub spikes: Spikes,
 }
 
 impl Opening {
@@ -310,6 +319,7 @@ impl Opening {
             star_seed: self.star_seed,
             framing: self.framing,
             sky: self.sky,
+            spikes: self.spikes,
         }
     }
 }
@@ -327,11 +337,13 @@ pub fn open(
         let scene =
             nebula::io::scene::read(path).map_err(|e| crate::jobs::Failure(format!("--scene {e}")))?;
         let sky = flags.look.sky.unwrap_or(scene.sky);
+        let spikes = flags.look.spikes.unwrap_or(scene.spikes);
         let framing = flags.look.framing.unwrap_or_default();
         let (scene, auto_stars) = scene_with_flags(scene, flags)?;
         let lighting = Lighting { emission: scene.emission, auto_stars, low_memory: false };
         return Ok(Opening {
             sky,
+            spikes,
             framing,
             star_seed: (!no_stars).then_some(scene.gas.seed),
             source: Source::generate(scene.gas, lighting),
@@ -360,6 +372,7 @@ pub fn open(
         framed: flags.view.is_some_and(frames_the_light),
         star_seed: (preset.stars() && !no_stars).then_some(flags.gas.seed),
         sky: flags.look.sky.unwrap_or(preset.sky()),
+        spikes: flags.look.spikes.unwrap_or_default(),
         framing: flags.look.framing.unwrap_or_default(),
     })
 }

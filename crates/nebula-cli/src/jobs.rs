@@ -43,7 +43,7 @@ pub fn render(args: RenderArgs, given: &[String]) -> Result<(), Failure> {
     let files = (args.density.as_deref(), args.emission.as_deref());
     let opening = config::open(args.scene.as_deref(), flags, files, args.no_stars)?;
     let options = opening.options(opening.render.fronts > 0.0);
-    let Opening { source, camera, render, tone, framed, sky, .. } = opening;
+    let Opening { source, camera, render, tone, framed, sky, spikes, .. } = opening;
     let source = source.low_memory(args.memory.low_memory)?;
     let still = Still::for_output(&args.output, args.encoding.bit_depth, args.encoding.exr_precision)?;
     let gas = source.gas().cloned();
@@ -70,6 +70,7 @@ pub fn render(args: RenderArgs, given: &[String]) -> Result<(), Failure> {
     save_scene(scene_output, || {
         Some(nebula::params::Scene {
             sky,
+            spikes,
             gas: gas?,
             emission: nebula.emission()?.clone(),
             camera,
@@ -291,7 +292,7 @@ pub fn view(args: crate::args::ViewerArgs, given: &[String]) -> Result<(), Failu
         )));
     }
     let flags = config::SceneFlags::with_view(&args.gas, &args.bake, &args.view, given);
-    let Opening { source, camera, render, tone, framed, sky, framing, .. } =
+    let Opening { source, camera, render, tone, framed, sky, spikes, framing, .. } =
         config::open(args.scene.as_deref(), flags, (None, None), args.no_stars)?;
     let gas = source.gas().cloned().expect("the viewer's gas is generated");
     let lighting = source.lighting().expect("generated gas is lit").clone();
@@ -313,7 +314,7 @@ pub fn view(args: crate::args::ViewerArgs, given: &[String]) -> Result<(), Failu
     } else {
         (lighting.emission, camera)
     };
-    let scene = Scene { sky, gas, emission, camera, render, tone, animation: None };
+    let scene = Scene { sky, spikes, gas, emission, camera, render, tone, animation: None };
     if let Some(path) = &args.scene {
         nebula_viewer::scene::check_viewable(&scene)
             .map_err(|e| Failure(format!("--scene {}: {e}", path.display())))?;

@@ -43,7 +43,7 @@ pub fn run(args: SkyboxArgs, given: &[String]) -> Result<(), Failure> {
     let flags = config::SceneFlags { gas: &args.gas, bake: &args.bake, look: &args.look, view: None, given };
     let opening = config::open(args.scene.as_deref(), flags, (None, None), args.no_stars)?;
     let options = nebula::pipeline::Options { framed: false, ..opening.options(opening.render.fronts > 0.0) };
-    let Opening { source, camera, render, tone, sky, .. } = opening;
+    let Opening { source, camera, render, tone, sky, spikes, .. } = opening;
     let source = source.low_memory(args.memory.low_memory)?;
     // A scene's eye unless one is typed; its target (or down -z from the centre without a scene).
     let eye = if args.scene.is_none() || typed("eye") { nebula::Vec3::from(args.eye.0) } else { camera.eye };
@@ -76,6 +76,7 @@ pub fn run(args: SkyboxArgs, given: &[String]) -> Result<(), Failure> {
         let (gas, emission) = (gas?, nebula.emission()?.clone());
         Some(nebula::params::Scene {
             sky,
+            spikes,
             gas,
             emission,
             camera,

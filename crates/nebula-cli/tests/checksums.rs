@@ -31,7 +31,7 @@ fn the_thesis_preset_at_its_defaults_is_unchanged() {
 
 /// The default preset's look has moved on since the checksums were recorded: its gas (octave
 /// gain 0.6, contrast, coupled channels, ridges), its bands, its render-time detail and fronts, its
-/// dither and its stars, its sculpted gas, sky, exposure and palette. With these set back as they
+/// dither and its stars, its sculpted gas, sky, exposure and palette, its reddening. With these set back as they
 /// were, its pixels must not have moved.
 const OLD_GAS_AND_LIGHT: [&str; 30] = [
     "--gain",
@@ -66,6 +66,10 @@ const OLD_GAS_AND_LIGHT: [&str; 30] = [
     "exponential",
 ];
 
+/// The casters' dust, which dimmed every channel alike, and their step, half the thesis's
+/// (render settings, so apart).
+const OLD_DUST: [&str; 4] = ["--reddening", "0", "--step", "0.005"];
+
 /// Also its star, placed from the gas, and its camera, which frames the light.
 const OLD_PLACEMENT: [&str; 4] = ["--star", "0,0,0", "--eye", "1.3,0.75,2.2"];
 
@@ -73,6 +77,7 @@ const OLD_PLACEMENT: [&str; 4] = ["--star", "0,0,0", "--eye", "1.3,0.75,2.2"];
 fn render_old(dir: &Path, args: &[&str]) {
     let mut all = vec!["render", "-q"];
     all.extend(OLD_GAS_AND_LIGHT);
+    all.extend(OLD_DUST);
     all.extend(OLD_PLACEMENT);
     all.extend(args);
     run(dir, &all);
@@ -93,6 +98,7 @@ fn stills_and_volumes_are_unchanged() {
         &[
             &["render", "-q"][..],
             &OLD_GAS_AND_LIGHT[..26],
+            &OLD_DUST,
             &[
                 "--size",
                 "40",
@@ -150,6 +156,10 @@ fn stills_and_volumes_are_unchanged() {
     let view = [
         "--detail",
         "0",
+        "--reddening",
+        "0",
+        "--step",
+        "0.005",
         "--dither",
         "off",
         "--tone-map",

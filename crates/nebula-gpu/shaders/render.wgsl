@@ -22,6 +22,7 @@ struct RenderUniforms {
     fronts: vec4<f32>,      // on (1) or off (0), correlation length, depth cap, sharpness
     ramps: array<vec4<f32>, 2>, // (aH, bH, aO, bO), (aS, bS, 0, 0)
     colours: array<vec4<f32>, 3>, // hydrogen, oxygen, sulfur in xyz
+    channel_opacity: vec4<f32>, // `RenderParams::channel_opacity`: red, green, blue, the image's
 }
 
 @group(0) @binding(0) var<uniform> u: RenderUniforms;
@@ -34,13 +35,32 @@ struct RenderUniforms {
 
 const H: f32 = 2.0 / 400.0;
 const MAX_SHIFT: f32 = 0.15; // `nebula::render::fronts::MAX_SHIFT`
+const DETAIL_INTERIOR: f32 = 0.3; // `nebula::render::fronts::DETAIL_INTERIOR`
+
+// `nebula::render::fronts::SampledBands::detail_weight`: the share of the detail a sample at
+// depth `x` takes, from the partly ionized layer (`bake::sculpt::ionized_layer`).
+fn detail_weight(x: f32) -> f32 {
+    let start = min(u.ramps[1].x, u.ramps[0].y);
+    let end = u.ramps[0].y;
+    var ionized = 1.0;
+    if x > start {
+        ionized = 0.0;
+        if x < end && end > start {
+            let t = (end - x) / (end - start);
+            ionized = t * t * (3.0 - 2.0 * t);
+        }
+    }
+    return 1.0 - (1.0 - DETAIL_INTERIOR) * ionized;
+}
 
 // `nebula::render::fronts::shade`: density `rho` at depth `x`, with the detail's (light, opacity)
 // factors `m` ((1, 1) without detail, which shifts nothing).
-fn front_sample(rho: vec4<f32>, x: f32, m: vec2<f32>) -> vec4<f32> {
+fn front_sample(rho: vec4<f32>, x: f32, detail: vec2<f32>) -> vec4<f32> {
     if x >= u.fronts.z {
-        return vec4<f32>(0.0, 0.0, 0.0, rho.w * m.y);
+        return vec4<f32>(0.0, 0.0, 0.0, rho.w * detail.y);
     }
+    // Toward no modulation in the ionized interior (none without detail: the factors are 1).
+    let m = 1.0 + detail_weight(x) * (detail - 1.0);
     let kappa = (rho.x + rho.y + rho.z) / (1000.0 * H) + rho.w / (10.0 * H);
     let shifted = x + clamp(u.fronts.y * kappa * (m.y - 1.0), -MAX_SHIFT, MAX_SHIFT);
     let light = u.colours[0].xyz * (band_strength(u.ramps[0].x, u.ramps[0].y, u.fronts.w, shifted) * rho.x)
@@ -106,7 +126,9 @@ fn cast_ray(i: u32, j: u32) -> vec4<f32> {
     let samples = sample_count(hit.y - t0, u.step, offset);
     let entry = u.eye.xyz + dir * t0;
     var colour = vec3<f32>(0.0);
-    var transmittance = 1.0;
+    // Per channel, then the image's: the dust may dim the channels differently.
+    var transmittance = vec4<f32>(1.0);
+    let alpha = u.alpha * u.channel_opacity;
     for (var k = 0u; k < samples; k++) {
         let p = entry + dir * ((f32(k) + offset) * u.step);
         var v = textureSampleLevel(emission, linear_clamp, (p + 1.0) * 0.5, 0.0);
@@ -121,14 +143,14 @@ fn cast_ray(i: u32, j: u32) -> vec4<f32> {
             let m = detail_at(p);
             v *= vec4<f32>(m.x, m.x, m.x, m.y);
         }
-        colour += transmittance * (u.colour.xyz * v.xyz);
+        colour += transmittance.xyz * (u.colour.xyz * v.xyz);
         // Capped at 1 so that very dense gas saturates instead of overshooting.
-        transmittance -= transmittance * min(u.alpha * v.w, 1.0);
-        if transmittance < u.termination {
+        transmittance -= transmittance * min(alpha * v.w, vec4<f32>(1.0));
+        if all(transmittance < vec4<f32>(u.termination)) {
             break;
         }
     }
-    return vec4<f32>(colour, 1.0 - transmittance);
+    return vec4<f32>(colour, 1.0 - transmittance.w);
 }
 
 // `nebula::render::fast::cast`: one ray per pixel.

@@ -10,10 +10,12 @@ struct StarUniforms {
     width: u32,
     height: u32,
     tiles_x: u32,
-    _pad0: u32,
+    spike_count: u32,
     core: vec4<f32>,       // `nebula::render::stars::PSF_CORE`: alpha, beta, peak, 0
     halo: vec4<f32>,       // `nebula::render::stars::PSF_HALO`
     extinction: vec4<f32>, // A_λ / A_V of r, g, b (`nebula::params::extinction`), 0
+    spike_shape: vec4<f32>, // `stars::SPIKE_WIDTH`, `stars::SPIKE_CORE`, 0, 0
+    spikes: array<vec4<f32>, 4>, // `stars::spike_lines`: cos, sin, share, 0
 }
 
 struct Splat {
@@ -77,11 +79,32 @@ fn moffat(m: vec4<f32>, r2: f32) -> f32 {
     return m.z * pow(1.0 + r2 / (m.x * m.x), -m.y);
 }
 
+// `nebula::render::stars::spike_weight`.
+fn spike_weight(d: vec2<f32>) -> f32 {
+    let width = u.spike_shape.x;
+    let core = u.spike_shape.y;
+    let across_norm = 1.0 / (width * sqrt(6.2831855));
+    let along_norm = core / 3.1415927;
+    var sum = 0.0;
+    for (var k = 0u; k < u.spike_count; k++) {
+        let line = u.spikes[k];
+        let along = d.x * line.x + d.y * line.y;
+        let across = d.y * line.x - d.x * line.y;
+        let a = exp(-across * across / (2.0 * width * width)) * across_norm;
+        sum += line.z * a * along_norm / (core * core + along * along);
+    }
+    return sum;
+}
+
 // `nebula::render::stars::psf`.
 fn psf(at: vec2<f32>, i: u32, j: u32) -> f32 {
     let d = vec2<f32>(f32(i) + 0.5, f32(j) + 0.5) - at;
     let r2 = d.x * d.x + d.y * d.y;
-    return moffat(u.core, r2) + moffat(u.halo, r2);
+    var glow = moffat(u.core, r2) + moffat(u.halo, r2);
+    if u.spike_count > 0u {
+        glow += spike_weight(d);
+    }
+    return glow;
 }
 
 // `nebula::params::extinction::reddened`: light through gas of transmittance `t` at V.

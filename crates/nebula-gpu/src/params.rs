@@ -115,6 +115,9 @@ pub struct RenderUniforms {
     pub ramps: [[f32; 4]; 2],
     /// Hydrogen's, oxygen's and sulfur's colours, in xyz.
     pub colours: [[f32; 4]; 3],
+    /// `RenderParams::channel_opacity`: the opacity factor of the red, green and blue channels
+    /// and of the image's opacity.
+    pub channel_opacity: [f32; 4],
 }
 
 /// `shaders/tonemap.wgsl`: `ToneUniforms`.
@@ -140,12 +143,17 @@ pub struct StarUniforms {
     pub width: u32,
     pub height: u32,
     pub tiles_x: u32,
-    pub _pad0: u32,
+    /// How many lines of diffraction spikes `spikes` holds.
+    pub spike_count: u32,
     /// The point-spread function's core and halo: alpha, beta, peak per unit light, 0.
     pub core: [f32; 4],
     pub halo: [f32; 4],
     /// `A_λ / A_V` of r, g and b, and 0.
     pub extinction: [f32; 4],
+    /// `stars::SPIKE_WIDTH`, `stars::SPIKE_CORE`, 0, 0.
+    pub spike_shape: [f32; 4],
+    /// The spikes' lines (`stars::spike_lines`): cos, sin, share, 0.
+    pub spikes: [[f32; 4]; 4],
 }
 
 /// `shaders/stars.wgsl`: `TransmittanceUniforms`.
@@ -197,7 +205,10 @@ mod tests {
         let render = crate::render::RENDER_WGSL;
         let tonemap = include_str!("../shaders/tonemap.wgsl");
         let stars = crate::render::STARS_WGSL;
-        check!(stars, StarUniforms { width, height, tiles_x, _pad0, core, halo, extinction });
+        check!(
+            stars,
+            StarUniforms { width, height, tiles_x, spike_count, core, halo, extinction, spike_shape, spikes }
+        );
         check!(stars, TransmittanceUniforms { eye, count, step, alpha, _pad });
         check!(
             generate,
@@ -274,7 +285,8 @@ mod tests {
                 detail,
                 fronts,
                 ramps,
-                colours
+                colours,
+                channel_opacity
             }
         );
         check!(tonemap, ToneUniforms { width, height, curve, srgb, exposure, _pad0, _pad1, _pad2, colours });

@@ -108,6 +108,8 @@ impl DisplayTarget {
 pub struct StarsToDraw<'a> {
     pub field: &'a [stars::FieldStar],
     pub embedded: &'a [stars::EmbeddedStar],
+    /// The diffraction spikes' lines (`stars::spike_lines`), at most four.
+    pub spikes: &'a [[f32; 3]],
 }
 
 /// Pixels per side of the tiles stars are binned by (`shaders/stars.wgsl`'s `TILE`).
@@ -164,11 +166,12 @@ impl Gpu {
         (width, height): (u32, u32),
         drawn: &StarsToDraw<'_>,
     ) -> Result<()> {
-        let mut splats = stars::splats(drawn.field, &[], camera, width, height)?;
+        let lines = &drawn.spikes[..drawn.spikes.len().min(4)];
+        let mut splats = stars::splats(drawn.field, &[], camera, (width, height), lines)?;
         // Each embedded star's splat at full light, tagged with its index for the transmittance.
         let mut index = vec![-1.0f32; splats.len()];
         for (k, &star) in drawn.embedded.iter().enumerate() {
-            for s in stars::splats(&[], &[(star, 1.0)], camera, width, height)? {
+            for s in stars::splats(&[], &[(star, 1.0)], camera, (width, height), lines)? {
                 splats.push(s);
                 index.push(k as f32);
             }
@@ -190,10 +193,14 @@ impl Gpu {
             width,
             height,
             tiles_x: width.div_ceil(STAR_TILE),
-            _pad0: 0,
+            spike_count: lines.len() as u32,
             core: moffat(stars::PSF_CORE),
             halo: moffat(stars::PSF_HALO),
             extinction: extinction(DISPLAY_NM),
+            spike_shape: [stars::SPIKE_WIDTH, stars::SPIKE_CORE, 0.0, 0.0],
+            spikes: std::array::from_fn(|k| {
+                lines.get(k).map_or([0.0; 4], |&[c, s, share]| [c, s, share, 0.0])
+            }),
         };
         let positions: Vec<[f32; 4]> =
             drawn.embedded.iter().map(|s| s.position.extend(0.0).to_array()).collect();
@@ -303,6 +310,7 @@ impl Gpu {
                 Light::Baked(_) => [[0.0; 4]; 3],
                 Light::Fronts { bands, .. } => bands.colours.map(|c| c.extend(0.0).to_array()),
             },
+            channel_opacity: params.channel_opacity(),
         })
     }
 

@@ -307,12 +307,14 @@ fn largest_pixel_difference(a: &nebula::Image, b: &nebula::Image) -> f32 {
 
 #[test]
 fn jittered_fine_steps_match_the_cpu() {
-    // The default preset: half the thesis's step (blend factors scaled), jittered starts and
-    // render-time detail.
+    // The default preset at half the thesis's step (blend factors scaled), jittered starts,
+    // render-time detail and the dust's reddening.
     let Some(gpu) = gpu() else { return };
     let gas = nebula::generate(&GasParams { size: 48, seed: 2, ..GasParams::default() }, &Silent).unwrap();
     let emission = nebula::bake(&gas, &EmissionParams::default(), &Silent).unwrap();
-    let params = RenderParams { width: 160, height: 120, ..Preset::default().render_params() };
+    let default = Preset::default().render_params();
+    let params = RenderParams { width: 160, height: 120, step: default.step / 2.0, ..default };
+    assert!(params.reddening > 0.0);
     assert!(params.jitter && params.step < Preset::Thesis.render_params().step && params.detail > 0.0);
     let camera = Camera::default();
     let cpu = cast_on_cpu(&RenderVolume::new(&emission).unwrap(), &camera, &params);
@@ -385,13 +387,13 @@ fn stars_on_the_gpu_match_the_cpu() {
         .map(|&s| (s, stars::transmittance(&light, camera.eye, s.position, params.step)))
         .collect();
     assert!(dimmed[0].1 < 0.9, "the centre star should be behind some gas: {}", dimmed[0].1);
-    let splats = stars::splats(&field, &dimmed, &camera, width, height).unwrap();
+    let splats = stars::splats(&field, &dimmed, &camera, (width, height), &[]).unwrap();
     assert!(splats.len() > 100, "{} splats in view", splats.len());
     let mut cpu = linear.clone();
-    stars::draw_splats(&mut cpu, &splats);
+    stars::draw_splats(&mut cpu, &splats, &[]);
     let tone = Preset::default().tone_params();
     let target = gpu.display_target(width, height).unwrap();
-    let drawn = nebula_gpu::StarsToDraw { field: &field, embedded: &embedded };
+    let drawn = nebula_gpu::StarsToDraw { field: &field, embedded: &embedded, spikes: &[] };
     gpu.render_to(&emission, &camera, &params, &tone, None, Some(&drawn), &target).unwrap();
     let shown = read_display(&gpu, &target);
     let expected = nebula::tonemap::to_rgb8(&cpu, &tone).unwrap();
@@ -404,10 +406,22 @@ fn stars_on_the_gpu_match_the_cpu() {
     let natural = nebula::params::colour::LineColours::natural();
     let mut cpu = linear.clone();
     nebula::tonemap::true_colour(&mut cpu, &natural);
-    stars::draw_splats(&mut cpu, &splats);
+    stars::draw_splats(&mut cpu, &splats, &[]);
     gpu.render_to(&emission, &camera, &params, &tone, Some(&natural), Some(&drawn), &target).unwrap();
     let worst = levels_apart(&read_display(&gpu, &target), &nebula::tonemap::to_rgb8(&cpu, &tone).unwrap());
     assert!(worst <= 1, "natural palette: {worst} levels apart");
+    // Webb's diffraction spikes, drawn alike.
+    let lines = stars::spike_lines(nebula::params::Spikes::Jwst);
+    let spiked = stars::splats(&field, &dimmed, &camera, (width, height), &lines).unwrap();
+    let mut cpu = linear.clone();
+    stars::draw_splats(&mut cpu, &spiked, &lines);
+    let drawn = nebula_gpu::StarsToDraw { field: &field, embedded: &embedded, spikes: &lines };
+    gpu.render_to(&emission, &camera, &params, &tone, None, Some(&drawn), &target).unwrap();
+    let expected_spiked = nebula::tonemap::to_rgb8(&cpu, &tone).unwrap();
+    let worst = levels_apart(&read_display(&gpu, &target), &expected_spiked);
+    assert!(worst <= 1, "spikes: {worst} levels apart");
+    let more = expected_spiked.iter().zip(&expected).filter(|(a, b)| a > b).count();
+    assert!(more > 100, "the spikes changed only {more} values");
 }
 
 /// The most 8-bit levels any channel of the RGBA display differs from the expected RGB by.

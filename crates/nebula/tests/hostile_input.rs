@@ -258,9 +258,9 @@ fn renders_refuse_wild_cameras_and_steps() {
         let _ = nebula::render::stars::blackbody_rgb(w);
         let mut image = Image { width: 4, height: 3, pixels: vec![[w; 4]; 12] };
         let field = nebula::render::stars::star_field(5);
-        let _ = nebula::render::stars::draw_field(&mut image, &field, &Camera::default());
+        let _ = nebula::render::stars::draw_field(&mut image, &field, &Camera::default(), &[]);
         let star = nebula::render::stars::EmbeddedStar { position: Vec3::splat(w), flux: w, colour: [w; 3] };
-        let _ = nebula::render::stars::draw_embedded(&mut image, &[(star, w)], &Camera::default());
+        let _ = nebula::render::stars::draw_embedded(&mut image, &[(star, w)], &Camera::default(), &[]);
         let _ = RenderVolume::new(&wild)
             .map(|v| fast::cast(&v, &Camera::default(), &base, &mut Canvas::default(), &Silent).is_ok());
         let _ =

@@ -188,7 +188,11 @@ impl GpuEngine {
                         request
                             .stars
                             .as_ref()
-                            .map(|s| nebula_gpu::StarsToDraw { field: &s.field, embedded: &s.embedded })
+                            .map(|s| nebula_gpu::StarsToDraw {
+                                field: &s.field,
+                                embedded: &s.embedded,
+                                spikes: &[],
+                            })
                             .as_ref(),
                         target,
                     )

@@ -276,7 +276,9 @@ impl ViewerApp {
         }
         let settled = self.settled();
         let wanted = self.dirty.frame || (settled && !self.full_size_shown) || self.frames.is_some();
-        let params = nebula::RenderParams { width, height, ..self.scene.render.clone() };
+        // The channels hold the lines of the palette last baked, for the dust to redden them.
+        let channel_nm = self.applied.emission.channel_nm();
+        let params = nebula::RenderParams { width, height, channel_nm, ..self.scene.render.clone() };
         if params.validate().is_err() {
             return;
         }

@@ -211,7 +211,8 @@ impl ViewerApp {
                 self.dirty.frame = true;
             }
             ui.end_row();
-            // The slice caster casts baked emission only: no detail or fronts at render time.
+            // The slice caster casts baked emission only: no detail, fronts or reddening at
+            // render time.
             if on_the_cpu {
                 ui.label("CPU caster");
                 ui.horizontal(|ui| {
@@ -219,7 +220,7 @@ impl ViewerApp {
                         if ui.selectable_value(&mut s.render.caster, caster, caster.name()).changed()
                             && caster == nebula::Caster::Slices
                         {
-                            (s.render.detail, s.render.fronts) = (0.0, 0.0);
+                            (s.render.detail, s.render.fronts, s.render.reddening) = (0.0, 0.0, 0.0);
                         }
                     }
                 });
@@ -237,6 +238,9 @@ impl ViewerApp {
                 rays,
                 egui::Slider::new(&mut s.render.fronts, 0.0..=nebula::RenderParams::MAX_FRONTS),
             );
+            ui.end_row();
+            ui.label("reddening");
+            ui.add_enabled(rays, egui::Slider::new(&mut s.render.reddening, 0.0..=1.0));
             ui.end_row();
             ui.label("field of view");
             ui.add(

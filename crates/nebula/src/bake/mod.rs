@@ -6,6 +6,7 @@
 //! every h, divided by 1000 and 10, expressed as integrals so that the step does not matter.
 
 pub mod exact;
+pub mod globules;
 pub mod opacity;
 pub mod photoionization;
 pub mod placement;

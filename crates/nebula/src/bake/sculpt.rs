@@ -21,9 +21,13 @@
 
 use rayon::prelude::*;
 
-use super::Bands;
+use glam::Vec3;
+
+use super::{Bands, globules};
 use crate::error::{Error, Result};
 use crate::grid::{Density, channel, voxel_centre};
+use crate::params::EmissionParams;
+use crate::sys::progress::{Progress, timed};
 
 /// Voxels per side of the blocks the smooth copy averages (at 256^3, 32 blocks a side).
 pub const BLOCK: usize = 8;
@@ -62,8 +66,20 @@ pub fn shell_factor(x: f32, bands: &Bands) -> f32 {
 /// hydrogen band's end, a smoothstep between; the partly ionized layer of real fronts.
 #[inline]
 pub fn ionized_share(x: f32, bands: &Bands) -> f32 {
+    let (start, end) = ionized_layer(bands);
+    ionized_share_across(x, start, end)
+}
+
+/// Where the partly ionized layer starts and ends, in scaled depth: the [S II] band's start
+/// (or the hydrogen band's end, if sooner) and the hydrogen band's end.
+pub fn ionized_layer(bands: &Bands) -> (f32, f32) {
     let [hydrogen, _, sulfur] = bands.ramps;
-    let (start, end) = (sulfur.a.min(hydrogen.b), hydrogen.b);
+    (sulfur.a.min(hydrogen.b), hydrogen.b)
+}
+
+/// [`ionized_share`] for the layer from `start` to `end`.
+#[inline]
+pub fn ionized_share_across(x: f32, start: f32, end: f32) -> f32 {
     if !(x > start) {
         return 1.0;
     }
@@ -105,6 +121,48 @@ pub fn sculpt(density: &mut Density, depths: &[f32], bands: &Bands, amount: f32)
         },
     );
     Ok(())
+}
+
+/// The stars' whole work on their gas, by `params`: the depths toward them taken through the gas
+/// as generated (by `depths_of`: `bake::depths` on the CPU, or on a device); `params.globules`
+/// globules (`bake::globules`) seeded in the cavity and the depths taken again through them;
+/// then the gas sculpted by those depths. Returns them: the depths its light is read at.
+pub fn shape(
+    density: &mut Density,
+    params: &EmissionParams,
+    mut depths_of: impl FnMut(&Density) -> Result<Vec<f32>>,
+    progress: &dyn Progress,
+) -> Result<Vec<f32>> {
+    let bands = Bands::of(params);
+    let mut depths = timed(progress, "bake", || depths_of(density))?;
+    let mut chosen = Vec::new();
+    if params.globules > 0 {
+        let stars: Vec<Vec3> = params.stars.iter().map(|s| s.position).collect();
+        chosen = timed(progress, "globules", || {
+            let chosen =
+                globules::choose(density, &depths, &bands, &stars, params.globules as usize, seed_of(&stars));
+            globules::deposit_cores(density, &chosen);
+            chosen
+        });
+        progress.note("globules", chosen.len().to_string());
+        let through = timed(progress, "bake", || depths_of(density))?;
+        timed(progress, "globules", || {
+            globules::fill_shadows(&mut depths, through, density.0.size(), &chosen)
+        });
+    }
+    timed(progress, "sculpt", || sculpt(density, &depths, &bands, params.sculpt))?;
+    // The skins after the sculpting, which would thin them: the depths through them are left
+    // as they were, the skins being thin.
+    globules::deposit_skins(density, &chosen);
+    Ok(depths)
+}
+
+/// A seed from the stars' positions: globules differ from nebula to nebula, and a nebula's are
+/// the same in every run.
+fn seed_of(stars: &[Vec3]) -> u64 {
+    stars.iter().flat_map(|p| p.to_array()).fold(0x9e37_79b9_7f4a_7c15, |h, c| {
+        (h ^ u64::from(c.to_bits())).wrapping_mul(0x0100_0000_01b3).rotate_left(29)
+    })
 }
 
 /// The gas averaged over blocks, for trilinear interpolation between the blocks' centres.

@@ -158,6 +158,19 @@ impl Palette {
             Palette::Hoo => [Vec3::X, Vec3::new(0.0, 1.0, 1.0), Vec3::ZERO],
         }
     }
+
+    /// The wavelength, in nm, of the light each baked channel (red, green, blue) holds, for the
+    /// dust to redden it (`RenderParams::reddening`): [S II], Hα and [O III] where the channels
+    /// are the Hubble palette's, Hα alone for hydrogen, Hα and [O III] for HOO.
+    pub fn channel_nm(self) -> [f32; 3] {
+        use super::extinction::LINE_NM;
+        let [_, hydrogen, oxygen] = LINE_NM;
+        match self {
+            Palette::Sho | Palette::Natural | Palette::Hubble => LINE_NM,
+            Palette::Hydrogen => [hydrogen; 3],
+            Palette::Hoo => [hydrogen, oxygen, oxygen],
+        }
+    }
 }
 
 /// One ionizing star: where it is and how far its light reaches.
@@ -311,6 +324,12 @@ pub struct EmissionParams {
     /// (left out of files).
     #[cfg_attr(feature = "serde", serde(skip_serializing_if = "is_zero"))]
     pub sculpt: f32,
+    /// Dense neutral clumps left in the cavity (`bake::globules`), at most
+    /// [`EmissionParams::MAX_GLOBULES`]: dark silhouettes with a bright rim on the star's side
+    /// and a shadowed tail away from it. Seeded where the sculpted gas is ionized, so only with
+    /// `sculpt` above 0. Default 0 (left out of files).
+    #[cfg_attr(feature = "serde", serde(skip_serializing_if = "is_zero_count"))]
+    pub globules: u32,
     /// Linear RGB colours of hydrogen, oxygen and sulfur, each channel in [0, 10], in place of
     /// the palette's. Default none.
     #[cfg_attr(feature = "serde", serde(skip_serializing_if = "Option::is_none"))]
@@ -335,6 +354,7 @@ impl Default for EmissionParams {
             method: BakeMethod::Sweep,
             sharpness: Ramp::THESIS_SHARPNESS,
             sculpt: 0.0,
+            globules: 0,
             colours: None,
             model: Model::Thesis,
             physical: PhysicalParams::default(),
@@ -345,10 +365,22 @@ impl Default for EmissionParams {
 impl EmissionParams {
     /// The sharpest bands: at 32 a band is within 2 % of 1 over 88 % of its width.
     pub const MAX_SHARPNESS: f32 = 32.0;
+    /// The most globules a nebula may hold (`bake::globules`).
+    pub const MAX_GLOBULES: u32 = 256;
 
     /// The parameters with one star of reach 1 at `position`.
     pub fn with_star(self, position: Vec3) -> Self {
         EmissionParams { stars: vec![Star::at(position)], ..self }
+    }
+
+    /// The wavelengths, in nm, the rendered channels hold: the palette's
+    /// ([`Palette::channel_nm`]), or the display primaries' for custom colours, which are
+    /// colours rather than lines.
+    pub fn channel_nm(&self) -> [f32; 3] {
+        match self.colours {
+            None => self.palette.channel_nm(),
+            Some(_) => super::extinction::DISPLAY_NM,
+        }
     }
 
     /// How the rendered channels become colour where that happens per pixel (the natural and
@@ -398,6 +430,13 @@ impl EmissionParams {
         if !(0.0..=1.0).contains(&self.sculpt) {
             return Err(Error::invalid("sculpt", "a number in [0, 1]", self.sculpt));
         }
+        if self.globules > Self::MAX_GLOBULES {
+            return Err(Error::invalid(
+                "globules",
+                format!("a count in 0..={}", Self::MAX_GLOBULES),
+                self.globules,
+            ));
+        }
         self.oxygen.validate("oxygen-ramp")?;
         self.hydrogen.validate("hydrogen-ramp")?;
         self.sulfur.validate("sulfur-ramp")?;
@@ -413,6 +452,11 @@ impl EmissionParams {
         }
         Ok(())
     }
+}
+
+#[cfg(feature = "serde")]
+fn is_zero_count(v: &u32) -> bool {
+    *v == 0
 }
 
 #[cfg(feature = "serde")]

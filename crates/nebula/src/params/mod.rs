@@ -21,7 +21,7 @@ pub use physical::{
 };
 pub use preset::{Preset, Ramps};
 pub use scene::Scene;
-pub use view::{Camera, Caster, Framing, RenderParams, Sky, ToneMap, ToneParams};
+pub use view::{Camera, Caster, Framing, RenderParams, Sky, Spikes, ToneMap, ToneParams};
 
 /// Step of the thesis's ray caster: 1/200 of the cube's side.
 pub const THESIS_STEP: f32 = 2.0 / 200.0;

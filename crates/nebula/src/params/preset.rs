@@ -1,5 +1,6 @@
 //! Named sets of render and tone settings.
 
+use super::extinction::LINE_NM;
 use glam::Vec3;
 
 use super::{
@@ -33,9 +34,10 @@ pub struct Ramps {
 }
 
 /// The default preset's render-time detail amount (see [`RenderParams::detail`]).
-/// Low: the sculpted gas (`bake::sculpt`) carries the structure; the detail adds the fine grain
-/// of real frames without mottling the smooth ionized gas.
-const DEFAULT_DETAIL: f32 = 0.5;
+/// The sculpted gas (`bake::sculpt`) carries the large structure; the detail adds the fine
+/// grain of real frames, at full strength at the fronts and in the neutral gas and at
+/// `render::fronts::DETAIL_INTERIOR` of it in the smooth ionized interior.
+const DEFAULT_DETAIL: f32 = 1.7;
 /// The default preset's render-time fronts amount (see [`RenderParams::fronts`]).
 const DEFAULT_FRONTS: f32 = 2.0;
 /// The default preset's band sharpness (see [`Preset::sharpness`]).
@@ -45,9 +47,10 @@ const DEFAULT_SHARPNESS: f32 = 8.0;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize), serde(rename_all = "lowercase"))]
 pub enum Preset {
-    /// The star placed from the gas (`--star auto`), the gas sculpted by it, the Hubble palette
-    /// as processed, a faint sky, dense stars, step 2/400 with jittered starts, exposure 3.2, the
-    /// asinh stretch on each channel (faint gas shows, bright fronts go white), linear output.
+    /// The star placed from the gas (`--star auto`), the gas sculpted by it with globules in
+    /// its cavity, dust that reddens, the Hubble palette as processed, a faint sky, dense
+    /// stars, step 2/200 (the thesis's) with jittered starts, exposure 3.2, the asinh stretch
+    /// on each channel (faint gas shows, bright fronts go white), linear output.
     /// The thesis tuned its constants by eye on linear output; sRGB encoding lifts the faint
     /// oxygen haze and washes the colours out, so it is an option, not the default.
     #[default]
@@ -75,11 +78,13 @@ impl Preset {
             Preset::Default => RenderParams {
                 width: 1024,
                 height: 768,
-                step: THESIS_STEP / 2.0,
+                step: THESIS_STEP,
                 jitter: true,
                 detail: DEFAULT_DETAIL,
                 fronts: DEFAULT_FRONTS,
                 caster: Caster::Rays,
+                reddening: 1.0,
+                channel_nm: LINE_NM,
             },
             Preset::Thesis => RenderParams {
                 width: 1024,
@@ -89,6 +94,8 @@ impl Preset {
                 detail: 0.0,
                 fronts: 0.0,
                 caster: Caster::Rays,
+                reddening: 0.0,
+                channel_nm: LINE_NM,
             },
         }
     }
@@ -138,6 +145,7 @@ impl Preset {
             sharpness: self.sharpness(),
             palette: self.palette(),
             sculpt: self.sculpt(),
+            globules: self.globules(),
             ..EmissionParams::default()
         }
     }
@@ -147,6 +155,14 @@ impl Preset {
         match self {
             Preset::Default => 1.0,
             Preset::Thesis => 0.0,
+        }
+    }
+
+    /// How many globules the stars' cavity holds (`bake::globules`): none in the thesis.
+    pub fn globules(self) -> u32 {
+        match self {
+            Preset::Default => 112,
+            Preset::Thesis => 0,
         }
     }
 

@@ -2,7 +2,7 @@
 //! `io::scene`) hold it, with the command line's names for the keys.
 
 use super::animation::Animation;
-use super::{Camera, EmissionParams, GasParams, RenderParams, Sky, ToneParams};
+use super::{Camera, EmissionParams, GasParams, RenderParams, Sky, Spikes, ToneParams};
 use crate::error::Result;
 
 /// Gas, light, camera, ray caster and tone: a whole picture.
@@ -17,6 +17,10 @@ pub struct Scene {
     /// it); left out of files when black.
     #[cfg_attr(feature = "serde", serde(skip_serializing_if = "Sky::is_black"))]
     pub sky: Sky,
+    /// `spikes`: the telescope's diffraction spikes on bright stars. Default none; left out of
+    /// files when none.
+    #[cfg_attr(feature = "serde", serde(skip_serializing_if = "Spikes::is_none"))]
+    pub spikes: Spikes,
     /// `[gas]`.
     pub gas: GasParams,
     /// `[emission]`.

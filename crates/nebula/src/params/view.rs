@@ -91,6 +91,28 @@ pub struct RenderParams {
     /// How the CPU casts: [`Caster::Rays`] (the default, the thesis's bits) or
     /// [`Caster::Slices`] (plane by plane, faster, within the fidelity bound).
     pub caster: Caster,
+    /// How the dust reddens the gas's own light, in [0, 1]: each channel meets the neutral gas's
+    /// opacity (taken at V) times `1 + reddening (A_λ / A_V - 1)` for the wavelength it holds
+    /// (`params::extinction`, Cardelli et al. 1989), so [O III] behind a lane is dimmed more than
+    /// Hα and [S II], and silhouettes come out red at their edges. 0 dims every channel alike, as
+    /// in the thesis. Default the default preset's, 1 (left out of files at 0, as files written
+    /// before it have it).
+    #[cfg_attr(feature = "serde", serde(default, skip_serializing_if = "is_zero"))]
+    pub reddening: f32,
+    /// The wavelengths, in nm, that the three channels hold (`Palette::channel_nm`). The pipeline
+    /// sets them from the palette; not in files.
+    #[cfg_attr(feature = "serde", serde(skip, default = "line_channels"))]
+    pub channel_nm: [f32; 3],
+}
+
+#[cfg(feature = "serde")]
+fn is_zero(v: &f32) -> bool {
+    *v == 0.0
+}
+
+#[cfg(feature = "serde")]
+fn line_channels() -> [f32; 3] {
+    super::extinction::LINE_NM
 }
 
 /// How the CPU caster walks the volume.
@@ -147,15 +169,29 @@ impl RenderParams {
         }
         Self::check_detail(self.detail)?;
         Self::check_fronts(self.fronts)?;
-        if self.caster == Caster::Slices && (self.detail > 0.0 || self.fronts > 0.0) {
+        check_amount("reddening", self.reddening, 1.0, "0 dims every channel alike")?;
+        if self.caster == Caster::Slices && (self.detail > 0.0 || self.fronts > 0.0 || self.reddening > 0.0) {
             return Err(Error::invalid(
                 "caster",
-                "rays where detail or fronts are rendered (slices casts baked emission only: \
-                 add --detail 0 --fronts 0)",
+                "rays where detail, fronts or reddening are rendered (slices casts baked emission \
+                 only, dimmed alike: add --detail 0 --fronts 0 --reddening 0)",
                 "slices",
             ));
         }
         Ok(())
+    }
+
+    /// Per channel (red, green, blue, then opacity), the factor on the neutral gas's opacity:
+    /// `1 + reddening (A_λ / A_V - 1)` at the channel's wavelength, and 1 for the opacity the
+    /// image keeps (at V). All ones without reddening, which leaves every caster's bits as they
+    /// were. Every caster takes them from here.
+    pub fn channel_opacity(&self) -> [f32; 4] {
+        if self.reddening == 0.0 {
+            return [1.0; 4];
+        }
+        let [r, g, b] =
+            super::extinction::channel_extinction(self.channel_nm).map(|k| 1.0 + self.reddening * (k - 1.0));
+        [r, g, b, 1.0]
     }
 
     /// The largest fronts amount: beyond it the shift saturates at
@@ -254,6 +290,40 @@ impl Sky {
     }
 }
 
+/// The diffraction spikes a telescope puts on its bright stars: the light the struts holding
+/// its secondary mirror diffract, in lines across each star (`render::stars::spike_lines`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize), serde(rename_all = "lowercase"))]
+pub enum Spikes {
+    /// None, as a refractor or a camera lens records stars.
+    #[default]
+    None,
+    /// Hubble's: four spikes, from the four vanes of its secondary's spider.
+    Hst,
+    /// Webb's: six spikes from its hexagonal segments and three struts, and two fainter ones
+    /// from the vertical strut.
+    Jwst,
+}
+
+impl Spikes {
+    /// Every kind, in the order the help lists them.
+    pub const ALL: [Spikes; 3] = [Spikes::None, Spikes::Hst, Spikes::Jwst];
+
+    /// Its name on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Spikes::None => "none",
+            Spikes::Hst => "hst",
+            Spikes::Jwst => "jwst",
+        }
+    }
+
+    /// Whether it is [`Spikes::None`] (left out of scene files).
+    pub fn is_none(&self) -> bool {
+        *self == Spikes::None
+    }
+}
+
 /// How a framed camera crops the nebula.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize), serde(rename_all = "lowercase"))]
@@ -312,5 +382,27 @@ impl ToneParams {
             return Err(Error::invalid("exposure", "a finite number > 0", self.exposure));
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reddening_dims_blue_light_more_and_none_dims_every_channel_alike() {
+        let thesis = Preset::Thesis.render_params();
+        assert_eq!(thesis.channel_opacity(), [1.0; 4], "the thesis's bits");
+        let default = Preset::Default.render_params();
+        let [s, h, o, v] = default.channel_opacity();
+        // Cardelli et al. 1989 at R_V 3.1: 0.794, 0.818 and 1.12 of V's.
+        assert!((s - 0.794).abs() < 0.004 && (h - 0.818).abs() < 0.004 && (o - 1.12).abs() < 0.004);
+        assert_eq!(v, 1.0, "the image's opacity stays V's");
+        let half = RenderParams { reddening: 0.5, ..default.clone() }.channel_opacity();
+        assert!((half[2] - 1.06).abs() < 0.003, "{half:?}");
+        for bad in [-0.1, 1.5, f32::NAN] {
+            let error = RenderParams { reddening: bad, ..default.clone() }.validate().unwrap_err();
+            assert!(error.to_string().starts_with("reddening"), "{error}");
+        }
     }
 }

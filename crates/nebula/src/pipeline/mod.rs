@@ -20,7 +20,8 @@ pub use source::{Lighting, STREAM_ABOVE, Source, Unstreamable, placed_stars, str
 use crate::error::{Error, Result};
 use crate::grid::Emission;
 use crate::params::colour::LineColours;
-use crate::params::{Camera, EmissionParams, Framing, GasParams, Preset, RenderParams, Scene, Sky};
+use crate::params::extinction::LINE_NM;
+use crate::params::{Camera, EmissionParams, Framing, GasParams, Preset, RenderParams, Scene, Sky, Spikes};
 use crate::render::Image;
 use crate::render::fast::{self, Canvas, RenderVolume};
 use crate::render::framing;
@@ -45,6 +46,8 @@ pub struct Options {
     pub framing: Framing,
     /// What lies behind the gas (`render::sky`).
     pub sky: Sky,
+    /// The diffraction spikes on bright stars.
+    pub spikes: Spikes,
 }
 
 impl Options {
@@ -56,6 +59,7 @@ impl Options {
             star_seed: preset.stars().then_some(seed),
             framing: Framing::Fill,
             sky: preset.sky(),
+            spikes: Spikes::None,
         }
     }
 
@@ -68,6 +72,7 @@ impl Options {
             star_seed: Some(scene.gas.seed),
             framing: Framing::Fill,
             sky: scene.sky,
+            spikes: scene.spikes,
         }
     }
 }
@@ -166,7 +171,8 @@ impl Nebula {
             let streamed = source.streamed_bake(progress)?;
             let params = streamed.params().clone();
             let volume = timed(progress, "prepare", || RenderVolume::from_streamed(streamed, progress))?;
-            let stars = options.star_seed.map(|seed| DrawnStars::new(seed, positions(&params)));
+            let stars =
+                options.star_seed.map(|seed| DrawnStars::new(seed, positions(&params), options.spikes));
             let caster = Caster::Cpu { volume, light: None };
             let sky = sky_glow(&options, Some(&params));
             let framing = options.framing;
@@ -185,9 +191,9 @@ impl Nebula {
             Light::Baked(emission) => RenderVolume::new(emission),
             Light::Fronts { density, depths, bands } => RenderVolume::with_fronts(density, depths, *bands),
         })?;
-        let stars = options
-            .star_seed
-            .map(|seed| DrawnStars::new(seed, emission.as_ref().map_or(Vec::new(), positions)));
+        let stars = options.star_seed.map(|seed| {
+            DrawnStars::new(seed, emission.as_ref().map_or(Vec::new(), positions), options.spikes)
+        });
         let caster = Caster::Cpu { volume, light: Some(light) };
         let sky = sky_glow(&options, emission.as_ref());
         Ok(Nebula { caster, colours, stars, emission, framed: options.framed, framing: options.framing, sky })
@@ -235,15 +241,28 @@ impl Nebula {
             Some(params) if params.sculpt > 0.0 && params.model != crate::params::Model::Physical => {
                 // The depths on the device through the gas as generated; the gas shaped by them
                 // on the CPU (`bake::sculpt`) and its light there, both sent back.
-                let (_, depths) = timed(progress, "bake", || device.bake_keeping_depths(&density, params))?;
                 let mut gas =
                     crate::grid::Density(timed(progress, "download", || device.download(&density))?);
-                let kept = timed(progress, "download", || device.download(&depths))?;
-                let x: Vec<f32> = kept.voxels().iter().map(|v| v[0]).collect();
+                // The gas on the device as it stands, for the next depths to be taken through.
+                let mut on_device = Some(density);
+                let mut depths = None;
+                let x = crate::bake::sculpt::shape(
+                    &mut gas,
+                    params,
+                    |gas| {
+                        let volume = match on_device.take() {
+                            Some(volume) => volume,
+                            None => device.upload(&gas.0)?,
+                        };
+                        let (_, kept) = device.bake_keeping_depths(&volume, params)?;
+                        let x = device.download(&kept)?.voxels().iter().map(|v| v[0]).collect();
+                        depths = Some(kept);
+                        Ok(x)
+                    },
+                    progress,
+                )?;
+                let depths = depths.expect("shape takes the depths at least once");
                 let bands = crate::bake::Bands::of(params);
-                timed(progress, "sculpt", || {
-                    crate::bake::sculpt::sculpt(&mut gas, &x, &bands, params.sculpt)
-                })?;
                 let light = timed(progress, "bake", || crate::bake::emission_at_depths(&gas, &x, params))?;
                 let emission = timed(progress, "upload", || device.upload(&light.0))?;
                 let sculpted =
@@ -265,7 +284,7 @@ impl Nebula {
             None
         };
         timed(progress, "prepare", || ());
-        let stars = options.star_seed.map(|seed| DrawnStars::new(seed, ionizing));
+        let stars = options.star_seed.map(|seed| DrawnStars::new(seed, ionizing, options.spikes));
         let caster = Caster::Device { caster: Box::new(OnDevice { device, emission, fronts }), read_back };
         let sky = sky_glow(&options, params.as_ref());
         Ok(Nebula {
@@ -311,8 +330,16 @@ impl Nebula {
         framed
     }
 
+    /// `params` with the wavelengths this nebula's channels hold, for the dust to redden them:
+    /// its palette's; for a read emission volume, whose palette is unknown, the Hubble layout's.
+    fn with_channels(&self, params: &RenderParams) -> RenderParams {
+        let channel_nm = self.emission.as_ref().map_or(LINE_NM, EmissionParams::channel_nm);
+        RenderParams { channel_nm, ..params.clone() }
+    }
+
     /// Casts the rays of `camera`: the linear image before colour and stars.
     pub fn cast(&self, camera: &Camera, params: &RenderParams, progress: &dyn Progress) -> Result<Image> {
+        let params = &self.with_channels(params);
         match &self.caster {
             Caster::Cpu { volume, .. } => {
                 let mut canvas = Canvas::default();
@@ -335,7 +362,7 @@ impl Nebula {
         let Caster::Cpu { volume, .. } = &self.caster else {
             return Err(Error::refused("a canvas is cast into on the CPU; this nebula is on a device"));
         };
-        fast::cast(volume, camera, params, canvas, progress)?;
+        fast::cast(volume, camera, &self.with_channels(params), canvas, progress)?;
         Ok(())
     }
 
@@ -467,10 +494,14 @@ mod tests {
         let mut params = Lighting::of_preset(Preset::Default).emission;
         params.stars = placed_stars(&density, 1);
         assert_eq!(nebula.emission(), Some(&params));
-        let depths = crate::bake::depths(&density, &params, &Silent).unwrap();
         let mut density = density;
-        crate::bake::sculpt::sculpt(&mut density, &depths, &crate::bake::Bands::of(&params), params.sculpt)
-            .unwrap();
+        let depths = crate::bake::sculpt::shape(
+            &mut density,
+            &params,
+            |gas| crate::bake::depths(gas, &params, &Silent),
+            &Silent,
+        )
+        .unwrap();
         let volume = RenderVolume::with_fronts(&density, &depths, crate::bake::Bands::of(&params)).unwrap();
         let light =
             Light::Fronts { density: &density, depths: &depths[..], bands: crate::bake::Bands::of(&params) };
@@ -485,7 +516,7 @@ mod tests {
             image
         };
         let mut by_hand = coloured_over_sky();
-        let stars = DrawnStars::new(gas.seed, positions(&params));
+        let stars = DrawnStars::new(gas.seed, positions(&params), Spikes::None);
         stars.draw(&mut by_hand, &camera, render.step, Some(&|p| light.opacity_at(p))).unwrap();
         assert_eq!(nebula.render(&camera, &render, &Silent).unwrap(), by_hand);
         // Without stars asked for, none are drawn.

@@ -319,11 +319,13 @@ impl Source {
         let (mut density, params) = self.density(progress)?.expect("only an emission file has no density");
         if params.sculpt > 0.0 && params.model != Model::Physical {
             // The depths through the gas as generated; the gas then shaped by them.
-            let depths = timed(progress, "bake", || crate::bake::depths(&density, &params, progress))?;
+            let depths = crate::bake::sculpt::shape(
+                Arc::make_mut(&mut density),
+                &params,
+                |gas| crate::bake::depths(gas, &params, progress),
+                progress,
+            )?;
             let bands = crate::bake::Bands::of(&params);
-            timed(progress, "sculpt", || {
-                crate::bake::sculpt::sculpt(Arc::make_mut(&mut density), &depths, &bands, params.sculpt)
-            })?;
             let light = if fronts {
                 Light::Fronts { density, depths, bands }
             } else {

@@ -4,7 +4,7 @@
 use glam::Vec3;
 
 use crate::error::Result;
-use crate::params::Camera;
+use crate::params::{Camera, Spikes};
 use crate::render::Image;
 use crate::render::stars::{self, EmbeddedStar, FieldStar};
 
@@ -14,11 +14,17 @@ pub(super) struct DrawnStars {
     pub field: Vec<FieldStar>,
     /// The ionizing stars and their clusters.
     pub embedded: Vec<EmbeddedStar>,
+    /// The telescope's diffraction spikes (`stars::spike_lines`).
+    pub spikes: Vec<[f32; 3]>,
 }
 
 impl DrawnStars {
-    pub fn new(seed: u64, ionizing: Vec<Vec3>) -> DrawnStars {
-        DrawnStars { field: stars::star_field(seed), embedded: stars::embedded_stars(seed, &ionizing) }
+    pub fn new(seed: u64, ionizing: Vec<Vec3>, spikes: Spikes) -> DrawnStars {
+        DrawnStars {
+            field: stars::star_field(seed),
+            embedded: stars::embedded_stars(seed, &ionizing),
+            spikes: stars::spike_lines(spikes),
+        }
     }
 
     /// Draws the field, then the ionizing stars dimmed by `opacity_at` (the neutral gas as the
@@ -38,7 +44,7 @@ impl DrawnStars {
                 .collect(),
             None => Vec::new(),
         };
-        stars::draw_field(image, &self.field, camera)?;
-        stars::draw_embedded(image, &embedded, camera)
+        stars::draw_field(image, &self.field, camera, &self.spikes)?;
+        stars::draw_embedded(image, &embedded, camera, &self.spikes)
     }
 }

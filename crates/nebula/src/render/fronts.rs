@@ -28,6 +28,12 @@ use crate::grid::channel;
 /// of its sheets.
 pub const FRONT_LENGTH: f32 = 2.0 * 2.0 / 384.0;
 
+/// The share of the render-time detail that the fully ionized interior takes: ionized gas at
+/// about 10^4 K is smooth, its pressure having evened it out (Spitzer 1978, ch. 12), and its
+/// structure is sharp where it meets the neutral gas. The fronts and the neutral gas take all of
+/// it.
+pub const DETAIL_INTERIOR: f32 = 0.3;
+
 /// The largest shift of the depth, either way: about a quarter of the default hydrogen band's width.
 pub const MAX_SHIFT: f32 = 0.15;
 
@@ -62,6 +68,9 @@ pub struct SampledBands {
     colours: Mat3,
     /// [`depth_cap`]: at or past it nothing glows, shifted or not.
     cap: f32,
+    /// The partly ionized layer (`bake::sculpt::ionized_layer`): where the detail rises from
+    /// its interior weight to full.
+    layer: (f32, f32),
 }
 
 impl SampledBands {
@@ -82,6 +91,7 @@ impl SampledBands {
             squarings: whole.then(|| (k as u32).ilog2()),
             colours: Mat3::from_cols(bands.colours[0], bands.colours[1], bands.colours[2]),
             cap: depth_cap(bands),
+            layer: crate::bake::sculpt::ionized_layer(bands),
         }
     }
 
@@ -103,6 +113,14 @@ impl SampledBands {
         };
         let inside = x.cmpgt(self.start) & x.cmplt(self.end);
         Vec4::select(inside, Vec4::ONE - power, Vec4::ZERO)
+    }
+
+    /// How much of the detail a sample at depth `x` takes: [`DETAIL_INTERIOR`] where the gas is
+    /// fully ionized, all of it at the front and beyond (`bake::sculpt::ionized_share`).
+    #[inline(always)]
+    pub fn detail_weight(&self, x: f32) -> f32 {
+        let ionized = crate::bake::sculpt::ionized_share_across(x, self.layer.0, self.layer.1);
+        1.0 - (1.0 - DETAIL_INTERIOR) * ionized
     }
 
     /// The light of density `rho` at depth `x`: `bake::Bands::light` to rounding.
@@ -150,6 +168,9 @@ pub fn shade(
             [r, g, b, rho[channel::NEUTRAL]]
         }
         Some((light, opacity)) => {
+            // Toward no modulation in the ionized interior; the mean of each factor stays 1.
+            let w = bands.detail_weight(x);
+            let (light, opacity) = (1.0 + w * (light - 1.0), 1.0 + w * (opacity - 1.0));
             let [r, g, b] = bands.light(rho, x + depth_shift(rho, opacity, length));
             [r * light, g * light, b * light, rho[channel::NEUTRAL] * opacity]
         }

@@ -27,9 +27,10 @@ pub(crate) fn cast(
     step: f32,
     offset: f32,
     detail: Option<&Modulation>,
+    channel_opacity: [f32; 4],
 ) -> Vec4 {
     let inner = 1.0 - 1.0 / volume.size() as f32;
-    cast_with(origin, dir, step, offset, |p| {
+    cast_with(origin, dir, step, offset, channel_opacity, |p| {
         let mut sample = volume.sample(p);
         if let Some(m) = detail {
             // At the position the fast caster uses: clamped to the outermost voxel centres.
@@ -41,7 +42,15 @@ pub(crate) fn cast(
 }
 
 /// The march shared by the reference casters: `sample` gives the light and opacity at a point.
-fn cast_with(origin: Vec3, dir: Vec3, step: f32, offset: f32, sample: impl Fn(Vec3) -> Vec4) -> Vec4 {
+/// `channel_opacity` is [`RenderParams::channel_opacity`].
+fn cast_with(
+    origin: Vec3,
+    dir: Vec3,
+    step: f32,
+    offset: f32,
+    channel_opacity: [f32; 4],
+    sample: impl Fn(Vec3) -> Vec4,
+) -> Vec4 {
     let Some((t_near, t_far)) = intersect_cube(origin, dir) else {
         return Vec4::ZERO;
     };
@@ -53,17 +62,20 @@ fn cast_with(origin: Vec3, dir: Vec3, step: f32, offset: f32, sample: impl Fn(Ve
     let entry = origin + dir * t0;
     let samples = sample_count(t_far - t0, step, offset);
     let blend = Blend::for_step(step);
+    // Each channel's opacity, and the image's in the last lane: one alpha a lane, as many as the
+    // channels the dust dims differently (all alike without reddening).
+    let lane_alpha = blend.alpha * Vec4::from_array(channel_opacity);
     let mut colour = Vec3::ZERO;
-    let mut alpha = 0.0f32;
+    let mut alpha = Vec4::ZERO;
     for k in 0..samples {
         let p = entry + dir * ((k as f32 + offset) * step);
         let sample = sample(p);
-        let transmittance = 1.0 - alpha;
-        colour += transmittance * blend.colour * sample.truncate();
+        let transmittance = Vec4::ONE - alpha;
+        colour += transmittance.truncate() * blend.colour * sample.truncate();
         // Capped at 1 so that very dense gas saturates instead of overshooting.
-        alpha += transmittance * (blend.alpha * sample.w).min(1.0);
+        alpha += transmittance * (lane_alpha * sample.w).min(Vec4::ONE);
     }
-    colour.extend(alpha)
+    colour.extend(alpha.w)
 }
 
 /// Renders `light` seen by `camera`, straightforwardly: the reference of the fast casters
@@ -79,7 +91,7 @@ pub fn render_reference(
         Light::Baked(emission) => {
             let volume = &emission.0;
             return render_rays(camera, params, progress, |origin, dir, offset, detail| {
-                cast(volume, origin, dir, params.step, offset, detail)
+                cast(volume, origin, dir, params.step, offset, detail, params.channel_opacity())
             });
         }
         Light::Fronts { density, depths, bands } => (density, depths, bands),
@@ -93,8 +105,9 @@ pub fn render_reference(
     let bands = SampledBands::new(&bands);
     let volume = &density.0;
     let inner = 1.0 - 1.0 / n as f32;
+    let channel_opacity = params.channel_opacity();
     render_rays(camera, params, progress, |origin, dir, offset, detail| {
-        cast_with(origin, dir, params.step, offset, |p| {
+        cast_with(origin, dir, params.step, offset, channel_opacity, |p| {
             let rho = volume.sample(p).to_array();
             let x = volume.sample_field(depths, p);
             let factors =
@@ -171,6 +184,8 @@ mod tests {
             detail: 0.0,
             fronts: 0.0,
             caster: Default::default(),
+            reddening: 0.0,
+            channel_nm: crate::params::extinction::LINE_NM,
         }
     }
 

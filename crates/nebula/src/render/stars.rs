@@ -22,9 +22,9 @@ use super::{Blend, Image};
 use crate::error::Result;
 use crate::gas::noise::SplitMix64;
 use crate::grid::{Emission, intersect_cube};
-use crate::params::Camera;
 use crate::params::colour::XYZ_TO_SRGB_ROWS;
 use crate::params::extinction::{DISPLAY_NM, channel_extinction, reddened};
+use crate::params::{Camera, Spikes};
 
 /// Background stars over the whole sky: toward the Galactic plane, where H II regions lie, a
 /// field holds thousands of stars per square degree to the depth of a long exposure.
@@ -82,6 +82,69 @@ pub const PSF_HALO: Moffat = Moffat { alpha: 6.0, beta: 1.6, share: 0.05 };
 pub const PSF_FLOOR: f32 = 4e-4;
 /// The farthest a splat reaches, in pixels.
 pub const MAX_REACH: i64 = 32;
+/// The farthest a splat with diffraction spikes reaches, in pixels.
+pub const MAX_SPIKE_REACH: i64 = 96;
+
+/// The share of a star's light in each line of a telescope's diffraction spikes (a pair of
+/// spikes, opposite each other). A thin strut across the aperture diffracts its light into a
+/// line through the star, across the strut, falling as the inverse square of the distance
+/// (Fraunhofer diffraction by a slit); struts a few percent of the aperture wide hold about
+/// that share of the light.
+pub const SPIKE_SHARE: f32 = 0.04;
+/// A spike's width: the Gaussian σ across it, in pixels (the core's).
+pub const SPIKE_WIDTH: f32 = 0.6;
+/// The length over which a spike's profile is flat before it falls as the inverse square, in
+/// pixels.
+pub const SPIKE_CORE: f32 = 2.0;
+
+/// The lines of `spikes` (direction cosines in the image, x right and y down, and each line's
+/// share of the light). Hubble's spider is at 45° to WFC3's rows; Webb's six spikes are at
+/// 30°, 90° and 150° from the rows, and its vertical strut adds a fainter horizontal pair
+/// (a third as bright).
+pub fn spike_lines(spikes: Spikes) -> Vec<[f32; 3]> {
+    let line = |degrees: f32, share: f32| {
+        let (sin, cos) = degrees.to_radians().sin_cos();
+        [cos, sin, share]
+    };
+    match spikes {
+        Spikes::None => Vec::new(),
+        Spikes::Hst => vec![line(45.0, SPIKE_SHARE), line(135.0, SPIKE_SHARE)],
+        Spikes::Jwst => vec![
+            line(90.0, SPIKE_SHARE),
+            line(30.0, SPIKE_SHARE),
+            line(150.0, SPIKE_SHARE),
+            line(0.0, SPIKE_SHARE / 3.0),
+        ],
+    }
+}
+
+/// The spikes' weight per unit light at offset (dx, dy) pixels from a star, for `lines`
+/// ([`spike_lines`]): along each line a Lorentzian of half-width [`SPIKE_CORE`] (unit area),
+/// across it a Gaussian of σ [`SPIKE_WIDTH`] (unit area). `stars.wgsl`'s `spikes` is its twin.
+#[inline]
+pub fn spike_weight(dx: f32, dy: f32, lines: &[[f32; 3]]) -> f32 {
+    let across_norm = 1.0 / (SPIKE_WIDTH * (std::f32::consts::TAU).sqrt());
+    let along_norm = SPIKE_CORE / std::f32::consts::PI;
+    lines
+        .iter()
+        .map(|&[cos, sin, share]| {
+            let along = dx * cos + dy * sin;
+            let across = dy * cos - dx * sin;
+            let a = (-across * across / (2.0 * SPIKE_WIDTH * SPIKE_WIDTH)).exp() * across_norm;
+            share * a * along_norm / (SPIKE_CORE * SPIKE_CORE + along * along)
+        })
+        .sum()
+}
+
+/// How far a star of `flux` spreads its spikes (`lines`) above [`PSF_FLOOR`], in pixels: where
+/// the brightest line's centre falls to it.
+pub fn spike_radius(flux: f32, lines: &[[f32; 3]]) -> f32 {
+    let share = lines.iter().fold(0.0f32, |m, l| m.max(l[2]));
+    let peak =
+        flux * share / (SPIKE_WIDTH * (std::f32::consts::TAU).sqrt()) * SPIKE_CORE / std::f32::consts::PI;
+    let r2 = peak / PSF_FLOOR - SPIKE_CORE * SPIKE_CORE;
+    if r2 > 0.0 { r2.sqrt() } else { 0.0 }
+}
 
 /// One background star: a direction on the sky, its light, its colour (linear RGB, brightest
 /// channel 1).
@@ -216,18 +279,24 @@ pub struct Splat {
 /// How far from its pixel a star of `light` reaches, in pixels: where the point-spread
 /// function of its brightest channel falls below [`PSF_FLOOR`], at least 1, at most
 /// [`MAX_REACH`].
-pub fn splat_reach(light: [f32; 3]) -> i64 {
+pub fn splat_reach(light: [f32; 3], lines: &[[f32; 3]]) -> i64 {
     let flux = light[0].max(light[1]).max(light[2]);
     let r = PSF_CORE.radius(flux, PSF_FLOOR).max(PSF_HALO.radius(flux, PSF_FLOOR));
-    (r.ceil() as i64).clamp(1, MAX_REACH)
+    let glow = (r.ceil() as i64).clamp(1, MAX_REACH);
+    if lines.is_empty() {
+        return glow;
+    }
+    glow.max((spike_radius(flux, lines).ceil() as i64).min(MAX_SPIKE_REACH))
 }
 
-/// The point-spread function's weight at pixel (i, j) for a star at `at`.
+/// The point-spread function's weight at pixel (i, j) for a star at `at`, with the spikes of
+/// `lines` ([`spike_lines`]; none for a plain one).
 #[inline]
-pub fn psf(at: (f32, f32), i: i64, j: i64) -> f32 {
+pub fn psf(at: (f32, f32), i: i64, j: i64, lines: &[[f32; 3]]) -> f32 {
     let (dx, dy) = (i as f32 + 0.5 - at.0, j as f32 + 0.5 - at.1);
     let r2 = dx * dx + dy * dy;
-    PSF_CORE.at(r2) + PSF_HALO.at(r2)
+    let glow = PSF_CORE.at(r2) + PSF_HALO.at(r2);
+    if lines.is_empty() { glow } else { glow + spike_weight(dx, dy, lines) }
 }
 
 /// The pixel a star's flux is given for: the default image's, 768 rows over a 45° field.
@@ -243,27 +312,28 @@ pub fn flux_scale(pixel: f32) -> f32 {
 
 /// The background stars and the embedded ones (each with the transmittance of the gas before
 /// it, at V) as the image of `camera` receives them, field first, each list in order, each
-/// star's light scaled to the image's pixels ([`flux_scale`]).
+/// star's light scaled to the image's pixels ([`flux_scale`]), each reaching as far as its glow
+/// and its spikes (`lines`) do.
 pub fn splats(
     field: &[FieldStar],
     embedded: &[(EmbeddedStar, f32)],
     camera: &Camera,
-    width: u32,
-    height: u32,
+    (width, height): (u32, u32),
+    lines: &[[f32; 3]],
 ) -> Result<Vec<Splat>> {
     let rays = RayGenerator::new(camera, width.max(1), height.max(1))?;
     let mut out = Vec::new();
     let extinction = channel_extinction(DISPLAY_NM);
     let scale = flux_scale(2.0 * rays.basis().2.length() / height.max(1) as f32);
     // Splats wholly outside the image are left out (a star's reach is at most MAX_REACH).
-    let margin = MAX_REACH as f32 + 1.0;
+    let margin = if lines.is_empty() { MAX_REACH } else { MAX_SPIKE_REACH } as f32 + 1.0;
     let inside = |(x, y): (f32, f32)| {
         x > -margin && y > -margin && x < width as f32 + margin && y < height as f32 + margin
     };
     for star in field {
         if let Some(at) = project(&rays, star.direction, width, height).filter(|&at| inside(at)) {
             let light = star.colour.map(|c| c * star.flux * scale);
-            out.push(Splat { at, light, reach: splat_reach(light), behind: true });
+            out.push(Splat { at, light, reach: splat_reach(light, lines), behind: true });
         }
     }
     for &(star, t) in embedded {
@@ -271,7 +341,7 @@ pub fn splats(
         if let Some(at) = project(&rays, direction, width, height).filter(|&at| inside(at)) {
             let kept = reddened(t, extinction);
             // The reach of the star undimmed: the GPU dims it after binning.
-            let reach = splat_reach(star.colour.map(|c| c * star.flux * scale));
+            let reach = splat_reach(star.colour.map(|c| c * star.flux * scale), lines);
             let light = std::array::from_fn(|c| star.colour[c] * star.flux * scale * kept[c]);
             out.push(Splat { at, light, reach, behind: false });
         }
@@ -280,9 +350,9 @@ pub fn splats(
 }
 
 /// Adds the splats to the image in order, each spread by the point-spread function, the stars
-/// behind the gas dimmed and reddened by each pixel's opacity. `nebula-gpu`'s `stars.wgsl` is
-/// its GPU twin.
-pub fn draw_splats(image: &mut Image, splats: &[Splat]) {
+/// behind the gas dimmed and reddened by each pixel's opacity, with the spikes of `lines`.
+/// `nebula-gpu`'s `stars.wgsl` is its GPU twin.
+pub fn draw_splats(image: &mut Image, splats: &[Splat], lines: &[[f32; 3]]) {
     let (width, height) = (i64::from(image.width), i64::from(image.height));
     let extinction = channel_extinction(DISPLAY_NM);
     for s in splats {
@@ -291,7 +361,7 @@ pub fn draw_splats(image: &mut Image, splats: &[Splat]) {
             for i in (cx - s.reach).max(0)..=(cx + s.reach).min(width - 1) {
                 let pixel = &mut image.pixels[(j * width + i) as usize];
                 let dim = if s.behind { reddened(1.0 - pixel[3], extinction) } else { [1.0; 3] };
-                let w = psf(s.at, i, j);
+                let w = psf(s.at, i, j, lines);
                 for c in 0..3 {
                     pixel[c] += w * dim[c] * s.light[c];
                 }
@@ -300,10 +370,11 @@ pub fn draw_splats(image: &mut Image, splats: &[Splat]) {
     }
 }
 
-/// Draws the background field behind the nebula: each star dimmed by the opacity of its pixel.
-pub fn draw_field(image: &mut Image, field: &[FieldStar], camera: &Camera) -> Result<()> {
-    let splats = splats(field, &[], camera, image.width, image.height)?;
-    draw_splats(image, &splats);
+/// Draws the background field behind the nebula: each star dimmed by the opacity of its pixel,
+/// with the spikes of `lines`.
+pub fn draw_field(image: &mut Image, field: &[FieldStar], camera: &Camera, lines: &[[f32; 3]]) -> Result<()> {
+    let splats = splats(field, &[], camera, (image.width, image.height), lines)?;
+    draw_splats(image, &splats, lines);
     Ok(())
 }
 
@@ -343,9 +414,14 @@ pub fn transmittance_through(alpha_at: impl Fn(Vec3) -> f32, eye: Vec3, star: Ve
 
 /// Draws the embedded stars where they stand, each with the transmittance of the gas between it
 /// and the eye (from [`transmittance`]).
-pub fn draw_embedded(image: &mut Image, stars: &[(EmbeddedStar, f32)], camera: &Camera) -> Result<()> {
-    let splats = splats(&[], stars, camera, image.width, image.height)?;
-    draw_splats(image, &splats);
+pub fn draw_embedded(
+    image: &mut Image,
+    stars: &[(EmbeddedStar, f32)],
+    camera: &Camera,
+    lines: &[[f32; 3]],
+) -> Result<()> {
+    let splats = splats(&[], stars, camera, (image.width, image.height), lines)?;
+    draw_splats(image, &splats, lines);
     Ok(())
 }
 
@@ -368,7 +444,7 @@ mod tests {
             FieldStar { direction: (camera.target - camera.eye).normalize(), flux: 1.0, colour: [1.0; 3] };
         let sum = |w: u32, h: u32| {
             let mut image = black(w, h, 0.0);
-            draw_field(&mut image, &[star], &camera).unwrap();
+            draw_field(&mut image, &[star], &camera, &[]).unwrap();
             // Light over the image, in units of the reference pixel's solid angle.
             image.pixels.iter().map(|p| p[0]).sum::<f32>() / pixel_scale(&camera, h)
         };
@@ -420,7 +496,7 @@ mod tests {
         let camera = Camera { eye: Vec3::new(0.0, 0.0, 3.0), target: Vec3::ZERO, ..Camera::default() };
         let star = FieldStar { direction: Vec3::NEG_Z, flux: 1.0, colour: [1.0, 1.0, 1.0] };
         let mut clear = black(201, 151, 0.0);
-        draw_field(&mut clear, &[star], &camera).unwrap();
+        draw_field(&mut clear, &[star], &camera, &[]).unwrap();
         // The centre pixel holds the peak; the PSF within the splat's reach holds nearly all of
         // the flux (the Moffat core's share, less its wings past the reach).
         let centre = clear.pixel(100, 75)[0];
@@ -428,7 +504,7 @@ mod tests {
         let total: f32 = clear.pixels.iter().map(|p| p[0]).sum::<f32>() / pixel_scale(&camera, 151);
         assert!((0.92..=1.05).contains(&total), "{total}");
         let mut dusty = black(201, 151, 0.75);
-        draw_field(&mut dusty, &[star], &camera).unwrap();
+        draw_field(&mut dusty, &[star], &camera, &[]).unwrap();
         let kept = reddened(0.25, channel_extinction(DISPLAY_NM));
         let p = dusty.pixel(100, 75);
         for c in 0..3 {
@@ -437,14 +513,40 @@ mod tests {
         assert!(p[0] > p[1] && p[1] > p[2], "reddened: {p:?}");
         // Behind the eye: nothing.
         let mut behind = black(201, 151, 0.0);
-        draw_field(&mut behind, &[FieldStar { direction: Vec3::Z, ..star }], &camera).unwrap();
+        draw_field(&mut behind, &[FieldStar { direction: Vec3::Z, ..star }], &camera, &[]).unwrap();
         assert!(behind.pixels.iter().all(|p| p[0] == 0.0));
+    }
+
+    #[test]
+    fn spikes_run_along_their_struts_and_hold_their_share_of_the_light() {
+        let hst = spike_lines(Spikes::Hst);
+        let jwst = spike_lines(Spikes::Jwst);
+        assert!(spike_lines(Spikes::None).is_empty());
+        assert_eq!((hst.len(), jwst.len()), (2, 4));
+        // Hubble's run diagonally: bright at 45°, nothing along the rows.
+        let r = 20.0f32;
+        let diagonal = spike_weight(r * 0.70710677, r * 0.70710677, &hst);
+        assert!(diagonal > 100.0 * spike_weight(r, 0.0, &hst), "{diagonal}");
+        // Webb's vertical pair is three times its horizontal one.
+        let ratio = spike_weight(0.0, r, &jwst) / spike_weight(r, 0.0, &jwst);
+        assert!((ratio - 3.0).abs() < 0.05, "{ratio}");
+        // Summed over a wide square, each line holds nearly its share (the Lorentzian's tails
+        // beyond it hold 2/π of atan's rest).
+        let half = 2000i64;
+        let sum: f64 = (-half..=half)
+            .flat_map(|j| (-60..=60).map(move |i| (i, j)))
+            .map(|(i, j)| f64::from(spike_weight(i as f32, j as f32, &[[0.0, 1.0, 1.0]])))
+            .sum();
+        assert!((sum - 1.0).abs() < 0.01, "{sum}");
+        // A bright star's spikes reach farther than its glow; a faint one's do not.
+        assert!(splat_reach([BRIGHTEST_FLUX; 3], &hst) > splat_reach([BRIGHTEST_FLUX; 3], &[]));
+        assert_eq!(splat_reach([0.01; 3], &hst), splat_reach([0.01; 3], &[]));
     }
 
     #[test]
     fn brighter_stars_spread_over_more_pixels() {
         let reaches: Vec<i64> =
-            [0.01, 1.0, 10.0, BRIGHTEST_FLUX].iter().map(|&f| splat_reach([f; 3])).collect();
+            [0.01, 1.0, 10.0, BRIGHTEST_FLUX].iter().map(|&f| splat_reach([f; 3], &[])).collect();
         assert!(reaches.windows(2).all(|w| w[0] < w[1]), "{reaches:?}");
         assert!(reaches[0] >= 1 && reaches[3] <= MAX_REACH);
         // Each profile's integral over the plane is its share (Moffat's normalisation): summed
@@ -495,7 +597,7 @@ mod tests {
         let camera = Camera { eye, target: Vec3::ZERO, ..Camera::default() };
         let mut image = black(41, 41, 0.0);
         let star = EmbeddedStar { position: Vec3::ZERO, flux: IONIZING_FLUX, colour: [1.0; 3] };
-        draw_embedded(&mut image, &[(star, t)], &camera).unwrap();
+        draw_embedded(&mut image, &[(star, t)], &camera, &[]).unwrap();
         let kept = reddened(t, channel_extinction(DISPLAY_NM));
         for c in 0..3 {
             let total: f32 = image.pixels.iter().map(|p| p[c]).sum::<f32>() / pixel_scale(&camera, 41);

@@ -18,7 +18,9 @@ pub(super) struct March<'a> {
     pub(super) step: f32,
     /// Per channel: the blending factor times the quantisation step.
     pub(super) colour: [f32; 4],
-    pub(super) alpha: f32,
+    /// Per channel, then for the image's opacity: the opacity factor times the quantisation
+    /// step, times the channel's [`crate::params::RenderParams::channel_opacity`].
+    pub(super) alpha: [f32; 4],
     /// Render-time detail, and the texels per voxel of this volume.
     pub(super) detail: Option<(Modulation, f32)>,
     /// With render-time fronts: the detail's correlation length (`fronts::depth_shift`).
@@ -158,7 +160,8 @@ pub(super) fn march_body(
     let [cr, cg, cb, _] = march.colour;
     let alpha = march.alpha;
     let (mut r, mut g, mut b) = (0.0f32, 0.0f32, 0.0f32);
-    let mut transmittance = 1.0f32;
+    // Per channel, then the image's: the dust may dim the channels differently.
+    let mut transmittance = [1.0f32; 4];
     let mut k = 0u32;
     let mut evaluated = 0u32;
     while k < samples {
@@ -181,17 +184,19 @@ pub(super) fn march_body(
         if march.shades() {
             v = march.shade(v, |depths| depth_scalar(depths, volume, corner), [px, py, pz]);
         }
-        r += transmittance * (cr * v[0]);
-        g += transmittance * (cg * v[1]);
-        b += transmittance * (cb * v[2]);
+        r += transmittance[0] * (cr * v[0]);
+        g += transmittance[1] * (cg * v[1]);
+        b += transmittance[2] * (cb * v[2]);
         // Capped at 1 so that very dense gas saturates instead of overshooting.
-        transmittance -= transmittance * (alpha * v[3]).min(1.0);
-        if transmittance < TERMINATION {
+        for (t, a) in transmittance.iter_mut().zip(alpha) {
+            *t -= *t * (a * v[3]).min(1.0);
+        }
+        if transmittance.iter().all(|&t| t < TERMINATION) {
             break;
         }
         k += 1;
     }
-    ([r, g, b, 1.0 - transmittance], evaluated)
+    ([r, g, b, 1.0 - transmittance[3]], evaluated)
 }
 
 /// The first sample index past the empty block holding `cell`, at least k + 1. Conservative:
@@ -290,7 +295,7 @@ mod tests {
             volume: &volume,
             step,
             colour: volume.scale.map(|s| s * blend.colour),
-            alpha: volume.scale[3] * blend.alpha,
+            alpha: [volume.scale[3] * blend.alpha; 4],
             detail: None,
             front_length: 0.0,
         };

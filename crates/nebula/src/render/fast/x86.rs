@@ -183,7 +183,8 @@ pub(super) struct TileRay {
     k: u32,
     evaluated: u32,
     colour: __m128,
-    transmittance: f32,
+    /// Per channel, then the image's.
+    transmittance: __m128,
     done: bool,
 }
 
@@ -196,7 +197,7 @@ impl TileRay {
                 k: 0,
                 evaluated: 0,
                 colour: _mm_setzero_ps(),
-                transmittance: 1.0,
+                transmittance: _mm_set1_ps(1.0),
                 done: setup.samples == 0,
             }
         }
@@ -204,10 +205,13 @@ impl TileRay {
 
     /// The pixel and the samples evaluated, once done.
     pub(super) fn result(&self) -> ([f32; 4], u32) {
-        let mut out = [0.0f32; 4];
+        let (mut out, mut transmittance) = ([0.0f32; 4], [0.0f32; 4]);
         // SAFETY: SSE is part of the x86-64 baseline.
-        unsafe { _mm_storeu_ps(out.as_mut_ptr(), self.colour) };
-        out[3] = 1.0 - self.transmittance;
+        unsafe {
+            _mm_storeu_ps(out.as_mut_ptr(), self.colour);
+            _mm_storeu_ps(transmittance.as_mut_ptr(), self.transmittance);
+        }
+        out[3] = 1.0 - transmittance[3];
         (out, self.evaluated)
     }
 }
@@ -278,13 +282,16 @@ fn advance<const SHADES: bool>(march: &March, ray: &mut TileRay) {
             count += 1;
         }
         let colour_factor = _mm_setr_ps(march.colour[0], march.colour[1], march.colour[2], 0.0);
+        let alpha = _mm_loadu_ps(march.alpha.as_ptr());
+        let (one, termination) = (_mm_set1_ps(1.0), _mm_set1_ps(TERMINATION));
         let (mut colour, mut transmittance) = (ray.colour, ray.transmittance);
         for &v in &fetched[..count] {
             ray.evaluated += 1;
-            colour = _mm_add_ps(colour, _mm_mul_ps(_mm_set1_ps(transmittance), _mm_mul_ps(colour_factor, v)));
-            let a = (march.alpha * _mm_cvtss_f32(_mm_permute_ps::<0b11_11_11_11>(v))).min(1.0);
-            transmittance -= transmittance * a;
-            if transmittance < TERMINATION {
+            colour = _mm_add_ps(colour, _mm_mul_ps(transmittance, _mm_mul_ps(colour_factor, v)));
+            // `min` as the scalar loop's: 1 where the product is not below it (or is NaN).
+            let a = _mm_min_ps(_mm_mul_ps(alpha, _mm_permute_ps::<0b11_11_11_11>(v)), one);
+            transmittance = _mm_sub_ps(transmittance, _mm_mul_ps(transmittance, a));
+            if _mm_movemask_ps(_mm_cmplt_ps(transmittance, termination)) == 0b1111 {
                 ray.done = true;
                 break;
             }

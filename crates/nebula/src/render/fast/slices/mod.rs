@@ -251,6 +251,7 @@ mod tests {
             height,
             detail: 0.0,
             fronts: 0.0,
+            reddening: 0.0,
             caster: Caster::Slices,
             ..preset.render_params()
         }
@@ -377,6 +378,10 @@ mod tests {
         let params = RenderParams { caster: Caster::Slices, ..Preset::Default.render_params() };
         let error = params.validate().unwrap_err().to_string();
         assert!(error.starts_with("caster") && error.contains("--detail 0 --fronts 0"), "{error}");
+        // Reddening too: the slices dim every channel alike.
+        let reddened = RenderParams { detail: 0.0, fronts: 0.0, ..params };
+        let error = reddened.validate().unwrap_err().to_string();
+        assert!(error.starts_with("caster") && error.contains("--reddening 0"), "{error}");
         // A volume made for fronts at render time.
         let density = crate::Density(Volume::from_voxels(8, vec![[0.5, 0.1, 0.1, 0.1]; 512]).unwrap());
         let depths = vec![0.5; 512];
