@@ -417,7 +417,7 @@ pub struct BakeArgs {
     /// How far the stars shape their gas, in [0, 1]: the depth toward them taken through the gas as generated, the gas then made thin, smooth and dust-free where it is ionized and kept where dense gas shadows it, so that fronts are sharp and pillars point at the stars; 0 leaves the gas as generated [default: from the preset: 1, or 0 under thesis].
     #[arg(long, allow_hyphen_values = true, value_name = "AMOUNT", value_parser = parse_finite)]
     pub sculpt: Option<f32>,
-    /// How many dense neutral globules the stars' cavity holds, 0 to 256: dark silhouettes against the bright gas behind, each with a bright rim toward the star and a shadowed tail away from it; seeded where the sculpted gas is ionized, so only with --sculpt above 0 [default: from the preset: 32, or 0 under thesis].
+    /// How many dense neutral globules the stars' cavity holds, 0 to 256: dark silhouettes against the bright gas behind, each with a bright rim toward the star and a shadowed tail away from it; seeded where the sculpted gas is ionized, so only with --sculpt above 0 [default: from the preset: 128, or 0 under thesis].
     #[arg(long, value_name = "COUNT")]
     pub globules: Option<u32>,
     /// How the optical depth toward the star is computed: exact integrates every voxel's segment.
@@ -510,7 +510,7 @@ pub struct EncodingArgs {
 #[derive(Debug, Args)]
 #[command(next_help_heading = "Camera and image")]
 pub struct LookArgs {
-    /// default: star placed from the gas, gas sculpted by it, hubble palette, faint sky, 112 globules, reddening, step 2/200, jittered samples, detail 1.7, exposure 3.2, asinh stretch on each channel, linear output.
+    /// default: star placed from the gas, gas sculpted by it, hubble palette, faint sky, 128 globules, reddening, step 2/200, jittered samples, detail 1.7, exposure 3.2, asinh stretch on each channel, linear output.
     /// thesis: step 2/200, midpoint samples, round(255 clamp(C)), no gamma.
     #[arg(long, default_value = Preset::default().name(), value_parser = named(&Preset::ALL, Preset::name))]
     pub preset: Preset,

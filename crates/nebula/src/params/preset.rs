@@ -161,7 +161,7 @@ impl Preset {
     /// How many globules the stars' cavity holds (`bake::globules`): none in the thesis.
     pub fn globules(self) -> u32 {
         match self {
-            Preset::Default => 112,
+            Preset::Default => 128,
             Preset::Thesis => 0,
         }
     }
