@@ -159,8 +159,11 @@ pub fn choose(
         if chosen.len() == count {
             break;
         }
+        // Every draw of a try made first, whatever becomes of it: a candidate taken or refused
+        // (its depth a rounding either side of a threshold, on the CPU or a device) leaves the
+        // others as they were.
         let i = rng.below(voxels) as usize;
-        let (u, v, w) = (rng.next_f32(), rng.next_f32(), rng.next_f32());
+        let [u, v, w, t, lx, ly, lz, d] = std::array::from_fn(|_| rng.next_f32());
         let x = depths[i];
         if ionized_share(x, bands) < 1.0 || x < DEEPEST_SHARE * ionized_end {
             continue;
@@ -172,7 +175,7 @@ pub fn choose(
             voxel_centre((i / n) % n, n) + jitter(w),
             voxel_centre(i / (n * n), n),
         );
-        let tail = TAIL.0 + (TAIL.1 - TAIL.0) * rng.next_f32();
+        let tail = TAIL.0 + (TAIL.1 - TAIL.0) * t;
         let reach = radius * tail;
         if centre.abs().max_element() > 1.0 - reach {
             continue;
@@ -188,8 +191,8 @@ pub fn choose(
             continue;
         }
         let axis = (centre - star).normalize_or(Vec3::Z);
-        let lumps = Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 64.0;
-        let density = DENSITY_SPREAD.0 + (DENSITY_SPREAD.1 - DENSITY_SPREAD.0) * rng.next_f32();
+        let lumps = Vec3::new(lx, ly, lz) * 64.0;
+        let density = DENSITY_SPREAD.0 + (DENSITY_SPREAD.1 - DENSITY_SPREAD.0) * d;
         chosen.push(Globule { centre, radius, axis, tail, lumps, density });
     }
     chosen
@@ -197,8 +200,10 @@ pub fn choose(
 
 /// The depths once the globules' shadows are filled in: `depths` (taken without the globules)
 /// become `through` (taken through them) near each globule, and return to `depths` over
-/// [`SHADOW`] radii behind it. Where the globules change nothing, `depths` stay as they are.
-pub fn fill_shadows(depths: &mut [f32], through: Vec<f32>, n: usize, globules: &[Globule]) {
+/// [`SHADOW`] radii behind it, both taken at most `cap` (`render::fronts::stored_depth_cap`, where
+/// a device caps the depths it keeps, and past which nothing glows or is sculpted). Where the
+/// globules change nothing, `depths` stay as they are.
+pub fn fill_shadows(depths: &mut [f32], through: Vec<f32>, n: usize, globules: &[Globule], cap: f32) {
     use rayon::prelude::*;
     // Each globule's shadow lies within this distance of its centre.
     let extent = |g: &Globule| g.reach() + SHADOW * g.radius;
@@ -232,7 +237,9 @@ pub fn fill_shadows(depths: &mut [f32], through: Vec<f32>, n: usize, globules: &
             }
             for ((depth, &shadowed), &k) in slice.iter_mut().zip(through).zip(&kept) {
                 if shadowed > *depth && k > 0.0 {
-                    *depth += (shadowed - *depth) * k;
+                    // Both at most `cap`, as a device keeps them: past it nothing differs.
+                    let (lit, shadowed) = (depth.min(cap), shadowed.min(cap));
+                    *depth = lit + (shadowed - lit).max(0.0) * k;
                 }
             }
         },
@@ -389,14 +396,14 @@ mod tests {
         };
         let mut depths = vec![0.1f32; n * n * n];
         let through = vec![5.0f32; n * n * n];
-        fill_shadows(&mut depths, through, n, &[g]);
+        fill_shadows(&mut depths, through, n, &[g], 10.0);
         let at = |x: usize, y: usize, z: usize| depths[x + n * (y + n * z)];
         // The voxel next to the centre keeps the globule's shadow; a corner, far behind, does not.
         assert_eq!(at(8, 8, 8), 5.0);
         assert_eq!(at(0, 0, 0), 0.1);
         // Where the globule changes nothing, nothing changes.
         let mut same = vec![0.3f32; n * n * n];
-        fill_shadows(&mut same, vec![0.3; n * n * n], n, &[g]);
+        fill_shadows(&mut same, vec![0.3; n * n * n], n, &[g], 10.0);
         assert!(same.iter().all(|&d| d == 0.3));
     }
 

@@ -126,11 +126,15 @@ pub fn sculpt(density: &mut Density, depths: &[f32], bands: &Bands, amount: f32)
 /// The stars' whole work on their gas, by `params`: the depths toward them taken through the gas
 /// as generated (by `depths_of`: `bake::depths` on the CPU, or on a device); `params.globules`
 /// globules (`bake::globules`) seeded in the cavity and the depths taken again through them;
-/// then the gas sculpted by those depths. Returns them: the depths its light is read at.
+/// then the gas sculpted by those depths. Returns them: the depths its light is read at. `cap`
+/// is where a render volume caps its depths (`render::fronts::stored_depth_cap`): the
+/// globules' shadows are blended below it, so that depths kept capped (a device's) give the
+/// same.
 pub fn shape(
     density: &mut Density,
     params: &EmissionParams,
     mut depths_of: impl FnMut(&Density) -> Result<Vec<f32>>,
+    cap: f32,
     progress: &dyn Progress,
 ) -> Result<Vec<f32>> {
     let bands = Bands::of(params);
@@ -147,7 +151,7 @@ pub fn shape(
         progress.note("globules", chosen.len().to_string());
         let through = timed(progress, "bake", || depths_of(density))?;
         timed(progress, "globules", || {
-            globules::fill_shadows(&mut depths, through, density.0.size(), &chosen)
+            globules::fill_shadows(&mut depths, through, density.0.size(), &chosen, cap)
         });
     }
     timed(progress, "sculpt", || sculpt(density, &depths, &bands, params.sculpt))?;

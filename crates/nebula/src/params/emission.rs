@@ -164,6 +164,7 @@ impl Palette {
     /// are the Hubble palette's, Hα alone for hydrogen, Hα and [O III] for HOO.
     pub fn channel_nm(self) -> [f32; 3] {
         use super::extinction::LINE_NM;
+        // As `EmissionParams::channel_nm` finds them from the colours: a dark channel says Hα.
         let [_, hydrogen, oxygen] = LINE_NM;
         match self {
             Palette::Sho | Palette::Natural | Palette::Hubble => LINE_NM,
@@ -374,13 +375,19 @@ impl EmissionParams {
     }
 
     /// The wavelengths, in nm, the rendered channels hold: the palette's
-    /// ([`Palette::channel_nm`]), or the display primaries' for custom colours, which are
-    /// colours rather than lines.
+    /// ([`Palette::channel_nm`]); with custom colours, in each channel the line of the element
+    /// that colour gives the most of it (hydrogen where none does: the channel stays dark).
     pub fn channel_nm(&self) -> [f32; 3] {
-        match self.colours {
-            None => self.palette.channel_nm(),
-            Some(_) => super::extinction::DISPLAY_NM,
-        }
+        let Some(colours) = self.colours else { return self.palette.channel_nm() };
+        use super::extinction::LINE_NM;
+        // Hydrogen, oxygen and sulfur, in the colours' order.
+        let lines = [LINE_NM[1], LINE_NM[2], LINE_NM[0]];
+        std::array::from_fn(|c| {
+            let (element, _) = colours.iter().enumerate().fold((0, 0.0f32), |best, (e, colour)| {
+                if colour[c] > best.1 { (e, colour[c]) } else { best }
+            });
+            lines[element]
+        })
     }
 
     /// How the rendered channels become colour where that happens per pixel (the natural and

@@ -25,6 +25,7 @@ use crate::params::{Camera, EmissionParams, Framing, GasParams, Preset, RenderPa
 use crate::render::Image;
 use crate::render::fast::{self, Canvas, RenderVolume};
 use crate::render::framing;
+use crate::render::fronts::stored_depth_cap;
 use crate::render::light::{CpuLight, Light};
 use crate::render::sky::SkyGlow;
 use crate::skybox::{self, Apron, FaceFrame};
@@ -239,35 +240,35 @@ impl Nebula {
         let (emission, fronts) = match &params {
             None => (density, None),
             Some(params) if params.sculpt > 0.0 && params.model != crate::params::Model::Physical => {
-                // The depths on the device through the gas as generated; the gas shaped by them
-                // on the CPU (`bake::sculpt`) and its light there, both sent back.
+                // The gas shaped on the CPU (`bake::sculpt::shape`), its depths taken there too:
+                // globules are chosen by thresholds on the depths and their rims cross the bands
+                // within a voxel, where the device's rounding and the CPU's would part the two
+                // paths' pictures. The gas's light and depths are sent back.
                 let mut gas =
                     crate::grid::Density(timed(progress, "download", || device.download(&density))?);
-                // The gas on the device as it stands, for the next depths to be taken through.
-                let mut on_device = Some(density);
-                let mut depths = None;
+                drop(density);
+                let bands = crate::bake::Bands::of(params);
+                let cap = stored_depth_cap(&bands);
                 let x = crate::bake::sculpt::shape(
                     &mut gas,
                     params,
-                    |gas| {
-                        let volume = match on_device.take() {
-                            Some(volume) => volume,
-                            None => device.upload(&gas.0)?,
-                        };
-                        let (_, kept) = device.bake_keeping_depths(&volume, params)?;
-                        let x = device.download(&kept)?.voxels().iter().map(|v| v[0]).collect();
-                        depths = Some(kept);
-                        Ok(x)
-                    },
+                    |gas| crate::bake::depths(gas, params, progress),
+                    cap,
                     progress,
                 )?;
-                let depths = depths.expect("shape takes the depths at least once");
-                let bands = crate::bake::Bands::of(params);
                 let light = timed(progress, "bake", || crate::bake::emission_at_depths(&gas, &x, params))?;
                 let emission = timed(progress, "upload", || device.upload(&light.0))?;
-                let sculpted =
-                    fronts.then(|| timed(progress, "upload", || device.upload(&gas.0))).transpose()?;
-                (emission, sculpted.map(|gas| (gas, depths, bands)))
+                drop(light);
+                let sculpted = if fronts {
+                    // The depths capped as the device keeps those it bakes.
+                    let voxels = x.iter().map(|&d| [d.min(cap), 0.0, 0.0, 0.0]).collect();
+                    let kept = crate::grid::Volume::from_voxels(gas.0.size(), voxels)?;
+                    let depths = timed(progress, "upload", || device.upload(&kept))?;
+                    Some((timed(progress, "upload", || device.upload(&gas.0))?, depths, bands))
+                } else {
+                    None
+                };
+                (emission, sculpted)
             }
             Some(params) if fronts => {
                 let (emission, depths) =
@@ -499,6 +500,7 @@ mod tests {
             &mut density,
             &params,
             |gas| crate::bake::depths(gas, &params, &Silent),
+            stored_depth_cap(&crate::bake::Bands::of(&params)),
             &Silent,
         )
         .unwrap();

@@ -323,6 +323,7 @@ impl Source {
                 Arc::make_mut(&mut density),
                 &params,
                 |gas| crate::bake::depths(gas, &params, progress),
+                crate::render::fronts::stored_depth_cap(&crate::bake::Bands::of(&params)),
                 progress,
             )?;
             let bands = crate::bake::Bands::of(&params);
