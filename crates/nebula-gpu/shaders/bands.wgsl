@@ -5,7 +5,7 @@
 // (a, b) of sharpness `k`, `1 - |u|^k` for a < x < b, else 0, rounded as the CPU rounds it: `u`
 // is `(x - centre) * 2 / width`, a sharpness of 2 is `u * u`, and a whole one is
 // `nebula::params::emission::whole_power`'s product of squarings. The CPU's fast caster evaluates
-// the same bands as `nebula::render::fronts::SampledBands::strengths`, equal to rounding.
+// the same bands in `nebula::render::fronts::SampledBands::light_with`, equal to rounding.
 fn band_strength(a: f32, b: f32, k: f32, x: f32) -> f32 {
     if !(x > a && x < b) {
         return 0.0;

@@ -80,14 +80,12 @@ pub fn ionized_layer(bands: &Bands) -> (f32, f32) {
 /// [`ionized_share`] for the layer from `start` to `end`.
 #[inline]
 pub fn ionized_share_across(x: f32, start: f32, end: f32) -> f32 {
-    if !(x > start) {
-        return 1.0;
-    }
-    if !(x < end) || end <= start {
-        return 0.0;
-    }
+    // Worked out in every case and chosen after, without branches: the vector caster runs this
+    // on a batch's samples in lanes.
     let t = (end - x) / (end - start);
-    t * t * (3.0 - 2.0 * t)
+    let smooth = t * t * (3.0 - 2.0 * t);
+    let share = if !(x < end) || end <= start { 0.0 } else { smooth };
+    if x > start { share } else { 1.0 }
 }
 
 /// Sculpts `density` by the depths toward its stars (`bake::depths`, one per voxel in storage

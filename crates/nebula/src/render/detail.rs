@@ -42,6 +42,13 @@ const SEED: u64 = 0x6e65_6275_6c61_0001;
 #[derive(Debug)]
 pub struct DetailField {
     texels: Vec<f32>,
+    /// The texels in 16 bits: texel i's code in the low half of `pairs[i]`, the code of its
+    /// neighbour along x (wrapping) in the high half, so that one 32-bit read fetches both of a
+    /// sample's x corners. Each texel is `decode(code)` exactly ([`DetailField::decode`]).
+    pairs: Vec<u32>,
+    /// The codes' scale: value = lowest + code * step.
+    lowest: f32,
+    step: f32,
     /// The texels' values in [`LEVELS`] bins of equal width: each bin's mean value and its share
     /// of the texels, so that E[exp(a d)] costs a thousand `exp`s rather than a quarter million
     /// (the viewer asks for it every frame).
@@ -90,8 +97,35 @@ impl DetailField {
         for v in &mut raw {
             *v = (*v - mean) / deviation;
         }
-        let levels = histogram(&raw);
-        DetailField { texels: raw, levels }
+        // Stored in 16 bits (steps of about 1e-4 of a unit deviation: exp(a d) moves by 7e-4 a
+        // step at a = 6), and every caster reads the decoded values.
+        let (lowest, highest) = raw.iter().fold((f32::MAX, f32::MIN), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+        let step = (highest - lowest) / f32::from(u16::MAX);
+        let codes: Vec<u16> = raw
+            .iter()
+            .map(|&v| ((v - lowest) / step).round().clamp(0.0, f32::from(u16::MAX)) as u16)
+            .collect();
+        let texels: Vec<f32> = codes.iter().map(|&q| Self::decode(lowest, step, q)).collect();
+        let pairs = (0..codes.len())
+            .map(|i| {
+                let next = (i & !(n - 1)) | ((i + 1) & (n - 1));
+                u32::from(codes[i]) | (u32::from(codes[next]) << 16)
+            })
+            .collect();
+        let levels = histogram(&texels);
+        DetailField { texels, pairs, lowest, step, levels }
+    }
+
+    /// A texel's value from its 16-bit code: the one formula every caster decodes with.
+    #[inline(always)]
+    pub fn decode(lowest: f32, step: f32, code: u16) -> f32 {
+        lowest + f32::from(code) * step
+    }
+
+    /// The texels' 16-bit codes, in pairs along x ([`DetailField::decode`] gives their values),
+    /// and the codes' lowest value and step.
+    pub fn pairs(&self) -> (&[u32], f32, f32) {
+        (&self.pairs, self.lowest, self.step)
     }
 
     /// The texels, x fastest (uploaded as they are by the GPU renderer).
@@ -127,6 +161,32 @@ impl DetailField {
         lerp(lerp(r00, r01, fy), lerp(r10, r11, fy), fx)
     }
 }
+
+/// e^x to within 3e-7 relative, for x in [-87, 88] (clamped there), by arithmetic alone: the
+/// same operations whether a caster runs it on one sample or on a batch of them in vector lanes,
+/// so the vector caster gives the scalar caster's bits (libm's `expf` is a call, which keeps a
+/// loop over lanes from vectorising). x = n ln 2 + r with |r| <= ln 2 / 2 (Cody and Waite 1980,
+/// "Software Manual for the Elementary Functions": ln 2 split in two so that n ln 2 is exact);
+/// e^r by its Taylor series to degree 6, whose remainder is under r^7 / 7! = 1.2e-7; 2^n put into
+/// the exponent's bits.
+#[inline(always)]
+pub fn exp_in_lanes(x: f32) -> f32 {
+    let x = x.clamp(EXP_LOWEST, EXP_HIGHEST);
+    let n = (x * std::f32::consts::LOG2_E + 0.5).floor();
+    let r = (x - n * LN2_HI) - n * LN2_LO;
+    let p = EXP_SERIES[1..].iter().fold(EXP_SERIES[0], |p, &c| c + r * p);
+    // n is in [-126, 127] after the clamp: a normal power of two.
+    p * f32::from_bits(((n as i32 + 127) as u32) << 23)
+}
+
+/// [`exp_in_lanes`]'s clamp.
+pub(crate) const EXP_LOWEST: f32 = -87.0;
+pub(crate) const EXP_HIGHEST: f32 = 88.0;
+/// ln 2's leading bits (exact times any n up to 2^8) and the rest.
+pub(crate) const LN2_HI: f32 = f32::from_bits(0x3f31_8000); // 0.693359375
+pub(crate) const LN2_LO: f32 = -2.121_944_4e-4;
+/// e^r's Taylor coefficients from degree 6 down, for Horner's rule.
+pub(crate) const EXP_SERIES: [f32; 7] = [1.0 / 720.0, 1.0 / 120.0, 1.0 / 24.0, 1.0 / 6.0, 0.5, 1.0, 1.0];
 
 fn histogram(values: &[f32]) -> Vec<(f64, f64)> {
     let (lo, hi) = values.iter().fold((f32::MAX, f32::MIN), |(lo, hi), &v| (lo.min(v), hi.max(v)));
@@ -201,7 +261,7 @@ impl Modulation {
     /// The light and opacity factors of the detail value `d` (a [`DetailField::sample`]).
     #[inline]
     pub fn factors_of(&self, d: f32) -> (f32, f32) {
-        let u = (self.amount * d).exp();
+        let u = exp_in_lanes(self.amount * d);
         (u * self.light_norm, u * u * self.opacity_norm)
     }
 
@@ -215,6 +275,35 @@ impl Modulation {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn exp_in_lanes_is_exp_to_a_few_ulps() {
+        let mut worst = 0.0f64;
+        for i in -87_000..=88_000 {
+            // Within the clamp (88 000 * 1e-3 is 88.00001 in f32).
+            let x = (i as f32 * 1e-3).clamp(EXP_LOWEST, EXP_HIGHEST);
+            let exact = f64::from(x).exp();
+            worst = worst.max(((f64::from(exp_in_lanes(x)) - exact) / exact).abs());
+        }
+        assert!(worst < 3e-7, "worst relative error {worst}");
+        assert_eq!(exp_in_lanes(0.0), 1.0);
+        // Clamped, not infinite or zero, far out.
+        assert!(exp_in_lanes(1e6).is_finite() && exp_in_lanes(-1e6) > 0.0);
+    }
+
+    #[test]
+    fn the_pairs_hold_each_texel_and_its_neighbour_along_x() {
+        let field = DetailField::shared();
+        let (pairs, lowest, step) = field.pairs();
+        let texels = field.texels();
+        assert_eq!(pairs.len(), texels.len());
+        for (i, &pair) in pairs.iter().enumerate() {
+            let (x, row) = (i % TEXELS, i - i % TEXELS);
+            let next = row + (x + 1) % TEXELS;
+            assert_eq!(DetailField::decode(lowest, step, pair as u16), texels[i]);
+            assert_eq!(DetailField::decode(lowest, step, (pair >> 16) as u16), texels[next]);
+        }
+    }
 
     #[test]
     fn the_texture_has_zero_mean_unit_variance_and_ridges() {

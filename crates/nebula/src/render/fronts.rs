@@ -17,7 +17,7 @@
 //! push the front back and voids let it through: the rims take the detail's shape, at its scale.
 //! The shift is bounded by [`MAX_SHIFT`], so depths beyond the bands need not be stored exactly.
 
-use glam::{Mat3, Vec3, Vec4};
+use glam::Mat3;
 
 pub use crate::bake::Bands;
 use crate::bake::opacity::H;
@@ -33,6 +33,9 @@ pub const FRONT_LENGTH: f32 = 2.0 * 2.0 / 384.0;
 /// structure is sharp where it meets the neutral gas. The fronts and the neutral gas take all of
 /// it.
 pub const DETAIL_INTERIOR: f32 = 0.3;
+
+/// The share of the detail that the fronts take beyond the interior's.
+pub(crate) const DETAIL_EXTRA: f32 = 1.0 - DETAIL_INTERIOR;
 
 /// The largest shift of the depth, either way: about a quarter of the default hydrogen band's width.
 pub const MAX_SHIFT: f32 = 0.15;
@@ -50,43 +53,39 @@ pub fn depth_cap(bands: &Bands) -> f32 {
     last + MAX_SHIFT + 0.05
 }
 
-/// The bands prepared for evaluation at every sample, the three elements at once in the lanes of
-/// a vector: each ramp's ends, centre and inverse half-width (so a sample costs no division), and
-/// the sharpness as a count of squarings where it is a power of two (the default's 8 is three).
-/// Agrees with `Ramp::strength_with` to rounding.
+/// The bands prepared for evaluation at every sample: each element's ramp's ends, centre and
+/// inverse half-width (so a sample costs no division), and the sharpness as a count of squarings
+/// where it is a power of two (the default's 8 is three). Agrees with `Ramp::strength_with` to
+/// rounding.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SampledBands {
-    /// Per lane (hydrogen, oxygen, sulfur, unused): where each band starts and ends.
-    start: Vec4,
-    end: Vec4,
-    centre: Vec4,
-    inverse_half_width: Vec4,
-    sharpness: f32,
+    /// Per element (hydrogen, oxygen, sulfur): where each band starts and ends.
+    pub(crate) start: [f32; 3],
+    pub(crate) end: [f32; 3],
+    pub(crate) centre: [f32; 3],
+    pub(crate) inverse_half_width: [f32; 3],
+    pub(crate) sharpness: f32,
     /// log2 of the sharpness where it is a whole power of two up to 32.
-    squarings: Option<u32>,
+    pub(crate) squarings: Option<u32>,
     /// Columns: the colours of hydrogen, oxygen and sulfur.
-    colours: Mat3,
+    pub(crate) colours: Mat3,
     /// [`depth_cap`]: at or past it nothing glows, shifted or not.
-    cap: f32,
+    pub(crate) cap: f32,
     /// The partly ionized layer (`bake::sculpt::ionized_layer`): where the detail rises from
     /// its interior weight to full.
-    layer: (f32, f32),
+    pub(crate) layer: (f32, f32),
 }
 
 impl SampledBands {
     pub fn new(bands: &Bands) -> Self {
         let k = bands.sharpness;
         let whole = (1.0..=32.0).contains(&k) && k.fract() == 0.0 && (k as u32).is_power_of_two();
-        let lanes = |f: fn(&crate::params::Ramp) -> f32| {
-            let [h, o, s] = bands.ramps.each_ref().map(f);
-            Vec4::new(h, o, s, 0.0)
-        };
+        let each = |f: fn(&crate::params::Ramp) -> f32| bands.ramps.each_ref().map(f);
         SampledBands {
-            // The unused lane's band is empty: it never glows.
-            start: lanes(|r| r.a),
-            end: lanes(|r| r.b),
-            centre: lanes(|r| r.a + (r.b - r.a) * 0.5),
-            inverse_half_width: lanes(|r| 2.0 / (r.b - r.a)),
+            start: each(|r| r.a),
+            end: each(|r| r.b),
+            centre: each(|r| r.a + (r.b - r.a) * 0.5),
+            inverse_half_width: each(|r| 2.0 / (r.b - r.a)),
             sharpness: k,
             squarings: whole.then(|| (k as u32).ilog2()),
             colours: Mat3::from_cols(bands.colours[0], bands.colours[1], bands.colours[2]),
@@ -95,24 +94,13 @@ impl SampledBands {
         }
     }
 
-    /// The three bands' strengths at depth `x`: `1 - |u|^k`, as `Ramp::strength_with`.
+    /// `u^k` for the bands' sharpness k, by squarings where k is a power of two.
     #[inline(always)]
-    fn strengths(&self, x: f32) -> Vec4 {
-        let x = Vec4::splat(x);
-        let u = ((x - self.centre) * self.inverse_half_width).abs();
-        let power = match self.squarings {
-            Some(0) => u,
-            Some(1) => u * u,
-            Some(2) => (u * u) * (u * u),
-            Some(3) => {
-                let u4 = (u * u) * (u * u);
-                u4 * u4
-            }
+    pub(crate) fn power(&self, u: f32) -> f32 {
+        match self.squarings {
             Some(count) => (0..count).fold(u, |p, _| p * p),
             None => u.powf(self.sharpness),
-        };
-        let inside = x.cmpgt(self.start) & x.cmplt(self.end);
-        Vec4::select(inside, Vec4::ONE - power, Vec4::ZERO)
+        }
     }
 
     /// How much of the detail a sample at depth `x` takes: [`DETAIL_INTERIOR`] where the gas is
@@ -120,14 +108,53 @@ impl SampledBands {
     #[inline(always)]
     pub fn detail_weight(&self, x: f32) -> f32 {
         let ionized = crate::bake::sculpt::ionized_share_across(x, self.layer.0, self.layer.1);
-        1.0 - (1.0 - DETAIL_INTERIOR) * ionized
+        1.0 - DETAIL_EXTRA * ionized
     }
 
     /// The light of density `rho` at depth `x`: `bake::Bands::light` to rounding.
     #[inline(always)]
     pub fn light(&self, rho: [f32; 4], x: f32) -> [f32; 3] {
-        let elements = Vec3::new(rho[channel::HYDROGEN], rho[channel::OXYGEN], rho[channel::SULFUR]);
-        (self.colours * (self.strengths(x).truncate() * elements)).to_array()
+        self.light_with(|u| self.power(u), rho, x)
+    }
+
+    /// [`SampledBands::light`] with `power` as [`SampledBands::power`]: each element's band
+    /// strength `1 - |u|^k` (0 outside the band) times its density, through the colours.
+    #[inline(always)]
+    fn light_with(&self, power: impl Fn(f32) -> f32, rho: [f32; 4], x: f32) -> [f32; 3] {
+        let elements = [rho[channel::HYDROGEN], rho[channel::OXYGEN], rho[channel::SULFUR]];
+        let lit: [f32; 3] = std::array::from_fn(|e| {
+            let u = ((x - self.centre[e]) * self.inverse_half_width[e]).abs();
+            let inside = x > self.start[e] && x < self.end[e];
+            let strength = if inside { 1.0 - power(u) } else { 0.0 };
+            strength * elements[e]
+        });
+        let c = &self.colours;
+        // Summed as glam's `Mat3 * Vec3`: column by column, in order.
+        std::array::from_fn(|k| c.x_axis[k] * lit[0] + c.y_axis[k] * lit[1] + c.z_axis[k] * lit[2])
+    }
+
+    /// One sample of [`shade`], the detail's factors given (1 and 1 without detail, which shift
+    /// and scale nothing, exactly). Every value is worked out and the results chosen after, as
+    /// vector lanes do it (`fast::x86::shade_lanes`).
+    #[inline(always)]
+    fn shade_one(
+        &self,
+        power: impl Fn(f32) -> f32,
+        rho: [f32; 4],
+        x: f32,
+        (light_factor, opacity_factor): (f32, f32),
+        length: f32,
+    ) -> [f32; 4] {
+        // Toward no modulation in the ionized interior; the mean of each factor stays 1.
+        let w = self.detail_weight(x);
+        let (light, opacity) = (1.0 + w * (light_factor - 1.0), 1.0 + w * (opacity_factor - 1.0));
+        let [r, g, b] = self.light_with(power, rho, x + depth_shift(rho, opacity, length));
+        // Behind the fronts nothing glows, shifted or not (the light is 0 there already), and
+        // the gas takes all of the detail.
+        let past = x >= self.cap;
+        let light = if past { 0.0 } else { light };
+        let opacity = if past { opacity_factor } else { opacity };
+        [r * light, g * light, b * light, rho[channel::NEUTRAL] * opacity]
     }
 }
 
@@ -140,15 +167,22 @@ pub fn depth_shift(rho: [f32; 4], opacity_factor: f32, length: f32) -> f32 {
 
 /// `bake::opacity::kappa` with its divisions turned into multiplications (equal to rounding).
 #[inline(always)]
-fn kappa_fast(rho: [f32; 4]) -> f32 {
-    const ELEMENTS: f32 = 1.0 / (1000.0 * H);
-    const NEUTRAL: f32 = 1.0 / (10.0 * H);
-    (rho[0] + rho[1] + rho[2]) * ELEMENTS + rho[3] * NEUTRAL
+pub(crate) fn kappa_fast(rho: [f32; 4]) -> f32 {
+    let (per_element, per_neutral) = kappa_fast_constants();
+    (rho[0] + rho[1] + rho[2]) * per_element + rho[3] * per_neutral
+}
+
+/// [`kappa_fast`]'s factors: per unit of the elements' density, and of the neutral density.
+#[inline(always)]
+pub(crate) const fn kappa_fast_constants() -> (f32, f32) {
+    (1.0 / (1000.0 * H), 1.0 / (10.0 * H))
 }
 
 /// One sample's light and opacity: density `rho`, depth `x`, the detail's `(light, opacity)`
-/// factors if any, and the correlation length. Without detail it is `bake::emit`, to rounding. Every CPU caster calls this; `render.wgsl`'s
-/// `front_sample` is its GPU twin.
+/// factors if any, and the correlation length. Without detail it is `bake::emit`, to rounding.
+/// Every CPU caster calls this, or (the fast caster's vector levels) its lane-for-lane twin
+/// `fast::x86::shade_lanes`, which gives the same bits; `render.wgsl`'s `front_sample` is its
+/// GPU twin.
 #[inline(always)]
 pub fn shade(
     bands: &SampledBands,
@@ -157,24 +191,7 @@ pub fn shade(
     detail: Option<(f32, f32)>,
     length: f32,
 ) -> [f32; 4] {
-    // Behind the fronts there is no light to work out: the same zeros, sooner.
-    if x >= bands.cap {
-        let opacity = detail.map_or(1.0, |(_, opacity)| opacity);
-        return [0.0, 0.0, 0.0, rho[channel::NEUTRAL] * opacity];
-    }
-    match detail {
-        None => {
-            let [r, g, b] = bands.light(rho, x);
-            [r, g, b, rho[channel::NEUTRAL]]
-        }
-        Some((light, opacity)) => {
-            // Toward no modulation in the ionized interior; the mean of each factor stays 1.
-            let w = bands.detail_weight(x);
-            let (light, opacity) = (1.0 + w * (light - 1.0), 1.0 + w * (opacity - 1.0));
-            let [r, g, b] = bands.light(rho, x + depth_shift(rho, opacity, length));
-            [r * light, g * light, b * light, rho[channel::NEUTRAL] * opacity]
-        }
-    }
+    bands.shade_one(|u| bands.power(u), rho, x, detail.unwrap_or((1.0, 1.0)), length)
 }
 
 #[cfg(test)]

@@ -67,14 +67,15 @@ struct Addresses {
 }
 
 /// `DetailField::sample` of the batch's samples at grid positions `p`, lane by lane with the same
-/// operations: q = (p + 1/2) texels per voxel, the corners wrapped, blended along z, y, x. The
-/// eight corners are gathered.
+/// operations: q = (p + 1/2) texels per voxel, the corners wrapped, blended along z, y, x. Each
+/// gather fetches a corner and its neighbour along x (`DetailField::pairs`), decoded as the
+/// scalar texels are.
 #[inline]
 #[target_feature(enable = "avx2")]
 fn detail_lanes(p: &[[f32; BATCH]; 3], texels_per_voxel: f32) -> [f32; BATCH] {
     use crate::render::detail::{DetailField, TEXELS, WRAP_FLOOR};
-    let texels = DetailField::shared().texels();
-    assert_eq!(texels.len(), TEXELS.pow(3), "the texture holds TEXELS^3 texels");
+    let (pairs, lowest, step) = DetailField::shared().pairs();
+    assert_eq!(pairs.len(), TEXELS.pow(3), "the texture holds TEXELS^3 texels");
     let mask = _mm256_set1_epi32(TEXELS as i32 - 1);
     let mut corner = [[_mm256_setzero_si256(); 2]; 3];
     let mut fraction = [_mm256_setzero_ps(); 3];
@@ -91,21 +92,28 @@ fn detail_lanes(p: &[[f32; BATCH]; 3], texels_per_voxel: f32) -> [f32; BATCH] {
         let c0 = _mm256_and_si256(floor, mask);
         corner[a] = [c0, _mm256_and_si256(_mm256_add_epi32(c0, _mm256_set1_epi32(1)), mask)];
     }
-    let at = |x: usize, y: usize, z: usize| {
+    let (lowest, step) = (_mm256_set1_ps(lowest), _mm256_set1_ps(step));
+    // `DetailField::decode`, lane by lane.
+    let decode = |codes: __m256i| _mm256_add_ps(lowest, _mm256_mul_ps(_mm256_cvtepi32_ps(codes), step));
+    // The corners (x0, y, z) and (x1, y, z).
+    let at = |y: usize, z: usize| {
         let index = _mm256_add_epi32(
-            corner[0][x],
+            corner[0][0],
             _mm256_add_epi32(_mm256_slli_epi32::<6>(corner[1][y]), _mm256_slli_epi32::<12>(corner[2][z])),
         );
         // SAFETY: every index is x + 64 (y + 64 z) with x, y and z masked to 0..64, inside the
-        // TEXELS^3 texels (asserted above).
-        unsafe { _mm256_i32gather_ps::<4>(texels.as_ptr(), index) }
+        // TEXELS^3 pairs (asserted above).
+        let pair = unsafe { _mm256_i32gather_epi32::<4>(pairs.as_ptr().cast(), index) };
+        (decode(_mm256_and_si256(pair, _mm256_set1_epi32(0xffff))), decode(_mm256_srli_epi32::<16>(pair)))
     };
     let lerp = |a: __m256, b: __m256, f: __m256| _mm256_add_ps(a, _mm256_mul_ps(f, _mm256_sub_ps(b, a)));
     let [fx, fy, fz] = fraction;
-    let r00 = lerp(at(0, 0, 0), at(0, 0, 1), fz);
-    let r10 = lerp(at(1, 0, 0), at(1, 0, 1), fz);
-    let r01 = lerp(at(0, 1, 0), at(0, 1, 1), fz);
-    let r11 = lerp(at(1, 1, 0), at(1, 1, 1), fz);
+    let ((a0, a1), (b0, b1)) = (at(0, 0), at(0, 1));
+    let ((c0, c1), (d0, d1)) = (at(1, 0), at(1, 1));
+    let r00 = lerp(a0, b0, fz);
+    let r10 = lerp(a1, b1, fz);
+    let r01 = lerp(c0, d0, fz);
+    let r11 = lerp(c1, d1, fz);
     let d = lerp(lerp(r00, r01, fy), lerp(r10, r11, fy), fx);
     let mut out = [0.0f32; BATCH];
     // SAFETY: the store writes BATCH lanes into an array of BATCH.
@@ -173,7 +181,158 @@ fn depth_sse(depths: &[u16], volume: &RenderVolume, base: usize, f: __m128) -> f
     }
 }
 
-/// Samples fetched ahead of the blend, in a batch.
+/// `detail::exp_in_lanes` in lanes: the same operations, in the same order.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn exp_lanes(x: __m256) -> __m256 {
+    use crate::render::detail::{EXP_HIGHEST, EXP_LOWEST, EXP_SERIES, LN2_HI, LN2_LO};
+    // `f32::clamp` as max then min: the same for every value but NaN, which detail never is.
+    let x = _mm256_min_ps(_mm256_max_ps(x, _mm256_set1_ps(EXP_LOWEST)), _mm256_set1_ps(EXP_HIGHEST));
+    let n = _mm256_floor_ps(_mm256_add_ps(
+        _mm256_mul_ps(x, _mm256_set1_ps(std::f32::consts::LOG2_E)),
+        _mm256_set1_ps(0.5),
+    ));
+    let r = _mm256_sub_ps(
+        _mm256_sub_ps(x, _mm256_mul_ps(n, _mm256_set1_ps(LN2_HI))),
+        _mm256_mul_ps(n, _mm256_set1_ps(LN2_LO)),
+    );
+    let p = EXP_SERIES[1..]
+        .iter()
+        .fold(_mm256_set1_ps(EXP_SERIES[0]), |p, &c| _mm256_add_ps(_mm256_set1_ps(c), _mm256_mul_ps(r, p)));
+    // n is whole and in [-126, 127]: truncation is exact.
+    let exponent = _mm256_slli_epi32::<23>(_mm256_add_epi32(_mm256_cvttps_epi32(n), _mm256_set1_epi32(127)));
+    _mm256_mul_ps(p, _mm256_castsi256_ps(exponent))
+}
+
+/// `a` where `mask` is set, else `b`.
+#[inline(always)]
+fn select(mask: __m256, a: __m256, b: __m256) -> __m256 {
+    // SAFETY: AVX is part of every level this is compiled for.
+    unsafe { _mm256_blendv_ps(b, a, mask) }
+}
+
+/// `March::shade` of a batch's samples, one a lane: the fetched values `raw` (by channel, then
+/// lane), their depths (read with fronts, in quantised units) and detail values (read with
+/// detail). Lane for lane the operations of `Modulation::factors_of` and `fronts::shade`, in the
+/// same order, so each lane is `March::shade`'s result bit for bit; a sharpness that is not a
+/// power of two (`powf`) is shaded sample by sample.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn shade_lanes(
+    march: &March,
+    raw: &[[f32; BATCH]; 4],
+    depths: &[f32; BATCH],
+    detail: &[f32; BATCH],
+) -> [[f32; BATCH]; 4] {
+    use crate::render::fronts::{DETAIL_EXTRA, MAX_SHIFT, kappa_fast_constants};
+    let load = |a: &[f32; BATCH]| {
+        // SAFETY: the load reads BATCH (eight) lanes of an array of BATCH.
+        unsafe { _mm256_loadu_ps(a.as_ptr()) }
+    };
+    let splat = |v: f32| _mm256_set1_ps(v);
+    let one = splat(1.0);
+    // Factors of 1 without detail: they scale and shift nothing, exactly.
+    let (light_factor, opacity_factor) = match march.detail {
+        Some((m, _)) => {
+            let u = exp_lanes(_mm256_mul_ps(splat(m.amount), load(detail)));
+            (_mm256_mul_ps(u, splat(m.light_norm)), _mm256_mul_ps(_mm256_mul_ps(u, u), splat(m.opacity_norm)))
+        }
+        None => (one, one),
+    };
+    let v = raw.each_ref().map(load);
+    let mut out = [[0.0f32; BATCH]; 4];
+    let store = |out: &mut [[f32; BATCH]; 4], lanes: [__m256; 4]| {
+        for (channel, lane) in out.iter_mut().zip(lanes) {
+            // SAFETY: the store writes BATCH lanes into an array of BATCH.
+            unsafe { _mm256_storeu_ps(channel.as_mut_ptr(), lane) };
+        }
+    };
+    let Some(fronts) = &march.volume.fronts else {
+        let light = [0, 1, 2].map(|c| _mm256_mul_ps(v[c], light_factor));
+        store(&mut out, [light[0], light[1], light[2], _mm256_mul_ps(v[3], opacity_factor)]);
+        return out;
+    };
+    let bands = &fronts.bands;
+    let Some(squarings) = bands.squarings else {
+        // `powf` has no lane form here: sample by sample, through `March::shade_with`.
+        let mut factors = [[0.0f32; BATCH]; 2];
+        // SAFETY: each store writes BATCH lanes into an array of BATCH.
+        unsafe {
+            _mm256_storeu_ps(factors[0].as_mut_ptr(), light_factor);
+            _mm256_storeu_ps(factors[1].as_mut_ptr(), opacity_factor);
+        }
+        for i in 0..BATCH {
+            let shaded =
+                march.shade_with(raw.map(|c| c[i]), |_| depths[i], Some((factors[0][i], factors[1][i])));
+            for (channel, value) in out.iter_mut().zip(shaded) {
+                channel[i] = value;
+            }
+        }
+        return out;
+    };
+    let scale = march.volume.scale;
+    let rho: [__m256; 4] = std::array::from_fn(|c| _mm256_mul_ps(v[c], splat(scale[c])));
+    let x = _mm256_mul_ps(load(depths), splat(fronts.depth_scale));
+    // `detail_weight`: the ionized share across the layer, then the weight.
+    let (start, end) = bands.layer;
+    let t = _mm256_div_ps(_mm256_sub_ps(splat(end), x), splat(end - start));
+    let smooth = _mm256_mul_ps(_mm256_mul_ps(t, t), _mm256_sub_ps(splat(3.0), _mm256_mul_ps(splat(2.0), t)));
+    let within = if end <= start { _mm256_setzero_ps() } else { _mm256_cmp_ps::<_CMP_LT_OQ>(x, splat(end)) };
+    let share = select(within, smooth, _mm256_setzero_ps());
+    let ionized = select(_mm256_cmp_ps::<_CMP_GT_OQ>(x, splat(start)), share, one);
+    let w = _mm256_sub_ps(one, _mm256_mul_ps(splat(DETAIL_EXTRA), ionized));
+    let light = _mm256_add_ps(one, _mm256_mul_ps(w, _mm256_sub_ps(light_factor, one)));
+    let opacity = _mm256_add_ps(one, _mm256_mul_ps(w, _mm256_sub_ps(opacity_factor, one)));
+    // `depth_shift`, clamped as max then min.
+    let (per_element, per_neutral) = kappa_fast_constants();
+    let kappa = _mm256_add_ps(
+        _mm256_mul_ps(_mm256_add_ps(_mm256_add_ps(rho[0], rho[1]), rho[2]), splat(per_element)),
+        _mm256_mul_ps(rho[3], splat(per_neutral)),
+    );
+    let shift = _mm256_mul_ps(_mm256_mul_ps(splat(march.front_length), kappa), _mm256_sub_ps(opacity, one));
+    let shift = _mm256_min_ps(_mm256_max_ps(shift, splat(-MAX_SHIFT)), splat(MAX_SHIFT));
+    let shifted = _mm256_add_ps(x, shift);
+    // `light_with`: each element's band strength times its density.
+    let sign = splat(-0.0);
+    let lit: [__m256; 3] = std::array::from_fn(|e| {
+        let u = _mm256_andnot_ps(
+            sign,
+            _mm256_mul_ps(_mm256_sub_ps(shifted, splat(bands.centre[e])), splat(bands.inverse_half_width[e])),
+        );
+        let power = (0..squarings).fold(u, |p, _| _mm256_mul_ps(p, p));
+        let inside = _mm256_and_ps(
+            _mm256_cmp_ps::<_CMP_GT_OQ>(shifted, splat(bands.start[e])),
+            _mm256_cmp_ps::<_CMP_LT_OQ>(shifted, splat(bands.end[e])),
+        );
+        let strength = select(inside, _mm256_sub_ps(one, power), _mm256_setzero_ps());
+        _mm256_mul_ps(strength, rho[e])
+    });
+    let c = &bands.colours;
+    let colour: [__m256; 3] = std::array::from_fn(|k| {
+        _mm256_add_ps(
+            _mm256_add_ps(
+                _mm256_mul_ps(splat(c.x_axis[k]), lit[0]),
+                _mm256_mul_ps(splat(c.y_axis[k]), lit[1]),
+            ),
+            _mm256_mul_ps(splat(c.z_axis[k]), lit[2]),
+        )
+    });
+    let past = _mm256_cmp_ps::<_CMP_GE_OQ>(x, splat(bands.cap));
+    let light = select(past, _mm256_setzero_ps(), light);
+    let opacity = select(past, opacity_factor, opacity);
+    store(
+        &mut out,
+        [
+            _mm256_mul_ps(colour[0], light),
+            _mm256_mul_ps(colour[1], light),
+            _mm256_mul_ps(colour[2], light),
+            _mm256_mul_ps(rho[3], opacity),
+        ],
+    );
+    out
+}
+
+/// Samples fetched ahead of the blend, in a batch: shaded together, one a lane.
 const BATCH: usize = 8;
 
 /// One ray of a tile being marched: where its samples lie and what it has gathered so far.
@@ -253,6 +412,10 @@ fn advance<const SHADES: bool>(march: &March, ray: &mut TileRay) {
             _ => [0.0; BATCH],
         };
         let mut fetched = [_mm_setzero_ps(); BATCH];
+        // Where the look shades: the fetched values by channel, then lane, and their depths,
+        // shaded together once the batch is fetched.
+        let mut raw = [[0.0f32; BATCH]; 4];
+        let mut depths = [0.0f32; BATCH];
         let mut count = 0;
         let mut resume = None;
         let todo = (samples - k).min(BATCH as u32) as usize;
@@ -268,18 +431,26 @@ fn advance<const SHADES: bool>(march: &March, ray: &mut TileRay) {
             let f = [at.f[0][i], at.f[1][i], at.f[2][i]];
             let base = ix + sy * iy + sz * iz;
             // SAFETY: as above, the cell's coordinates are at most size - 2.
-            let mut v = trilinear_avx2(volume, base, f);
+            let v = trilinear_avx2(volume, base, f);
             if SHADES {
-                let mut raw = [0.0f32; 4];
-                _mm_storeu_ps(raw.as_mut_ptr(), v);
-                let f = _mm_setr_ps(f[0], f[1], f[2], 0.0);
-                let depth = |depths: &[u16]| depth_sse(depths, volume, base, f);
-                let factors = march.detail.map(|(m, _)| m.factors_of(detail[i]));
-                let shaded = march.shade_with(raw, depth, factors);
-                v = _mm_setr_ps(shaded[0], shaded[1], shaded[2], shaded[3]);
+                let mut lane = [0.0f32; 4];
+                _mm_storeu_ps(lane.as_mut_ptr(), v);
+                for (channel, value) in raw.iter_mut().zip(lane) {
+                    channel[i] = value;
+                }
+                if let Some(fronts) = &volume.fronts {
+                    depths[i] = depth_sse(&fronts.depths, volume, base, _mm_setr_ps(f[0], f[1], f[2], 0.0));
+                }
+            } else {
+                fetched[i] = v;
             }
-            fetched[count] = v;
             count += 1;
+        }
+        if SHADES {
+            let shaded = shade_lanes(march, &raw, &depths, &detail);
+            for (i, v) in fetched[..count].iter_mut().enumerate() {
+                *v = _mm_setr_ps(shaded[0][i], shaded[1][i], shaded[2][i], shaded[3][i]);
+            }
         }
         let colour_factor = _mm_setr_ps(march.colour[0], march.colour[1], march.colour[2], 0.0);
         let alpha = _mm_loadu_ps(march.alpha.as_ptr());
