@@ -14,9 +14,19 @@ impl SplitMix64 {
         SplitMix64(seed)
     }
 
+    /// The generator of `seed` after `draws` draws: its state moves by a fixed increment a
+    /// draw, so any part of a stream can be made on its own (and in parallel) with the same
+    /// numbers.
+    pub fn after(seed: u64, draws: u64) -> Self {
+        SplitMix64(seed.wrapping_add(draws.wrapping_mul(Self::INCREMENT)))
+    }
+
+    /// The state's increment a draw: 2^64 over the golden ratio (Steele, Lea and Flood 2014).
+    const INCREMENT: u64 = 0x9e37_79b9_7f4a_7c15;
+
     /// The next 64 random bits.
     pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        self.0 = self.0.wrapping_add(Self::INCREMENT);
         let mut z = self.0;
         z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
         z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);

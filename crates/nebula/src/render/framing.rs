@@ -42,6 +42,10 @@ pub fn fronts_extent(density: &Density, depths: &[f32], bands: &Bands) -> Option
     extent_of(volume, |(rho, x): ([f32; 4], f32)| bands.light(rho, x), |i| (volume.voxels()[i], depths[i]))
 }
 
+/// Volumes from this side on are framed from every other voxel along each axis: an eighth of
+/// the work, for a centre and a radius that differ by a small part of a voxel.
+pub const SPARSE_FROM: usize = 128;
+
 /// The extent of the light `light` gives each voxel's `value` (by storage index) in a volume
 /// of `volume`'s size; `None` also where the luminances (4 bytes a voxel) cannot be had, which
 /// leaves the camera as it is.
@@ -51,29 +55,35 @@ fn extent_of<T>(
     value: impl Fn(usize) -> T + Sync,
 ) -> Option<(Vec3, f32)> {
     let n = volume.size();
+    let stride = if n >= SPARSE_FROM { 2 } else { 1 };
+    // The voxels looked at: (x, y, z) = stride (a, b, c), m to a side.
+    let m = n.div_ceil(stride);
+    let voxel = |k: usize| (k % m * stride, k / m % m * stride, k / (m * m) * stride);
+    // The light is weighed where it is sampled, so the sparser grid takes the same centre.
+    let position = |(x, y, z): (usize, usize, usize)| volume.centre(x, y, z);
     // Worked out once, for the two passes below (the light of fronts costs three bands a voxel).
     let mut luminances = Vec::new();
-    if luminances.try_reserve_exact(n * n * n).is_err() {
+    if luminances.try_reserve_exact(m * m * m).is_err() {
         return None;
     }
-    (0..n * n * n)
+    (0..m * m * m)
         .into_par_iter()
-        .map(|i| {
-            let v = light(value(i));
+        .map(|k| {
+            let (x, y, z) = voxel(k);
+            let v = light(value(x + n * (y + n * z)));
             0.2126 * v[0] + 0.7152 * v[1] + 0.0722 * v[2]
         })
         .collect_into_vec(&mut luminances);
-    let luminance = |i: usize| luminances[i];
     // Per slice, in order: the weighted sum of positions, the weight, and the peak.
-    let slices: Vec<([f64; 4], f32)> = (0..n)
+    let slices: Vec<([f64; 4], f32)> = (0..m)
         .into_par_iter()
-        .map(|z| {
+        .map(|c| {
             let mut sum = [0.0f64; 4];
             let mut peak = 0.0f32;
-            for i in 0..n * n {
-                let l = luminance(z * n * n + i);
+            let first = c * m * m;
+            for (k, &l) in luminances[first..first + m * m].iter().enumerate().map(|(k, l)| (first + k, l)) {
                 if l > 0.0 {
-                    let p = volume.centre(i % n, i / n, z);
+                    let p = position(voxel(k));
                     let w = f64::from(l);
                     sum = [
                         sum[0] + w * f64::from(p.x),
@@ -98,14 +108,14 @@ fn extent_of<T>(
     // luminance (per slice, combined in order).
     const BINS: usize = 512;
     let reach = 2.0 * 3f32.sqrt();
-    let histogram = (0..n)
+    let histogram = (0..m)
         .into_par_iter()
-        .map(|z| {
+        .map(|c| {
             let mut h = vec![0.0f64; BINS];
-            for i in 0..n * n {
-                let l = luminance(z * n * n + i);
+            let first = c * m * m;
+            for (k, &l) in luminances[first..first + m * m].iter().enumerate().map(|(k, l)| (first + k, l)) {
                 if l > 0.0 {
-                    let d = (volume.centre(i % n, i / n, z) - centre).length();
+                    let d = (position(voxel(k)) - centre).length();
                     h[((d / reach * BINS as f32) as usize).min(BINS - 1)] += f64::from(l);
                 }
             }

@@ -16,6 +16,7 @@
 //! points.
 
 use glam::Vec3;
+use rayon::prelude::*;
 
 use super::camera::RayGenerator;
 use super::{Blend, Image};
@@ -162,10 +163,14 @@ pub struct FieldStar {
 /// from the count slope, temperatures log-uniform from 3,000 to 15,000 K weighted to the cool
 /// end as in the solar neighbourhood.
 pub fn star_field(seed: u64) -> Vec<FieldStar> {
-    let mut rng = SplitMix64::new(seed ^ 0x5354_4152_4649_454c); // "STARFIEL"
+    let seed = seed ^ 0x5354_4152_4649_454c; // "STARFIEL"
     let norm = 10f32.powf(COUNT_SLOPE * FAINTEST) - 1.0;
+    // Star i takes draws 5i to 5i + 4 of the stream: the same stars on any number of threads.
+    const DRAWS: u64 = 5;
     (0..FIELD_STARS)
-        .map(|_| {
+        .into_par_iter()
+        .map(|i| {
+            let mut rng = SplitMix64::after(seed, i as u64 * DRAWS);
             // Uniform on the sphere: z uniform in [-1, 1], azimuth uniform.
             let z = 2.0 * rng.next_f32() - 1.0;
             let phi = std::f32::consts::TAU * rng.next_f32();
@@ -322,7 +327,6 @@ pub fn splats(
     lines: &[[f32; 3]],
 ) -> Result<Vec<Splat>> {
     let rays = RayGenerator::new(camera, width.max(1), height.max(1))?;
-    let mut out = Vec::new();
     let extinction = channel_extinction(DISPLAY_NM);
     let scale = flux_scale(2.0 * rays.basis().2.length() / height.max(1) as f32);
     // Splats wholly outside the image are left out (a star's reach is at most MAX_REACH).
@@ -330,12 +334,15 @@ pub fn splats(
     let inside = |(x, y): (f32, f32)| {
         x > -margin && y > -margin && x < width as f32 + margin && y < height as f32 + margin
     };
-    for star in field {
-        if let Some(at) = project(&rays, star.direction, width, height).filter(|&at| inside(at)) {
+    // A million stars projected on every core, kept in the field's order.
+    let mut out: Vec<Splat> = field
+        .par_iter()
+        .filter_map(|star| {
+            let at = project(&rays, star.direction, width, height).filter(|&at| inside(at))?;
             let light = star.colour.map(|c| c * star.flux * scale);
-            out.push(Splat { at, light, reach: splat_reach(light, lines), behind: true });
-        }
-    }
+            Some(Splat { at, light, reach: splat_reach(light, lines), behind: true })
+        })
+        .collect();
     for &(star, t) in embedded {
         let direction = (star.position - camera.eye).normalize_or_zero();
         if let Some(at) = project(&rays, direction, width, height).filter(|&at| inside(at)) {
@@ -355,19 +362,31 @@ pub fn splats(
 pub fn draw_splats(image: &mut Image, splats: &[Splat], lines: &[[f32; 3]]) {
     let (width, height) = (i64::from(image.width), i64::from(image.height));
     let extinction = channel_extinction(DISPLAY_NM);
-    for s in splats {
-        let (cx, cy) = (s.at.0.floor() as i64, s.at.1.floor() as i64);
+    // The splats each row receives, in order: rows are then drawn on every core, each pixel
+    // still taking its splats in order, so the sums are the same whatever the thread count.
+    let mut by_row: Vec<Vec<u32>> = vec![Vec::new(); height.max(0) as usize];
+    for (k, s) in splats.iter().enumerate() {
+        let cy = s.at.1.floor() as i64;
         for j in (cy - s.reach).max(0)..=(cy + s.reach).min(height - 1) {
-            for i in (cx - s.reach).max(0)..=(cx + s.reach).min(width - 1) {
-                let pixel = &mut image.pixels[(j * width + i) as usize];
-                let dim = if s.behind { reddened(1.0 - pixel[3], extinction) } else { [1.0; 3] };
-                let w = psf(s.at, i, j, lines);
-                for c in 0..3 {
-                    pixel[c] += w * dim[c] * s.light[c];
-                }
-            }
+            by_row[j as usize].push(k as u32);
         }
     }
+    image.pixels.par_chunks_mut(image.width.max(1) as usize).zip(by_row).enumerate().for_each(
+        |(j, (row, received))| {
+            let j = j as i64;
+            for s in received.iter().map(|&k| &splats[k as usize]) {
+                let cx = s.at.0.floor() as i64;
+                for i in (cx - s.reach).max(0)..=(cx + s.reach).min(width - 1) {
+                    let pixel = &mut row[i as usize];
+                    let dim = if s.behind { reddened(1.0 - pixel[3], extinction) } else { [1.0; 3] };
+                    let w = psf(s.at, i, j, lines);
+                    for c in 0..3 {
+                        pixel[c] += w * dim[c] * s.light[c];
+                    }
+                }
+            }
+        },
+    );
 }
 
 /// Draws the background field behind the nebula: each star dimmed by the opacity of its pixel,
