@@ -204,8 +204,8 @@ pub struct FrameJob {
     pub camera: Camera,
     pub params: RenderParams,
     pub tone: ToneParams,
-    /// Whether the stars are drawn over the frame.
-    pub stars: bool,
+    /// The stars drawn over the frame, with these diffraction spikes; `None` for no stars.
+    pub stars: Option<nebula::params::Spikes>,
 }
 
 /// Stars to draw on the GPU: the background field and the embedded stars.
@@ -213,6 +213,9 @@ pub struct FrameJob {
 pub struct StarRequest {
     pub field: Arc<Vec<nebula::render::stars::FieldStar>>,
     pub embedded: Vec<nebula::render::stars::EmbeddedStar>,
+    /// The diffraction spikes, and their lines (`stars::spike_lines`).
+    pub spikes: nebula::params::Spikes,
+    pub lines: Vec<[f32; 3]>,
 }
 
 /// A finished CPU frame: 8-bit RGBA rows, and how long the ray casting took.

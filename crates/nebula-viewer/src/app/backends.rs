@@ -191,7 +191,7 @@ impl GpuEngine {
                             .map(|s| nebula_gpu::StarsToDraw {
                                 field: &s.field,
                                 embedded: &s.embedded,
-                                spikes: &[],
+                                spikes: &s.lines,
                             })
                             .as_ref(),
                         target,
@@ -241,7 +241,7 @@ impl CpuEngine {
         {
             // The nebula colours its channels and draws its stars itself.
             let FrameRequest { camera, params, tone, stars, .. } = request;
-            let stars = stars.is_some();
+            let stars = stars.map(|s| s.spikes);
             self.frames.request(FrameJob { nebula: Arc::clone(nebula), camera, params, tone, stars });
             self.pending = true;
             out.served = true;

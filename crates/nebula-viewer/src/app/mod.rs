@@ -43,7 +43,10 @@ impl Dirty {
             // Render-time fronts need a render volume of their own kind on the CPU.
             bake: old.emission != new.emission
                 || crate::scene::fronts_at_render_time(old) != crate::scene::fronts_at_render_time(new),
-            frame: old.camera != new.camera || old.render != new.render || old.tone != new.tone,
+            frame: old.camera != new.camera
+                || old.render != new.render
+                || old.tone != new.tone
+                || old.spikes != new.spikes,
         }
     }
 }
@@ -240,8 +243,11 @@ impl ViewerApp {
             self.star_field = Some((seed, Arc::new(nebula::render::stars::star_field(seed))));
         }
         let field = Arc::clone(&self.star_field.as_ref().expect("just made").1);
+        let spikes = self.applied.spikes;
         Some(StarRequest {
             field,
+            spikes,
+            lines: nebula::render::stars::spike_lines(spikes),
             embedded: nebula::render::stars::embedded_stars(
                 seed,
                 &self.applied.emission.stars.iter().map(|s| s.position).collect::<Vec<_>>(),
@@ -416,6 +422,10 @@ mod tests {
         let mut new = old.clone();
         new.emission.stars[0].position.y = 0.3;
         assert_eq!(Dirty::between(&old, &new), Dirty { bake: true, ..Dirty::default() });
+        // Spikes are drawn over the frame: nothing to bake.
+        let mut new = old.clone();
+        new.spikes = nebula::params::Spikes::Jwst;
+        assert_eq!(Dirty::between(&old, &new), Dirty { frame: true, ..Dirty::default() });
         let mut new = old.clone();
         new.gas.seed += 1;
         new.tone.exposure = 3.0;

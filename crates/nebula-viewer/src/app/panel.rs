@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use egui::{Color32, SliderClamping};
+use nebula::params::Spikes;
 use nebula::{Model, Palette, ToneMap};
 
 use super::ViewerApp;
@@ -210,6 +211,13 @@ impl ViewerApp {
             if ui.checkbox(&mut self.draw_stars, "").changed() {
                 self.dirty.frame = true;
             }
+            ui.end_row();
+            ui.label("spikes");
+            egui::ComboBox::from_id_salt("spikes").selected_text(s.spikes.name()).show_ui(ui, |ui| {
+                for kind in Spikes::ALL {
+                    ui.selectable_value(&mut s.spikes, kind, kind.name());
+                }
+            });
             ui.end_row();
             // The slice caster casts baked emission only: no detail, fronts or reddening at
             // render time.

@@ -386,16 +386,31 @@ impl Nebula {
         step: f32,
         progress: &dyn Progress,
     ) -> Result<()> {
-        self.finish_with(image, camera, step, true, progress)
+        let lines = self.stars.as_ref().map(|s| s.spikes.as_slice());
+        self.finish_drawing(image, camera, step, lines, progress)
     }
 
-    /// [`Nebula::finish`], drawing the stars (where the nebula has them) only where `stars` asks.
+    /// [`Nebula::finish`], drawing the stars (where the nebula has them) only where `stars` asks,
+    /// with its diffraction spikes (the viewer's choice, not the prepared one).
     pub fn finish_with(
         &self,
         image: &mut Image,
         camera: &Camera,
         step: f32,
-        stars: bool,
+        stars: Option<Spikes>,
+        progress: &dyn Progress,
+    ) -> Result<()> {
+        let lines = stars.map(crate::render::stars::spike_lines);
+        self.finish_drawing(image, camera, step, lines.as_deref(), progress)
+    }
+
+    /// [`Nebula::finish`] with the stars drawn with spikes `lines`, or not drawn (`None`).
+    fn finish_drawing(
+        &self,
+        image: &mut Image,
+        camera: &Camera,
+        step: f32,
+        lines: Option<&[[f32; 3]]>,
         progress: &dyn Progress,
     ) -> Result<()> {
         if let Some(colours) = &self.colours {
@@ -404,18 +419,18 @@ impl Nebula {
         if let Some(sky) = &self.sky {
             timed(progress, "sky", || sky.draw(image, camera))?;
         }
-        let Some(stars) = self.stars.as_ref().filter(|_| stars) else { return Ok(()) };
+        let (Some(stars), Some(lines)) = (self.stars.as_ref(), lines) else { return Ok(()) };
         timed(progress, "stars", || match &self.caster {
             Caster::Cpu { light: Some(light), .. } => {
-                stars.draw(image, camera, step, Some(&|p| light.as_ref().opacity_at(p)))
+                stars.draw(image, camera, step, Some(&|p| light.as_ref().opacity_at(p)), lines)
             }
             Caster::Cpu { volume, light: None } => {
-                stars.draw(image, camera, step, Some(&|p| volume.opacity_at(p)))
+                stars.draw(image, camera, step, Some(&|p| volume.opacity_at(p)), lines)
             }
             Caster::Device { read_back: Some(emission), .. } => {
-                stars.draw(image, camera, step, Some(&|p| emission.0.sample(p).w))
+                stars.draw(image, camera, step, Some(&|p| emission.0.sample(p).w), lines)
             }
-            Caster::Device { read_back: None, .. } => stars.draw(image, camera, step, None),
+            Caster::Device { read_back: None, .. } => stars.draw(image, camera, step, None, lines),
         })
     }
 
@@ -519,19 +534,34 @@ mod tests {
         };
         let mut by_hand = coloured_over_sky();
         let stars = DrawnStars::new(gas.seed, positions(&params), Spikes::None);
-        stars.draw(&mut by_hand, &camera, render.step, Some(&|p| light.opacity_at(p))).unwrap();
+        stars
+            .draw(&mut by_hand, &camera, render.step, Some(&|p| light.opacity_at(p)), &stars.spikes)
+            .unwrap();
         assert_eq!(nebula.render(&camera, &render, &Silent).unwrap(), by_hand);
         // Without stars asked for, none are drawn.
         let mut canvas = Canvas::default();
         nebula.cast_into(&camera, &render, &mut canvas, &Silent).unwrap();
-        nebula.finish_with(&mut canvas.image, &camera, render.step, false, &Silent).unwrap();
+        nebula.finish_with(&mut canvas.image, &camera, render.step, None, &Silent).unwrap();
         assert_eq!(canvas.image, coloured_over_sky());
+        // The spikes asked for (the viewer's) are drawn, not the prepared ones.
+        let mut spiked = coloured_over_sky();
+        let jwst = DrawnStars::new(gas.seed, positions(&params), Spikes::Jwst);
+        jwst.draw(&mut spiked, &camera, render.step, Some(&|p| light.opacity_at(p)), &jwst.spikes).unwrap();
+        assert_ne!(spiked, by_hand);
+        let mut spiked_by_nebula = Canvas::default();
+        nebula.cast_into(&camera, &render, &mut spiked_by_nebula, &Silent).unwrap();
+        nebula
+            .finish_with(&mut spiked_by_nebula.image, &camera, render.step, Some(Spikes::Jwst), &Silent)
+            .unwrap();
+        assert_eq!(spiked_by_nebula.image, spiked);
         // With its light released, the ionizing stars are dimmed through the caster's copy.
         let mut released = Nebula::prepare(small(Preset::Default, 24).0, options, &Silent).unwrap();
         released.release_light();
         assert_eq!(released.frame(&Camera::default(), 1.0, &Silent), Camera::default());
         let mut through_copy = coloured_over_sky();
-        stars.draw(&mut through_copy, &camera, render.step, Some(&|p| volume.opacity_at(p))).unwrap();
+        stars
+            .draw(&mut through_copy, &camera, render.step, Some(&|p| volume.opacity_at(p)), &stars.spikes)
+            .unwrap();
         assert_eq!(released.render(&camera, &render, &Silent).unwrap(), through_copy);
     }
 

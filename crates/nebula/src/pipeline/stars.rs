@@ -28,13 +28,15 @@ impl DrawnStars {
     }
 
     /// Draws the field, then the ionizing stars dimmed by `opacity_at` (the neutral gas as the
-    /// caster samples it) along the line of sight at `step`, where that is known.
+    /// caster samples it) along the line of sight at `step`, where that is known, with the
+    /// diffraction spikes of `lines` (`stars::spike_lines`; [`DrawnStars::spikes`] as prepared).
     pub fn draw(
         &self,
         image: &mut Image,
         camera: &Camera,
         step: f32,
         opacity_at: Option<&dyn Fn(Vec3) -> f32>,
+        lines: &[[f32; 3]],
     ) -> Result<()> {
         let embedded: Vec<(EmbeddedStar, f32)> = match opacity_at {
             Some(opacity_at) => self
@@ -44,7 +46,7 @@ impl DrawnStars {
                 .collect(),
             None => Vec::new(),
         };
-        stars::draw_field(image, &self.field, camera, &self.spikes)?;
-        stars::draw_embedded(image, &embedded, camera, &self.spikes)
+        stars::draw_field(image, &self.field, camera, lines)?;
+        stars::draw_embedded(image, &embedded, camera, lines)
     }
 }
