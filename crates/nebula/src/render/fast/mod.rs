@@ -305,9 +305,12 @@ mod tests {
     #[test]
     fn every_simd_level_gives_the_same_image() {
         let (density, depths, bands) = fronts_scene(32);
+        // A sharpness that is no power of two is shaded sample by sample (`powf`) by every level.
+        let odd = crate::render::fronts::Bands { sharpness: 3.0, ..bands };
         let volumes = [
             RenderVolume::new(&scene(32)).unwrap(),
             RenderVolume::with_fronts(&density, &depths, bands).unwrap(),
+            RenderVolume::with_fronts(&density, &depths, odd).unwrap(),
         ];
         // The thesis's settings (no detail) and the default's (detail, and fronts in the second
         // volume), from outside the cloud and inside it, at a width that is not a multiple of
