@@ -137,13 +137,23 @@ pub fn run(args: AnimateArgs, given: &[String]) -> Result<(), Failure> {
         })?;
     }
 
+    // Metered on the first frame (whichever frames this run renders), so shards agree and the
+    // exposure's keys act on one gain.
+    let gain = match scene.tone.meter {
+        true => {
+            let first = animation.at(animation.time_of(0), &start);
+            let nebula = animated.at(&first, &mut prepare_nebula)?;
+            nebula.metering_gain(&first.camera(), &scene.render, &report)?
+        }
+        false => 1.0,
+    };
     let started = Instant::now();
     let total = range.len();
     for (done, (k, moment)) in range.clone().zip(&moments).enumerate() {
         report.label(progress_label(k, done, total, started));
         let nebula = animated.at(moment, &mut prepare_nebula)?;
         let image = report.frame(|| nebula.render(&moment.camera(), &scene.render, &report))?;
-        let tone = nebula::ToneParams { exposure: moment.exposure, ..scene.tone.clone() };
+        let tone = nebula::ToneParams { exposure: moment.exposure, ..scene.tone.clone() }.with_gain(gain);
         if let Some(frames) = &frames {
             report.stage("write", || frames.write(k, &image, &tone))?;
         }

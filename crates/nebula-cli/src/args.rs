@@ -510,16 +510,22 @@ pub struct EncodingArgs {
 #[derive(Debug, Args)]
 #[command(next_help_heading = "Camera and image")]
 pub struct LookArgs {
-    /// default: star placed from the gas, gas sculpted by it, hubble palette, faint sky, 128 globules, reddening, step 2/200, jittered samples, detail 1.7, exposure 3.2, asinh stretch on each channel, linear output.
+    /// default: star placed from the gas, gas sculpted by it, hubble palette, faint sky, 224 globules, reddening, step 2/200, jittered samples, detail 1.7, metering, exposure 3.9, asinh stretch on each channel, linear output.
     /// thesis: step 2/200, midpoint samples, round(255 clamp(C)), no gamma.
     #[arg(long, default_value = Preset::default().name(), value_parser = named(&Preset::ALL, Preset::name))]
     pub preset: Preset,
     /// Distance between samples along a ray in cube units (the side is 2) [default: from the preset].
     #[arg(long, allow_hyphen_values = true, value_name = "S", value_parser = parse_finite)]
     pub step: Option<f32>,
-    /// Multiplies the light before the tone curve [default: from the preset].
+    /// Multiplies the light before the tone curve (after the metering, where it is on) [default: from the preset].
     #[arg(long, allow_hyphen_values = true, value_name = "E", value_parser = parse_finite)]
     pub exposure: Option<f32>,
+    /// Meter the light on the picture's own highlights before --exposure, as a camera meters a
+    /// scene, so that every nebula's brightest fronts reach the top of the range: on, or off to
+    /// take --exposure alone. A sequence is metered on its first frame, a skybox on the view
+    /// from its eye to its target [default: from the preset: on, or off under thesis].
+    #[arg(long, value_name = "ON|OFF", value_parser = PossibleValuesParser::new(["on", "off"]).map(|s| s == "on"))]
+    pub meter: Option<bool>,
     /// Tone curve [default: from the preset].
     #[arg(long, value_name = "CURVE", value_parser = named(&ToneMap::ALL, ToneMap::name))]
     pub tone_map: Option<ToneMap>,

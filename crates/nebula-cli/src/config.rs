@@ -229,6 +229,7 @@ pub fn scene_with_flags(mut s: Scene, flags: SceneFlags) -> nebula::Result<(Scen
     set(&mut s.render.fronts, look.fronts);
     set(&mut s.render.reddening, look.reddening);
     set(&mut s.tone.exposure, look.exposure);
+    s.tone.meter = look.meter.unwrap_or(s.tone.meter);
     s.tone.tone_map = look.tone_map.unwrap_or(s.tone.tone_map);
     s.tone.srgb = look.encoding.unwrap_or(s.tone.srgb);
     s.tone.dither = look.dither.unwrap_or(s.tone.dither);
@@ -283,6 +284,7 @@ pub fn look(args: &LookArgs, (width, height): (u32, u32)) -> nebula::Result<(Ren
         tone_map: args.tone_map.unwrap_or(preset_tone.tone_map),
         srgb: args.encoding.unwrap_or(preset_tone.srgb),
         dither: args.dither.unwrap_or(preset_tone.dither),
+        meter: args.meter.unwrap_or(preset_tone.meter),
     };
     tone.validate()?;
     Ok((render, tone))

@@ -66,7 +66,8 @@ pub fn render(args: RenderArgs, given: &[String]) -> Result<(), Failure> {
     }
     let mut image = image.expect("at least one frame");
     nebula.finish(&mut image, &camera, render.step, &report)?;
-    report.stage("write", || still.write(output, &image, &tone))?;
+    let metered = nebula.metered(&camera, &render, &tone, &report)?;
+    report.stage("write", || still.write(output, &image, &metered))?;
     save_scene(scene_output, || {
         Some(nebula::params::Scene {
             sky,

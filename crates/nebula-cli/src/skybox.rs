@@ -79,12 +79,14 @@ pub fn run(args: SkyboxArgs, given: &[String]) -> Result<(), Failure> {
             spikes,
             gas,
             emission,
-            camera,
-            render: saved,
+            camera: camera.clone(),
+            render: saved.clone(),
             tone: tone.clone(),
             animation: None,
         })
     })?;
+    // Metered on the view from the eye to the target, so every face takes the same gain.
+    let tone = nebula.metered(&camera, &saved, &tone, &report)?;
     let mut outputs = outputs.into_iter();
     let mut encoded = Vec::new();
     let mut linear = Vec::new();

@@ -31,9 +31,9 @@ fn the_thesis_preset_at_its_defaults_is_unchanged() {
 
 /// The default preset's look has moved on since the checksums were recorded: its gas (octave
 /// gain 0.6, contrast, coupled channels, ridges), its bands, its render-time detail and fronts, its
-/// dither and its stars, its sculpted gas, sky, exposure and palette, its reddening. With these set back as they
+/// dither and its stars, its sculpted gas, sky, exposure, metering and palette, its reddening. With these set back as they
 /// were, its pixels must not have moved.
-const OLD_GAS_AND_LIGHT: [&str; 30] = [
+const OLD_GAS_AND_LIGHT: [&str; 32] = [
     "--gain",
     "0.5",
     "--contrast",
@@ -60,6 +60,8 @@ const OLD_GAS_AND_LIGHT: [&str; 30] = [
     "black",
     "--exposure",
     "1.6",
+    "--meter",
+    "off",
     "--palette",
     "sho",
     "--tone-map",
@@ -97,7 +99,7 @@ fn stills_and_volumes_are_unchanged() {
         d,
         &[
             &["render", "-q"][..],
-            &OLD_GAS_AND_LIGHT[..26],
+            &OLD_GAS_AND_LIGHT[..28],
             &OLD_DUST,
             &[
                 "--size",
@@ -154,6 +156,8 @@ fn stills_and_volumes_are_unchanged() {
     // A baked volume has its gas and star already: only the camera, the detail, the curve and the
     // stars.
     let view = [
+        "--meter",
+        "off",
         "--detail",
         "0",
         "--reddening",

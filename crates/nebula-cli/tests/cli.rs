@@ -270,11 +270,15 @@ fn pngs_are_dithered_at_8_bits_and_exact_at_16() {
 fn fronts_at_render_time_change_the_default_and_zero_bakes_them() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
+    // One exposure for all, unmetered: the fronts' light is compared as it is.
     for (fronts, file) in [("0", "baked.png"), ("2", "fronts.png"), ("4", "more.png")] {
-        assert_ok(&nebula(d, &render_args(&["--no-stars", "--fronts", fronts, "-o", file])));
+        assert_ok(&nebula(
+            d,
+            &render_args(&["--no-stars", "--meter", "off", "--fronts", fronts, "-o", file]),
+        ));
     }
     // The default is 2.
-    assert_ok(&nebula(d, &render_args(&["--no-stars", "-o", "default.png"])));
+    assert_ok(&nebula(d, &render_args(&["--no-stars", "--meter", "off", "-o", "default.png"])));
     assert_eq!(fs::read(d.join("default.png")).unwrap(), fs::read(d.join("fronts.png")).unwrap());
     let (_, _, baked) = decode(&d.join("baked.png"));
     let (_, _, fronts) = decode(&d.join("fronts.png"));
@@ -291,7 +295,8 @@ fn two_stars_light_more_than_either_and_the_gpu_agrees() {
     let dir = tempfile::tempdir().unwrap();
     let run = |stars: &[&str], name: &str, gpu: bool| -> Option<f64> {
         let mut args = vec!["render", "-q", "--size", "48", "--width", "64", "--height", "48", "--seed", "2"];
-        args.extend_from_slice(&["--eye", "1.3,0.75,2.2", "--no-stars"]);
+        // Unmetered: the light itself is compared.
+        args.extend_from_slice(&["--eye", "1.3,0.75,2.2", "--no-stars", "--meter", "off"]);
         for s in stars {
             args.extend_from_slice(&["--star", s]);
         }
@@ -325,8 +330,8 @@ fn the_default_camera_frames_the_light_unless_placed() {
     let run = |extra: &[&str], name: &str| {
         let mut args =
             vec!["render", "--size", "48", "--width", "64", "--height", "48", "--seed", "4", "--timings"];
-        // A small nebula, which the fixed view shows small.
-        args.extend_from_slice(&["--no-stars", "--fade-radius", "0.5"]);
+        // A small nebula, which the fixed view shows small; unmetered, as the cameras are compared.
+        args.extend_from_slice(&["--no-stars", "--fade-radius", "0.5", "--meter", "off"]);
         args.extend_from_slice(extra);
         args.extend_from_slice(&["-o", name]);
         let out = nebula(dir.path(), &args);

@@ -10,8 +10,21 @@ use std::process::Command;
 use common::{assert_ok, decode, files_in, nebula, nebula_with_threads, skipped_for_no_adapter, stderr};
 
 /// A small nebula seen from inside the cloud, where every face has gas in it.
-const SKY: &[&str] =
-    &["skybox", "-q", "--size", "32", "--seed", "3", "--eye", "0.15,0.1,0.2", "--dither", "off"];
+/// Unmetered, so that a face and a render of another view take the same exposure.
+const SKY: &[&str] = &[
+    "skybox",
+    "-q",
+    "--size",
+    "32",
+    "--seed",
+    "3",
+    "--eye",
+    "0.15,0.1,0.2",
+    "--dither",
+    "off",
+    "--meter",
+    "off",
+];
 
 fn skybox(dir: &Path, extra: &[&str]) {
     assert_ok(&nebula(dir, &[SKY, extra].concat()));
@@ -63,6 +76,8 @@ fn the_minus_z_face_is_the_mirrored_render_looking_down_minus_z() {
         "--height",
         "40",
         "--dither",
+        "off",
+        "--meter",
         "off",
         "-o",
         "view.png",

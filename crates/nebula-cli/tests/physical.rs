@@ -131,7 +131,8 @@ fn lit(path: &Path) -> usize {
 #[test]
 fn render_model_physical_lights_the_nebula_by_its_photons_and_the_gpu_agrees() {
     let dir = tempfile::tempdir().unwrap();
-    let view = ["--eye", "1.3,0.75,2.2", "--target", "0,0,0", "--star", "0,0,0"];
+    // Unmetered: the photons' light is compared as it is.
+    let view = ["--eye", "1.3,0.75,2.2", "--target", "0,0,0", "--star", "0,0,0", "--meter", "off"];
     let physical = |q: &str, name: &str| {
         let mut args = small(&view);
         args.extend(["--model", "physical", "--ionizing-photons", q, "-o", name].map(String::from));

@@ -52,9 +52,12 @@ fn a_scene_rendered_through_the_library_is_the_scene_rendered_by_the_cli() {
     let scene = nebula::io::scene::read(&dir.path().join("s.toml")).unwrap();
     let nebula = Nebula::of_scene(&scene, &nebula::Silent).unwrap();
     let image = nebula.render(&scene.camera, &scene.render, &nebula::Silent).unwrap();
+    // The scene meters its exposure (the default preset's), as the CLI does.
+    assert!(scene.tone.meter);
+    let tone = nebula.metered(&scene.camera, &scene.render, &scene.tone, &nebula::Silent).unwrap();
     let ours = dir.path().join("ours.png");
     Still::Png { sixteen: false }
-        .write(nebula::io::AtomicFile::create(&ours).unwrap(), &image, &scene.tone)
+        .write(nebula::io::AtomicFile::create(&ours).unwrap(), &image, &tone)
         .unwrap();
     let cli = cli_render(dir.path(), &["--scene", "s.toml"]);
     assert!(std::fs::read(ours).unwrap() == cli, "the bytes differ");

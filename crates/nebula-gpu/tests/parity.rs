@@ -350,7 +350,7 @@ fn tone_mapping_on_the_gpu_matches_the_cpu() {
     nebula::tonemap::true_colour(&mut coloured, &natural);
     let cases = ToneMap::ALL.into_iter().flat_map(|t| [(t, false, None), (t, true, None)]);
     for (tone_map, srgb, colours) in cases.chain([(ToneMap::Asinh, false, Some(&natural))]) {
-        let tone = ToneParams { exposure: 1.2 / brightest, tone_map, srgb, dither: false };
+        let tone = ToneParams { exposure: 1.2 / brightest, tone_map, srgb, dither: false, meter: false };
         gpu.render_to(&emission, &camera, &params, &tone, colours, None, &target).unwrap();
         let shown = read_display(&gpu, &target);
         let source = if colours.is_some() { &coloured } else { &linear };

@@ -242,18 +242,32 @@ impl FrameWorker {
                 // Kept from frame to frame, so that a frame of the same size touches no fresh pages
                 // and views along x read the volume's copy with rows along y.
                 let mut canvas = nebula::render::fast::Canvas::for_many_frames();
+                // The metering gain of the nebula last shown, taken from the first view of it, so
+                // that the picture does not brighten and dim as the camera moves.
+                let mut metered: Option<(Arc<Nebula>, f32)> = None;
                 loop {
                     let job = jobs_w.take();
                     let start = Instant::now();
                     let (nebula, silent) = (&job.nebula, &nebula::Silent);
-                    let frame = nebula
-                        .cast_into(&job.camera, &job.params, &mut canvas, silent)
-                        .and_then(|()| {
+                    let gain = match &metered {
+                        Some((shown, gain)) if Arc::ptr_eq(shown, nebula) => Ok(*gain),
+                        _ if !job.tone.meter => Ok(1.0),
+                        _ => nebula.metering_gain(&job.camera, &job.params, silent).inspect(|&gain| {
+                            metered = Some((Arc::clone(nebula), gain));
+                        }),
+                    };
+                    let frame = gain
+                        .and_then(|gain| {
+                            nebula.cast_into(&job.camera, &job.params, &mut canvas, silent).map(|()| gain)
+                        })
+                        .and_then(|gain| {
                             // The frame time is the cast's.
                             let took = start.elapsed();
                             let image = &mut canvas.image;
                             nebula.finish_with(image, &job.camera, job.params.step, job.stars, silent)?;
-                            let rgb = nebula::tonemap::to_rgb8(image, &job.tone)?;
+                            let tone =
+                                if job.tone.meter { job.tone.with_gain(gain) } else { job.tone.clone() };
+                            let rgb = nebula::tonemap::to_rgb8(image, &tone)?;
                             let mut rgba = Vec::with_capacity(rgb.len() / 3 * 4);
                             for p in rgb.chunks_exact(3) {
                                 rgba.extend_from_slice(&[p[0], p[1], p[2], 255]);

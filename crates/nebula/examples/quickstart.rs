@@ -23,5 +23,7 @@ pub fn render_default(out: &Path, size: usize, (width, height): (u32, u32)) -> n
     let render = RenderParams { width, height, ..preset.render_params() };
     let camera = nebula.frame(&Camera::default(), width as f32 / height as f32, &Silent);
     let image = nebula.render(&camera, &render, &Silent)?;
-    Still::Png { sixteen: false }.write(AtomicFile::create(out)?, &image, &preset.tone_params())
+    // The exposure metered on the picture's highlights, as the preset asks.
+    let tone = nebula.metered(&camera, &render, &preset.tone_params(), &Silent)?;
+    Still::Png { sixteen: false }.write(AtomicFile::create(out)?, &image, &tone)
 }

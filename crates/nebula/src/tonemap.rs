@@ -38,6 +38,45 @@ pub fn curve(v: f32, tone_map: ToneMap) -> f32 {
     }
 }
 
+/// The share of a picture's lit pixels that its highlight (`highlight`) averages: its brightest
+/// fronts. A mean over a hundredth rather than one percentile, so that a few pixels (a small
+/// preview's, or a caster's rounding at a sharp rim) do not move it.
+pub const HIGHLIGHT_SHARE: f64 = 0.01;
+
+/// Where metering puts a picture's highlight, in the casters' linear units: the highlight of the
+/// default preset's typical picture (the median over seeds 1 to 8 at 256^3), so that exposures
+/// keep their meaning and a nebula that gives more or less light than most is scaled to it.
+pub const METERED_HIGHLIGHT: f32 = 1.0;
+
+/// The most that metering scales the light, either way: a picture all but empty of light is
+/// not raised to noise.
+pub const METER_RANGE: f32 = 16.0;
+
+/// A picture's highlight: the mean brightest channel of its brightest [`HIGHLIGHT_SHARE`] of
+/// the pixels that hold light (at least one); `None` where none does. Exact (a selection, then
+/// a sum in sorted order), so the same image gives the same value on any machine.
+pub fn highlight(image: &Image) -> Option<f32> {
+    let mut peaks: Vec<f32> =
+        image.pixels.iter().map(|p| p[0].max(p[1]).max(p[2])).filter(|v| *v > 0.0 && v.is_finite()).collect();
+    if peaks.is_empty() {
+        return None;
+    }
+    let count = ((peaks.len() as f64 * HIGHLIGHT_SHARE).round() as usize).max(1);
+    let first = peaks.len() - count;
+    if first > 0 {
+        peaks.select_nth_unstable_by(first, f32::total_cmp);
+    }
+    let top = &mut peaks[first..];
+    top.sort_unstable_by(f32::total_cmp);
+    Some((top.iter().map(|&v| f64::from(v)).sum::<f64>() / count as f64) as f32)
+}
+
+/// The gain that metering gives a picture: [`METERED_HIGHLIGHT`] over its [`highlight`],
+/// within [`METER_RANGE`]; 1 for a picture without light.
+pub fn metering_gain(image: &Image) -> f32 {
+    highlight(image).map_or(1.0, |h| (METERED_HIGHLIGHT / h).clamp(1.0 / METER_RANGE, METER_RANGE))
+}
+
 /// One pixel's linear light to display values in [0, 1].
 ///
 /// `clamp` clips each channel, as the thesis does. The rolling curves are applied to the
@@ -237,7 +276,13 @@ mod tests {
 
     #[test]
     fn rolling_curves_keep_the_hue() {
-        let p = ToneParams { exposure: 1.0, tone_map: ToneMap::Exponential, srgb: false, dither: false };
+        let p = ToneParams {
+            exposure: 1.0,
+            tone_map: ToneMap::Exponential,
+            srgb: false,
+            dither: false,
+            meter: false,
+        };
         let [r, g, b] = tone_pixel([4.0, 2.0, 0.0], &p);
         assert!((r - (1.0 - (-4.0f32).exp())).abs() < 1e-6);
         assert!((g / r - 0.5).abs() < 1e-6 && b == 0.0);
@@ -263,7 +308,7 @@ mod tests {
     #[test]
     fn tone_curves_are_monotonic_and_bounded() {
         for tone_map in ToneMap::ALL {
-            let p = ToneParams { exposure: 1.0, tone_map, srgb: true, dither: false };
+            let p = ToneParams { exposure: 1.0, tone_map, srgb: true, dither: false, meter: false };
             let mut last = -1.0;
             for k in 0..1000 {
                 let v = tone_pixel([k as f32 * 0.01, 0.0, 0.0], &p)[0];
@@ -279,7 +324,13 @@ mod tests {
         assert_eq!(curve(1.0, ToneMap::Reinhard), 0.5);
         assert_eq!(curve(3.0, ToneMap::Reinhard), 0.75);
         assert!((curve(1e6, ToneMap::Reinhard) - 1.0).abs() < 1e-5);
-        let p = ToneParams { exposure: 1.0, tone_map: ToneMap::Reinhard, srgb: false, dither: false };
+        let p = ToneParams {
+            exposure: 1.0,
+            tone_map: ToneMap::Reinhard,
+            srgb: false,
+            dither: false,
+            meter: false,
+        };
         // The peak 2 maps to 2/3, and the others keep their ratio to it.
         let [r, g, b] = tone_pixel([2.0, 1.0, 0.0], &p);
         assert!((r - 2.0 / 3.0).abs() < 1e-6 && (g - 1.0 / 3.0).abs() < 1e-6 && b == 0.0, "{r} {g} {b}");
@@ -308,6 +359,23 @@ mod tests {
         assert_eq!(to_rgb8(&image, &thesis()).unwrap(), vec![128, 64, 0, 255, 0, 255]);
         let bad = ToneParams { exposure: f32::NAN, ..thesis() };
         assert!(matches!(to_rgb8(&image, &bad), Err(Error::InvalidParameter { name: "exposure", .. })));
+    }
+
+    #[test]
+    fn the_highlight_is_the_top_thousandth_of_the_lit_pixels() {
+        // 10 000 lit pixels 1, 2, ..., 10 000 (times 1e-4), shuffled, beside a dark one: the
+        // brightest hundredth are 9 901 to 10 000, whose mean is 9 950.5.
+        let mut pixels = vec![[0.0f32; 4]];
+        pixels.extend((1..=10_000).map(|k| [0.0, ((k * 7919) % 10_000 + 1) as f32 * 1e-4, 0.0, 1.0]));
+        let image = Image { width: pixels.len() as u32, height: 1, pixels };
+        let found = highlight(&image).unwrap();
+        assert!((found - 0.995_05).abs() < 1e-6, "{found}");
+        assert!((metering_gain(&image) - METERED_HIGHLIGHT / found).abs() < 1e-6);
+        // No light: no highlight, and no gain; a faint picture is raised at most METER_RANGE.
+        let dark = Image { width: 2, height: 1, pixels: vec![[0.0; 4]; 2] };
+        assert_eq!((highlight(&dark), metering_gain(&dark)), (None, 1.0));
+        let faint = Image { width: 1, height: 1, pixels: vec![[1e-9, 0.0, 0.0, 1.0]] };
+        assert_eq!(metering_gain(&faint), METER_RANGE);
     }
 
     #[test]

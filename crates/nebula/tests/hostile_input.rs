@@ -295,7 +295,7 @@ fn tone_mapping_refuses_wild_exposures_and_maps_wild_light() {
         Image { width: 2, height: 1, pixels: vec![[f32::NAN, f32::INFINITY, -1.0, 0.5], [f32::MAX; 4]] };
     for tone_map in ToneMap::ALL {
         for &w in &WILD {
-            let params = ToneParams { exposure: w, tone_map, srgb: true, dither: true };
+            let params = ToneParams { exposure: w, tone_map, srgb: true, dither: true, meter: false };
             assert_eq!(nebula::tonemap::to_rgb8(&image, &params).is_ok(), params.validate().is_ok());
             let mapped = nebula::tonemap::tone_pixel([w, 0.5, -w], &ToneParams { exposure: 1.0, ..params });
             assert!(
@@ -303,7 +303,7 @@ fn tone_mapping_refuses_wild_exposures_and_maps_wild_light() {
                 "{tone_map:?} {w}: {mapped:?}"
             );
         }
-        let params = ToneParams { exposure: 1.0, tone_map, srgb: false, dither: false };
+        let params = ToneParams { exposure: 1.0, tone_map, srgb: false, dither: false, meter: false };
         assert_eq!(nebula::tonemap::to_rgb8(&image, &params).unwrap().len(), 6);
     }
     assert_eq!(nebula::tonemap::quantise(f32::NAN), 0);

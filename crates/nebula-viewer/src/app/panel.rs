@@ -191,6 +191,10 @@ impl ViewerApp {
             ui.label("sRGB");
             ui.checkbox(&mut s.tone.srgb, "");
             ui.end_row();
+            // Metered on the CPU back end's first view of each nebula; the GPU's is not metered.
+            ui.label("meter");
+            ui.checkbox(&mut s.tone.meter, "");
+            ui.end_row();
             ui.label("samples per side");
             let mut per_side = (2.0 / s.render.step).round();
             if ui

@@ -18,9 +18,11 @@ const DEFAULT_COUPLING: f32 = 0.8;
 /// the lit region by sheets of dense gas, so that it is no longer round.
 const DEFAULT_RIDGES: f32 = 0.1;
 
-/// The default preset's exposure: the brightest fronts and the cluster reach the top of the
-/// range (the 99.9th percentile of luminance 0.7 to 0.8 over seeds 1 to 8, as in photographs).
-const DEFAULT_EXPOSURE: f32 = 3.2;
+/// The default preset's exposure, after the metering (`tonemap::metering_gain`), which scales
+/// each picture's highlight to the typical one's: the brightest fronts and the cluster reach the
+/// top of the range (the 99.9th percentile of luminance 0.80 to 0.82 over seeds 1 to 8 and 17
+/// to 24, in the 0.70 to 1.0 of photographs).
+const DEFAULT_EXPOSURE: f32 = 3.9;
 
 /// The three elements' bands of optical depth.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -49,7 +51,7 @@ const DEFAULT_SHARPNESS: f32 = 8.0;
 pub enum Preset {
     /// The star placed from the gas (`--star auto`), the gas sculpted by it with globules in
     /// its cavity, dust that reddens, the Hubble palette as processed, a faint sky, dense
-    /// stars, step 2/200 (the thesis's) with jittered starts, exposure 3.2, the asinh stretch
+    /// stars, step 2/200 (the thesis's) with jittered starts, metering, exposure 3.9, the asinh stretch
     /// on each channel (faint gas shows, bright fronts go white), linear output.
     /// The thesis tuned its constants by eye on linear output; sRGB encoding lifts the faint
     /// oxygen haze and washes the colours out, so it is an option, not the default.
@@ -161,7 +163,7 @@ impl Preset {
     /// How many globules the stars' cavity holds (`bake::globules`): none in the thesis.
     pub fn globules(self) -> u32 {
         match self {
-            Preset::Default => 128,
+            Preset::Default => 224,
             Preset::Thesis => 0,
         }
     }
@@ -218,10 +220,15 @@ impl Preset {
                 tone_map: ToneMap::AsinhRgb,
                 srgb: false,
                 dither: true,
+                meter: true,
             },
-            Preset::Thesis => {
-                ToneParams { exposure: 1.0, tone_map: ToneMap::Clamp, srgb: false, dither: false }
-            }
+            Preset::Thesis => ToneParams {
+                exposure: 1.0,
+                tone_map: ToneMap::Clamp,
+                srgb: false,
+                dither: false,
+                meter: false,
+            },
         }
     }
 }

@@ -367,6 +367,12 @@ pub struct ToneParams {
     /// Ordered dither before rounding to 8 bits (`tonemap::to_rgb8`), against banding in smooth
     /// faint gas; 16-bit output needs none. On in the default preset, off in the thesis's.
     pub dither: bool,
+    /// Meter the light on the picture's own highlights before `exposure` (`tonemap::metering_gain`),
+    /// as a camera meters a scene: every nebula's bright fronts then reach the top of the range,
+    /// however much light its stars and gas give. On in the default preset; off in the thesis's,
+    /// and in scene files that do not say so (their exposure was set by hand).
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub meter: bool,
 }
 
 impl Default for ToneParams {
@@ -376,6 +382,12 @@ impl Default for ToneParams {
 }
 
 impl ToneParams {
+    /// These parameters with the light scaled by a metered `gain` (`tonemap::metering_gain`) into
+    /// the exposure, and the metering done.
+    pub fn with_gain(&self, gain: f32) -> ToneParams {
+        ToneParams { exposure: self.exposure * gain, meter: false, ..self.clone() }
+    }
+
     /// Checks every field.
     pub fn validate(&self) -> Result<()> {
         if !(self.exposure.is_finite() && self.exposure > 0.0) {

@@ -21,7 +21,9 @@ use crate::error::{Error, Result};
 use crate::grid::Emission;
 use crate::params::colour::LineColours;
 use crate::params::extinction::LINE_NM;
-use crate::params::{Camera, EmissionParams, Framing, GasParams, Preset, RenderParams, Scene, Sky, Spikes};
+use crate::params::{
+    Camera, EmissionParams, Framing, GasParams, Preset, RenderParams, Scene, Sky, Spikes, ToneParams,
+};
 use crate::render::Image;
 use crate::render::fast::{self, Canvas, RenderVolume};
 use crate::render::framing;
@@ -90,6 +92,9 @@ impl Source {
         Source::generate(scene.gas.clone(), lighting)
     }
 }
+
+/// The widest preview [`Nebula::metered`] meters on.
+pub const METER_WIDTH: u32 = 128;
 
 /// A nebula ready to render from any camera.
 pub struct Nebula {
@@ -434,6 +439,46 @@ impl Nebula {
         })
     }
 
+    /// The tone to encode the pictures of `camera` with: `tone` itself, or where it meters
+    /// ([`ToneParams::meter`]), `tone` with the gain metered on the picture's highlights
+    /// (`tonemap::metering_gain`). Metered on a preview of at most [`METER_WIDTH`] pixels across,
+    /// cast at `params` with the sky but not the stars, so that a picture, a sequence and any
+    /// shard of it, or a skybox, metered from the same camera, take the same gain whatever
+    /// their size.
+    pub fn metered(
+        &self,
+        camera: &Camera,
+        params: &RenderParams,
+        tone: &ToneParams,
+        progress: &dyn Progress,
+    ) -> Result<ToneParams> {
+        if !tone.meter {
+            return Ok(tone.clone());
+        }
+        Ok(tone.with_gain(self.metering_gain(camera, params, progress)?))
+    }
+
+    /// The gain [`Nebula::metered`] gives the pictures of `camera` at `params`.
+    pub fn metering_gain(
+        &self,
+        camera: &Camera,
+        params: &RenderParams,
+        progress: &dyn Progress,
+    ) -> Result<f32> {
+        let width = params.width.clamp(1, METER_WIDTH);
+        let height = ((f64::from(params.height) * f64::from(width) / f64::from(params.width.max(1))).round()
+            as u32)
+            .max(1);
+        let preview = RenderParams { width, height, ..params.clone() };
+        let gain = timed(progress, "meter", || {
+            let mut image = self.cast(camera, &preview, &crate::Silent)?;
+            self.finish_with(&mut image, camera, preview.step, None, &crate::Silent)?;
+            Ok::<_, crate::Error>(crate::tonemap::metering_gain(&image))
+        })?;
+        progress.note("metered", format!("{gain:.3}"));
+        Ok(gain)
+    }
+
     /// [`Nebula::cast`] and [`Nebula::finish`]: a still in linear light, ready to encode
     /// ([`still::Still`]).
     pub fn render(&self, camera: &Camera, params: &RenderParams, progress: &dyn Progress) -> Result<Image> {
@@ -498,6 +543,29 @@ mod tests {
         let options = Options::of_preset(preset, gas.seed);
         let render = RenderParams { width: 48, height: 36, ..preset.render_params() };
         (Source::of_preset(preset, gas), options, render)
+    }
+
+    #[test]
+    fn metering_takes_the_pictures_highlight_whatever_their_size() {
+        let (source, options, render) = small(Preset::Default, 24);
+        let nebula = Nebula::prepare(source, options, &Silent).unwrap();
+        let camera = nebula.frame(&Camera::default(), 4.0 / 3.0, &Silent);
+        let tone = Preset::Default.tone_params();
+        assert!(tone.meter, "the default preset meters");
+        // A still, a 4K frame and a sequence's frame of one camera take one gain.
+        let at = |width: u32, height: u32| RenderParams { width, height, ..render.clone() };
+        let gain = nebula.metering_gain(&camera, &at(640, 480), &Silent).unwrap();
+        assert_eq!(nebula.metering_gain(&camera, &at(4096, 3072), &Silent).unwrap(), gain);
+        // The preview's own highlight, cast and finished without stars, scaled to the target.
+        let mut preview = nebula.cast(&camera, &at(METER_WIDTH, 96), &Silent).unwrap();
+        nebula.finish_with(&mut preview, &camera, render.step, None, &Silent).unwrap();
+        let highlight = crate::tonemap::highlight(&preview).unwrap();
+        assert_eq!(gain, (crate::tonemap::METERED_HIGHLIGHT / highlight).clamp(1.0 / 16.0, 16.0));
+        let metered = nebula.metered(&camera, &at(640, 480), &tone, &Silent).unwrap();
+        assert_eq!((metered.exposure, metered.meter), (tone.exposure * gain, false));
+        // Off, the tone is left as it is.
+        let fixed = ToneParams { meter: false, ..tone };
+        assert_eq!(nebula.metered(&camera, &render, &fixed, &Silent).unwrap(), fixed);
     }
 
     #[test]

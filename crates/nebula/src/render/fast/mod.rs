@@ -349,7 +349,7 @@ mod tests {
         let preset = Preset::Default;
         // 45 dB at moderate amounts; at the default preset's (detail 1.7) 44 dB, and at the
         // largest amounts 40 dB, the bound the fast paths are held to elsewhere: the more detail,
-        // the more the default tone's steep stretch (exposure 3.2) shows the 16-bit copy's
+        // the more the default tone's steep stretch (exposure 3.9) shows the 16-bit copy's
         // rounding.
         let preset_render = preset.render_params();
         let cases = [
