@@ -67,8 +67,9 @@ pub struct ViewerApp {
     full_size_shown: bool,
     frame_times: Vec<Duration>,
     last_render: Duration,
-    last_ui: Instant,
-    ui_dt: Duration,
+    /// When the latest frames finished casting, within [`CAST_RATE_WINDOW`] of the newest (the
+    /// last two at least): the panel's fps is their rate, not the window's repaint rate.
+    cast_times: std::collections::VecDeque<Instant>,
     /// The star being dragged, by index.
     dragging_star: Option<usize>,
     /// Whether stars are drawn, and the background field of the seed it was made for.
@@ -120,8 +121,7 @@ impl ViewerApp {
             full_size_shown: false,
             frame_times: Vec::new(),
             last_render: Duration::ZERO,
-            last_ui: Instant::now(),
-            ui_dt: Duration::ZERO,
+            cast_times: std::collections::VecDeque::new(),
             dragging_star: None,
             draw_stars: options.stars,
             star_field: None,
@@ -305,6 +305,13 @@ impl ViewerApp {
             self.dirty.frame = false;
         }
         if let Some(took) = outcome.took {
+            let now = Instant::now();
+            self.cast_times.push_back(now);
+            while self.cast_times.len() > 2
+                && self.cast_times.front().is_some_and(|&t| now - t > CAST_RATE_WINDOW)
+            {
+                self.cast_times.pop_front();
+            }
             self.full_size_shown = outcome.full_size && settled;
             self.last_render = took;
             // Only --frames runs are timed, and only the frames asked for: later ones overlap the screenshot.
@@ -365,11 +372,24 @@ fn adapted_scale(scale: f32, took: Duration) -> f32 {
     (scale * ratio.clamp(0.5, 2.0)).clamp(0.1, 1.0)
 }
 
+/// How far back the panel's fps counts the frames cast.
+const CAST_RATE_WINDOW: Duration = Duration::from_secs(2);
+
+/// Frames cast per second: the intervals between the frames in `times` (those cast within
+/// [`CAST_RATE_WINDOW`] of the newest, the last two at least); 0 once none has been cast for
+/// longer than the window and the last interval (the view is still).
+fn cast_rate(times: &std::collections::VecDeque<Instant>, now: Instant) -> f64 {
+    let (Some(&first), Some(&last)) = (times.front(), times.back()) else { return 0.0 };
+    let span = last - first;
+    if times.len() < 2 || span.is_zero() || now - last > CAST_RATE_WINDOW.max(span / (times.len() as u32 - 1))
+    {
+        return 0.0;
+    }
+    (times.len() - 1) as f64 / span.as_secs_f64()
+}
+
 impl eframe::App for ViewerApp {
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
-        let now = Instant::now();
-        self.ui_dt = now - self.last_ui;
-        self.last_ui = now;
         self.collect();
         self.collect_screenshots(ui.ctx());
         egui::Panel::left("controls").resizable(true).default_size(260.0).show(ui, |ui| {
@@ -437,6 +457,23 @@ mod tests {
         assert_eq!(cast_size(Vec2::new(400.0, 300.0), 2.0, 1.0), (800, 600));
         assert_eq!(cast_size(Vec2::new(400.0, 300.0), 1.0, 0.5), (200, 150));
         assert_eq!(cast_size(Vec2::new(0.0, 0.0), 1.0, 0.1), (1, 1));
+    }
+
+    #[test]
+    fn the_fps_is_the_rate_of_frames_cast() {
+        let start = Instant::now();
+        let at = |ms: u64| start + Duration::from_millis(ms);
+        // Five frames 100 ms apart: 10 fps, whatever the window repaints at.
+        let times: std::collections::VecDeque<Instant> = (0..5).map(|k| at(100 * k)).collect();
+        assert!((cast_rate(&times, at(450)) - 10.0).abs() < 1e-9);
+        // Still for longer than the window: none cast lately, 0 fps; one frame alone is no rate.
+        assert_eq!(cast_rate(&times, at(400) + CAST_RATE_WINDOW * 2), 0.0);
+        assert_eq!(cast_rate(&std::collections::VecDeque::from([at(0)]), at(10)), 0.0);
+        // Frames of 6.5 s (issue 28's CPU view): 0.15 fps, not the window's repaint rate, until
+        // no frame has come for longer than that.
+        let slow = std::collections::VecDeque::from([at(0), at(6500)]);
+        assert!((cast_rate(&slow, at(9000)) - 1.0 / 6.5).abs() < 1e-9);
+        assert_eq!(cast_rate(&slow, at(6500 + 7000)), 0.0);
     }
 
     #[test]

@@ -13,7 +13,7 @@ impl ViewerApp {
     pub(super) fn panel(&mut self, ui: &mut egui::Ui) {
         ui.heading("nebula");
         ui.label(&self.status);
-        let fps = if self.ui_dt.is_zero() { 0.0 } else { 1.0 / self.ui_dt.as_secs_f64() };
+        let fps = super::cast_rate(&self.cast_times, std::time::Instant::now());
         ui.label(format!(
             "frame {:.1} ms · {:.1} fps · cast at {:.0}%",
             self.last_render.as_secs_f64() * 1e3,
