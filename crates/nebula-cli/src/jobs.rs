@@ -66,7 +66,11 @@ pub fn render(args: RenderArgs, given: &[String]) -> Result<(), Failure> {
     }
     let mut image = image.expect("at least one frame");
     nebula.finish(&mut image, &camera, render.step, &report)?;
-    let metered = nebula.metered(&camera, &render, &tone, &report)?;
+    // An EXR keeps the light as cast: nothing to meter.
+    let metered = match still.is_tone_mapped() {
+        true => nebula.metered(&camera, &render, &tone, &report)?,
+        false => tone.clone(),
+    };
     report.stage("write", || still.write(output, &image, &metered))?;
     save_scene(scene_output, || {
         Some(nebula::params::Scene {

@@ -86,7 +86,10 @@ pub fn run(args: SkyboxArgs, given: &[String]) -> Result<(), Failure> {
         })
     })?;
     // Metered on the view from the eye to the target, so every face takes the same gain.
-    let tone = nebula.metered(&camera, &saved, &tone, &report)?;
+    let tone = match still.is_tone_mapped() {
+        true => nebula.metered(&camera, &saved, &tone, &report)?,
+        false => tone,
+    };
     let mut outputs = outputs.into_iter();
     let mut encoded = Vec::new();
     let mut linear = Vec::new();

@@ -18,6 +18,13 @@ pub enum Still {
     Exr(Precision),
 }
 
+impl Still {
+    /// Whether the file is tone mapped (so its exposure is worth metering): EXR keeps the light.
+    pub fn is_tone_mapped(&self) -> bool {
+        matches!(self, Still::Png { .. })
+    }
+}
+
 /// Pixels as a kind of file holds them.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Encoded {
