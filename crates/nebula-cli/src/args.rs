@@ -209,8 +209,12 @@ pub struct ViewerArgs {
     #[arg(long, value_name = "FILE.toml", help_heading = "Input")]
     pub save_scene: Option<PathBuf>,
     /// Ray cast on the CPU even where there is a GPU.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "gpu")]
     pub cpu: bool,
+    /// Draw on the GPU path whatever the adapter, a software rasteriser (lavapipe, llvmpipe,
+    /// SwiftShader, WARP) included; without it such an adapter is passed over for the CPU caster.
+    #[arg(long)]
+    pub gpu: bool,
     /// Draw no stars: neither the background field nor the ionizing stars.
     #[arg(long, help_heading = "Camera and image")]
     pub no_stars: bool,
@@ -417,7 +421,7 @@ pub struct BakeArgs {
     /// How far the stars shape their gas, in [0, 1]: the depth toward them taken through the gas as generated, the gas then made thin, smooth and dust-free where it is ionized and kept where dense gas shadows it, so that fronts are sharp and pillars point at the stars; 0 leaves the gas as generated [default: from the preset: 1, or 0 under thesis].
     #[arg(long, allow_hyphen_values = true, value_name = "AMOUNT", value_parser = parse_finite)]
     pub sculpt: Option<f32>,
-    /// How many dense neutral globules the stars' cavity holds, 0 to 256: dark silhouettes against the bright gas behind, each with a bright rim toward the star and a shadowed tail away from it; seeded where the sculpted gas is ionized, so only with --sculpt above 0 [default: from the preset: 128, or 0 under thesis].
+    /// How many dense neutral globules the stars' cavity holds, 0 to 256: dark silhouettes against the bright gas behind, each with a bright rim toward the star and a shadowed tail away from it; seeded where the sculpted gas is ionized, so only with --sculpt above 0 [default: from the preset: 224, or 0 under thesis].
     #[arg(long, value_name = "COUNT")]
     pub globules: Option<u32>,
     /// How the optical depth toward the star is computed: exact integrates every voxel's segment.

@@ -344,7 +344,11 @@ pub fn view(args: crate::args::ViewerArgs, given: &[String]) -> Result<(), Failu
     let options = ViewerOptions {
         scene,
         scene_path: args.scene.clone().unwrap_or_else(|| PathBuf::from("scene.toml")),
-        backend: if args.cpu { Backend::Cpu } else { Backend::Auto },
+        backend: match (args.cpu, args.gpu) {
+            (true, _) => Backend::Cpu,
+            (_, true) => Backend::Gpu,
+            _ => Backend::Auto,
+        },
         window: (width + 270, height),
         frames: args.frames,
         screenshot: args.screenshot,

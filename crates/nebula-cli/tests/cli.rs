@@ -959,31 +959,43 @@ fn assert_shows_the_nebula(path: &Path) {
 
 #[test]
 fn the_viewer_opens_a_window_and_shows_the_nebula() {
+    const TEST: &str = "the_viewer_opens_a_window_and_shows_the_nebula";
     let dir = tempfile::tempdir().unwrap();
-    for (backend, name) in [(None, "gpu.png"), (Some("--cpu"), "cpu.png")] {
+    for (backend, name) in [(None, "auto.png"), (Some("--gpu"), "gpu.png"), (Some("--cpu"), "cpu.png")] {
         let mut extra = vec!["--screenshot", name];
         extra.extend(backend);
         let Some(out) = view_under_xvfb(dir.path(), &extra) else { return };
-        assert_ok(&out);
-        // CI has a device (lavapipe): the default back end must be the GPU, not a quiet fallback.
-        // Elsewhere a fallback to the CPU is reported as a skip of the GPU half.
         let text = stderr(&out);
-        if backend.is_none() && text.contains("on the CPU") {
-            // The viewer falls back where it finds no adapter; so must this process.
+        if backend == Some("--gpu") && !out.status.success() && text.contains("--gpu: wgpu found no adapter")
+        {
+            // Only a missing adapter excuses it; CI has one (lavapipe).
             if let Err(why) = no_adapter_here() {
-                panic!("the default back end fell back to the CPU, but {why}: {text}");
+                panic!("--gpu found no adapter, but {why}: {text}");
             }
-            nebula_testkit::skip(
-                "the_viewer_opens_a_window_and_shows_the_nebula",
-                "no GPU adapter: the default back end fell back to the CPU",
-                nebula_testkit::REQUIRE_GPU,
-            );
-        } else {
-            let expected = if backend.is_some() { "on the CPU" } else { "on the GPU" };
-            assert!(text.contains(expected), "expected {expected:?}: {text}");
+            nebula_testkit::skip(TEST, "no GPU adapter for --gpu", nebula_testkit::REQUIRE_GPU);
+            continue;
         }
+        assert_ok(&out);
+        let expected = match backend {
+            Some("--gpu") => "on the GPU",
+            Some(_) => "on the CPU",
+            // A software rasteriser is passed over, and says so; a hardware GPU is taken.
+            None if text.contains("is a software rasteriser") => "on the CPU",
+            None if text.contains("on the GPU") => "on the GPU",
+            None => {
+                // Fell back without a word: only where there is no adapter at all.
+                if let Err(why) = no_adapter_here() {
+                    panic!("the default back end fell back to the CPU, but {why}: {text}");
+                }
+                "on the CPU"
+            }
+        };
+        assert!(text.contains(expected), "{backend:?}: expected {expected:?}: {text}");
         assert_shows_the_nebula(&dir.path().join(name));
     }
+    // --gpu and --cpu contradict each other.
+    let both = nebula(dir.path(), &["view", "--gpu", "--cpu"]);
+    assert_eq!(both.status.code(), Some(2), "{}", stderr(&both));
 }
 
 #[test]

@@ -1,10 +1,11 @@
 //! `nebula view`: explore a nebula live, from any viewpoint, outside and inside the gas.
 //!
-//! A winit window (through eframe) with an egui panel. Where wgpu finds an adapter, the nebula is
-//! generated, baked and ray cast on the GPU with `nebula-gpu` on the window's own device;
-//! otherwise (or with `--cpu`) the fast CPU pipeline renders it on worker threads, at reduced
-//! resolution while the view moves and at full size once it is still, and egui paints with
-//! OpenGL where there is no GPU (with wgpu where a GPU, or no OpenGL library, is there).
+//! A winit window (through eframe) with an egui panel. Where wgpu finds a hardware adapter (or,
+//! with `--gpu`, any adapter), the nebula is generated, baked and ray cast on the GPU with
+//! `nebula-gpu` on the window's own device; otherwise (or with `--cpu`) the fast CPU pipeline
+//! renders it on worker threads, at reduced resolution while the view moves and at full size once
+//! it is still, and egui paints with OpenGL where there is no GPU (with wgpu where a GPU, or no
+//! OpenGL library, is there).
 
 mod app;
 mod engine;
@@ -19,11 +20,61 @@ pub use nebula::Scene;
 /// Which back end draws the nebula.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Backend {
-    /// The GPU where there is an adapter, else the CPU.
+    /// The GPU where there is a hardware adapter, else the CPU: a software rasteriser posing as
+    /// a GPU (lavapipe, llvmpipe, SwiftShader, WARP) casts a frame of the default look in
+    /// seconds, where the CPU caster is live.
     #[default]
     Auto,
     /// The CPU ray caster even where there is a GPU.
     Cpu,
+    /// The GPU path on whatever adapter there is, a software one included (`--gpu`).
+    Gpu,
+}
+
+/// What [`Backend::Auto`] and the others come to on this machine: the back end to draw with,
+/// and why the GPU was passed over, if it was.
+fn resolve_backend(
+    asked: Backend,
+    adapter: Option<&AdapterSeen>,
+) -> Result<(Backend, Option<String>), String> {
+    match (asked, adapter) {
+        (Backend::Cpu, _) => Ok((Backend::Cpu, None)),
+        (Backend::Gpu, None) => {
+            Err("--gpu: wgpu found no adapter (no Vulkan, Metal, DX12 or GL device); drop --gpu to \
+                 draw on the CPU"
+                .into())
+        }
+        (Backend::Gpu, Some(_)) => Ok((Backend::Gpu, None)),
+        (Backend::Auto, None) => Ok((Backend::Cpu, None)),
+        (Backend::Auto, Some(seen)) if seen.software => Ok((
+            Backend::Cpu,
+            Some(format!(
+                "the only GPU adapter, {}, is a software rasteriser: drawing on the CPU caster \
+                 (--gpu uses the adapter anyway)",
+                seen.name
+            )),
+        )),
+        (Backend::Auto, Some(_)) => Ok((Backend::Gpu, None)),
+    }
+}
+
+/// The adapter wgpu would give the window, as far as choosing a back end needs.
+#[derive(Debug, Clone, PartialEq, Eq)]
+struct AdapterSeen {
+    name: String,
+    /// A rasteriser on the CPU rather than a GPU.
+    software: bool,
+}
+
+/// Whether an adapter is a software rasteriser: wgpu calls lavapipe, SwiftShader and WARP
+/// `DeviceType::Cpu`; Mesa's llvmpipe and softpipe behind GL are named, not always typed, so
+/// the name is read too.
+fn is_software(device_type: eframe::wgpu::DeviceType, name: &str) -> bool {
+    let name = name.to_ascii_lowercase();
+    device_type == eframe::wgpu::DeviceType::Cpu
+        || ["llvmpipe", "lavapipe", "softpipe", "swiftshader", "microsoft basic render"]
+            .iter()
+            .any(|soft| name.contains(soft))
 }
 
 /// How to open the viewer.
@@ -68,13 +119,19 @@ fn without_source_paths(message: &str) -> String {
     out
 }
 
-/// The kind of wgpu's adapter, if it finds one at all (decides between wgpu and OpenGL painting).
-fn wgpu_adapter() -> Option<eframe::wgpu::DeviceType> {
+/// The adapter wgpu finds, if any, asked as eframe asks for the window's (high performance
+/// first, so a hardware GPU before a software one): decides the back end and the painting.
+fn wgpu_adapter() -> Option<AdapterSeen> {
     let instance =
         eframe::wgpu::Instance::new(eframe::wgpu::InstanceDescriptor::new_without_display_handle_from_env());
-    pollster::block_on(instance.request_adapter(&eframe::wgpu::RequestAdapterOptions::default()))
-        .ok()
-        .map(|adapter| adapter.get_info().device_type)
+    let options = eframe::wgpu::RequestAdapterOptions {
+        power_preference: eframe::wgpu::PowerPreference::HighPerformance,
+        ..Default::default()
+    };
+    pollster::block_on(instance.request_adapter(&options)).ok().map(|adapter| {
+        let info = adapter.get_info();
+        AdapterSeen { software: is_software(info.device_type, &info.name), name: info.name }
+    })
 }
 
 /// Whether an OpenGL library is there to load (EGL or GLX, as eframe's OpenGL painting asks):
@@ -108,18 +165,19 @@ pub fn run(options: ViewerOptions) -> Result<(), String> {
             .into());
     }
     let adapter = wgpu_adapter();
-    let options =
-        ViewerOptions { backend: if adapter.is_some() { options.backend } else { Backend::Cpu }, ..options };
+    let (backend, passed_over) = resolve_backend(options.backend, adapter.as_ref())?;
+    if let Some(why) = passed_over {
+        eprintln!("nebula view: {why}");
+    }
+    let options = ViewerOptions { backend, ..options };
     // GPU frames need wgpu. CPU frames where the only adapter is a software one (no GPU: Mesa's
     // lavapipe) are painted with OpenGL where its library is installed, through llvmpipe, whose
     // pass costs far less: orbiting at 12.8 and 13.0 fps against 8.3 and 9.8 in one session
     // (`BENCHMARKS.md`). Beside a real GPU, wgpu paints them as before.
-    let software = adapter == Some(eframe::wgpu::DeviceType::Cpu);
+    let software = adapter.as_ref().is_some_and(|seen| seen.software);
     let renderer = match adapter {
         None => eframe::Renderer::Glow,
-        Some(_) if options.backend == Backend::Cpu && software && opengl_installed() => {
-            eframe::Renderer::Glow
-        }
+        Some(_) if backend == Backend::Cpu && software && opengl_installed() => eframe::Renderer::Glow,
         Some(_) => eframe::Renderer::Wgpu,
     };
     let failure = Arc::new(std::sync::Mutex::new(None));
@@ -164,6 +222,31 @@ fn native_options(options: &ViewerOptions, renderer: eframe::Renderer) -> eframe
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn software_adapters_are_known_by_type_or_name() {
+        use eframe::wgpu::DeviceType;
+        assert!(is_software(DeviceType::Cpu, "llvmpipe (LLVM 15.0.6, 256 bits)"));
+        assert!(is_software(DeviceType::Other, "llvmpipe (LLVM 15.0.6, 256 bits)"));
+        assert!(is_software(DeviceType::Cpu, "Microsoft Basic Render Driver"));
+        assert!(is_software(DeviceType::VirtualGpu, "SwiftShader Device (Subzero)"));
+        assert!(!is_software(DeviceType::DiscreteGpu, "NVIDIA H100 80GB HBM3"));
+        assert!(!is_software(DeviceType::IntegratedGpu, "AMD Radeon Graphics (RADV RENOIR)"));
+    }
+
+    #[test]
+    fn the_default_passes_over_a_software_adapter_and_gpu_takes_it() {
+        let soft = AdapterSeen { name: "llvmpipe (LLVM 15.0.6, 256 bits)".into(), software: true };
+        let hard = AdapterSeen { name: "NVIDIA H100".into(), software: false };
+        let (backend, why) = resolve_backend(Backend::Auto, Some(&soft)).unwrap();
+        assert_eq!(backend, Backend::Cpu);
+        assert!(why.unwrap().contains("llvmpipe"));
+        assert_eq!(resolve_backend(Backend::Auto, Some(&hard)).unwrap(), (Backend::Gpu, None));
+        assert_eq!(resolve_backend(Backend::Auto, None).unwrap(), (Backend::Cpu, None));
+        assert_eq!(resolve_backend(Backend::Gpu, Some(&soft)).unwrap(), (Backend::Gpu, None));
+        assert_eq!(resolve_backend(Backend::Cpu, Some(&hard)).unwrap(), (Backend::Cpu, None));
+        assert!(resolve_backend(Backend::Gpu, None).unwrap_err().starts_with("--gpu: "));
+    }
 
     #[test]
     fn source_locations_are_taken_out_of_library_messages() {

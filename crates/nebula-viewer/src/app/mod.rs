@@ -100,7 +100,8 @@ impl ViewerApp {
         let wake = move || ctx.request_repaint();
         let scenes = SceneWorker::spawn(wake.clone());
         let state = match options.backend {
-            Backend::Auto => cc.wgpu_render_state.as_ref(),
+            // `crate::run` has resolved `Auto` by now; the window paints with wgpu for the GPU.
+            Backend::Auto | Backend::Gpu => cc.wgpu_render_state.as_ref(),
             Backend::Cpu => None,
         };
         let engine = Engine::new(state, wake);
