@@ -36,6 +36,8 @@ struct RenderUniforms {
 const H: f32 = 2.0 / 400.0;
 const MAX_SHIFT: f32 = 0.15; // `nebula::render::fronts::MAX_SHIFT`
 const DETAIL_INTERIOR: f32 = 0.3; // `nebula::render::fronts::DETAIL_INTERIOR`
+const DENSE_START: f32 = 16.0; // `nebula::render::detail::DENSE_START`
+const DENSE_END: f32 = 64.0; // `nebula::render::detail::DENSE_END`
 
 // `nebula::render::fronts::SampledBands::detail_weight`: the share of the detail a sample at
 // depth `x` takes, from the partly ionized layer (`bake::sculpt::ionized_layer`).
@@ -51,6 +53,13 @@ fn detail_weight(x: f32) -> f32 {
         }
     }
     return 1.0 - (1.0 - DETAIL_INTERIOR) * ionized;
+}
+
+// `nebula::render::detail::damped_in_dense_gas`: the detail's factors `m` eased toward 1 from
+// neutral density DENSE_START to DENSE_END, where a globule keeps its smooth surface.
+fn damped_detail(m: vec2<f32>, neutral: f32) -> vec2<f32> {
+    let share = clamp((DENSE_END - neutral) * (1.0 / (DENSE_END - DENSE_START)), 0.0, 1.0);
+    return select(1.0 + share * (m - 1.0), m, neutral <= DENSE_START);
 }
 
 // `nebula::render::fronts::shade`: density `rho` at depth `x`, with the detail's (light, opacity)
@@ -136,11 +145,11 @@ fn cast_ray(i: u32, j: u32) -> vec4<f32> {
             let x = textureSampleLevel(depths, linear_clamp, (p + 1.0) * 0.5, 0.0).x;
             var m = vec2<f32>(1.0);
             if u.detail.x > 0.0 {
-                m = detail_at(p);
+                m = damped_detail(detail_at(p), v.w);
             }
             v = front_sample(v, x, m);
         } else if u.detail.x > 0.0 {
-            let m = detail_at(p);
+            let m = damped_detail(detail_at(p), v.w);
             v *= vec4<f32>(m.x, m.x, m.x, m.y);
         }
         colour += transmittance.xyz * (u.colour.xyz * v.xyz);

@@ -262,8 +262,18 @@ fn render_time_fronts_match_the_cpu() {
     let Some(gpu) = gpu() else { return };
     let preset = Preset::Default;
     let gas_params = GasParams { size: 48, seed: 3, ..preset.gas() };
-    let density = nebula::generate(&gas_params, &Silent).unwrap();
+    let mut density = nebula::generate(&gas_params, &Silent).unwrap();
     let star = nebula::bake::placement::auto_star(&density);
+    // A clump as dense as a globule (neutral 400 at its centre, falling to 0 at its edge), so
+    // that the detail's easing in dense gas (`detail::damped_in_dense_gas`, `damped_detail`) is
+    // compared too.
+    let n = density.0.size();
+    let (clump, radius) = (Vec3::new(0.15, 0.2, 0.45), 0.3);
+    for (i, voxel) in density.0.voxels_mut().iter_mut().enumerate() {
+        let centre = |k: usize| (k as f32 + 0.5) * 2.0 / n as f32 - 1.0;
+        let p = Vec3::new(centre(i % n), centre((i / n) % n), centre(i / (n * n)));
+        voxel[3] += 400.0 * (1.0 - p.distance(clump) / radius).max(0.0);
+    }
     let emission_params = preset.emission_params().with_star(star);
     let (_, depths) = nebula::bake::bake_keeping_depths(&density, &emission_params, &Silent).unwrap();
     let bands = nebula::bake::Bands::of(&emission_params);

@@ -20,9 +20,13 @@ use super::sculpt::ionized_share;
 use crate::gas::noise::{ImprovedNoise, SplitMix64};
 use crate::grid::{Density, channel, voxel_centre};
 
-/// The smallest and largest globule radius, in cube units (the side is 2): at 256^3, 2.6 to 10
-/// voxels; for a region 10 pc across, 0.1 to 0.4 pc.
-pub const RADIUS: (f32, f32) = (0.01, 0.035);
+/// The smallest and largest globule radius, in cube units (the side is 2): at 256^3, 1 to 2.6
+/// voxels; for a region 10 pc across, 0.04 to 0.1 pc, so 0.08 to 0.2 pc across, the small end
+/// of Reipurth's (1983) and the Rosette's (Herbig 1974). Larger ones, once their detail was
+/// damped to a smooth surface (`render::detail::DENSE_START`), put so much of the picture's
+/// power into a few black discs that the luminance spectrum's slope fell below the real range
+/// (-2.85 to -2.94 over 8 seeds at 0.035 and 0.025, against at least -2.83).
+pub const RADIUS: (f32, f32) = (0.008, 0.02);
 /// A globule's tail, away from its star, in radii: from the least to the most. Cometary globules
 /// are a round head toward the star and a tail tapering away from it (Reipurth 1983), the gas
 /// that the head shadows.

@@ -272,9 +272,56 @@ impl Modulation {
     }
 }
 
+/// The neutral density (the gas's units) up to which the detail modulates in full: above the
+/// sculpted cloud's densest walls (the generated gas peaks near 4.3, and a shell is compressed
+/// `bake::sculpt::SHELL_COMPRESSION` = 3 times), so that the cloud keeps all of it.
+pub const DENSE_START: f32 = 16.0;
+/// The neutral density past which the detail does not modulate at all: a globule's core
+/// (`bake::globules::NEUTRAL_PEAK`, 240 to 400). A clump that dense is one cold, self-gravitating
+/// body with a smooth surface (Reipurth 1983, A&A 117, 183); the detail's fluctuations, sized for
+/// the turbulent diffuse gas, would tear its silhouette into pixel lace and light specks inside
+/// it, since a factor of a few moves such gas across every front at once.
+pub const DENSE_END: f32 = 64.0;
+
+/// The detail's `(light, opacity)` factors at a sample whose neutral density is `neutral`:
+/// unchanged up to [`DENSE_START`] (the same bits), eased to 1 at [`DENSE_END`] and past it.
+/// Every caster applies it where it applies the factors; `fast::x86::shade_lanes` does the same
+/// lane for lane, and `render.wgsl`'s `damped_detail` is its GPU twin.
+#[inline(always)]
+pub fn damped_in_dense_gas((light, opacity): (f32, f32), neutral: f32) -> (f32, f32) {
+    let share = ((DENSE_END - neutral) * (1.0 / (DENSE_END - DENSE_START))).clamp(0.0, 1.0);
+    let eased = (1.0 + share * (light - 1.0), 1.0 + share * (opacity - 1.0));
+    if neutral <= DENSE_START { (light, opacity) } else { eased }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn dense_gas_eases_the_detail_away() {
+        let factors = (2.5, 0.2);
+        // The diffuse gas, the cloud's walls included, keeps the factors bit for bit.
+        for n in [0.0, 4.3, 14.0, DENSE_START] {
+            assert_eq!(damped_in_dense_gas(factors, n), factors, "n = {n}");
+        }
+        // A globule's core takes none of it.
+        for n in [DENSE_END, 240.0, 400.0] {
+            assert_eq!(damped_in_dense_gas(factors, n), (1.0, 1.0), "n = {n}");
+        }
+        // Halfway, half of each factor's departure from 1; and it never overshoots between.
+        let (l, o) = damped_in_dense_gas(factors, 0.5 * (DENSE_START + DENSE_END));
+        assert!((l - 1.75).abs() < 1e-6 && (o - 0.6).abs() < 1e-6, "{l} {o}");
+        let mut last = factors;
+        for k in 1..=96 {
+            let n = DENSE_START + k as f32 * (DENSE_END - DENSE_START) / 96.0;
+            let now = damped_in_dense_gas(factors, n);
+            assert!(now.0 <= last.0 && now.1 >= last.1 && now.0 >= 1.0 && now.1 <= 1.0, "n = {n}");
+            last = now;
+        }
+        // No detail stays no detail.
+        assert_eq!(damped_in_dense_gas((1.0, 1.0), 30.0), (1.0, 1.0));
+    }
 
     #[test]
     fn exp_in_lanes_is_exp_to_a_few_ulps() {

@@ -34,7 +34,8 @@ pub(crate) fn cast(
         let mut sample = volume.sample(p);
         if let Some(m) = detail {
             // At the position the fast caster uses: clamped to the outermost voxel centres.
-            let (light, opacity) = m.factors_at(p.clamp(Vec3::splat(-inner), Vec3::splat(inner)).to_array());
+            let factors = m.factors_at(p.clamp(Vec3::splat(-inner), Vec3::splat(inner)).to_array());
+            let (light, opacity) = super::detail::damped_in_dense_gas(factors, sample.w);
             sample *= Vec4::new(light, light, light, opacity);
         }
         sample
@@ -110,8 +111,10 @@ pub fn render_reference(
         cast_with(origin, dir, params.step, offset, channel_opacity, |p| {
             let rho = volume.sample(p).to_array();
             let x = volume.sample_field(depths, p);
-            let factors =
-                detail.map(|m| m.factors_at(p.clamp(Vec3::splat(-inner), Vec3::splat(inner)).to_array()));
+            let factors = detail.map(|m| {
+                let factors = m.factors_at(p.clamp(Vec3::splat(-inner), Vec3::splat(inner)).to_array());
+                super::detail::damped_in_dense_gas(factors, rho[3])
+            });
             Vec4::from_array(super::fronts::shade(&bands, rho, x, factors, length))
         })
     })

@@ -59,6 +59,8 @@ impl March<'_> {
         depth: impl FnOnce(&[u16]) -> f32,
         detail: Option<(f32, f32)>,
     ) -> [f32; 4] {
+        let neutral = v[3] * self.volume.scale[3];
+        let detail = detail.map(|factors| crate::render::detail::damped_in_dense_gas(factors, neutral));
         match &self.volume.fronts {
             None => match detail {
                 Some((light, opacity)) => [v[0] * light, v[1] * light, v[2] * light, v[3] * opacity],

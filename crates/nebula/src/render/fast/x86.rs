@@ -240,6 +240,20 @@ fn shade_lanes(
         None => (one, one),
     };
     let v = raw.each_ref().map(load);
+    // `detail::damped_in_dense_gas`: eased toward 1 in dense gas, the same bits up to its start.
+    let (damped_light, damped_opacity) = {
+        use crate::render::detail::{DENSE_END, DENSE_START};
+        let neutral = _mm256_mul_ps(v[3], splat(march.volume.scale[3]));
+        let share =
+            _mm256_mul_ps(_mm256_sub_ps(splat(DENSE_END), neutral), splat(1.0 / (DENSE_END - DENSE_START)));
+        let share = _mm256_min_ps(_mm256_max_ps(share, _mm256_setzero_ps()), one);
+        let diffuse = _mm256_cmp_ps::<_CMP_LE_OQ>(neutral, splat(DENSE_START));
+        let eased = |f: __m256| _mm256_add_ps(one, _mm256_mul_ps(share, _mm256_sub_ps(f, one)));
+        (
+            select(diffuse, light_factor, eased(light_factor)),
+            select(diffuse, opacity_factor, eased(opacity_factor)),
+        )
+    };
     let mut out = [[0.0f32; BATCH]; 4];
     let store = |out: &mut [[f32; BATCH]; 4], lanes: [__m256; 4]| {
         for (channel, lane) in out.iter_mut().zip(lanes) {
@@ -248,13 +262,14 @@ fn shade_lanes(
         }
     };
     let Some(fronts) = &march.volume.fronts else {
-        let light = [0, 1, 2].map(|c| _mm256_mul_ps(v[c], light_factor));
-        store(&mut out, [light[0], light[1], light[2], _mm256_mul_ps(v[3], opacity_factor)]);
+        let light = [0, 1, 2].map(|c| _mm256_mul_ps(v[c], damped_light));
+        store(&mut out, [light[0], light[1], light[2], _mm256_mul_ps(v[3], damped_opacity)]);
         return out;
     };
     let bands = &fronts.bands;
     let Some(squarings) = bands.squarings else {
-        // `powf` has no lane form here: sample by sample, through `March::shade_with`.
+        // `powf` has no lane form here: sample by sample, through `March::shade_with` (which
+        // damps the factors itself).
         let mut factors = [[0.0f32; BATCH]; 2];
         // SAFETY: each store writes BATCH lanes into an array of BATCH.
         unsafe {
@@ -281,6 +296,7 @@ fn shade_lanes(
     let share = select(within, smooth, _mm256_setzero_ps());
     let ionized = select(_mm256_cmp_ps::<_CMP_GT_OQ>(x, splat(start)), share, one);
     let w = _mm256_sub_ps(one, _mm256_mul_ps(splat(DETAIL_EXTRA), ionized));
+    let (light_factor, opacity_factor) = (damped_light, damped_opacity);
     let light = _mm256_add_ps(one, _mm256_mul_ps(w, _mm256_sub_ps(light_factor, one)));
     let opacity = _mm256_add_ps(one, _mm256_mul_ps(w, _mm256_sub_ps(opacity_factor, one)));
     // `depth_shift`, clamped as max then min.
