@@ -19,17 +19,31 @@ use clap::{CommandFactory, FromArgMatches, Parser};
 
 use args::{Cli, Command, ExportCommand};
 
+/// `eprintln!` that cannot fail: a line for stderr, dropped where stderr is gone (a full disk, a
+/// closed pipe, a closed terminal), since the run's outcome must not hang on its messages.
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), $($arg)*);
+    }};
+}
+pub(crate) use say;
+
 fn main() -> ExitCode {
     quiet_wayland_probe();
+    report_panics_on_one_line();
     handle_signals();
-    warn_about_threads();
+    if let Err(why) = start_worker_threads() {
+        say!("error: {why}");
+        return ExitCode::from(2);
+    }
     if let Ok(name) = std::env::var("NEBULA_SIMD").map(|n| n.trim().to_string())
         && !name.is_empty()
     {
         match nebula::sys::simd::Level::from_name(&name) {
             Some(level) => nebula::sys::simd::set_cap(level),
             None => {
-                eprintln!("error: NEBULA_SIMD: expected scalar, avx2 or avx512, got {name}");
+                say!("error: NEBULA_SIMD: expected scalar, avx2 or avx512, got {}", name.escape_debug());
                 return ExitCode::from(2);
             }
         }
@@ -72,7 +86,7 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(failure) => {
-            eprintln!("error: {failure}");
+            say!("error: {failure}");
             ExitCode::from(2)
         }
     }
@@ -92,20 +106,107 @@ fn quiet_wayland_probe() {
     }
 }
 
-/// Rayon takes `RAYON_NUM_THREADS` as given; far more threads than cores only adds switching
-/// (2000 threads on two cores ran 50 times slower), and a value it cannot read is ignored.
-fn warn_about_threads() {
-    let Ok(text) = std::env::var("RAYON_NUM_THREADS") else { return };
+/// The most worker threads a run starts, as a multiple of the cores: far more threads than cores
+/// only adds switching (2000 threads on two cores ran 50 times slower, and 100,000 asked for
+/// brought a two-core machine to a load of 1,000).
+const MOST_THREADS_PER_CORE: usize = 4;
+
+/// Starts rayon's global pool with the threads asked for (`RAYON_NUM_THREADS`, else one a core),
+/// at most [`MOST_THREADS_PER_CORE`] a core, and as many of them as the machine lets this process
+/// start (a pids cgroup, `ulimit -v`): halved until they start, with a warning, rather than the
+/// panic rayon gives when its pool cannot be made lazily.
+fn start_worker_threads() -> Result<(), String> {
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    match text.trim().parse::<usize>() {
-        Ok(n) if n > 4 * cores => eprintln!(
-            "warning: RAYON_NUM_THREADS={n} is far more than this machine's {cores} cores; it runs slower, not faster"
-        ),
-        Err(_) if !text.trim().is_empty() => {
-            eprintln!("warning: RAYON_NUM_THREADS={text} is not a whole number; it is ignored")
+    let text = std::env::var("RAYON_NUM_THREADS").unwrap_or_default();
+    let asked = match text.trim().parse::<usize>() {
+        Ok(0) | Err(_) => {
+            if !text.trim().is_empty() && text.trim() != "0" {
+                say!(
+                    "warning: RAYON_NUM_THREADS={} is not a whole number; it is ignored",
+                    text.escape_debug()
+                );
+            }
+            cores
         }
-        _ => {}
+        Ok(n) if n > MOST_THREADS_PER_CORE * cores => {
+            let most = MOST_THREADS_PER_CORE * cores;
+            say!(
+                "warning: RAYON_NUM_THREADS={n} is far more than this machine's {cores} cores; using {most}"
+            );
+            most
+        }
+        Ok(n) => n,
+    };
+    let threads = threads_that_start(asked, |n| probe_threads(n).map_err(|e| e.to_string()))?;
+    if threads < asked {
+        say!("warning: only {threads} of {asked} worker threads could be started here; running on {threads}");
     }
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build_global()
+        .map_err(|e| format!("cannot start {threads} worker threads: {e}"))
+}
+
+/// The most threads, from `asked` halving down to 1, that `start` can start; the error of a
+/// single one where not even that starts.
+fn threads_that_start(asked: usize, start: impl Fn(usize) -> Result<(), String>) -> Result<usize, String> {
+    let mut n = asked.max(1);
+    loop {
+        match start(n) {
+            Ok(()) => return Ok(n),
+            Err(why) if n == 1 => {
+                return Err(format!(
+                    "cannot start a worker thread: {why} (a process or memory limit on this machine?)"
+                ));
+            }
+            Err(_) => n /= 2,
+        }
+    }
+}
+
+/// Starts `n` threads, holds them all alive at once, then lets them end and joins them: whether
+/// a pool of `n` can exist here. Joined threads have exited, so their slots are free again for
+/// the pool itself, or for the next, smaller try.
+fn probe_threads(n: usize) -> std::io::Result<()> {
+    let mut started = Vec::with_capacity(n);
+    let mut failure = Ok(());
+    for _ in 0..n {
+        // Each waits until its sender is dropped.
+        let (hold, held) = std::sync::mpsc::channel::<()>();
+        match std::thread::Builder::new().spawn(move || {
+            let _ = held.recv();
+        }) {
+            Ok(handle) => started.push((hold, handle)),
+            Err(e) => {
+                failure = Err(e);
+                break;
+            }
+        }
+    }
+    for (hold, handle) in started {
+        drop(hold);
+        let _ = handle.join();
+    }
+    failure
+}
+
+/// A panic is a bug, but even then the run ends as every failure does: one line on stderr
+/// (which still says "panicked", so that tests can tell a bug from a refusal), no partial
+/// output left behind, exit code 2.
+fn report_panics_on_one_line() {
+    std::panic::set_hook(Box::new(|info| {
+        let message = info
+            .payload()
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| info.payload().downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "no message".into());
+        let at = info.location().map(|l| format!(" at {}:{}", l.file(), l.line())).unwrap_or_default();
+        let line = message.lines().map(str::trim).collect::<Vec<_>>().join(" ");
+        nebula::io::remove_pending_before_exit();
+        say!("error: internal error, panicked{at}: {line}");
+        std::process::exit(2);
+    }));
 }
 
 /// An interrupted run leaves no partial output and exits with the shell's code for the signal,
@@ -143,7 +244,7 @@ fn clap_failure(e: clap::Error) -> ExitCode {
         return match written {
             Ok(()) => ExitCode::SUCCESS,
             Err(why) => {
-                eprintln!("error: cannot write the help to stdout: {why}");
+                say!("error: cannot write the help to stdout: {why}");
                 ExitCode::from(2)
             }
         };
@@ -152,7 +253,7 @@ fn clap_failure(e: clap::Error) -> ExitCode {
         let _ = e.print();
         return ExitCode::from(2);
     }
-    eprintln!("{}", one_line(&e.to_string()));
+    say!("{}", one_line(&e.to_string()));
     ExitCode::from(2)
 }
 
@@ -173,6 +274,19 @@ fn one_line(message: &str) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn worker_threads_are_halved_until_they_start() {
+        let fits = |most: usize| move |n: usize| if n <= most { Ok(()) } else { Err("EAGAIN".to_string()) };
+        assert_eq!(threads_that_start(8, fits(8)), Ok(8));
+        assert_eq!(threads_that_start(64, fits(6)), Ok(4));
+        assert_eq!(threads_that_start(3, fits(1)), Ok(1));
+        assert_eq!(threads_that_start(0, fits(1)), Ok(1));
+        let none = threads_that_start(16, fits(0)).unwrap_err();
+        assert!(none.starts_with("cannot start a worker thread: EAGAIN"), "{none}");
+        // Real threads: a few start anywhere.
+        assert!(probe_threads(3).is_ok());
+    }
 
     #[test]
     fn clap_messages_fold_to_one_line() {

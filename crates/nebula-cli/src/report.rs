@@ -103,7 +103,7 @@ impl Reporter {
             return;
         }
         if let Some(note) = long_cast_note(most_samples(rays, step), rayon::current_num_threads()) {
-            eprintln!("{note}");
+            crate::say!("{note}");
         }
     }
 
@@ -136,7 +136,7 @@ impl Reporter {
         let mut frames = self.frames.lock().expect("no panics while locked").clone();
         for &(name, time, count) in &times {
             let runs = if count > 1 { format!(" ({count} runs)") } else { String::new() };
-            eprintln!("{name:>10} {:>9.3} s{runs}", time.as_secs_f64());
+            crate::say!("{name:>10} {:>9.3} s{runs}", time.as_secs_f64());
             if name == "prepare" && !frames.is_empty() {
                 frames.sort();
                 let median = frames[frames.len() / 2];
@@ -145,12 +145,12 @@ impl Reporter {
                 } else {
                     String::new()
                 };
-                eprintln!("{:>10} {:>9.3} s{rest}", "render", median.as_secs_f64());
+                crate::say!("{:>10} {:>9.3} s{rest}", "render", median.as_secs_f64());
             }
         }
-        eprintln!("{:>10} {:>9.3} s", "total", self.started.elapsed().as_secs_f64());
+        crate::say!("{:>10} {:>9.3} s", "total", self.started.elapsed().as_secs_f64());
         for (name, text) in self.notes.lock().expect("no panics while locked").iter() {
-            eprintln!("{name:>10} {text}");
+            crate::say!("{name:>10} {text}");
         }
     }
 }

@@ -1183,21 +1183,75 @@ fn an_empty_nebula_simd_means_unset() {
 }
 
 #[test]
-fn far_more_threads_than_cores_are_warned_about() {
+fn far_more_threads_than_cores_are_capped() {
+    // 100,000 asked for once started about 3,000 threads and brought the machine to a load of
+    // 1,000; now four a core are started, with a warning, and the picture is the same.
     let dir = tempfile::tempdir().unwrap();
     let cores = std::thread::available_parallelism().unwrap().get();
-    let threads = (4 * cores + 1).to_string();
-    let out =
-        nebula_env(dir.path(), &render_args(&["-q", "-o", "x.png"]), &[("RAYON_NUM_THREADS", &threads)], &[]);
-    assert_ok(&out);
-    assert!(
-        stderr(&out).contains(&format!("RAYON_NUM_THREADS={threads} is far more than")),
-        "{}",
-        stderr(&out)
-    );
+    for threads in [(4 * cores + 1).to_string(), "100000".to_string()] {
+        let out = nebula_env(
+            dir.path(),
+            &render_args(&["-q", "-o", "x.png"]),
+            &[("RAYON_NUM_THREADS", &threads)],
+            &[],
+        );
+        assert_ok(&out);
+        let expected = format!(
+            "RAYON_NUM_THREADS={threads} is far more than this machine's {cores} cores; using {}",
+            4 * cores
+        );
+        assert!(stderr(&out).contains(&expected), "{}", stderr(&out));
+    }
     let out =
         nebula_env(dir.path(), &render_args(&["-q", "-o", "y.png"]), &[("RAYON_NUM_THREADS", "2")], &[]);
     assert!(stderr(&out).is_empty(), "{}", stderr(&out));
+    assert_eq!(fs::read(dir.path().join("x.png")).unwrap(), fs::read(dir.path().join("y.png")).unwrap());
+}
+
+#[test]
+fn a_file_holding_the_old_temporary_name_does_not_block_a_write() {
+    // Temporary names were `.NAME.PID.N.tmp`: a file left under that name (by another process,
+    // or a killed run where PIDs repeat) made every run with that PID fail with "File exists".
+    let dir = tempfile::tempdir().unwrap();
+    let bin = env!("CARGO_BIN_EXE_nebula");
+    for (name, command) in [
+        ("x.png", format!("{bin} render -q --size 16 --width 32 --height 24 -o x.png")),
+        ("d.nrrd", format!("{bin} export density -q --size 8 -o d.nrrd")),
+    ] {
+        let script = format!("for n in 0 1 2 3; do echo x > .{name}.$$.$n.tmp; done; exec {command}");
+        let out = Command::new("bash").current_dir(dir.path()).args(["-c", &script]).output().unwrap();
+        assert_ok(&out);
+        assert!(dir.path().join(name).is_file());
+    }
+}
+
+#[test]
+fn a_refusal_to_an_unwritable_stderr_is_no_panic() {
+    // `2>/dev/full` once turned the refusal into a panic (exit 101).
+    let full = fs::File::options().write(true).open("/dev/full").unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_nebula"))
+        .args(["render", "--size", "abc"])
+        .stderr(full)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+}
+
+#[test]
+fn a_render_whose_stderr_pipe_is_closed_still_succeeds() {
+    // `--timings 2>&1 | (exit 0)` once exited 101 after the still was written.
+    let dir = tempfile::tempdir().unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_nebula"))
+        .current_dir(dir.path())
+        .args(["render", "-q", "--size", "32", "--width", "64", "--height", "48", "--timings", "-o", "t.png"])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // The reading end closed before anything is written to it.
+    drop(child.stderr.take());
+    let status = child.wait().unwrap();
+    assert!(status.success(), "{status:?}");
+    decode(&dir.path().join("t.png"));
 }
 
 #[test]

@@ -167,7 +167,9 @@ pub fn run(options: ViewerOptions) -> Result<(), String> {
     let adapter = wgpu_adapter();
     let (backend, passed_over) = resolve_backend(options.backend, adapter.as_ref())?;
     if let Some(why) = passed_over {
-        eprintln!("nebula view: {why}");
+        // Never a panic for want of a stderr.
+        use std::io::Write;
+        let _ = writeln!(std::io::stderr(), "nebula view: {why}");
     }
     let options = ViewerOptions { backend, ..options };
     // GPU frames need wgpu. CPU frames where the only adapter is a software one (no GPU: Mesa's

@@ -63,7 +63,9 @@ impl ViewerApp {
 
     fn finish_unattended(&mut self, ctx: &egui::Context) {
         if let Some(line) = frame_summary(&self.frame_times, self.engine.name()) {
-            eprintln!("{line}");
+            // Never a panic for want of a stderr.
+            use std::io::Write;
+            let _ = writeln!(std::io::stderr(), "{line}");
         }
         ctx.send_viewport_cmd(egui::ViewportCommand::Close);
     }

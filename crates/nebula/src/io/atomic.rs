@@ -50,9 +50,13 @@ const MAX_LINKS: usize = 40;
 /// - [`AtomicFile::create`] checks, before any long computation, that the target can be written;
 ///   it creates nothing.
 /// - The content goes to an anonymous file (`O_TMPFILE`) that has no name until commit, so that
-///   even a process killed by SIGKILL or the out-of-memory killer leaves nothing behind. Where the
-///   file system has no anonymous files, it goes to a named temporary file, removed on error,
-///   on drop and by [`remove_pending`].
+///   even a process killed by SIGKILL or the out-of-memory killer leaves nothing behind. At
+///   commit it is linked in under the target's name where there is no such file yet (no second
+///   name at all), else under a temporary name then renamed over the target. Where the file
+///   system has no anonymous files, it goes to a named temporary file, removed on error, on drop
+///   and by [`remove_pending`].
+/// - Temporary names are `.NAME.<16 random hex digits>.tmp`, created exclusively and drawn again
+///   if taken: no other process, and no leftover of a killed run, can hold the name a run needs.
 /// - A symbolic link is written through: its target is replaced and the link stays.
 /// - A file that exists keeps its permissions; a read-only one is refused, not replaced.
 #[derive(Debug)]
@@ -61,13 +65,36 @@ pub struct AtomicFile {
     folder: PathBuf,
     /// The existing target's permissions, given to the new file.
     permissions: Option<Permissions>,
-    /// This process's count of atomic files, so that two never share a temporary name.
-    serial: u64,
     state: State,
 }
 
-/// Atomic files made so far by this process.
-static SERIAL: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+/// How many temporary names are drawn before giving up: a clash of 64 random bits is already
+/// beyond chance, so a second one means something else is wrong.
+const NAME_TRIES: usize = 8;
+
+/// 64 random bits for a temporary name: from the kernel, or where it will not say, from the
+/// time, the process and a count, mixed.
+fn random_token() -> u64 {
+    let mut bytes = [0u8; 8];
+    #[cfg(target_os = "linux")]
+    {
+        // SAFETY: the buffer is 8 writable bytes, and getrandom writes at most that many.
+        let got = unsafe { libc::getrandom(bytes.as_mut_ptr().cast(), bytes.len(), libc::GRND_NONBLOCK) };
+        if got == bytes.len() as isize {
+            return u64::from_le_bytes(bytes);
+        }
+    }
+    static COUNT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let nanos =
+        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos());
+    let count = COUNT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    // SplitMix64's finaliser (Steele et al. 2014), so that near inputs give far names.
+    let mut z =
+        (nanos as u64) ^ ((std::process::id() as u64) << 32) ^ count.wrapping_mul(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
 
 #[derive(Debug)]
 enum State {
@@ -134,8 +161,7 @@ impl AtomicFile {
             // The target is named: it is what the user typed.
             Err(e) => return Err(Error::io(given, e)),
         }
-        let serial = SERIAL.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        let file = AtomicFile { target, folder, permissions, serial, state: State::Closed };
+        let file = AtomicFile { target, folder, permissions, state: State::Closed };
         // An anonymous file proves the folder writable and vanishes when closed.
         match file.open_anonymous() {
             Ok(probe) => drop(probe),
@@ -221,13 +247,14 @@ impl AtomicFile {
             match temp {
                 Temp::Named(path) => self.place(&path),
                 Temp::Anonymous => {
-                    let path = self.temp_name();
-                    // Listed before it has a name, so that a signal never finds it unlisted.
-                    remember(&path);
-                    if let Err(e) = link_anonymous(&file, &path) {
-                        forget(&path);
-                        return Err(Error::io(&self.target, e));
+                    // No file by that name yet: the link is the commit, with no second name that
+                    // a kill could leave behind.
+                    match link_anonymous(&file, &self.target) {
+                        Ok(()) => return Ok(()),
+                        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
+                        Err(e) => return Err(Error::io(&self.target, e)),
                     }
+                    let path = self.exclusively(|path| link_anonymous(&file, path))?;
                     let placed = self.place(&path);
                     if placed.is_err() {
                         let _ = fs::remove_file(&path);
@@ -291,18 +318,38 @@ impl AtomicFile {
         }
     }
 
-    fn open_named(&self) -> Result<(File, PathBuf)> {
-        let path = self.temp_name();
-        // Listed before it exists, so that a signal never finds it unlisted.
-        remember(&path);
-        let opened = OpenOptions::new().write(true).create_new(true).mode(self.mode()).open(&path);
-        let file = match opened {
-            Ok(file) => file,
-            Err(e) => {
-                forget(&path);
-                return Err(Error::io(&self.target, e));
+    /// Makes a file under a fresh temporary name with `make`, which must fail with
+    /// `AlreadyExists` where the name is taken (as `O_EXCL` and `linkat` do): a taken name is
+    /// drawn again. The name is listed (for [`remove_pending`]) from before it exists; the caller
+    /// forgets it once it is gone.
+    fn exclusively(&self, make: impl Fn(&Path) -> std::io::Result<()>) -> Result<PathBuf> {
+        let mut last = None;
+        for _ in 0..NAME_TRIES {
+            let path = self.temp_name(random_token());
+            // Listed before it exists, so that a signal never finds it unlisted.
+            remember(&path);
+            match make(&path) {
+                Ok(()) => return Ok(path),
+                Err(e) => {
+                    forget(&path);
+                    if e.kind() != std::io::ErrorKind::AlreadyExists {
+                        return Err(Error::io(&self.target, e));
+                    }
+                    last = Some(e);
+                }
             }
-        };
+        }
+        Err(Error::io(&self.target, last.expect("NAME_TRIES is above 0")))
+    }
+
+    fn open_named(&self) -> Result<(File, PathBuf)> {
+        let opened = std::cell::RefCell::new(None);
+        let path = self.exclusively(|path| {
+            let file = OpenOptions::new().write(true).create_new(true).mode(self.mode()).open(path)?;
+            *opened.borrow_mut() = Some(file);
+            Ok(())
+        })?;
+        let file = opened.into_inner().expect("made by the call above");
         if let Err(e) = self.keep_permissions(&file) {
             let _ = fs::remove_file(&path);
             forget(&path);
@@ -319,11 +366,11 @@ impl AtomicFile {
         }
     }
 
-    /// `.NAME.PID.tmp` beside the target, shortened with a hash of the name where that would be
-    /// longer than a file name may be.
-    fn temp_name(&self) -> PathBuf {
+    /// `.NAME.TOKEN.tmp` beside the target (`token` in 16 hex digits), shortened with a hash of
+    /// the name where that would be longer than a file name may be.
+    fn temp_name(&self, token: u64) -> PathBuf {
         let name = self.target.file_name().expect("checked in create").to_string_lossy();
-        let suffix = format!(".{}.{}.tmp", std::process::id(), self.serial);
+        let suffix = format!(".{token:016x}.tmp");
         let mut temp = format!(".{name}{suffix}");
         if temp.len() > NAME_MAX {
             use std::hash::{Hash, Hasher};
@@ -535,12 +582,51 @@ mod tests {
     }
 
     #[test]
+    fn temporary_names_are_drawn_again_where_taken() {
+        let dir = tempfile::tempdir().unwrap();
+        let target = dir.path().join("x.png");
+        let file = AtomicFile::create(&target).unwrap();
+        // Two draws differ; a maker that finds every name taken gives up with that error, and
+        // leaves nothing listed or on disk.
+        assert_ne!(file.temp_name(random_token()), file.temp_name(random_token()));
+        let tries = std::cell::Cell::new(0);
+        let taken = file.exclusively(|_| {
+            tries.set(tries.get() + 1);
+            Err(std::io::ErrorKind::AlreadyExists.into())
+        });
+        assert!(matches!(taken, Err(Error::Io { .. })), "{taken:?}");
+        assert_eq!(tries.get(), NAME_TRIES);
+        assert!(PENDING.lock().unwrap().iter().all(|p| !p.starts_with(dir.path())));
+        // A name taken once is passed over for the next.
+        let first = std::cell::Cell::new(true);
+        let path = file
+            .exclusively(|path| {
+                if first.replace(false) {
+                    return Err(std::io::ErrorKind::AlreadyExists.into());
+                }
+                fs::write(path, b"y")
+            })
+            .unwrap();
+        assert_eq!(fs::read(&path).unwrap(), b"y");
+        forget(&path);
+        // The names a run of the old scheme would have used (`.x.png.PID.N.tmp`) do not stand
+        // in the way, and commit leaves only the target.
+        for n in 0..4 {
+            fs::write(dir.path().join(format!(".x.png.{}.{n}.tmp", std::process::id())), b"old").unwrap();
+        }
+        fs::remove_file(&path).unwrap();
+        file.write_all_and_commit(b"z").unwrap();
+        assert_eq!(fs::read(&target).unwrap(), b"z");
+        assert_eq!(entries(dir.path()).len(), 5, "{:?}", entries(dir.path()));
+    }
+
+    #[test]
     fn the_longest_legal_name_gets_a_temporary_name_that_fits() {
         let dir = tempfile::tempdir().unwrap();
         for name in ["a".repeat(250) + ".png", "é".repeat(125) + ".png"] {
             let target = dir.path().join(&name);
             let file = AtomicFile::create(&target).unwrap();
-            assert!(file.temp_name().file_name().unwrap().len() <= NAME_MAX);
+            assert!(file.temp_name(u64::MAX).file_name().unwrap().len() <= NAME_MAX);
             file.write_all_and_commit(b"x").unwrap();
             assert_eq!(fs::read(&target).unwrap(), b"x");
         }
