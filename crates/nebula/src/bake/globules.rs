@@ -27,6 +27,10 @@ use crate::grid::{Density, channel, voxel_centre};
 /// power into a few black discs that the luminance spectrum's slope fell below the real range
 /// (-2.85 to -2.94 over 8 seeds at 0.035 and 0.025, against at least -2.83).
 pub const RADIUS: (f32, f32) = (0.008, 0.02);
+/// The least globule radius in voxels: a smaller one cannot be drawn by a grid that coarse (at
+/// 32^3 most would be a fifth of a voxel, one dense voxel seen as a point), so it is drawn as
+/// small as the grid allows, in the same place. No change from 256^3 up.
+pub const LEAST_RADIUS_VOXELS: f32 = 1.0;
 /// A globule's tail, away from its star, in radii: from the least to the most. Cometary globules
 /// are a round head toward the star and a tail tapering away from it (Reipurth 1983), the gas
 /// that the head shadows.
@@ -172,7 +176,7 @@ pub fn choose(
         if ionized_share(x, bands) < 1.0 || x < DEEPEST_SHARE * ionized_end {
             continue;
         }
-        let radius = RADIUS.0 * (RADIUS.1 / RADIUS.0).powf(u);
+        let radius = (RADIUS.0 * (RADIUS.1 / RADIUS.0).powf(u)).max(LEAST_RADIUS_VOXELS * 2.0 / n as f32);
         let jitter = |a: f32| (a - 0.5) * 2.0 / n as f32;
         let centre = Vec3::new(
             voxel_centre(i % n, n) + jitter(v),
