@@ -86,7 +86,7 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(failure) => {
-            say!("error: {failure}");
+            say!("error: {}", on_one_line(&failure.to_string()));
             ExitCode::from(2)
         }
     }
@@ -227,9 +227,11 @@ fn handle_signals() {
                 _ => "hung up",
             };
             // Not eprintln!, which panics where stderr is gone (a closed terminal after SIGHUP):
-            // the exit must happen whatever the message does.
-            use std::io::Write;
-            let _ = writeln!(std::io::stderr(), "\n{name}; no partial file left behind");
+            // the exit must happen whatever the message does. On a terminal a progress bar may
+            // hold the line: the message starts a new one.
+            use std::io::{IsTerminal, Write};
+            let fresh_line = if std::io::stderr().is_terminal() { "\n" } else { "" };
+            let _ = writeln!(std::io::stderr(), "{fresh_line}{name}; no partial file left behind");
             std::process::exit(128 + signal);
         }
     });
@@ -257,6 +259,15 @@ fn clap_failure(e: clap::Error) -> ExitCode {
     ExitCode::from(2)
 }
 
+/// A message as one line whatever it quotes: a file name or value holding a newline or another
+/// control character shows it escaped (`\n`), as Rust writes it.
+fn on_one_line(message: &str) -> String {
+    message
+        .chars()
+        .map(|c| if c.is_control() { c.escape_default().to_string() } else { c.to_string() })
+        .collect()
+}
+
 /// Clap's message without the usage and tips that follow it, on one line.
 fn one_line(message: &str) -> String {
     let mut parts = Vec::new();
@@ -274,6 +285,13 @@ fn one_line(message: &str) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_quoted_newline_keeps_the_message_on_one_line() {
+        assert_eq!(on_one_line("-o a\nb.png: No such file"), "-o a\\nb.png: No such file");
+        assert_eq!(on_one_line("tab\there, bell\u{7}"), "tab\\there, bell\\u{7}");
+        assert_eq!(on_one_line("plain, é and 光"), "plain, é and 光");
+    }
 
     #[test]
     fn worker_threads_are_halved_until_they_start() {

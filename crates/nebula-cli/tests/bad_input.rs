@@ -221,7 +221,9 @@ const ROWS: &[Row] = &[
     with(Fault::PipedVolume, &["render", "--emission", "/dev/stdin"], "pipe"),
     row(&["render", "--emission", "/dev/null"], "device"),
     row(&["render", "--emission", "{fx}/random.nrrd"], "not a NRRD file"),
-    row(&["skybox", "--emission", "{fx}/huge.nrrd", "-o", "sky.png"], "--emission"),
+    // (This row was `skybox --emission huge.nrrd`, which skybox has no flag for: it passed on
+    // clap's unknown-argument message without reaching any size check.)
+    row(&["skybox", "--size", "2048", "-o", "sky.png"], "--size 2048"),
     row(&["view", "--scene", "{fx}/fifo"], "FIFO"),
     row(&["animate", "--scene", "{fx}/unknown-key.toml", "-o", "f-%04d.png"], "nope"),
     row(&["render", "--density", "{fx}/picture.png"], "not a NRRD file"),
@@ -235,6 +237,7 @@ const ROWS: &[Row] = &[
     row(&["render", "--scene", "{fx}/wrong-type.toml"], "gas.size"),
     row(&["render", "--scene", "{fx}/size-3.toml"], "size"),
     row(&["render", "--scene", "{fx}/ramp-overflow.toml"], "oxygen-ramp"),
+    row(&["render", "--scene", "{fx}/physical-without-model.toml"], "emission.physical"),
     row(&["render", "--scene", "{fx}/truncated.toml"], "--scene"),
     row(&["render", "--scene", "{fx}/big.toml"], "1 MiB"),
     row(&["render", "--scene", "{fx}/unknown-table.toml"], "nope"),
@@ -340,6 +343,7 @@ fn fixtures(fx: &Path) {
     write("wrong-type.toml", b"[gas]\nsize = \"big\"\n");
     write("size-3.toml", b"[gas]\nsize = 3\n");
     write("ramp-overflow.toml", b"[emission]\noxygen_ramp = [-3e38, 3e38]\n");
+    write("physical-without-model.toml", b"[emission.physical]\nionizing_photons = [1e49]\n");
     write("truncated.toml", b"[gas");
     write("big.toml", &[&b"[gas]\n"[..], &vec![b'#'; 2 << 20]].concat());
     std::os::unix::fs::symlink("/dev/null", fx.join("device.png")).unwrap();
@@ -495,6 +499,9 @@ fn check(row: &Row, fx: &Path) {
         assert_eq!(text.trim().lines().count(), 1, "{what}: not one line: {text}");
     }
     assert!(text.contains(row.names), "{what}: '{}' does not name {}", text.trim(), row.names);
+    // A flag the command does not have is refused by the parser, naming it, before any check:
+    // such a row would pass without testing anything.
+    assert!(!text.contains("unexpected argument"), "{what}: never reaches its check: {text}");
     if row.fault == Fault::FullDisk {
         let full = text.contains("No space left") || text.contains("File too large");
         assert!(full, "{what}: not the full disk's error: {text}");

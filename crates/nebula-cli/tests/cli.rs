@@ -52,11 +52,12 @@ fn lit_fraction(path: &Path) -> f64 {
 #[test]
 fn auto_placement_lights_a_seed_the_centre_leaves_dark() {
     let dir = tempfile::tempdir().unwrap();
-    // One fixed camera for all, so that only the star differs.
+    // One fixed camera for all, so that only the star differs; no globules, which are seeded
+    // from the stars' places and would dim each picture differently.
     let run = |extra: &[&str], name: &str| {
         let mut args =
             vec!["render", "--size", "48", "--width", "64", "--height", "48", "--seed", "2", "--timings"];
-        args.extend_from_slice(&["--eye", "1.3,0.75,2.2", "--no-stars", "--sky", "black"]);
+        args.extend_from_slice(&["--eye", "1.3,0.75,2.2", "--no-stars", "--sky", "black", "--globules", "0"]);
         args.extend_from_slice(extra);
         args.extend_from_slice(&["-o", name]);
         let out = nebula(dir.path(), &args);
@@ -1226,6 +1227,16 @@ fn a_file_holding_the_old_temporary_name_does_not_block_a_write() {
 }
 
 #[test]
+fn a_name_holding_a_newline_is_quoted_on_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = nebula(dir.path(), &["render", "-q", "--size", "8", "-o", "missing\nfolder/x.png"]);
+    assert_eq!(out.status.code(), Some(2));
+    let text = stderr(&out);
+    assert_eq!(text.trim_end().lines().count(), 1, "{text}");
+    assert!(text.contains("missing\\nfolder/x.png"), "{text}");
+}
+
+#[test]
 fn a_refusal_to_an_unwritable_stderr_is_no_panic() {
     // `2>/dev/full` once turned the refusal into a panic (exit 101).
     let full = fs::File::options().write(true).open("/dev/full").unwrap();
@@ -1299,4 +1310,15 @@ fn the_viewer_without_a_display_says_so_in_one_line() {
     assert_eq!(text.trim().lines().count(), 1, "{text}");
     assert!(text.contains("no display to open a window on"), "{text}");
     assert!(!text.contains(".cargo/registry"), "{text}");
+    // A Wayland session without XWayland: one line before any window, not winit's three after.
+    let out = nebula_env(
+        dir.path(),
+        &["view", "--size", "16"],
+        &[("WAYLAND_DISPLAY", "wayland-0")],
+        &["DISPLAY", "WAYLAND_SOCKET"],
+    );
+    assert_eq!(out.status.code(), Some(2));
+    let text = stderr(&out);
+    assert_eq!(text.trim().lines().count(), 1, "{text}");
+    assert!(text.contains("no X display: WAYLAND_DISPLAY is set but DISPLAY is not"), "{text}");
 }

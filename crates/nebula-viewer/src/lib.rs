@@ -98,6 +98,25 @@ pub struct ViewerOptions {
     pub stars: bool,
 }
 
+/// Checks that there is an X display to open the window on (`set` says which variables are set
+/// and not empty). The window is X11's only (the build leaves winit's Wayland out, to keep it
+/// lean), so a Wayland session without XWayland is told so now, in one line, rather than by
+/// winit's three once the window opens.
+fn display_to_open(set: impl Fn(&str) -> bool) -> Result<(), String> {
+    if set("DISPLAY") {
+        return Ok(());
+    }
+    if set("WAYLAND_DISPLAY") || set("WAYLAND_SOCKET") {
+        return Err("no X display: WAYLAND_DISPLAY is set but DISPLAY is not, and this viewer opens \
+                    X11 windows only (run it under XWayland, which most Wayland desktops start and \
+                    name in DISPLAY, or under xvfb-run)"
+            .into());
+    }
+    Err("no display to open a window on: DISPLAY and WAYLAND_DISPLAY are unset \
+         (run it in a desktop session or under xvfb-run; `nebula render` needs no display)"
+        .into())
+}
+
 /// A library's message without the source locations some put in it (`os error at
 /// /root/.cargo/registry/.../mod.rs:765: reason`), which mean nothing to a user.
 fn without_source_paths(message: &str) -> String {
@@ -158,12 +177,7 @@ fn opengl_installed() -> bool {
 /// Opens the window and runs until it is closed.
 pub fn run(options: ViewerOptions) -> Result<(), String> {
     scene::check_viewable(&options.scene)?;
-    let set = |name: &str| std::env::var_os(name).is_some_and(|v| !v.is_empty());
-    if !(set("DISPLAY") || set("WAYLAND_DISPLAY") || set("WAYLAND_SOCKET")) {
-        return Err("no display to open a window on: DISPLAY and WAYLAND_DISPLAY are unset \
-                    (run it in a desktop session or under xvfb-run; `nebula render` needs no display)"
-            .into());
-    }
+    display_to_open(|name| std::env::var_os(name).is_some_and(|v| !v.is_empty()))?;
     let adapter = wgpu_adapter();
     let (backend, passed_over) = resolve_backend(options.backend, adapter.as_ref())?;
     if let Some(why) = passed_over {
@@ -224,6 +238,17 @@ fn native_options(options: &ViewerOptions, renderer: eframe::Renderer) -> eframe
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_wayland_session_without_xwayland_is_told_so() {
+        let with = |names: &'static [&'static str]| move |name: &str| names.contains(&name);
+        assert_eq!(display_to_open(with(&["DISPLAY"])), Ok(()));
+        assert_eq!(display_to_open(with(&["DISPLAY", "WAYLAND_DISPLAY"])), Ok(()));
+        let wayland = display_to_open(with(&["WAYLAND_DISPLAY"])).unwrap_err();
+        assert!(wayland.starts_with("no X display: WAYLAND_DISPLAY is set") && !wayland.contains('\n'));
+        assert!(display_to_open(with(&["WAYLAND_SOCKET"])).unwrap_err().starts_with("no X display"));
+        assert!(display_to_open(with(&[])).unwrap_err().starts_with("no display to open a window on"));
+    }
 
     #[test]
     fn software_adapters_are_known_by_type_or_name() {

@@ -29,7 +29,8 @@ use crate::grid::{Density, channel, voxel_centre};
 pub const RADIUS: (f32, f32) = (0.008, 0.02);
 /// The least globule radius in voxels: a smaller one cannot be drawn by a grid that coarse (at
 /// 32^3 most would be a fifth of a voxel, one dense voxel seen as a point), so it is drawn as
-/// small as the grid allows, in the same place. No change from 256^3 up.
+/// small as the grid allows, in the same place, and thinner so that it keeps its mass. No change
+/// from 256^3 up.
 pub const LEAST_RADIUS_VOXELS: f32 = 1.0;
 /// A globule's tail, away from its star, in radii: from the least to the most. Cometary globules
 /// are a round head toward the star and a tail tapering away from it (Reipurth 1983), the gas
@@ -75,7 +76,8 @@ pub struct Globule {
     /// Where in the lumps' noise this globule lies.
     pub lumps: Vec3,
     /// Its density over the peaks', in [`DENSITY_SPREAD`]: some globules are silhouettes, some
-    /// only brown veils.
+    /// only brown veils. Less where a coarse grid draws it wider than it is
+    /// ([`LEAST_RADIUS_VOXELS`]).
     pub density: f32,
 }
 
@@ -176,7 +178,8 @@ pub fn choose(
         if ionized_share(x, bands) < 1.0 || x < DEEPEST_SHARE * ionized_end {
             continue;
         }
-        let radius = (RADIUS.0 * (RADIUS.1 / RADIUS.0).powf(u)).max(LEAST_RADIUS_VOXELS * 2.0 / n as f32);
+        let wanted = RADIUS.0 * (RADIUS.1 / RADIUS.0).powf(u);
+        let radius = wanted.max(LEAST_RADIUS_VOXELS * 2.0 / n as f32);
         let jitter = |a: f32| (a - 0.5) * 2.0 / n as f32;
         let centre = Vec3::new(
             voxel_centre(i % n, n) + jitter(v),
@@ -200,7 +203,11 @@ pub fn choose(
         }
         let axis = (centre - star).normalize_or(Vec3::Z);
         let lumps = Vec3::new(lx, ly, lz) * 64.0;
-        let density = DENSITY_SPREAD.0 + (DENSITY_SPREAD.1 - DENSITY_SPREAD.0) * d;
+        // Drawn wider than it is, a globule keeps its mass: thinner by the ratio of volumes, so
+        // that a coarse grid shows it as the faint smudge it would be (exactly 1 where drawn
+        // as it is).
+        let thinned = (wanted / radius).powi(3);
+        let density = (DENSITY_SPREAD.0 + (DENSITY_SPREAD.1 - DENSITY_SPREAD.0) * d) * thinned;
         chosen.push(Globule { centre, radius, axis, tail, lumps, density });
     }
     chosen
@@ -379,7 +386,14 @@ mod tests {
         for g in &chosen {
             let r = g.centre.length();
             assert!((CLEARING..0.71).contains(&r), "at {r}");
-            assert!((RADIUS.0..=RADIUS.1).contains(&g.radius));
+            // From 256^3 up the least radius changes nothing; at 48^3 a voxel's radius (0.042)
+            // is above every drawn one: none is smaller.
+            assert!(LEAST_RADIUS_VOXELS * 2.0 / 256.0 <= RADIUS.0);
+            let least = LEAST_RADIUS_VOXELS * 2.0 / n as f32;
+            assert!((RADIUS.0.max(least)..=RADIUS.1.max(least)).contains(&g.radius), "{}", g.radius);
+            // Drawn at the least radius, each is thinned to keep a globule's mass.
+            let wanted_most = (RADIUS.1 / g.radius).powi(3) * DENSITY_SPREAD.1;
+            assert!(g.density > 0.0 && g.density <= wanted_most * 1.0001, "{}", g.density);
             assert!((g.axis - g.centre.normalize()).length() < 1e-5, "points away from the star");
         }
         for (i, a) in chosen.iter().enumerate() {

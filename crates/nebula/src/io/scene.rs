@@ -6,19 +6,35 @@ use std::path::Path;
 
 use crate::error::{Error, Result};
 use crate::io::AtomicFile;
-use crate::params::Scene;
+use crate::params::{Model, PhysicalParams, Scene};
 
 /// Parses and validates a scene. The error is one line that names the key at fault.
 pub fn from_toml(text: &str) -> std::result::Result<Scene, String> {
     let scene: Scene = toml::from_str(text).map_err(|e| describe(text, &e))?;
     scene.validate().map_err(|e| e.to_string())?;
+    // The same values as flags are refused without `--model physical`; here too, rather than
+    // ignored.
+    if scene.emission.model == Model::Thesis && !scene.emission.physical.is_default() {
+        return Err("emission.physical: the thesis model has no physical inputs, so these would be \
+                    ignored; expected emission.model = \"physical\" beside them, or no such table"
+            .into());
+    }
     Ok(scene)
 }
 
-/// The scene as TOML; [`from_toml`] reads it back equal.
+/// The scene as TOML; [`from_toml`] reads it back equal, except the physical model's inputs
+/// under the thesis model, which nothing reads and which are left out.
 pub fn to_toml(scene: &Scene) -> String {
+    let unread = scene.emission.model == Model::Thesis && !scene.emission.physical.is_default();
+    let scene = if unread {
+        let mut kept = scene.clone();
+        kept.emission.physical = PhysicalParams::default();
+        std::borrow::Cow::Owned(kept)
+    } else {
+        std::borrow::Cow::Borrowed(scene)
+    };
     // Every field is a number, a string, an array or a table: serialising cannot fail.
-    toml::to_string_pretty(scene).unwrap_or_else(|e| unreachable!("a scene always serialises: {e}"))
+    toml::to_string_pretty(scene.as_ref()).unwrap_or_else(|e| unreachable!("a scene always serialises: {e}"))
 }
 
 /// The largest scene file read: scenes are a few hundred bytes.
@@ -73,6 +89,22 @@ fn describe(text: &str, error: &toml::de::Error) -> String {
 mod tests {
     use super::*;
     use crate::{Palette, Star, ToneMap, Vec3};
+
+    #[test]
+    fn physical_inputs_without_the_physical_model_are_refused() {
+        let table = "[emission.physical]\nionizing_photons = [1e49]\n";
+        let why = from_toml(table).unwrap_err();
+        assert!(why.starts_with("emission.physical: the thesis model has no physical inputs"), "{why}");
+        let scene = from_toml(&format!("[emission]\nmodel = \"physical\"\n{table}")).unwrap();
+        assert_eq!(scene.emission.physical.ionizing_photons, vec![1e49]);
+        // Such inputs, left under the thesis model (the viewer's panel keeps them when the model
+        // is switched back), are not written, so the file reads back.
+        let mut thesis = scene.clone();
+        thesis.emission.model = Model::Thesis;
+        let again = from_toml(&to_toml(&thesis)).unwrap();
+        assert_eq!(again.emission.physical, PhysicalParams::default());
+        assert_eq!(from_toml(&to_toml(&scene)).unwrap(), scene);
+    }
 
     #[test]
     fn a_lone_star_as_older_files_write_it_still_loads() {
