@@ -127,10 +127,12 @@ pub fn run(args: SkyboxArgs, given: &[String]) -> Result<(), Failure> {
     Ok(())
 }
 
-/// `PATH_NAME.ext` for `-o PATH.ext`.
+/// `PATH_NAME.ext` for `-o PATH.ext`, with the stem's bytes kept as given (a name that is not
+/// UTF-8 stays the user's, as `render` keeps it).
 fn face_path(output: &Path, name: &str, extension: &str) -> PathBuf {
-    let stem = output.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
-    output.with_file_name(format!("{stem}_{name}.{extension}"))
+    let mut file = output.file_stem().map(std::ffi::OsStr::to_os_string).unwrap_or_default();
+    file.push(format!("_{name}.{extension}"));
+    output.with_file_name(file)
 }
 
 /// What a skybox holds of images, as one row of pixels for the memory estimate: one face at a

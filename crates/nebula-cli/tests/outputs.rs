@@ -267,6 +267,26 @@ fn every_engines_panorama_is_the_same_sky_turned_to_its_forward() {
 }
 
 #[test]
+fn skybox_faces_keep_a_name_that_is_not_utf8() {
+    // The faces' names were built through a lossy string: `sky\xff` became `sky\u{fffd}_px.png`.
+    use std::os::unix::ffi::OsStrExt;
+    let dir = tempfile::tempdir().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_nebula"))
+        .current_dir(dir.path())
+        .args(SKY)
+        .args(["--face-size", "8", "-o"])
+        .arg(std::ffi::OsStr::from_bytes(b"sky\xff.png"))
+        .output()
+        .unwrap();
+    assert_ok(&out);
+    for face in ["px", "nx", "py", "ny", "pz", "nz"] {
+        let name = [&b"sky\xff_"[..], face.as_bytes(), b".png"].concat();
+        assert!(dir.path().join(std::ffi::OsStr::from_bytes(&name)).is_file(), "no face {face}");
+    }
+    assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 6);
+}
+
+#[test]
 fn skybox_refuses_bad_input_and_writes_nothing() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();

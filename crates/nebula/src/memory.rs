@@ -46,17 +46,39 @@ pub fn check_fits(
     image: Option<(u32, u32)>,
     what: impl Fn() -> String,
 ) -> Result<()> {
-    let need = phases.iter().map(|&p| job_bytes(size, p, image)).try_fold(0u64, |m, b| Some(m.max(b?)));
-    let Some(need) = need else {
+    check_fits_in(crate::sys::sysmem::available_bytes(), size, phases, image, what)
+}
+
+/// [`check_fits`] against `available` bytes (none known: no refusal). The refusal names the
+/// image, not `what`, where the image takes most of the memory: a 16384² still of a 32³ gas is
+/// too large for its pixels, not its volume.
+fn check_fits_in(
+    available: Option<u64>,
+    size: usize,
+    phases: &[Peak],
+    image: Option<(u32, u32)>,
+    what: impl Fn() -> String,
+) -> Result<()> {
+    let peak =
+        |image| phases.iter().map(|&p| job_bytes(size, p, image)).try_fold(0u64, |m, b| Some(m.max(b?)));
+    let Some(need) = peak(image) else {
         return Err(Error::refused(format!(
             "{}: the volumes would need more memory than any machine has",
             what()
         )));
     };
-    match crate::sys::sysmem::available_bytes() {
+    let volumes = peak(None).unwrap_or(need);
+    let culprit = match image {
+        Some((w, h)) if need.saturating_sub(volumes) > volumes => format!(
+            "the {w}x{h} image ({} of it; the volumes {})",
+            human_bytes(need - volumes),
+            human_bytes(volumes)
+        ),
+        _ => what(),
+    };
+    match available {
         Some(available) if need > available => Err(Error::refused(format!(
-            "{}: the job needs {} of memory but only {} is available",
-            what(),
+            "{culprit}: the job needs {} of memory but only {} is available",
             human_bytes(need),
             human_bytes(available)
         ))),
@@ -137,6 +159,18 @@ fn sweep_bytes(size: usize) -> Option<u64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_refusal_names_the_image_where_it_takes_most_of_the_memory() {
+        let size = || "--size".to_string();
+        let phases = [Peak::TwoVolumes];
+        let big_image = check_fits_in(Some(1 << 30), 32, &phases, Some((16384, 16384)), size).unwrap_err();
+        assert!(big_image.to_string().starts_with("the 16384x16384 image ("), "{big_image}");
+        let big_gas = check_fits_in(Some(1 << 30), 512, &phases, Some((64, 48)), size).unwrap_err();
+        assert!(big_gas.to_string().starts_with("--size: the job needs"), "{big_gas}");
+        assert!(check_fits_in(Some(1 << 30), 32, &phases, Some((64, 48)), size).is_ok());
+        assert!(check_fits_in(None, 512, &phases, Some((16384, 16384)), size).is_ok());
+    }
 
     #[test]
     fn counts_every_buffer() {
