@@ -49,8 +49,11 @@ pub fn render(args: RenderArgs, given: &[String]) -> Result<(), Failure> {
     let gas = source.gas().cloned();
     source.check_job(&options, args.gpu, Some((render.width, render.height)))?;
     let device = open_device(args.gpu, args.bake.bake, render.caster)?;
-    let output = open_output(&args.output)?;
-    let scene_output = args.save_scene.as_deref().map(open_scene_output).transpose()?;
+    // The picture and the scene beside it take their names together, or neither does.
+    let together = nebula::io::CommitGroup::new();
+    let output = open_output(&args.output)?.in_group(&together);
+    let scene_output =
+        args.save_scene.as_deref().map(open_scene_output).transpose()?.map(|f| f.in_group(&together));
 
     let report = Reporter::new(args.report.quiet, args.report.timings);
     let rays = u64::from(render.width) * u64::from(render.height) * u64::from(args.repeat.max(1));
@@ -84,6 +87,7 @@ pub fn render(args: RenderArgs, given: &[String]) -> Result<(), Failure> {
             animation: None,
         })
     })?;
+    together.commit_all()?;
     report.print_timings();
     Ok(())
 }

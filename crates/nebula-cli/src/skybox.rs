@@ -53,16 +53,23 @@ pub fn run(args: SkyboxArgs, given: &[String]) -> Result<(), Failure> {
     faces[0].frame.camera(eye, size, apron).0.validate()?;
     source.check_job(&options, args.gpu, Some((face_pixels_row(layout, side)?, 1)))?;
     let device = open_device(args.gpu, args.bake.bake, render.caster)?;
-    let scene_output = args.save_scene.as_deref().map(open_scene_output).transpose()?;
+    // The faces (and the scene beside them) take their names together once all are written, or
+    // none does: a failure or a signal on the fifth face leaves no sky of four.
+    let together = nebula::io::CommitGroup::new();
+    let scene_output =
+        args.save_scene.as_deref().map(open_scene_output).transpose()?.map(|f| f.in_group(&together));
     let gas = source.gas().cloned();
 
     // Every file is opened before any work, so that an unwritable path fails first.
     let outputs: Vec<AtomicFile> = match layout {
         Layout::Faces => faces
             .iter()
-            .map(|f| open_output(&face_path(&args.output, f.name, still.extension())))
+            .map(|f| {
+                open_output(&face_path(&args.output, f.name, still.extension()))
+                    .map(|o| o.in_group(&together))
+            })
             .collect::<Result<_, _>>()?,
-        _ => vec![open_output(&args.output)?],
+        _ => vec![open_output(&args.output)?.in_group(&together)],
     };
 
     let report = Reporter::new(args.report.quiet, args.report.timings);
@@ -106,6 +113,7 @@ pub fn run(args: SkyboxArgs, given: &[String]) -> Result<(), Failure> {
         }
     }
     if layout == Layout::Faces {
+        together.commit_all()?;
         report.print_timings();
         return Ok(());
     }
@@ -123,6 +131,7 @@ pub fn run(args: SkyboxArgs, given: &[String]) -> Result<(), Failure> {
         drop(encoded);
         report.stage("write", || still.write_encoded(output, grid.0 * size, grid.1 * size, pixels))?;
     }
+    together.commit_all()?;
     report.print_timings();
     Ok(())
 }

@@ -37,6 +37,8 @@ enum Stage {
     Bake,
     Render,
     Write,
+    /// A skybox between its faces: one face written, the next under way.
+    Faces,
 }
 
 impl Stage {
@@ -54,12 +56,15 @@ impl Stage {
             }
             // A 256 MiB volume; the signal goes once its file is open.
             Stage::Write => &["export", "density", "-q", "--size", "256", "-o", "out.nrrd"],
+            // Six 1024² faces of a tiny nebula: the signal goes once the first is written and the
+            // second is being written.
+            Stage::Faces => &["skybox", "-q", "--size", "16", "--face-size", "1024", "-o", "out.png"],
         }
     }
 
     /// Whether `/proc` shows the stage under way in a process of which `seen` holds what it
     /// showed since it started, oldest first. (The write is seen by its open file instead:
-    /// [`writing_into`].)
+    /// [`written_into`].)
     fn under_way(self, seen: &[Usage]) -> bool {
         const MIB: u64 = 1 << 20;
         let (Some(first), Some(now)) = (seen.first(), seen.last()) else { return false };
@@ -79,7 +84,7 @@ impl Stage {
             }
             // The 4096² linear image (256 MiB) being written: all before it at 16³ holds under 1 MiB.
             Stage::Render => grown >= 128 * MIB,
-            Stage::Write => false,
+            Stage::Write | Stage::Faces => false,
         }
     }
 }
@@ -110,18 +115,21 @@ impl Usage {
     }
 }
 
-/// Whether process `pid` has written into a file it holds open in `folder` (not the empty probe
-/// that checks the folder at the start).
-fn writing_into(pid: u32, folder: &Path) -> bool {
-    let Ok(fds) = fs::read_dir(format!("/proc/{pid}/fd")) else { return false };
-    fds.flatten().any(|fd| {
-        let position = || {
-            let info = fs::read_to_string(format!("/proc/{pid}/fdinfo/{}", fd.file_name().to_str()?)).ok()?;
-            info.lines().find_map(|l| l.strip_prefix("pos:"))?.trim().parse::<u64>().ok()
-        };
-        fs::read_link(fd.path()).is_ok_and(|target| target.starts_with(folder))
-            && position().is_some_and(|p| p > 0)
-    })
+/// How many files in `folder` that process `pid` holds open it has written into (not the empty
+/// probe that checks the folder at the start).
+fn written_into(pid: u32, folder: &Path) -> usize {
+    let Ok(fds) = fs::read_dir(format!("/proc/{pid}/fd")) else { return 0 };
+    fds.flatten()
+        .filter(|fd| {
+            let position = || {
+                let info =
+                    fs::read_to_string(format!("/proc/{pid}/fdinfo/{}", fd.file_name().to_str()?)).ok()?;
+                info.lines().find_map(|l| l.strip_prefix("pos:"))?.trim().parse::<u64>().ok()
+            };
+            fs::read_link(fd.path()).is_ok_and(|target| target.starts_with(folder))
+                && position().is_some_and(|p| p > 0)
+        })
+        .count()
 }
 
 struct Row {
@@ -261,6 +269,13 @@ const ROWS: &[Row] = &[
         "x.exr",
     ),
     with(Fault::FullDisk, &["export", "density", "-q", "--size", "32", "-o", "{out}/x.nrrd"], "x.nrrd"),
+    // Six faces of about 17 KiB on 64 KiB: the disk fills on a later face, and none is kept (five
+    // once were).
+    with(
+        Fault::FullDisk,
+        &["skybox", "-q", "--size", "16", "--face-size", "128", "-o", "{out}/s.png"],
+        "/s_",
+    ),
     with(Fault::FullDisk, &["export", "emission", "-q", "--size", "32", "-o", "{out}/x.vdb"], "x.vdb"),
     // Streamed, OpenVDB's leaf buffers are written at their offsets into a file sized first.
     with(
@@ -296,6 +311,10 @@ const ROWS: &[Row] = &[
     with(Fault::Signal(SIGTERM, Stage::Write), &[], "terminated"),
     with(Fault::Signal(SIGHUP, Stage::Write), &[], "hung up"),
     with(Fault::Signal(SIGKILL, Stage::Write), &[], ""),
+    // A skybox stopped between its faces leaves none of them (it once kept those written).
+    with(Fault::Signal(SIGINT, Stage::Faces), &[], "interrupted"),
+    with(Fault::Signal(SIGTERM, Stage::Faces), &[], "terminated"),
+    with(Fault::Signal(SIGKILL, Stage::Faces), &[], ""),
 ];
 
 /// The fixtures: good and broken volumes, scenes and a FIFO.
@@ -425,7 +444,10 @@ fn signal_during(child: &mut Child, signal: i32, stage: Stage, folder: &Path) {
     loop {
         assert!(child.try_wait().unwrap().is_none(), "{stage:?}: the job ended before the stage was seen");
         let under_way = match stage {
-            Stage::Write => writing_into(pid, &folder),
+            Stage::Write => written_into(pid, &folder) > 0,
+            // A face written whole (named, as faces once were at once, or held to be named with
+            // the others) and the next one begun.
+            Stage::Faces => written_into(pid, &folder) + usize::from(folder.join("out_px.png").exists()) >= 2,
             _ => {
                 seen.extend(Usage::of(pid));
                 stage.under_way(&seen)

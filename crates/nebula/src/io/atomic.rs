@@ -66,6 +66,37 @@ pub struct AtomicFile {
     /// The existing target's permissions, given to the new file.
     permissions: Option<Permissions>,
     state: State,
+    /// Where [`AtomicFile::commit`] leaves the file, whole but unnamed, for
+    /// [`CommitGroup::commit_all`] to name with the others.
+    group: Option<CommitGroup>,
+}
+
+/// Files that take their names together: each one's [`AtomicFile::commit`] writes and syncs it
+/// but leaves it unnamed (an anonymous file, or a named temporary one), and
+/// [`CommitGroup::commit_all`] then names them all, one rename each. A failure or a signal before
+/// that leaves none of them; dropped without it, the group takes them all away. For outputs that
+/// are one result in several files: a skybox's faces, a picture and the scene beside it.
+#[derive(Debug, Clone, Default)]
+pub struct CommitGroup(std::sync::Arc<Mutex<Vec<AtomicFile>>>);
+
+impl CommitGroup {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Names every file committed into the group, in the order they were committed. Only the
+    /// renames are left to do here, which fail only where the folder itself went away; a failure
+    /// stops at that file, and those after it are taken away.
+    pub fn commit_all(self) -> Result<()> {
+        let files = std::mem::take(&mut *self.0.lock().unwrap_or_else(|p| p.into_inner()));
+        for mut file in files {
+            match std::mem::replace(&mut file.state, State::Done) {
+                State::Sealed { file: sealed, temp } => file.place_sealed(&sealed, temp)?,
+                other => file.state = other,
+            }
+        }
+        Ok(())
+    }
 }
 
 /// How many temporary names are drawn before giving up: a clash of 64 random bits is already
@@ -102,6 +133,8 @@ enum State {
     Closed,
     /// Being written.
     Open { writer: BufWriter<File>, temp: Temp },
+    /// Written and synced, waiting in a [`CommitGroup`] for its name.
+    Sealed { file: File, temp: Temp },
     /// A named file that another program writes (ffmpeg).
     External(PathBuf),
     /// Committed or failed: nothing left to clean.
@@ -161,7 +194,7 @@ impl AtomicFile {
             // The target is named: it is what the user typed.
             Err(e) => return Err(Error::io(given, e)),
         }
-        let file = AtomicFile { target, folder, permissions, state: State::Closed };
+        let file = AtomicFile { target, folder, permissions, state: State::Closed, group: None };
         // An anonymous file proves the folder writable and vanishes when closed.
         match file.open_anonymous() {
             Ok(probe) => drop(probe),
@@ -174,6 +207,12 @@ impl AtomicFile {
             }
         }
         Ok(file)
+    }
+
+    /// This file, committed with the others of `group` ([`CommitGroup`]) rather than alone.
+    pub fn in_group(mut self, group: &CommitGroup) -> Self {
+        self.group = Some(group.clone());
+        self
     }
 
     /// The file's final name (a symbolic link's target, where one was given).
@@ -220,7 +259,15 @@ impl AtomicFile {
             self.writer()?;
         }
         match std::mem::replace(&mut self.state, State::Done) {
-            State::Open { writer, temp } => self.finish(writer, temp),
+            State::Open { writer, temp } => match self.group.take() {
+                Some(group) => {
+                    let file = self.seal(writer, &temp)?;
+                    self.state = State::Sealed { file, temp };
+                    group.0.lock().unwrap_or_else(|p| p.into_inner()).push(self);
+                    Ok(())
+                }
+                None => self.finish(writer, temp),
+            },
             State::External(path) => {
                 // Another program wrote it: sync it here before it takes the target's name.
                 let synced =
@@ -232,29 +279,46 @@ impl AtomicFile {
                 forget(&path);
                 placed
             }
-            State::Closed | State::Done => unreachable!("opened above"),
+            State::Closed | State::Done | State::Sealed { .. } => unreachable!("opened above"),
         }
     }
 
+    /// Flushes and syncs the content; on failure a named temporary file is taken away.
+    fn seal(&self, writer: BufWriter<File>, temp: &Temp) -> Result<File> {
+        let sealed = writer
+            .into_inner()
+            .map_err(|e| Error::io(&self.target, e.into_error()))
+            .and_then(|file| file.sync_all().map(|()| file).map_err(|e| Error::io(&self.target, e)));
+        if let (Err(_), Temp::Named(path)) = (&sealed, temp) {
+            let _ = fs::remove_file(path);
+            forget(path);
+        }
+        sealed
+    }
+
     fn finish(&self, writer: BufWriter<File>, temp: Temp) -> Result<()> {
+        let file = self.seal(writer, &temp)?;
+        self.place_sealed(&file, temp)
+    }
+
+    /// Gives a sealed file the target's name; on failure nothing is left behind.
+    fn place_sealed(&self, file: &File, temp: Temp) -> Result<()> {
         let named = match &temp {
             Temp::Named(path) => Some(path.clone()),
             Temp::Anonymous => None,
         };
         let result = (|| {
-            let file = writer.into_inner().map_err(|e| Error::io(&self.target, e.into_error()))?;
-            file.sync_all().map_err(|e| Error::io(&self.target, e))?;
             match temp {
                 Temp::Named(path) => self.place(&path),
                 Temp::Anonymous => {
                     // No file by that name yet: the link is the commit, with no second name that
                     // a kill could leave behind.
-                    match link_anonymous(&file, &self.target) {
+                    match link_anonymous(file, &self.target) {
                         Ok(()) => return Ok(()),
                         Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
                         Err(e) => return Err(Error::io(&self.target, e)),
                     }
-                    let path = self.exclusively(|path| link_anonymous(&file, path))?;
+                    let path = self.exclusively(|path| link_anonymous(file, path))?;
                     let placed = self.place(&path);
                     if placed.is_err() {
                         let _ = fs::remove_file(&path);
@@ -396,11 +460,19 @@ impl Drop for AtomicFile {
                 let _ = fs::remove_file(&path);
                 forget(&path);
             }
+            State::Sealed { file, temp: Temp::Named(path) } => {
+                drop(file);
+                let _ = fs::remove_file(&path);
+                forget(&path);
+            }
             State::External(path) => {
                 let _ = fs::remove_file(&path);
                 forget(&path);
             }
-            State::Open { temp: Temp::Anonymous, .. } | State::Closed | State::Done => {}
+            State::Open { temp: Temp::Anonymous, .. }
+            | State::Sealed { temp: Temp::Anonymous, .. }
+            | State::Closed
+            | State::Done => {}
         }
     }
 }
@@ -579,6 +651,46 @@ mod tests {
         let error = AtomicFile::create(&target).unwrap_err().to_string();
         assert!(error.contains("read-only"), "{error}");
         assert_eq!(fs::read(&target).unwrap(), b"new");
+    }
+
+    #[test]
+    fn a_group_is_named_all_at_once_or_not_at_all() {
+        let dir = tempfile::tempdir().unwrap();
+        let names = ["a.png", "b.png", "c.toml"];
+        // Committed into a group, nothing is named until the group is.
+        let group = CommitGroup::new();
+        for name in names {
+            AtomicFile::create(dir.path().join(name))
+                .unwrap()
+                .in_group(&group)
+                .write_all_and_commit(name.as_bytes())
+                .unwrap();
+        }
+        assert!(entries(dir.path()).is_empty(), "{:?}", entries(dir.path()));
+        group.commit_all().unwrap();
+        assert_eq!(entries(dir.path()), names);
+        for name in names {
+            assert_eq!(fs::read(dir.path().join(name)).unwrap(), name.as_bytes());
+        }
+        // A group dropped before it is named (a later file failed) leaves the old files as they
+        // were and no new one.
+        let group = CommitGroup::new();
+        AtomicFile::create(dir.path().join("a.png"))
+            .unwrap()
+            .in_group(&group)
+            .write_all_and_commit(b"new")
+            .unwrap();
+        AtomicFile::create(dir.path().join("d.png"))
+            .unwrap()
+            .in_group(&group)
+            .write_all_and_commit(b"new")
+            .unwrap();
+        drop(group);
+        assert_eq!(entries(dir.path()), names);
+        assert_eq!(fs::read(dir.path().join("a.png")).unwrap(), b"a.png");
+        // Files outside a group are committed at once, as before.
+        AtomicFile::create(dir.path().join("e.png")).unwrap().write_all_and_commit(b"e").unwrap();
+        assert!(dir.path().join("e.png").is_file());
     }
 
     #[test]

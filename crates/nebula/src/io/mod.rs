@@ -11,7 +11,7 @@ pub mod png;
 pub mod scene;
 pub mod vdb;
 
-pub use atomic::{AtomicFile, remove_pending, remove_pending_before_exit};
+pub use atomic::{AtomicFile, CommitGroup, remove_pending, remove_pending_before_exit};
 
 use std::fs::File;
 use std::io::BufWriter;
