@@ -50,8 +50,8 @@ pub fn check_fits(
 }
 
 /// [`check_fits`] against `available` bytes (none known: no refusal). The refusal names the
-/// image, not `what`, where the image takes most of the memory: a 16384² still of a 32³ gas is
-/// too large for its pixels, not its volume.
+/// image size, not `what`, where the pixels take most of the memory: a 16384² still of a 32³ gas
+/// is too large for its pixels, not its volume.
 fn check_fits_in(
     available: Option<u64>,
     size: usize,
@@ -68,17 +68,18 @@ fn check_fits_in(
         )));
     };
     let volumes = peak(None).unwrap_or(need);
-    let culprit = match image {
-        Some((w, h)) if need.saturating_sub(volumes) > volumes => format!(
-            "the {w}x{h} image ({} of it; the volumes {})",
-            human_bytes(need - volumes),
-            human_bytes(volumes)
+    let pixels = need.saturating_sub(volumes);
+    // Counted in pixels, not as a width and height: a skybox's faces come as one long row.
+    let (culprit, share) = match image {
+        Some((w, h)) if pixels > volumes => (
+            format!("the image size ({:.1} megapixels)", f64::from(w) * f64::from(h) / 1e6),
+            format!(", {} of it for the pixels,", human_bytes(pixels)),
         ),
-        _ => what(),
+        _ => (what(), String::new()),
     };
     match available {
         Some(available) if need > available => Err(Error::refused(format!(
-            "{culprit}: the job needs {} of memory but only {} is available",
+            "{culprit}: the job needs {} of memory{share} but only {} is available",
             human_bytes(need),
             human_bytes(available)
         ))),
@@ -165,7 +166,9 @@ mod tests {
         let size = || "--size".to_string();
         let phases = [Peak::TwoVolumes];
         let big_image = check_fits_in(Some(1 << 30), 32, &phases, Some((16384, 16384)), size).unwrap_err();
-        assert!(big_image.to_string().starts_with("the 16384x16384 image ("), "{big_image}");
+        let said = big_image.to_string();
+        assert!(said.starts_with("the image size (268.4 megapixels): the job needs"), "{said}");
+        assert!(said.contains("of it for the pixels, but only 1.0 GiB is available"), "{said}");
         let big_gas = check_fits_in(Some(1 << 30), 512, &phases, Some((64, 48)), size).unwrap_err();
         assert!(big_gas.to_string().starts_with("--size: the job needs"), "{big_gas}");
         assert!(check_fits_in(Some(1 << 30), 32, &phases, Some((64, 48)), size).is_ok());
