@@ -241,7 +241,10 @@ fn shade_lanes(
     };
     let v = raw.each_ref().map(load);
     // `detail::damped_in_dense_gas`: eased toward 1 in dense gas, the same bits up to its start.
-    let (damped_light, damped_opacity) = {
+    // Without detail the factors are 1, which easing leaves as they are.
+    let (damped_light, damped_opacity) = if march.detail.is_none() {
+        (light_factor, opacity_factor)
+    } else {
         use crate::render::detail::{DENSE_END, DENSE_START};
         let neutral = _mm256_mul_ps(v[3], splat(march.volume.scale[3]));
         let share =
