@@ -84,7 +84,7 @@ pub fn run(args: AnimateArgs, given: &[String]) -> Result<(), Failure> {
     } else {
         source.check_job(&options, args.gpu, Some((width, height)))?;
     }
-    let device = open_device(args.gpu, scene.emission.method, scene.render.caster)?;
+    let device = open_device(args.gpu, scene.emission.method, args.view.look.caster)?;
     let scene_output = args.save_scene.as_deref().map(open_scene_output).transpose()?;
     if let Some(frames) = &frames {
         frames.make_folder()?;
@@ -100,7 +100,7 @@ pub fn run(args: AnimateArgs, given: &[String]) -> Result<(), Failure> {
     let mut prepare_nebula = |source, options| {
         let device = match opened.take() {
             Some(device) => Ok(Some(device)),
-            None => open_device(args.gpu, scene.emission.method, scene.render.caster),
+            None => open_device(args.gpu, scene.emission.method, args.view.look.caster),
         };
         device
             .and_then(|device| prepare(device, source, options, &report))

@@ -552,10 +552,11 @@ pub struct LookArgs {
     /// line alike [default: from the preset: 1, or 0 under thesis].
     #[arg(long, allow_hyphen_values = true, value_name = "AMOUNT", value_parser = parse_finite)]
     pub reddening: Option<f32>,
-    /// How the CPU casts: rays (ray by ray, the thesis's exact pixels) or slices (plane by plane
-    /// across each ray's dominant axis, shear-warp: several times faster, within 45 dB of rays,
-    /// baked emission only, so with --detail 0 --fronts 0 --reddening 0; --step and --jitter do
-    /// not apply) [default: rays].
+    /// How the CPU casts: slices (plane by plane across each ray's dominant axis, shear-warp:
+    /// several times faster, as faithful; samples between the planes where a voxel is longer
+    /// than --step; --jitter does not apply) or rays (ray by ray, the thesis's exact pixels and
+    /// the reference). The GPU casts rays [default: from the preset: slices, or rays under
+    /// thesis].
     #[arg(long, value_name = "CASTER", value_parser = named(&Caster::ALL, Caster::name))]
     pub caster: Option<Caster>,
     /// What lies behind the gas: faint (airglow and the Galaxy's diffuse Hα, dimmed and reddened

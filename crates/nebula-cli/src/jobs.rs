@@ -48,7 +48,7 @@ pub fn render(args: RenderArgs, given: &[String]) -> Result<(), Failure> {
     let still = Still::for_output(&args.output, args.encoding.bit_depth, args.encoding.exr_precision)?;
     let gas = source.gas().cloned();
     source.check_job(&options, args.gpu, Some((render.width, render.height)))?;
-    let device = open_device(args.gpu, args.bake.bake, render.caster)?;
+    let device = open_device(args.gpu, args.bake.bake, args.view.look.caster)?;
     // The picture and the scene beside it take their names together, or neither does.
     let together = nebula::io::CommitGroup::new();
     let output = open_output(&args.output)?.in_group(&together);
@@ -115,12 +115,17 @@ pub(crate) fn prepare(
     })
 }
 
-/// The GPU where `--gpu` asks for one (which bakes with the sweep only).
-pub(crate) fn open_device(gpu: bool, bake: BakeMethod, caster: Caster) -> Result<Option<Device>, Failure> {
+/// The GPU where `--gpu` asks for one (which bakes with the sweep only, and casts rays: a
+/// `--caster` given on the command line is the CPU's, refused beside it where it is slices).
+pub(crate) fn open_device(
+    gpu: bool,
+    bake: BakeMethod,
+    caster: Option<Caster>,
+) -> Result<Option<Device>, Failure> {
     if !gpu {
         return Ok(None);
     }
-    if caster == Caster::Slices {
+    if caster == Some(Caster::Slices) {
         return Err(Failure(
             "--caster slices: the GPU casts rays (in hardware, faster still); drop --gpu to cast slices on the CPU".into(),
         ));

@@ -52,7 +52,7 @@ pub fn run(args: SkyboxArgs, given: &[String]) -> Result<(), Failure> {
     let faces = engine.faces();
     faces[0].frame.camera(eye, size, apron).0.validate()?;
     source.check_job(&options, args.gpu, Some((face_pixels_row(layout, side)?, 1)))?;
-    let device = open_device(args.gpu, args.bake.bake, render.caster)?;
+    let device = open_device(args.gpu, args.bake.bake, args.look.caster)?;
     // The faces (and the scene beside them) take their names together once all are written, or
     // none does: a failure or a signal on the fifth face leaves no sky of four.
     let together = nebula::io::CommitGroup::new();

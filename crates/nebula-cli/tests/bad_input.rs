@@ -154,8 +154,8 @@ const ROWS: &[Row] = &[
     // Flags: malformed, non-finite, out of range.
     row(&["render", "--size", "abc"], "--size"),
     row(&["render", "--low-memory"], "--low-memory"),
-    row(&["render", "--caster", "slices"], "--caster"),
-    row(&["render", "--preset", "thesis", "--caster", "slices", "--detail", "1"], "--caster"),
+    row(&["render", "--caster", "slices", "--step", "0.6"], "--step"),
+    row(&["skybox", "--caster", "slices", "--gpu"], "--caster"),
     row(&["render", "--preset", "thesis", "--caster", "slices", "--gpu"], "--caster"),
     row(&["render", "--caster", "shear"], "--caster"),
     row(&["export", "density", "--low-memory", "--warp", "0.2", "-o", "gas.vdb"], "--low-memory"),

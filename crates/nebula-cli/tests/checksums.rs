@@ -68,9 +68,9 @@ const OLD_GAS_AND_LIGHT: [&str; 32] = [
     "exponential",
 ];
 
-/// The casters' dust, which dimmed every channel alike, and their step, half the thesis's
-/// (render settings, so apart).
-const OLD_DUST: [&str; 4] = ["--reddening", "0", "--step", "0.005"];
+/// The casters' dust, which dimmed every channel alike, their step, half the thesis's, and
+/// their caster, the rays (render settings, so apart).
+const OLD_DUST: [&str; 6] = ["--reddening", "0", "--step", "0.005", "--caster", "rays"];
 
 /// Also its star, placed from the gas, and its camera, which frames the light.
 const OLD_PLACEMENT: [&str; 4] = ["--star", "0,0,0", "--eye", "1.3,0.75,2.2"];
@@ -179,6 +179,8 @@ fn stills_and_volumes_are_unchanged() {
         "40",
         "--height",
         "30",
+        "--caster",
+        "rays",
     ];
     run(d, &[&["render", "-q", "--emission", "emission.nrrd"][..], &view, &["-o", "from.png"]].concat());
     check(d, "from.png", 0xa26f_6c99_6eae_4f18);

@@ -301,9 +301,8 @@ fn two_stars_light_more_than_either_and_the_gpu_agrees() {
         for s in stars {
             args.extend_from_slice(&["--star", s]);
         }
-        if gpu {
-            args.push("--gpu");
-        }
+        // The GPU casts rays: the CPU's rays are its twin.
+        args.push(if gpu { "--gpu" } else { "--caster=rays" });
         args.extend_from_slice(&["-o", name]);
         let out = nebula(dir.path(), &args);
         if gpu && skipped_for_no_adapter("two_stars_…_the_gpu_agrees", &out) {
@@ -881,7 +880,8 @@ fn render_on_the_gpu_matches_the_cpu() {
     let psnr = nebula::sys::compare::psnr_u8(&gpu, &cpu);
     assert!(psnr >= 40.0, "GPU against CPU: {psnr:.1} dB");
     // The default look too: render-time fronts, detail and stars, on both.
-    assert_ok(&nebula(dir.path(), &render_args(&["--seed", "4", "-o", "auto-cpu.png"])));
+    // The GPU casts rays: against the CPU's rays, its twin.
+    assert_ok(&nebula(dir.path(), &render_args(&["--seed", "4", "--caster", "rays", "-o", "auto-cpu.png"])));
     let (_, _, gpu) = decode(&dir.path().join("auto.png"));
     let (_, _, cpu) = decode(&dir.path().join("auto-cpu.png"));
     let psnr = nebula::sys::compare::psnr_u8(&gpu, &cpu);

@@ -315,7 +315,8 @@ fn skybox_refuses_bad_input_and_writes_nothing() {
 fn a_gpu_skybox_matches_the_cpu() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    skybox(d, &["--face-size", "32", "-o", "cpu.png"]);
+    // The GPU casts rays: against the CPU's rays, its twin.
+    skybox(d, &["--face-size", "32", "--caster", "rays", "-o", "cpu.png"]);
     let out = nebula(d, &[SKY, &["--face-size", "32", "--gpu", "-o", "gpu.png"]].concat());
     if skipped_for_no_adapter("a_gpu_skybox_matches_the_cpu", &out) {
         return;

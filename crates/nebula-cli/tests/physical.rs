@@ -163,7 +163,11 @@ fn render_model_physical_lights_the_nebula_by_its_photons_and_the_gpu_agrees() {
     if skipped_for_no_adapter("render_model_physical_…_the_gpu_agrees", &out) {
         return;
     }
-    let (_, _, cpu) = decode(&dir.path().join("o7.png"));
+    // The GPU casts rays: against the CPU's rays, its twin.
+    let mut rays = physical("5.6e48", "o7-rays.png");
+    rays.extend(["--caster", "rays"].map(String::from));
+    assert_ok(&run(dir.path(), &rays));
+    let (_, _, cpu) = decode(&dir.path().join("o7-rays.png"));
     let (_, _, on_gpu) = decode(&dir.path().join("gpu.png"));
     let psnr = nebula::sys::compare::psnr_u8(&cpu, &on_gpu);
     eprintln!("physical render on the GPU against the CPU: {psnr:.1} dB");

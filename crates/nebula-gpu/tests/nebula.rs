@@ -38,7 +38,9 @@ fn a_nebula_on_the_gpu_is_the_nebula_on_the_cpu() {
         let (framed_cpu, framed_gpu) =
             (cpu.frame(&Camera::default(), aspect, &Silent), gpu.frame(&Camera::default(), aspect, &Silent));
         assert!((framed_cpu.eye - framed_gpu.eye).length() < 0.05, "{framed_cpu:?} vs {framed_gpu:?}");
-        let params = RenderParams { width: 96, height: 72, ..preset.render_params() };
+        // The GPU casts rays: the CPU's rays are its twin.
+        let params =
+            RenderParams { width: 96, height: 72, caster: nebula::Caster::Rays, ..preset.render_params() };
         let tone = preset.tone_params();
         let picture = |n: &Nebula| {
             let image = n.render(&framed_cpu, &params, &Silent).unwrap();

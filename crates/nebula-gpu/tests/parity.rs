@@ -26,9 +26,11 @@ fn gpu() -> Option<Gpu> {
 }
 
 /// The fast CPU caster's frame.
+/// The CPU's twin of the GPU's cast: its rays, whatever caster the preset names.
 fn cast_on_cpu(volume: &RenderVolume, camera: &Camera, params: &RenderParams) -> nebula::Image {
     let mut canvas = nebula::render::fast::Canvas::default();
-    nebula::render::fast::cast(volume, camera, params, &mut canvas, &Silent).unwrap();
+    let rays = RenderParams { caster: nebula::Caster::Rays, ..params.clone() };
+    nebula::render::fast::cast(volume, camera, &rays, &mut canvas, &Silent).unwrap();
     canvas.image
 }
 

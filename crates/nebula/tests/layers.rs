@@ -141,6 +141,7 @@ fn unsafe_code_lives_in_the_kernels_the_buffers_and_the_atomic_file() {
         "io/atomic.rs",
         "render/fast/march.rs",
         "render/fast/slices/blend.rs",
+        "render/fast/slices/shaded.rs",
         "render/fast/slices/x86.rs",
         "render/fast/x86.rs",
         "sys/alloc.rs",

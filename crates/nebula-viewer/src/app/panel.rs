@@ -223,36 +223,24 @@ impl ViewerApp {
                 }
             });
             ui.end_row();
-            // The slice caster casts baked emission only: no detail, fronts or reddening at
-            // render time.
+            // Both casters render every look; the rays are the thesis's and the reference.
             if on_the_cpu {
                 ui.label("CPU caster");
                 ui.horizontal(|ui| {
                     for caster in nebula::Caster::ALL {
-                        if ui.selectable_value(&mut s.render.caster, caster, caster.name()).changed()
-                            && caster == nebula::Caster::Slices
-                        {
-                            (s.render.detail, s.render.fronts, s.render.reddening) = (0.0, 0.0, 0.0);
-                        }
+                        ui.selectable_value(&mut s.render.caster, caster, caster.name());
                     }
                 });
                 ui.end_row();
             }
-            let rays = !on_the_cpu || s.render.caster == nebula::Caster::Rays;
             ui.label("detail");
-            ui.add_enabled(
-                rays,
-                egui::Slider::new(&mut s.render.detail, 0.0..=nebula::RenderParams::MAX_DETAIL),
-            );
+            ui.add(egui::Slider::new(&mut s.render.detail, 0.0..=nebula::RenderParams::MAX_DETAIL));
             ui.end_row();
             ui.label("fronts");
-            ui.add_enabled(
-                rays,
-                egui::Slider::new(&mut s.render.fronts, 0.0..=nebula::RenderParams::MAX_FRONTS),
-            );
+            ui.add(egui::Slider::new(&mut s.render.fronts, 0.0..=nebula::RenderParams::MAX_FRONTS));
             ui.end_row();
             ui.label("reddening");
-            ui.add_enabled(rays, egui::Slider::new(&mut s.render.reddening, 0.0..=1.0));
+            ui.add(egui::Slider::new(&mut s.render.reddening, 0.0..=1.0));
             ui.end_row();
             ui.label("field of view");
             ui.add(

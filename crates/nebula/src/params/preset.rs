@@ -84,7 +84,7 @@ impl Preset {
                 jitter: true,
                 detail: DEFAULT_DETAIL,
                 fronts: DEFAULT_FRONTS,
-                caster: Caster::Rays,
+                caster: Caster::Slices,
                 reddening: 1.0,
                 channel_nm: LINE_NM,
             },

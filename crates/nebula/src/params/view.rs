@@ -170,14 +170,6 @@ impl RenderParams {
         Self::check_detail(self.detail)?;
         Self::check_fronts(self.fronts)?;
         check_amount("reddening", self.reddening, 1.0, "0 dims every channel alike")?;
-        if self.caster == Caster::Slices && (self.detail > 0.0 || self.fronts > 0.0 || self.reddening > 0.0) {
-            return Err(Error::invalid(
-                "caster",
-                "rays where detail, fronts or reddening are rendered (slices casts baked emission \
-                 only, dimmed alike: add --detail 0 --fronts 0 --reddening 0)",
-                "slices",
-            ));
-        }
         Ok(())
     }
 

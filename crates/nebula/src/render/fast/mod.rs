@@ -278,7 +278,8 @@ mod tests {
         let fast_volume = RenderVolume::new(&emission).unwrap();
         assert!(fast_volume.empty_fraction() > 0.1, "the faded corners should be skipped");
         for preset in Preset::ALL {
-            let params = RenderParams { width: 96, height: 72, ..preset.render_params() };
+            let params =
+                RenderParams { width: 96, height: 72, caster: Caster::Rays, ..preset.render_params() };
             for camera in [Camera::default(), Camera { eye: Vec3::new(0.1, 0.05, 0.2), ..Camera::default() }]
             {
                 let reference = crate::render_reference(
@@ -359,8 +360,14 @@ mod tests {
             (3.0, RenderParams::MAX_FRONTS, 40.0),
         ];
         for (detail, amount, bound) in cases {
-            let params =
-                RenderParams { width: 96, height: 72, detail, fronts: amount, ..preset.render_params() };
+            let params = RenderParams {
+                width: 96,
+                height: 72,
+                detail,
+                fronts: amount,
+                caster: Caster::Rays,
+                ..preset.render_params()
+            };
             let camera = Camera { eye: Vec3::new(0.4, 0.9, 2.6), ..Camera::default() };
             let reference = crate::render_reference(fronts, &camera, &params, &Silent).unwrap();
             let fast = crate::sys::same_on_one_thread_and_three(|| {

@@ -352,7 +352,27 @@ fn shade_lanes(
 }
 
 /// Samples fetched ahead of the blend, in a batch: shaded together, one a lane.
-const BATCH: usize = 8;
+pub(super) const BATCH: usize = 8;
+
+/// A batch of samples shaded in lanes, as the march shades its own: the detail read at grid
+/// positions `p` (where the look has detail), then [`shade_lanes`]. Each lane is
+/// `March::shade`'s result bit for bit. For the slice caster, whose samples come by rows.
+///
+/// # Safety
+/// The CPU supports AVX2.
+#[target_feature(enable = "avx2,fma")]
+pub(super) unsafe fn shade_batch_avx2(
+    march: &March,
+    raw: &[[f32; BATCH]; 4],
+    depths: &[f32; BATCH],
+    p: &[[f32; BATCH]; 3],
+) -> [[f32; BATCH]; 4] {
+    let detail = match march.detail {
+        Some((_, texels_per_voxel)) => detail_lanes(p, texels_per_voxel),
+        None => [0.0; BATCH],
+    };
+    shade_lanes(march, raw, depths, &detail)
+}
 
 /// One ray of a tile being marched: where its samples lie and what it has gathered so far.
 pub(super) struct TileRay {

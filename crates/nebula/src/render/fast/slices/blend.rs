@@ -1,11 +1,12 @@
 //! The blend: every plane of a region, front to back, into a band of its intermediate rows.
 
 use super::plan::{Region, cell, float, span};
-use super::resample::{Vectors, VoxelRow, channel_rows, convert_row, resample_pixels};
+use super::resample::{Vectors, VoxelRow, channel_rows, convert_row, resample_depths, resample_pixels};
+use super::shaded::{self, ACCUMULATED, RowPlace};
 #[cfg(target_arch = "x86_64")]
 use super::x86::{convert_row_avx2, resample_row_avx2, resample_row_avx512};
 use crate::params::THESIS_STEP;
-use crate::render::fast::march::TERMINATION;
+use crate::render::fast::march::{March, TERMINATION};
 use crate::render::fast::storage::BLOCK_SHIFT;
 use crate::sys::simd::kernel;
 
@@ -44,25 +45,48 @@ pub(super) struct Scratch {
     needed: Vec<bool>,
     row_plan: Vec<Option<(usize, f32, usize, usize)>>,
     planar: Vec<f32>,
+    /// Shaded frames: the voxel rows' depths resampled, and the rows' accumulated planes.
+    depths: Vec<f32>,
+    accumulated: Vec<f32>,
+    offsets: Vec<f32>,
 }
 
-kernel!(pub(super) fn blend_band => blend_band_body(region: &Region, first_row: usize, rows: &mut [f32], scratch: &mut Scratch, vectors: Vectors) -> u64);
+kernel!(pub(super) fn blend_band => blend_band_body(region: &Region, shading: Option<&March>, first_row: usize, rows: &mut [f32], scratch: &mut Scratch, vectors: Vectors) -> u64);
 
-/// Blends every plane, front to back, into the intermediate rows from `first_row` on.
+/// Blends every plane, front to back, into the intermediate rows from `first_row` on: baked
+/// emission as it is, or each sample shaded by `shading` ([`shaded`]).
 #[inline(always)]
 fn blend_band_body(
     region: &Region,
+    shading: Option<&March>,
     first_row: usize,
     rows: &mut [f32],
     scratch: &mut Scratch,
     vectors: Vectors,
 ) -> u64 {
-    let Region { volume, plan, eye, strides, .. } = *region;
+    let Region { volume, plan, eye, .. } = *region;
     let n = volume.size;
     let width = plan.width;
     let row_count = rows.len() / (4 * width);
     let edge = (-0.5, n as f32 - 0.5);
-    let Scratch { lengths, open, cells, fractions, converted, resampled, needed, row_plan, planar } = scratch;
+    let Scratch {
+        lengths,
+        open,
+        cells,
+        fractions,
+        converted,
+        resampled,
+        needed,
+        row_plan,
+        planar,
+        depths,
+        accumulated,
+        offsets,
+    } = scratch;
+    let stored_depths = shading.and_then(|march| march.volume.fronts.as_ref()).map(|f| &f.depths[..]);
+    if shading.is_some() {
+        shaded::clear(accumulated, row_count, width);
+    }
     // Per row: the length factor of each pixel's step, and the pixels still open.
     lengths.clear();
     lengths.extend((0..row_count).flat_map(|r| {
@@ -75,33 +99,24 @@ fn blend_band_body(
     }));
     open.clear();
     open.resize(row_count, (0, width));
-    // Planes in front of the eye, nearest first.
-    let planes: Box<dyn Iterator<Item = usize>> = if plan.toward_negative {
-        let last = (eye[2].ceil() - 1.0).min(n as f32 - 1.0);
-        Box::new((0..if last >= 0.0 { last as usize + 1 } else { 0 }).rev())
-    } else {
-        let first = (eye[2].floor() + 1.0).max(0.0);
-        Box::new(if first < n as f32 { first as usize..n } else { n..n })
-    };
+    // The samples in front of the eye, nearest first.
+    let subplanes = shading.map_or(1, |march| subplanes(march, n));
+    if shading.is_some() {
+        let rows = first_row..first_row + row_count;
+        shaded::detail_offsets(offsets, rows, width, 1.0 / subplanes as f32, region.jitter);
+    }
+    let along = samples_along_w(n, eye[2], plan.toward_negative, subplanes, shading.is_some());
     row_plan.clear();
     row_plan.resize(row_count, None);
     let mut samples = 0u64;
-    for (step, k) in planes.enumerate() {
-        let depth = k as f32 - eye[2];
-        // Each plane stands for the voxel of ray around it, [k - 1/2, k + 1/2] along w; the
-        // nearest also for the stretch from the eye (or from the cube's face, if nearer) to
-        // there, which belongs to a plane behind the eye: its share is that stretch plus a half.
-        let share = if step == 0 {
-            let to_face = if plan.toward_negative { n as f32 - 0.5 - k as f32 } else { k as f32 + 0.5 };
-            depth.abs().min(to_face) + 0.5
-        } else {
-            1.0
-        };
+    for (step, &sample) in along.iter().enumerate() {
+        let PlaneSample { k, share, .. } = sample;
+        let depth = sample.w - eye[2];
         let f = region.factors.map(|x| x * share);
         let du = depth * plan.spacing;
         let u0 = eye[0] + depth * plan.origin[0];
         let v0 = eye[1] + depth * plan.origin[1];
-        let bw = k.min(n - 2) >> BLOCK_SHIFT;
+        let bw = sample.cell.min(n - 2) >> BLOCK_SHIFT;
         let blocks = volume.blocks_per_axis;
         // Each row's cell across v, its weight, and the pixels it blends.
         let (mut low_cell, mut high_cell, mut first_a, mut end_a) = (usize::MAX, 0, width, 0);
@@ -162,55 +177,59 @@ fn blend_band_body(
             needed[cv - low_cell] = true;
             needed[cv + 1 - low_cell] = true;
         }
-        // Rows not needed are neither written nor read: the buffer only grows.
-        if resampled.len() < voxel_rows * 4 * span_width {
-            resampled.resize(voxel_rows * 4 * span_width, 0.0);
+        // Rows not needed are neither written nor read: the buffers only grow. Each is two
+        // halves, the second for the plane beyond a sample between two.
+        if resampled.len() < 2 * voxel_rows * 4 * span_width {
+            resampled.resize(2 * voxel_rows * 4 * span_width, 0.0);
         }
-        let plane = k * strides[2];
-        // The next plane's rows are about these: fetched now, they arrive while this one blends.
-        let next_plane =
-            if plan.toward_negative { plane.checked_sub(strides[2]) } else { Some(plane + strides[2]) };
-        for (row, out) in resampled.chunks_exact_mut(4 * span_width).take(voxel_rows).enumerate() {
-            if needed[row] {
-                let base = plane + (low_cell + row) * strides[1];
-                if let Some(next) = next_plane {
-                    prefetch_row(
-                        region.voxels,
-                        next + (low_cell + row) * strides[1],
-                        strides[0],
-                        first_cell,
-                        last_cell,
-                    );
+        if stored_depths.is_some() && depths.len() < 2 * voxel_rows * span_width {
+            depths.resize(2 * voxel_rows * span_width, 0.0);
+        }
+        let rows_read =
+            RowsRead { low_cell, first_cell, last_cell, count: converted_count, plane_len, span_width };
+        let halves = (resampled.len() / 2, depths.len() / 2);
+        let (rows_out, rows_other) = resampled.split_at_mut(halves.0);
+        let (depths_out, depths_other) = depths.split_at_mut(halves.1);
+        resample_plane(
+            region,
+            k,
+            rows_read,
+            needed,
+            cells,
+            fractions,
+            converted,
+            rows_out,
+            stored_depths.map(|d| (d, &mut depths_out[..])),
+            vectors,
+            true,
+        );
+        if let Some((other, t)) = sample.other {
+            resample_plane(
+                region,
+                other,
+                rows_read,
+                needed,
+                cells,
+                fractions,
+                converted,
+                rows_other,
+                stored_depths.map(|d| (d, &mut depths_other[..])),
+                vectors,
+                false,
+            );
+            // Between the planes, at t of the way: the trilinear sample.
+            let lerp = |near: &mut [f32], far: &[f32]| {
+                for (p, &q) in near.iter_mut().zip(far) {
+                    *p += t * (q - *p);
                 }
-                let voxel_row = VoxelRow {
-                    voxels: region.voxels,
-                    base: base + first_cell * strides[0],
-                    stride: strides[0],
-                    count: converted_count,
-                };
-                #[cfg(target_arch = "x86_64")]
-                match vectors {
-                    // SAFETY: `vectors` names only what the level, which the CPU supports, has.
-                    Vectors::Avx512 if strides[0] == 1 => unsafe {
-                        resample_row_avx512(
-                            voxel_row,
-                            region.voxels.len() - voxel_row.base,
-                            cells,
-                            fractions,
-                            out,
-                        );
-                        continue;
-                    },
-                    // SAFETY: as above.
-                    Vectors::Avx2 | Vectors::Avx512 => unsafe {
-                        convert_row_avx2(voxel_row, plane_len, converted);
-                        resample_row_avx2(converted, plane_len, cells, fractions, out);
-                        continue;
-                    },
-                    Vectors::None => {}
+            };
+            for (row, _) in needed.iter().enumerate().filter(|(_, needed)| **needed) {
+                let at = row * 4 * span_width..(row + 1) * 4 * span_width;
+                lerp(&mut rows_out[at.clone()], &rows_other[at]);
+                if stored_depths.is_some() {
+                    let at = row * span_width..(row + 1) * span_width;
+                    lerp(&mut depths_out[at.clone()], &depths_other[at]);
                 }
-                convert_row(voxel_row, plane_len, converted);
-                resample_pixels(converted, plane_len, cells, fractions, 0..span_width, out);
             }
         }
         // Each row: the blend of its two voxel rows, blended front to back into its pixels.
@@ -223,6 +242,35 @@ fn blend_band_body(
             let count = a1 - a0;
             // Every slice cut to `count` first, so that the loop below runs unchecked, in lanes.
             let (lower, upper) = (channels(cv).map(|c| &c[..count]), channels(cv + 1).map(|c| &c[..count]));
+            samples += count as u64;
+            if let Some(march) = shading {
+                let depth_row = |voxel_row: usize| {
+                    &depths[(voxel_row - low_cell) * span_width..][a0 - first_a..][..count]
+                };
+                let row_depths = stored_depths.map(|_| (depth_row(cv), depth_row(cv + 1)));
+                let place = RowPlace {
+                    axes: region.axes,
+                    u0,
+                    du,
+                    v: (v0 + (first_row + r) as f32 * du).clamp(0.0, (n - 1) as f32),
+                    w: sample.w,
+                    max: (n - 1) as f32,
+                };
+                shaded::blend_row(
+                    march,
+                    vectors,
+                    (lower, upper),
+                    row_depths,
+                    fv,
+                    place,
+                    a0,
+                    share,
+                    (&lengths[r * width..][a0..a1], &offsets[r * width..][a0..a1]),
+                    &mut accumulated[r * ACCUMULATED * width..][..ACCUMULATED * width],
+                    width,
+                );
+                continue;
+            }
             let [red, green, blue, alpha] = channel_rows(&mut rows[r * 4 * width..][..4 * width], width);
             let (red, green, blue, alpha) = (
                 &mut red[a0..a1][..count],
@@ -241,13 +289,16 @@ fn blend_band_body(
                 let opacity = (f[3] * length) * at(3);
                 alpha[i] += transmittance * if opacity < 1.0 { opacity } else { 1.0 };
             }
-            samples += (a1 - a0) as u64;
         }
         // Every eighth plane, each row's open pixels shrink past those now opaque at its ends.
         if step % 8 == 7 {
             for (r, open) in open.iter_mut().enumerate() {
                 let alpha = &rows[(r * 4 + 3) * width..][..width];
-                let done = |a: usize| 1.0 - alpha[a] < TERMINATION;
+                let accumulated = &accumulated[..];
+                let done = |a: usize| match shading {
+                    Some(_) => shaded::done(&accumulated[r * ACCUMULATED * width..], width, a),
+                    None => 1.0 - alpha[a] < TERMINATION,
+                };
                 while open.0 < open.1 && done(open.0) {
                     open.0 += 1;
                 }
@@ -259,6 +310,14 @@ fn blend_band_body(
     }
     // The band's rows, blended, turned from channel planes into pixels for the warp, whose
     // reads of two neighbouring pixels are then one contiguous run.
+    if shading.is_some() {
+        for (row, accumulated) in
+            rows.chunks_exact_mut(4 * width).zip(accumulated.chunks_exact(ACCUMULATED * width))
+        {
+            shaded::to_pixels(accumulated, width, row);
+        }
+        return samples;
+    }
     for row in rows.chunks_exact_mut(4 * width) {
         planar.clear();
         planar.extend_from_slice(row);
@@ -268,4 +327,197 @@ fn blend_band_body(
         }
     }
     samples
+}
+
+/// A sample of the rays along w: on plane `k` (at `w`), or between it and plane `other`, `t`
+/// of the way; standing for `share` of a voxel of ray.
+#[derive(Debug, Clone, Copy)]
+struct PlaneSample {
+    k: usize,
+    other: Option<(usize, f32)>,
+    w: f32,
+    /// The cell along w whose trilinear footprint the sample lies in.
+    cell: usize,
+    share: f32,
+}
+
+/// Samples a voxel of ray takes along w for a shaded look: as many as the step asks (the
+/// detail and the fronts are finer than coarse voxels), at least one.
+pub(super) fn subplanes(march: &March, n: usize) -> usize {
+    let voxel = 2.0 / n as f32;
+    ((voxel / march.step).ceil() as usize).clamp(1, 16)
+}
+
+/// The samples of a region's rays along w, nearest the eye (at `eye_w`) first: each plane in
+/// front of it, and `per_voxel - 1` more between each two (between the eye and the first plane
+/// too, so that no stretch of ray is longer than the step). Each stands for the stretch of ray
+/// around it, `1 / per_voxel` of a voxel along w; the nearest also for the stretch from the eye
+/// (or from the cube's face, if nearer) to there, and the farthest for the stretch to the far
+/// face. With one a voxel, the shares are the planes' own: 1, and the nearest's stretch plus a
+/// half.
+fn samples_along_w(
+    n: usize,
+    eye_w: f32,
+    toward_negative: bool,
+    per_voxel: usize,
+    split_near: bool,
+) -> Vec<PlaneSample> {
+    let s = per_voxel as f32;
+    let mut out = Vec::new();
+    // From the plane at or behind the eye, whose samples between it and the next may lie in front.
+    let planes: Box<dyn Iterator<Item = usize>> = if toward_negative {
+        let last = eye_w.ceil().min(n as f32 - 1.0);
+        Box::new((0..if last >= 0.0 { last as usize + 1 } else { 0 }).rev())
+    } else {
+        let first = eye_w.floor().max(0.0);
+        Box::new(if first < n as f32 { first as usize..n } else { n..n })
+    };
+    for k in planes {
+        for j in 0..per_voxel {
+            let t = j as f32 / s;
+            let other = match (j, toward_negative) {
+                (0, _) => None,
+                (_, false) if k + 1 < n => Some(k + 1),
+                (_, true) if k > 0 => Some(k - 1),
+                _ => break,
+            };
+            let w = if toward_negative { k as f32 - t } else { k as f32 + t };
+            let in_front = if toward_negative { w < eye_w } else { w > eye_w };
+            if in_front {
+                let cell = other.map_or(k, |o| o.min(k));
+                out.push(PlaneSample { k, other: other.map(|o| (o, t)), w, cell, share: 1.0 / s });
+            }
+        }
+    }
+    // From an eye inside, a shaded look takes the stretch before the first sample's own as a
+    // sample of its own at its middle: lumped into the first, it left a seam where the regions
+    // meet, each lumping a stretch of another length (a brightness step of up to 5 times the
+    // neighbouring pixels' between two faces of a skybox at 64^3).
+    let mut near = None;
+    let eye_inside = split_near && (0.0..=(n - 1) as f32).contains(&eye_w);
+    if let Some(first) = out.first_mut() {
+        let to_face = if toward_negative { n as f32 - 0.5 - first.w } else { first.w + 0.5 };
+        let gap = (first.w - eye_w).abs() - 0.5 / s;
+        if eye_inside && gap > 0.0 {
+            near = Some(between_planes(
+                n,
+                eye_w + if toward_negative { -0.5 } else { 0.5 } * gap,
+                toward_negative,
+                gap,
+            ));
+        } else {
+            first.share = (first.w - eye_w).abs().min(to_face) + 0.5 / s;
+        }
+    }
+    if let Some(last) = out.last_mut() {
+        // Nothing when one a voxel: the plane's own half-voxel beyond it is its share already.
+        last.share += 0.5 - 0.5 / s;
+    }
+    if let Some(near) = near {
+        out.insert(0, near);
+    }
+    out
+}
+
+/// The sample at `w` (inside the volume) between the two planes around it, the nearer to the
+/// eye first, standing for `share` of a voxel.
+fn between_planes(n: usize, w: f32, toward_negative: bool, share: f32) -> PlaneSample {
+    let w = w.clamp(0.0, (n - 1) as f32);
+    let (k, t, other) = if toward_negative {
+        let k = w.ceil() as usize;
+        (k, k as f32 - w, k.checked_sub(1))
+    } else {
+        let k = w.floor() as usize;
+        (k, w - k as f32, (k + 1 < n).then_some(k + 1))
+    };
+    match other {
+        Some(o) if t > 0.0 => PlaneSample { k, other: Some((o, t)), w, cell: o.min(k), share },
+        _ => PlaneSample { k, other: None, w, cell: k, share },
+    }
+}
+
+/// Which voxel rows of a plane a band reads, and where: rows `low_cell..` across v (those
+/// `needed`), cells `first_cell..=last_cell` across u, `count` voxels each.
+#[derive(Debug, Clone, Copy)]
+struct RowsRead {
+    low_cell: usize,
+    first_cell: usize,
+    last_cell: usize,
+    count: usize,
+    plane_len: usize,
+    span_width: usize,
+}
+
+/// Plane `k`'s needed voxel rows, resampled along u at the pixels' positions (`cells`,
+/// `fractions`) into `out`, channel by channel; and their depths, where the volume has them.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn resample_plane(
+    region: &Region,
+    k: usize,
+    read: RowsRead,
+    needed: &[bool],
+    cells: &[u32],
+    fractions: &[f32],
+    converted: &mut [f32],
+    out: &mut [f32],
+    mut depths: Option<(&[u16], &mut [f32])>,
+    vectors: Vectors,
+    prefetch_next: bool,
+) {
+    let RowsRead { low_cell, first_cell, last_cell, count, plane_len, span_width } = read;
+    let strides = region.strides;
+    let plane = k * strides[2];
+    // The next plane's rows are about these: fetched now, they arrive while this one blends.
+    let next_plane = if !prefetch_next {
+        None
+    } else if region.plan.toward_negative {
+        plane.checked_sub(strides[2])
+    } else {
+        Some(plane + strides[2])
+    };
+    for (row, out) in out.chunks_exact_mut(4 * span_width).take(needed.len()).enumerate() {
+        if !needed[row] {
+            continue;
+        }
+        if let Some((stored, depths)) = depths.as_mut() {
+            let ds = region.depth_strides;
+            let base = k * ds[2] + (low_cell + row) * ds[1] + first_cell * ds[0];
+            let out = &mut depths[row * span_width..][..span_width];
+            resample_depths(&stored[base..], ds[0], cells, fractions, out);
+        }
+        let base = plane + (low_cell + row) * strides[1];
+        if let Some(next) = next_plane {
+            prefetch_row(
+                region.voxels,
+                next + (low_cell + row) * strides[1],
+                strides[0],
+                first_cell,
+                last_cell,
+            );
+        }
+        let voxel_row = VoxelRow {
+            voxels: region.voxels,
+            base: base + first_cell * strides[0],
+            stride: strides[0],
+            count,
+        };
+        #[cfg(target_arch = "x86_64")]
+        match vectors {
+            // SAFETY: `vectors` names only what the level, which the CPU supports, has.
+            Vectors::Avx512 if strides[0] == 1 => unsafe {
+                resample_row_avx512(voxel_row, region.voxels.len() - voxel_row.base, cells, fractions, out);
+                continue;
+            },
+            // SAFETY: as above.
+            Vectors::Avx2 | Vectors::Avx512 => unsafe {
+                convert_row_avx2(voxel_row, plane_len, converted);
+                resample_row_avx2(converted, plane_len, cells, fractions, out);
+                continue;
+            },
+            Vectors::None => {}
+        }
+        convert_row(voxel_row, plane_len, converted);
+        resample_pixels(converted, plane_len, cells, fractions, 0..span_width, out);
+    }
 }

@@ -35,6 +35,7 @@
 mod blend;
 mod plan;
 mod resample;
+mod shaded;
 mod warp;
 #[cfg(target_arch = "x86_64")]
 mod x86;
@@ -44,7 +45,7 @@ use rayon::prelude::*;
 
 use super::Canvas;
 use super::storage::RenderVolume;
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::params::RenderParams;
 use crate::render::camera::RayGenerator;
 use crate::sys::progress::{Progress, Stage};
@@ -66,13 +67,7 @@ pub(super) fn render(
     progress: &dyn Progress,
     canvas: &mut Canvas,
 ) -> Result<u64> {
-    if volume.has_fronts() {
-        return Err(Error::invalid(
-            "caster",
-            "rays for fronts at render time (slices renders baked emission only)",
-            "slices",
-        ));
-    }
+    let shading = shaded::shading(volume, params)?;
     let (width, height) = (params.width as usize, params.height as usize);
     let eye = rays.eye();
     let (forward, right, up) = rays.basis();
@@ -117,14 +112,17 @@ pub(super) fn render(
             },
         );
     // The screen's pixel pitch on the image plane at distance 1, where slopes are positions; but
-    // no finer than a voxel at the farthest plane in front, where the volume holds no more.
+    // no finer than a voxel at the farthest plane in front, where the volume holds no more (or,
+    // for a shaded look, than the spacing of its samples along w, as its detail and fronts
+    // are finer than coarse voxels).
     let pitch = 2.0 * up.length() / height as f32;
+    let per_voxel = shading.as_ref().map_or(1, |march| blend::subplanes(march, volume.size)) as f32;
     let n = volume.size as f32;
     let eye_voxels = eye.to_array().map(|p| (p + 1.0) * 0.5 * n - 0.5);
     let spacing = |region: usize| {
         let e = eye_voxels[region / 2];
         let farthest = if region % 2 == 1 { e } else { n - 1.0 - e };
-        pitch.max(1.0 / farthest.max(1.0))
+        pitch.max(1.0 / (farthest.max(1.0) * per_voxel))
     };
     let plans: Vec<Option<Plan>> = bounds
         .iter()
@@ -138,8 +136,18 @@ pub(super) fn render(
     // Views along x read a copy with rows along y, where the canvas keeps one; kept whether or
     // not the frame fails, so that a failure costs no new copy.
     let along_x = canvas.take_voxels_along_x(volume, plans[0].is_some() || plans[1].is_some());
-    let cast =
-        blend_and_warp(volume, &plans, eye, along_x.as_deref(), &rays, params, level, progress, canvas);
+    let cast = blend_and_warp(
+        volume,
+        shading.as_ref(),
+        &plans,
+        eye,
+        along_x.as_deref(),
+        &rays,
+        params,
+        level,
+        progress,
+        canvas,
+    );
     canvas.keep_voxels_along_x(volume, along_x);
     let samples = cast?;
     progress.advance(1);
@@ -152,6 +160,7 @@ pub(super) fn render(
 #[allow(clippy::too_many_arguments)]
 fn blend_and_warp(
     volume: &RenderVolume,
+    shading: Option<&super::march::March>,
     plans: &[Option<Plan>],
     eye: Vec3,
     along_x: Option<&[[u16; 4]]>,
@@ -162,8 +171,10 @@ fn blend_and_warp(
     canvas: &mut Canvas,
 ) -> Result<u64> {
     let width = params.width as usize;
-    let regions: Vec<Option<Region>> =
-        plans.iter().map(|plan| plan.map(|plan| Region::new(volume, plan, eye, along_x))).collect();
+    let regions: Vec<Option<Region>> = plans
+        .iter()
+        .map(|plan| plan.map(|plan| Region::new(volume, plan, eye, along_x, params.jitter)))
+        .collect();
     let mut images: Vec<Option<(Plan, Vec<f32>)>> = Vec::with_capacity(6);
     for &plan in plans {
         images.push(match plan {
@@ -187,7 +198,7 @@ fn blend_and_warp(
     let samples: u64 = tasks
         .into_par_iter()
         .map_init(Scratch::default, |scratch, (region, first_row, rows)| {
-            let counted = blend_band(level, region, first_row, rows, scratch, vectors);
+            let counted = blend_band(level, region, shading, first_row, rows, scratch, vectors);
             progress.advance(1);
             counted
         })
@@ -372,31 +383,142 @@ mod tests {
         }
     }
 
+    /// The default look's gas (unsculpted), its star placed from it, kept as density and depths
+    /// for render-time fronts: the volume, and the light the reference caster reads.
+    fn fronts_scene(size: usize) -> (crate::Density, Vec<f32>, crate::render::fronts::Bands) {
+        let density = crate::generate(&crate::GasParams { size, ..Preset::Default.gas() }, &Silent).unwrap();
+        let star = crate::bake::placement::auto_star(&density);
+        let params = Preset::Default.emission_params().with_star(star);
+        let (_, depths) = crate::bake::bake_keeping_depths(&density, &params, &Silent).unwrap();
+        (density, depths, crate::render::fronts::Bands::of(&params))
+    }
+
     #[test]
-    fn slices_refuse_what_they_cannot_cast() {
-        // Render-time detail or fronts: the parameters say so, naming the caster.
-        let params = RenderParams { caster: Caster::Slices, ..Preset::Default.render_params() };
-        let error = params.validate().unwrap_err().to_string();
-        assert!(error.starts_with("caster") && error.contains("--detail 0 --fronts 0"), "{error}");
-        // Reddening too: the slices dim every channel alike.
-        let reddened = RenderParams { detail: 0.0, fronts: 0.0, ..params };
-        let error = reddened.validate().unwrap_err().to_string();
-        assert!(error.starts_with("caster") && error.contains("--reddening 0"), "{error}");
-        // A volume made for fronts at render time.
-        let density = crate::Density(Volume::from_voxels(8, vec![[0.5, 0.1, 0.1, 0.1]; 512]).unwrap());
-        let depths = vec![0.5; 512];
-        let bands = crate::render::fronts::Bands::of(&Preset::Default.emission_params());
-        let fronts = RenderVolume::with_fronts(&density, &depths, bands).unwrap();
-        let mut canvas = crate::render::fast::Canvas::default();
-        let error = crate::render::fast::cast(
-            &fronts,
-            &Camera::default(),
-            &slices(Preset::Thesis, 8, 8),
-            &mut canvas,
-            &Silent,
-        )
-        .unwrap_err();
-        assert!(error.to_string().starts_with("caster"), "{error}");
+    fn the_default_look_on_slices_is_as_faithful_as_on_rays() {
+        // Against a converged reference (the reference caster at a quarter of the step, without
+        // jitter): the slices at the default step are about as close as the rays at it, whose
+        // own samples are 35-46 dB from it here (the detail and the fronts are finer than the
+        // step); at the reference's step the two casters agree within 40 dB. From outside and
+        // inside. With pixels at least half a voxel wide the slices fall behind from outside
+        // (41.5 dB against 45.8 at 192x144): the warp reads the intermediate image bilinearly,
+        // a filter a pixel wide, where the rays and the reference take each pixel's centre.
+        let (density, depths, bands) = fronts_scene(64);
+        let volume = RenderVolume::with_fronts(&density, &depths, bands).unwrap();
+        let light = crate::render::Light::Fronts { density: &density, depths: &depths[..], bands };
+        let preset = Preset::Default;
+        let base = RenderParams { width: 384, height: 288, ..preset.render_params() };
+        let fine = base.step / 4.0;
+        let to8 = |image: &Image| crate::tonemap::to_rgb8(image, &preset.tone_params()).unwrap();
+        for eye in [OUTSIDE, INSIDE, INSIDE_BELOW] {
+            let camera = Camera { eye, ..Camera::default() };
+            let converged = RenderParams { step: fine, jitter: false, caster: Caster::Rays, ..base.clone() };
+            let reference = to8(&crate::render_reference(light, &camera, &converged, &Silent).unwrap());
+            let psnr = |params: &RenderParams| {
+                psnr_u8(&reference, &to8(&cast_once(&volume, &camera, params, crate::sys::simd::active()).0))
+            };
+            let rays = psnr(&RenderParams { caster: Caster::Rays, ..base.clone() });
+            let slices = psnr(&RenderParams { caster: Caster::Slices, ..base.clone() });
+            let fine_slices = psnr(&RenderParams { caster: Caster::Slices, step: fine, ..base.clone() });
+            assert!(
+                slices >= rays - 1.5 && slices >= 35.0,
+                "from {eye}: slices {slices:.1} dB, rays {rays:.1} dB"
+            );
+            assert!(fine_slices >= 40.0, "from {eye}: {fine_slices:.1} dB at the reference's step");
+        }
+    }
+
+    #[test]
+    fn shaded_slices_give_the_same_image_at_every_level_and_thread_count() {
+        // Render-time fronts, detail and reddening (the default look), and detail and reddening
+        // over baked emission; a step that asks for samples between the planes.
+        let (density, depths, bands) = fronts_scene(32);
+        let volumes = [
+            RenderVolume::with_fronts(&density, &depths, bands).unwrap(),
+            RenderVolume::new(&scene(32, Preset::Thesis)).unwrap(),
+        ];
+        for volume in &volumes {
+            for (eye, (width, height)) in
+                [OUTSIDE, INSIDE, CORNER].into_iter().flat_map(|e| [(e, (61, 45)), (e, (23, 9))])
+            {
+                let params = RenderParams {
+                    width,
+                    height,
+                    step: 0.02,
+                    fronts: if volume.has_fronts() { 2.0 } else { 0.0 },
+                    caster: Caster::Slices,
+                    ..Preset::Default.render_params()
+                };
+                let camera = Camera { eye, ..Camera::default() };
+                let scalar = crate::sys::same_on_one_thread_and_three(|| {
+                    cast_once(volume, &camera, &params, Level::Scalar)
+                });
+                assert!(scalar.1 > 1000, "from {eye}: {} samples", scalar.1);
+                for level in
+                    crate::sys::simd::levels_under_test("shaded_slices_give_the_same_image_at_every_level")
+                {
+                    let image = cast_once(volume, &camera, &params, level);
+                    assert_eq!(
+                        image,
+                        scalar,
+                        "{level:?} from {eye} at {width}x{height}, fronts {}",
+                        volume.has_fronts()
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn reddened_samples_between_the_planes_follow_the_sum_of_their_shares() {
+        // A uniform cube seen along z, reddened, at a step of a third of a voxel: three samples
+        // a voxel, each 1/3 of one (the nearest and the farthest also the half voxel to the
+        // faces), each channel dimmed by its own opacity factor. The pixel is the front-to-back
+        // sum over those samples, computed here in f64.
+        let (n, voxel, volume, _) = uniform_cube();
+        let camera = Camera { eye: Vec3::new(0.0, 0.0, 40.0), fov_y_degrees: 0.5, ..Camera::default() };
+        let voxel_length = 2.0 / n as f32;
+        let params = RenderParams {
+            width: 9,
+            height: 9,
+            step: voxel_length / 3.0 + 1e-4,
+            detail: 0.0,
+            fronts: 0.0,
+            caster: Caster::Slices,
+            ..Preset::Default.render_params()
+        };
+        let image = cast_once(&volume, &camera, &params, Level::Scalar).0;
+        let per_voxel = 3usize;
+        let count = (n - 1) * per_voxel + 1;
+        let share = |i: usize| {
+            let s = per_voxel as f64;
+            if i == 0 || i == count - 1 { 0.5 + 0.5 / s } else { 1.0 / s }
+        };
+        let total: f64 = (0..count).map(share).sum();
+        assert!((total - n as f64).abs() < 1e-9, "the shares cover the cube: {total}");
+        let length = f64::from(voxel_length / THESIS_STEP);
+        let dims = params.channel_opacity().map(f64::from);
+        assert!(
+            dims[0] < dims[1] && dims[1] < dims[2] || dims[2] > dims[0],
+            "reddening dims blue most: {dims:?}"
+        );
+        let (mut colour, mut transmittance) = ([0.0f64; 3], [1.0f64; 4]);
+        for i in 0..count {
+            let s = length * share(i);
+            for c in 0..3 {
+                colour[c] += transmittance[c] * f64::from(COLOUR_PER_STEP) * s * f64::from(voxel[c]);
+            }
+            for (t, k) in transmittance.iter_mut().zip(dims) {
+                *t -= *t * (f64::from(ALPHA_PER_STEP) * k * s * f64::from(voxel[3])).min(1.0);
+            }
+        }
+        let centre = image.pixels[4 * 9 + 4];
+        assert!((f64::from(centre[3]) - (1.0 - transmittance[3])).abs() < 1e-5, "{centre:?}");
+        for c in 0..3 {
+            assert!(
+                (f64::from(centre[c]) - colour[c]).abs() < 1e-5 * colour[c].max(1.0),
+                "channel {c}: {centre:?} against {colour:?}"
+            );
+        }
     }
 
     #[test]

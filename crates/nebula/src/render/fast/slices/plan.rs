@@ -181,9 +181,16 @@ pub(super) struct Region<'a> {
     pub(super) eye: [f32; 3],
     /// Storage strides along u, v and w.
     pub(super) strides: [usize; 3],
+    /// The grid axes of u, v and w.
+    pub(super) axes: [usize; 3],
+    /// The strides along u, v and w of the volume's own layout, which its depths keep (the
+    /// copy along x is of the voxels only).
+    pub(super) depth_strides: [usize; 3],
     pub(super) spans: Vec<(usize, usize)>,
     /// Quantised units to blending factors at the thesis's step: colour, colour, colour, opacity.
     pub(super) factors: [f32; 4],
+    /// Whether a shaded look's detail is dithered along w (`shaded::detail_offsets`).
+    pub(super) jitter: bool,
 }
 
 impl<'a> Region<'a> {
@@ -192,6 +199,7 @@ impl<'a> Region<'a> {
         plan: Plan,
         eye: Vec3,
         along_x: Option<&'a [[u16; 4]]>,
+        jitter: bool,
     ) -> Region<'a> {
         let n = volume.size;
         let (u, v) = IN_PLANE[plan.axis];
@@ -209,8 +217,11 @@ impl<'a> Region<'a> {
             eye: [voxel(eye[u]), voxel(eye[v]), voxel(eye[plan.axis])],
             voxels,
             strides,
+            axes: [u, v, plan.axis],
+            depth_strides: [strides_xyz[u], strides_xyz[v], strides_xyz[plan.axis]],
             spans: block_row_spans(volume, plan.axis),
             factors,
+            jitter,
         }
     }
 }

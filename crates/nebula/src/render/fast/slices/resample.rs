@@ -85,6 +85,23 @@ pub(super) fn resample_voxels(
     }
 }
 
+/// A row of stored depths from `depths[0]` on, `stride` apart, resampled at the pixels'
+/// positions as [`resample_pixels`] resamples a channel (one kernel at every level).
+#[inline(always)]
+pub(super) fn resample_depths(
+    depths: &[u16],
+    stride: usize,
+    cells: &[u32],
+    fractions: &[f32],
+    out: &mut [f32],
+) {
+    for ((out, &cell), &f) in out.iter_mut().zip(cells).zip(fractions) {
+        let at = cell as usize * stride;
+        let (p, q) = (f32::from(depths[at]), f32::from(depths[at + stride]));
+        *out = p + f * (q - p);
+    }
+}
+
 /// The vector kernels that resample voxel rows at a level.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(super) enum Vectors {
