@@ -225,7 +225,8 @@ impl Frames {
     fn write(&self, frame: u32, image: &nebula::Image, tone: &nebula::ToneParams) -> Result<(), Failure> {
         let path = self.path(frame);
         let output = AtomicFile::create(&path).map_err(|e| Failure(format!("--output {e}")))?;
-        Ok(self.still.write(output, image, tone)?)
+        // Frames are many and the video is the product: their PNGs are deflated fast.
+        Ok(self.still.write_deflated(output, image, tone, nebula::io::png::Deflate::Fast)?)
     }
 }
 

@@ -228,6 +228,11 @@ pub struct ViewerArgs {
     /// frame is a new view at full size (the fps while orbiting).
     #[arg(long, allow_hyphen_values = true, value_name = "DEG", requires = "frames", value_parser = parse_finite, help_heading = "Reporting")]
     pub orbit: Option<f32>,
+    /// With --orbit: cast the frames as while a user turns the view, at the reduced resolution
+    /// that holds 40 ms a frame, then stop and report how long after the last move the
+    /// full-size frame was shown.
+    #[arg(long, requires = "orbit", help_heading = "Reporting")]
+    pub moving: bool,
 }
 
 #[derive(Debug, Subcommand)]

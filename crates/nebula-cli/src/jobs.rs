@@ -362,6 +362,7 @@ pub fn view(args: crate::args::ViewerArgs, given: &[String]) -> Result<(), Failu
         frames: args.frames,
         screenshot: args.screenshot,
         orbit_degrees: args.orbit,
+        moving: args.moving,
         stars: args.view.look.preset.stars() && !args.no_stars,
     };
     nebula_viewer::run(options).map_err(Failure)

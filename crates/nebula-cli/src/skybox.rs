@@ -13,6 +13,9 @@ use crate::jobs::{
 };
 use crate::report::Reporter;
 
+/// A sky's faces, and its panorama, are large and many: their PNGs are deflated fast.
+const FAST: nebula::io::png::Deflate = nebula::io::png::Deflate::Fast;
+
 /// `nebula skybox`.
 pub fn run(args: SkyboxArgs, given: &[String]) -> Result<(), Failure> {
     let engine = args.engine;
@@ -106,7 +109,7 @@ pub fn run(args: SkyboxArgs, given: &[String]) -> Result<(), Failure> {
         match layout {
             Layout::Faces => {
                 let output = outputs.next().expect("one file a face");
-                report.stage("write", || still.write(output, &image, &tone))?;
+                report.stage("write", || still.write_deflated(output, &image, &tone, FAST))?;
             }
             Layout::Equirect => linear.push((face.frame, image)),
             _ => encoded.push(report.stage("encode", || still.encode(&image, &tone))?),
@@ -124,12 +127,14 @@ pub fn run(args: SkyboxArgs, given: &[String]) -> Result<(), Failure> {
             skybox::resample_panorama(&linear, 2 * size, size, |u, v| panorama.direction(u, v))
         })?;
         drop(linear);
-        report.stage("write", || still.write(output, &image, &tone))?;
+        report.stage("write", || still.write_deflated(output, &image, &tone, FAST))?;
     } else {
         let (cells, grid) = engine.cells(layout).expect("the engine takes this layout");
         let pixels = Encoded::assemble(&encoded, &cells, size, grid)?;
         drop(encoded);
-        report.stage("write", || still.write_encoded(output, grid.0 * size, grid.1 * size, pixels))?;
+        report.stage("write", || {
+            still.write_encoded_deflated(output, grid.0 * size, grid.1 * size, pixels, FAST)
+        })?;
     }
     together.commit_all()?;
     report.print_timings();

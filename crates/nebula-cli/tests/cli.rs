@@ -1020,6 +1020,17 @@ fn the_viewer_orbits_between_timed_frames() {
     assert!(changed > a.len() / 3 / 20, "the orbit did not move the view: {changed} pixels changed");
     let refused = nebula(dir.path(), &["view", "--orbit", "5"]);
     assert_eq!(refused.status.code(), Some(2), "--orbit without --frames: {}", stderr(&refused));
+    // `--moving` casts the orbit as a drag would, at the moving size, and then waits for the
+    // full-size frame, reporting both.
+    let moving = view_under_xvfb(dir.path(), &["--cpu", "--orbit", "20", "--moving"])
+        .expect("xvfb-run was found above");
+    assert_ok(&moving);
+    let text = stderr(&moving);
+    assert!(text.contains("frames: 3 on the CPU"), "{text}");
+    let line = text.lines().find(|l| l.starts_with("moving: cast at ")).unwrap_or_else(|| panic!("{text}"));
+    assert!(line.contains("% of the view's side") && line.ends_with(" ms after the last move"), "{line}");
+    let refused = nebula(dir.path(), &["view", "--frames", "3", "--moving"]);
+    assert_eq!(refused.status.code(), Some(2), "--moving without --orbit: {}", stderr(&refused));
     // The CPU fallback casts slices when asked, and shows the same nebula.
     let slices = ["--cpu", "--preset", "thesis", "--caster", "slices", "--screenshot", "slices.png"];
     assert_ok(&view_under_xvfb(dir.path(), &slices).expect("xvfb-run was found above"));

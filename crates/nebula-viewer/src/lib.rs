@@ -25,7 +25,7 @@ pub enum Backend {
     /// seconds, where the CPU caster is live.
     #[default]
     Auto,
-    /// The CPU ray caster even where there is a GPU.
+    /// The CPU caster even where there is a GPU.
     Cpu,
     /// The GPU path on whatever adapter there is, a software one included (`--gpu`).
     Gpu,
@@ -94,6 +94,10 @@ pub struct ViewerOptions {
     /// With `frames`: turn the camera this many degrees about its target after each frame, so
     /// that every timed frame is a new view (fps while orbiting).
     pub orbit_degrees: Option<f32>,
+    /// With `orbit_degrees`: cast the timed frames as while the view moves, at the reduced
+    /// resolution that holds the moving frame time, then stop and time the wait for the first
+    /// full-size frame.
+    pub moving: bool,
     /// Draw the background star field and the ionizing stars.
     pub stars: bool,
 }

@@ -109,7 +109,7 @@ impl Engine {
             Engine::Gpu(g) => format!("GPU: {} ({:?})", g.gpu.adapter().name, g.gpu.adapter().backend),
             Engine::Cpu(_) => {
                 let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-                format!("CPU ray caster, {threads} threads, {:?}", nebula::sys::simd::active())
+                format!("CPU caster, {threads} threads, {:?}", nebula::sys::simd::active())
             }
         }
     }

@@ -51,7 +51,9 @@ impl ViewerApp {
             return true;
         }
         // --frames counts finished pictures of the nebula, not passes of the UI.
-        if !self.screenshot_requested && self.ready && self.frame_times.len() >= frames as usize {
+        // Moving, the run also waits for the full-size frame after the orbit stops.
+        let refined = !self.moving || self.refined_after.is_some();
+        if !self.screenshot_requested && self.ready && self.frame_times.len() >= frames as usize && refined {
             self.screenshot_requested = true;
             match self.screenshot.clone() {
                 Some(path) => self.request_screenshot(ctx, Some(path)),
@@ -62,10 +64,13 @@ impl ViewerApp {
     }
 
     fn finish_unattended(&mut self, ctx: &egui::Context) {
+        // Never a panic for want of a stderr.
+        use std::io::Write;
         if let Some(line) = frame_summary(&self.frame_times, self.engine.name()) {
-            // Never a panic for want of a stderr.
-            use std::io::Write;
             let _ = writeln!(std::io::stderr(), "{line}");
+        }
+        if let (true, Some(refined)) = (self.moving, self.refined_after) {
+            let _ = writeln!(std::io::stderr(), "{}", moving_summary(&self.moving_scales, refined));
         }
         ctx.send_viewport_cmd(egui::ViewportCommand::Close);
     }
@@ -98,6 +103,18 @@ pub(super) fn frame_summary(times: &[Duration], backend: &str) -> Option<String>
         1.0 / median.as_secs_f64().max(1e-9),
         sorted[0].as_secs_f64() * 1e3
     ))
+}
+
+/// The moving frames' resolution and the wait for full size after they stop, as one line.
+pub(super) fn moving_summary(scales: &[f32], refined: Duration) -> String {
+    let mut sorted = scales.to_vec();
+    sorted.sort_by(f32::total_cmp);
+    let median = sorted.get(sorted.len() / 2).copied().unwrap_or(1.0);
+    format!(
+        "moving: cast at {:.0} % of the view's side (median), full size {:.0} ms after the last move",
+        median * 100.0,
+        refined.as_secs_f64() * 1e3
+    )
 }
 
 #[cfg(test)]

@@ -79,6 +79,12 @@ pub struct ViewerApp {
     frames: Option<u32>,
     /// With --frames: degrees the camera orbits after each frame.
     orbit_degrees: Option<f32>,
+    /// With --orbit: the frames are cast as while moving ([`ViewerOptions::moving`]); each one's
+    /// share of the view's side, when the orbit stopped, and how long the full size took then.
+    moving: bool,
+    moving_scales: Vec<f32>,
+    stopped: Option<Instant>,
+    refined_after: Option<Duration>,
     screenshot: Option<PathBuf>,
     screenshot_requested: bool,
     screenshot_count: u32,
@@ -129,6 +135,10 @@ impl ViewerApp {
             ready: false,
             frames: options.frames,
             orbit_degrees: options.orbit_degrees,
+            moving: options.moving && options.orbit_degrees.is_some(),
+            moving_scales: Vec::new(),
+            stopped: None,
+            refined_after: None,
             screenshot: options.screenshot,
             screenshot_requested: false,
             screenshot_count: 0,
@@ -272,7 +282,13 @@ impl ViewerApp {
 
     /// Renders the nebula into the rectangle `rect` of the central panel.
     fn draw(&mut self, ui: &mut egui::Ui, rect: Rect) {
-        let scale = if self.settled() || self.frames.is_some() { 1.0 } else { self.scale };
+        // Moving, the orbit is a drag until its frames are done: every pass is a move, as a
+        // drag's pointer events are (else frames slower than SETTLE would find it settled).
+        if self.moving && self.stopped.is_none() {
+            self.moved();
+        }
+        let timed_at_full_size = self.frames.is_some() && !self.moving;
+        let scale = if self.settled() || timed_at_full_size { 1.0 } else { self.scale };
         let (width, height) = cast_size(rect.size(), ui.ctx().pixels_per_point(), scale);
         if rect.width() < 1.0 || rect.height() < 1.0 {
             return; // minimised
@@ -318,11 +334,21 @@ impl ViewerApp {
             // Only --frames runs are timed, and only the frames asked for: later ones overlap the screenshot.
             if self.frames.is_some_and(|n| self.frame_times.len() < n as usize) {
                 self.frame_times.push(took);
-                // Orbiting, the next frame is a new view.
+                self.moving_scales.push(if outcome.full_size && settled { 1.0 } else { scale });
+                // Orbiting, the next frame is a new view; moving, as a drag would turn it.
                 if let Some(degrees) = self.orbit_degrees {
                     rig::orbit(&mut self.scene.camera, degrees.to_radians(), 0.0);
                     self.dirty.frame = true;
+                    if self.moving && self.frames.is_some_and(|n| self.frame_times.len() >= n as usize) {
+                        self.stopped = Some(self.last_move);
+                    }
                 }
+            } else if let Some(stopped) = self.stopped
+                && self.refined_after.is_none()
+                && outcome.full_size
+                && settled
+            {
+                self.refined_after = Some(now - stopped);
             }
             if !self.settled() {
                 self.scale = adapted_scale(self.scale, took);

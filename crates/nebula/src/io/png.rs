@@ -6,12 +6,40 @@ use std::path::Path;
 use crate::error::{Error, Result};
 use crate::io::AtomicFile;
 
+/// How hard a PNG's deflate stream is worked.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Deflate {
+    /// The `png` crate's balanced level (zlib's): the smaller file, for stills.
+    #[default]
+    Small,
+    /// `fdeflate`, made for PNG's filtered rows: 30 times faster on a 1920x1080 frame (21 ms
+    /// against 629 ms) for a file 16 % larger, for animation frames and skybox faces, where the
+    /// balanced level took as long as casting the frame (`bench/runs/2026-12-25-slices-carry-the-look.md`).
+    Fast,
+}
+
+impl Deflate {
+    fn compression(self) -> png::Compression {
+        match self {
+            Deflate::Small => png::Compression::Balanced,
+            Deflate::Fast => png::Compression::Fast,
+        }
+    }
+}
+
 /// Encodes 8-bit RGB rows (top to bottom) as a PNG.
-pub fn encode_rgb8(out: impl Write, width: u32, height: u32, rgb: &[u8]) -> Result<(), png::EncodingError> {
+pub fn encode_rgb8(
+    out: impl Write,
+    width: u32,
+    height: u32,
+    rgb: &[u8],
+    deflate: Deflate,
+) -> Result<(), png::EncodingError> {
     debug_assert_eq!(rgb.len(), width as usize * height as usize * 3);
     let mut encoder = png::Encoder::new(out, width, height);
     encoder.set_color(png::ColorType::Rgb);
     encoder.set_depth(png::BitDepth::Eight);
+    encoder.set_compression(deflate.compression());
     let mut writer = encoder.write_header()?;
     writer.write_image_data(rgb)?;
     writer.finish()
@@ -19,11 +47,18 @@ pub fn encode_rgb8(out: impl Write, width: u32, height: u32, rgb: &[u8]) -> Resu
 
 /// Encodes 16-bit RGB rows (top to bottom) as a PNG: each sample big-endian, as the format
 /// stores it (PNG specification, section 7.1).
-pub fn encode_rgb16(out: impl Write, width: u32, height: u32, rgb: &[u16]) -> Result<(), png::EncodingError> {
+pub fn encode_rgb16(
+    out: impl Write,
+    width: u32,
+    height: u32,
+    rgb: &[u16],
+    deflate: Deflate,
+) -> Result<(), png::EncodingError> {
     debug_assert_eq!(rgb.len(), width as usize * height as usize * 3);
     let mut encoder = png::Encoder::new(out, width, height);
     encoder.set_color(png::ColorType::Rgb);
     encoder.set_depth(png::BitDepth::Sixteen);
+    encoder.set_compression(deflate.compression());
     let mut writer = encoder.write_header()?;
     // Row by row, so the image is never held twice.
     let mut stream = writer.stream_writer()?;
@@ -37,13 +72,13 @@ pub fn encode_rgb16(out: impl Write, width: u32, height: u32, rgb: &[u16]) -> Re
 }
 
 /// Writes an 8-bit RGB PNG into an already opened atomic file and commits it.
-pub fn write_rgb8(file: AtomicFile, width: u32, height: u32, rgb: &[u8]) -> Result<()> {
-    write_with(file, |out| encode_rgb8(out, width, height, rgb))
+pub fn write_rgb8(file: AtomicFile, width: u32, height: u32, rgb: &[u8], deflate: Deflate) -> Result<()> {
+    write_with(file, |out| encode_rgb8(out, width, height, rgb, deflate))
 }
 
 /// Writes a 16-bit RGB PNG into an already opened atomic file and commits it.
-pub fn write_rgb16(file: AtomicFile, width: u32, height: u32, rgb: &[u16]) -> Result<()> {
-    write_with(file, |out| encode_rgb16(out, width, height, rgb))
+pub fn write_rgb16(file: AtomicFile, width: u32, height: u32, rgb: &[u16], deflate: Deflate) -> Result<()> {
+    write_with(file, |out| encode_rgb16(out, width, height, rgb, deflate))
 }
 
 fn write_with(
@@ -60,7 +95,7 @@ fn write_with(
 
 /// Writes an 8-bit RGB PNG to `path` atomically.
 pub fn save_rgb8(path: impl AsRef<Path>, width: u32, height: u32, rgb: &[u8]) -> Result<()> {
-    write_rgb8(AtomicFile::create(path)?, width, height, rgb)
+    write_rgb8(AtomicFile::create(path)?, width, height, rgb, Deflate::Small)
 }
 
 /// Reads an 8-bit RGB or RGBA PNG as (width, height, RGB rows).
@@ -94,7 +129,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("deep.png");
         let rgb: Vec<u16> = (0..5 * 2 * 3).map(|i| (i * 2237 + 1) as u16).collect();
-        write_rgb16(AtomicFile::create(&path).unwrap(), 5, 2, &rgb).unwrap();
+        write_rgb16(AtomicFile::create(&path).unwrap(), 5, 2, &rgb, Deflate::Small).unwrap();
         let bytes = std::fs::read(&path).unwrap();
         // IHDR, right after the signature and the chunk's length and type: width, height, bit
         // depth 16, colour type 2 (truecolour).

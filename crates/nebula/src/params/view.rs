@@ -88,8 +88,8 @@ pub struct RenderParams {
     /// interpolated depth, shifted where the detail thickens or thins the gas by this many times
     /// [`crate::render::fronts::FRONT_LENGTH`]. In [0, 4]. Default the default preset's, 2.
     pub fronts: f32,
-    /// How the CPU casts: [`Caster::Rays`] (the default, the thesis's bits) or
-    /// [`Caster::Slices`] (plane by plane, faster, within the fidelity bound).
+    /// How the CPU casts: [`Caster::Slices`] (plane by plane, faster; the default preset's) or
+    /// [`Caster::Rays`] (the thesis's bits, and the reference).
     pub caster: Caster,
     /// How the dust reddens the gas's own light, in [0, 1]: each channel meets the neutral gas's
     /// opacity (taken at V) times `1 + reddening (A_λ / A_V - 1)` for the wavelength it holds
@@ -124,9 +124,11 @@ pub enum Caster {
     #[default]
     Rays,
     /// Plane by plane (shear-warp, `render::fast::slices`): samples where rays cross the voxel
-    /// planes across their dominant axis, so `step` and `jitter` do not apply. Several times
-    /// faster, within 45 dB of the reference renderer from 96^3 up; baked emission only (no
-    /// render-time detail or fronts).
+    /// planes across their dominant axis, and, for a shaded look (render-time fronts, detail,
+    /// reddening), as many more between each two as `step` asks where a voxel is longer; so
+    /// `jitter` does not apply, but dithers where the detail is read along the planes. Several
+    /// times faster; as close as the rays to a converged image of the default look, within
+    /// 45 dB of the reference renderer from 96^3 up for baked emission. The default preset's.
     Slices,
 }
 

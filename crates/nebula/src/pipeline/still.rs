@@ -6,6 +6,7 @@ use std::path::Path;
 use crate::error::{Error, Result};
 use crate::io::AtomicFile;
 use crate::io::exr::Precision;
+use crate::io::png::Deflate;
 use crate::params::ToneParams;
 use crate::render::Image;
 
@@ -56,7 +57,18 @@ impl Still {
 
     /// Writes the finished image: tone mapped into a PNG, or as it is into an EXR file.
     pub fn write(&self, output: AtomicFile, image: &Image, tone: &ToneParams) -> Result<()> {
-        self.write_encoded(output, image.width, image.height, self.encode(image, tone)?)
+        self.write_deflated(output, image, tone, Deflate::Small)
+    }
+
+    /// [`Still::write`], a PNG's stream deflated as `deflate` asks (an EXR's as always).
+    pub fn write_deflated(
+        &self,
+        output: AtomicFile,
+        image: &Image,
+        tone: &ToneParams,
+        deflate: Deflate,
+    ) -> Result<()> {
+        self.write_encoded_deflated(output, image.width, image.height, self.encode(image, tone)?, deflate)
     }
 
     /// The image as this kind of file holds it: tone mapped to 8 or 16 bits, or linear.
@@ -70,10 +82,26 @@ impl Still {
 
     /// Writes pixels from [`Still::encode`] (or pieced together from several).
     pub fn write_encoded(&self, output: AtomicFile, width: u32, height: u32, pixels: Encoded) -> Result<()> {
+        self.write_encoded_deflated(output, width, height, pixels, Deflate::Small)
+    }
+
+    /// [`Still::write_encoded`], a PNG's stream deflated as `deflate` asks.
+    pub fn write_encoded_deflated(
+        &self,
+        output: AtomicFile,
+        width: u32,
+        height: u32,
+        pixels: Encoded,
+        deflate: Deflate,
+    ) -> Result<()> {
         use crate::io::png;
         match (*self, pixels) {
-            (Still::Png { .. }, Encoded::Rgb16(values)) => png::write_rgb16(output, width, height, &values),
-            (Still::Png { .. }, Encoded::Rgb8(values)) => png::write_rgb8(output, width, height, &values),
+            (Still::Png { .. }, Encoded::Rgb16(values)) => {
+                png::write_rgb16(output, width, height, &values, deflate)
+            }
+            (Still::Png { .. }, Encoded::Rgb8(values)) => {
+                png::write_rgb8(output, width, height, &values, deflate)
+            }
             (Still::Exr(precision), Encoded::Linear(pixels)) => {
                 crate::io::exr::write_rgba(output, &Image { width, height, pixels }, precision)
             }

@@ -85,36 +85,47 @@ pub(super) fn blend_row(
     let count = lengths.len();
     let colour = march.colour.map(|c| c * share);
     let alpha = march.alpha.map(|a| a * share);
+    // The accumulated planes apart (red, green, blue, then the transmittances), and every loop
+    // below over the pixels of one plane at a time, so that each runs in vector lanes.
+    let mut rows = accumulated.chunks_exact_mut(width);
+    let mut planes: [&mut [f32]; ACCUMULATED] = std::array::from_fn(|_| rows.next().expect("seven planes"));
     let mut start = 0;
     while start < count {
         let lanes = (count - start).min(LANES);
+        let at = start..start + lanes;
         let mut raw = [[0.0f32; LANES]; 4];
-        let mut depth = [0.0f32; LANES];
-        let mut p = [[0.0f32; LANES]; 3];
-        for i in 0..lanes {
-            let j = start + i;
-            for c in 0..4 {
-                raw[c][i] = lower[c][j] + fv * (upper[c][j] - lower[c][j]);
+        for (out, (near, far)) in raw.iter_mut().zip(lower.iter().zip(&upper)) {
+            for ((out, &p), &q) in out.iter_mut().zip(&near[at.clone()]).zip(&far[at.clone()]) {
+                *out = p + fv * (q - p);
             }
-            if let Some((near, far)) = depths {
-                depth[i] = near[j] + fv * (far[j] - near[j]);
-            }
-            p[place.axes[0]][i] = (place.u0 + float(a0 + j) * place.du).clamp(0.0, place.max);
-            p[place.axes[1]][i] = place.v;
-            p[place.axes[2]][i] = (place.w + offsets[j]).clamp(0.0, place.max);
         }
-        let shaded = shade_lanes(march, vectors, &raw, &depth, &p, lanes);
-        for (i, &length) in lengths[start..start + lanes].iter().enumerate() {
-            let a = a0 + start + i;
-            let pixel = |c: usize| c * width + a;
-            for c in 0..3 {
-                let t = accumulated[pixel(3 + c)];
-                accumulated[pixel(c)] += t * (colour[c] * length) * shaded[c][i];
+        let mut depth = [0.0f32; LANES];
+        if let Some((near, far)) = depths {
+            for ((out, &p), &q) in depth.iter_mut().zip(&near[at.clone()]).zip(&far[at.clone()]) {
+                *out = p + fv * (q - p);
             }
-            // Capped at 1 so that very dense gas saturates instead of overshooting.
-            for (c, &k) in alpha.iter().enumerate() {
-                let t = &mut accumulated[pixel(3 + c)];
-                *t -= *t * (k * length * shaded[3][i]).min(1.0);
+        }
+        let (mut u, mut w) = ([0.0f32; LANES], [0.0f32; LANES]);
+        for (i, (u, w)) in u.iter_mut().zip(w.iter_mut()).enumerate().take(lanes) {
+            *u = (place.u0 + float(a0 + start + i) * place.du).clamp(0.0, place.max);
+            *w = (place.w + offsets[start + i]).clamp(0.0, place.max);
+        }
+        let mut p = [[0.0f32; LANES]; 3];
+        (p[place.axes[0]], p[place.axes[1]], p[place.axes[2]]) = (u, [place.v; LANES], w);
+        let shaded = shade_lanes(march, vectors, &raw, &depth, &p, lanes);
+        let pixels = a0 + start..a0 + start + lanes;
+        let lengths = &lengths[at];
+        let [red, green, blue, transmittances @ ..] = &mut planes;
+        for (c, light) in [red, green, blue].into_iter().enumerate() {
+            let (light, t) = (&mut light[pixels.clone()], &transmittances[c][pixels.clone()]);
+            for (((light, &t), &length), &s) in light.iter_mut().zip(t).zip(lengths).zip(&shaded[c]) {
+                *light += t * (colour[c] * length) * s;
+            }
+        }
+        // Capped at 1 so that very dense gas saturates instead of overshooting.
+        for (t, &k) in transmittances.iter_mut().zip(&alpha) {
+            for ((t, &length), &s) in t[pixels.clone()].iter_mut().zip(lengths).zip(&shaded[3]) {
+                *t -= *t * (k * length * s).min(1.0);
             }
         }
         start += lanes;
