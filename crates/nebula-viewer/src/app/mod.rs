@@ -301,7 +301,12 @@ impl ViewerApp {
         let wanted = self.dirty.frame || (settled && !self.full_size_shown) || self.frames.is_some();
         // The channels hold the lines of the palette last baked, for the dust to redden them.
         let channel_nm = self.applied.emission.channel_nm();
-        let params = nebula::RenderParams { width, height, channel_nm, ..self.scene.render.clone() };
+        // A moving frame is coarser along the rays too: its step grows as its pixels do, so that
+        // the slices' planes (and the rays' samples) thin out with them, where the pixels alone
+        // left most of a frame's cost (the slices' intermediate image is no finer than a voxel).
+        let step =
+            if scale < 1.0 { (self.scene.render.step / scale).min(0.5) } else { self.scene.render.step };
+        let params = nebula::RenderParams { width, height, channel_nm, step, ..self.scene.render.clone() };
         if params.validate().is_err() {
             return;
         }

@@ -100,12 +100,12 @@ fn blend_band_body(
     open.clear();
     open.resize(row_count, (0, width));
     // The samples in front of the eye, nearest first.
-    let subplanes = shading.map_or(1, |march| subplanes(march, n));
+    let spacing = shading.map_or(Spacing::PLANES, |march| Spacing::of(march, n));
     if shading.is_some() {
         let rows = first_row..first_row + row_count;
-        shaded::detail_offsets(offsets, rows, width, 1.0 / subplanes as f32, region.jitter);
+        shaded::detail_offsets(offsets, rows, width, spacing.voxels(), region.jitter);
     }
-    let along = samples_along_w(n, eye[2], plan.toward_negative, subplanes, shading.is_some());
+    let along = samples_along_w(n, eye[2], plan.toward_negative, spacing, shading.is_some());
     row_plan.clear();
     row_plan.resize(row_count, None);
     let mut samples = 0u64;
@@ -341,27 +341,51 @@ struct PlaneSample {
     share: f32,
 }
 
-/// Samples a voxel of ray takes along w for a shaded look: as many as the step asks (the
-/// detail and the fronts are finer than coarse voxels), at least one.
-pub(super) fn subplanes(march: &March, n: usize) -> usize {
-    let voxel = 2.0 / n as f32;
-    ((voxel / march.step).ceil() as usize).clamp(1, 16)
+/// How a shaded look's samples lie along w: `per_voxel` to a voxel (samples between the planes,
+/// where the step is shorter than a voxel: the detail and the fronts are finer than coarse
+/// voxels), or on every `stride`-th plane, where the step is that many voxels long (the
+/// viewer's moving frames). Baked emission takes every plane once.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) struct Spacing {
+    pub(super) per_voxel: usize,
+    pub(super) stride: usize,
+}
+
+impl Spacing {
+    /// Every plane, once.
+    pub(super) const PLANES: Spacing = Spacing { per_voxel: 1, stride: 1 };
+
+    /// The spacing `march`'s step asks for in a volume of side `n`.
+    pub(super) fn of(march: &March, n: usize) -> Spacing {
+        let voxel = 2.0 / n as f32;
+        if march.step < voxel {
+            Spacing { per_voxel: ((voxel / march.step).ceil() as usize).clamp(1, 16), stride: 1 }
+        } else {
+            Spacing { per_voxel: 1, stride: ((march.step / voxel) as usize).clamp(1, 8) }
+        }
+    }
+
+    /// The samples' spacing along w, in voxels.
+    pub(super) fn voxels(self) -> f32 {
+        self.stride as f32 / self.per_voxel as f32
+    }
 }
 
 /// The samples of a region's rays along w, nearest the eye (at `eye_w`) first: each plane in
-/// front of it, and `per_voxel - 1` more between each two (between the eye and the first plane
-/// too, so that no stretch of ray is longer than the step). Each stands for the stretch of ray
-/// around it, `1 / per_voxel` of a voxel along w; the nearest also for the stretch from the eye
-/// (or from the cube's face, if nearer) to there, and the farthest for the stretch to the far
-/// face. With one a voxel, the shares are the planes' own: 1, and the nearest's stretch plus a
-/// half.
+/// front of it (every `stride`-th), and `per_voxel - 1` more between each two (between the eye
+/// and the first plane too, so that no stretch of ray is longer than the step). Each stands for
+/// the stretch of ray around it, [`Spacing::voxels`] along w; the nearest also for the stretch
+/// from the eye (or from the cube's face, if nearer) to there, and the farthest for the stretch
+/// to the far face. With every plane once, the shares are the planes' own: 1, and the nearest's
+/// stretch plus a half.
 fn samples_along_w(
     n: usize,
     eye_w: f32,
     toward_negative: bool,
-    per_voxel: usize,
+    spacing: Spacing,
     split_near: bool,
 ) -> Vec<PlaneSample> {
+    let (per_voxel, h) = (spacing.per_voxel, spacing.voxels());
     let s = per_voxel as f32;
     let mut out = Vec::new();
     // From the plane at or behind the eye, whose samples between it and the next may lie in front.
@@ -372,20 +396,26 @@ fn samples_along_w(
         let first = eye_w.floor().max(0.0);
         Box::new(if first < n as f32 { first as usize..n } else { n..n })
     };
-    for k in planes {
-        for j in 0..per_voxel {
-            let t = j as f32 / s;
-            let other = match (j, toward_negative) {
-                (0, _) => None,
-                (_, false) if k + 1 < n => Some(k + 1),
-                (_, true) if k > 0 => Some(k - 1),
-                _ => break,
-            };
-            let w = if toward_negative { k as f32 - t } else { k as f32 + t };
-            let in_front = if toward_negative { w < eye_w } else { w > eye_w };
-            if in_front {
-                let cell = other.map_or(k, |o| o.min(k));
-                out.push(PlaneSample { k, other: other.map(|o| (o, t)), w, cell, share: 1.0 / s });
+    let in_front = |w: f32| if toward_negative { w < eye_w } else { w > eye_w };
+    if spacing.stride > 1 {
+        for k in planes.filter(|&k| in_front(k as f32)).step_by(spacing.stride) {
+            out.push(PlaneSample { k, other: None, w: k as f32, cell: k, share: h });
+        }
+    } else {
+        for k in planes {
+            for j in 0..per_voxel {
+                let t = j as f32 / s;
+                let other = match (j, toward_negative) {
+                    (0, _) => None,
+                    (_, false) if k + 1 < n => Some(k + 1),
+                    (_, true) if k > 0 => Some(k - 1),
+                    _ => break,
+                };
+                let w = if toward_negative { k as f32 - t } else { k as f32 + t };
+                if in_front(w) {
+                    let cell = other.map_or(k, |o| o.min(k));
+                    out.push(PlaneSample { k, other: other.map(|o| (o, t)), w, cell, share: h });
+                }
             }
         }
     }
@@ -397,8 +427,9 @@ fn samples_along_w(
     let eye_inside = split_near && (0.0..=(n - 1) as f32).contains(&eye_w);
     if let Some(first) = out.first_mut() {
         let to_face = if toward_negative { n as f32 - 0.5 - first.w } else { first.w + 0.5 };
-        let gap = (first.w - eye_w).abs() - 0.5 / s;
-        if eye_inside && gap > 0.0 {
+        let gap = (first.w - eye_w).abs() - 0.5 * h;
+        // A gap of rounding alone (the eye a half spacing from the first sample) is no stretch.
+        if eye_inside && gap > 1e-3 {
             near = Some(between_planes(
                 n,
                 eye_w + if toward_negative { -0.5 } else { 0.5 } * gap,
@@ -406,12 +437,14 @@ fn samples_along_w(
                 gap,
             ));
         } else {
-            first.share = (first.w - eye_w).abs().min(to_face) + 0.5 / s;
+            first.share = (first.w - eye_w).abs().min(to_face) + 0.5 * h;
         }
     }
     if let Some(last) = out.last_mut() {
-        // Nothing when one a voxel: the plane's own half-voxel beyond it is its share already.
-        last.share += 0.5 - 0.5 / s;
+        // Nothing with every plane once: the last plane's own half-voxel to the face is its
+        // share already.
+        let far_face = if toward_negative { -0.5 } else { n as f32 - 0.5 };
+        last.share += (far_face - last.w).abs() - 0.5 * h;
     }
     if let Some(near) = near {
         out.insert(0, near);
@@ -519,5 +552,52 @@ fn resample_plane(
         }
         convert_row(voxel_row, plane_len, converted);
         resample_pixels(converted, plane_len, cells, fractions, 0..span_width, out);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_samples_shares_cover_the_ray_from_the_eye_to_the_far_face() {
+        // Whatever the spacing (samples between the planes, every plane, every third), the
+        // shares add up to the stretch of ray inside the cube in front of the eye, along w in
+        // voxels: n from outside, and from the eye to the far face from inside; every sample in
+        // front of the eye, nearest first, inside the volume.
+        let n = 32;
+        let spacings = [
+            Spacing::PLANES,
+            Spacing { per_voxel: 3, stride: 1 },
+            Spacing { per_voxel: 1, stride: 2 },
+            Spacing { per_voxel: 1, stride: 3 },
+        ];
+        for spacing in spacings {
+            for toward_negative in [false, true] {
+                for eye in [-40.0f32, -0.5, 0.0, 3.0, 7.25, 15.5, 30.9, 31.0, 70.0] {
+                    let along = samples_along_w(n, eye, toward_negative, spacing, true);
+                    let (near_face, far_face) =
+                        if toward_negative { (n as f32 - 0.5, -0.5) } else { (-0.5, n as f32 - 0.5) };
+                    let start = if toward_negative { eye.min(near_face) } else { eye.max(near_face) };
+                    let inside = if toward_negative { start - far_face } else { far_face - start };
+                    let total: f32 = along.iter().map(|s| s.share).sum();
+                    let what = format!("{spacing:?}, toward -w {toward_negative}, eye at {eye}");
+                    if inside <= 0.0 || along.is_empty() {
+                        // Past the far face, or in front of no plane (within its last half voxel).
+                        assert!(total <= 0.5 + 1e-4, "{what}: {total}");
+                        continue;
+                    }
+                    assert!((total - inside).abs() < 1e-3, "{what}: shares {total}, inside {inside}");
+                    let ahead = |w: f32| if toward_negative { w < eye } else { w > eye };
+                    assert!(
+                        along.iter().all(|s| ahead(s.w) && (0.0..=(n - 1) as f32).contains(&s.w)),
+                        "{what}: {:?}",
+                        &along[..3]
+                    );
+                    let distances: Vec<f32> = along.iter().map(|s| (s.w - eye).abs()).collect();
+                    assert!(distances.windows(2).all(|d| d[0] < d[1]), "{what}: {distances:?}");
+                }
+            }
+        }
     }
 }

@@ -116,13 +116,14 @@ pub(super) fn render(
     // for a shaded look, than the spacing of its samples along w, as its detail and fronts
     // are finer than coarse voxels).
     let pitch = 2.0 * up.length() / height as f32;
-    let per_voxel = shading.as_ref().map_or(1, |march| blend::subplanes(march, volume.size)) as f32;
+    let spacing =
+        shading.as_ref().map_or(blend::Spacing::PLANES, |march| blend::Spacing::of(march, volume.size));
     let n = volume.size as f32;
     let eye_voxels = eye.to_array().map(|p| (p + 1.0) * 0.5 * n - 0.5);
     let spacing = |region: usize| {
         let e = eye_voxels[region / 2];
         let farthest = if region % 2 == 1 { e } else { n - 1.0 - e };
-        pitch.max(1.0 / (farthest.max(1.0) * per_voxel))
+        pitch.max(spacing.voxels() / farthest.max(1.0))
     };
     let plans: Vec<Option<Plan>> = bounds
         .iter()

@@ -40,7 +40,7 @@ pub(super) fn shading<'a>(volume: &'a RenderVolume, params: &RenderParams) -> Re
     };
     Ok(Some(March {
         volume,
-        // Not the factors' step: how far apart the samples may lie (`blend::subplanes`).
+        // Not the factors' step: how far apart the samples may lie (`blend::Spacing`).
         step: params.step,
         colour,
         alpha: params.channel_opacity().map(|k| alpha * k),
