@@ -431,7 +431,8 @@ fn keys_in_a_scene_move_the_camera_exposure_and_stars_through_them() {
     // At a key's time a frame is the still of the key's camera: frame 2 is at 0.5 s, with the
     // star where the curve through its keys has it then.
     assert_ok(&nebula(d, &["render", "-q", "--scene", "keys.toml", "-o", "still0.png"]));
-    assert_eq!(fs::read(d.join("f-0.png")).unwrap(), fs::read(d.join("still0.png")).unwrap());
+    // The same pixels (a frame's PNG is deflated faster than a still's, so not the same bytes).
+    assert_eq!(decode(&d.join("f-0.png")), decode(&d.join("still0.png")));
     let frame = |k: u32| decode(&d.join(format!("f-{k}.png"))).2;
     let brightness = |rgb: &[u8]| rgb.iter().map(|&v| u64::from(v)).sum::<u64>();
     // Exposure rises toward 3 at the middle key and the eye moves: frames differ.
